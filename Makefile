@@ -1,0 +1,48 @@
+# The README's commands. A new user runs `make demo` and `make test`, nothing else.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup demo test test-experiments test-all lint model graphs bench figures clean
+
+setup: $(STAMP)
+	@command -v dot >/dev/null 2>&1 || { \
+	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	    echo "setup: installing Debian's graphviz for SVG diagrams"; \
+	    (apt-get install -y -q graphviz >/dev/null 2>&1 || \
+	     (apt-get update -q >/dev/null 2>&1 && apt-get install -y -q graphviz >/dev/null 2>&1)) \
+	    || echo "setup: could not install graphviz; diagrams are written as .dot only"; \
+	  else echo "setup: graphviz 'dot' not found and cannot be installed here;" \
+	    "diagrams are written as .dot only"; fi; }
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e ".[dev]"
+	touch $(STAMP)
+
+demo: setup
+	$(BIN)/dualarm run --scenario_file diagrams/station.yaml --scenario_name hold \
+	  --output results/hold --force
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+test-experiments: setup
+	$(BIN)/python -m pytest -q -m experiment
+
+test-all: setup
+	$(BIN)/python -m pytest -q -m "experiment or not experiment"
+
+lint: setup
+	$(BIN)/ruff check dualarm_drake scripts tests
+
+model: setup
+	$(BIN)/python scripts/generate_iiwa14_model.py
+
+graphs: setup
+	$(BIN)/python scripts/export_graphs.py
+
+clean:
+	rm -rf $(VENV) results .pytest_cache

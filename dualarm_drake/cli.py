@@ -1,0 +1,84 @@
+"""The ``dualarm`` command: run | graph."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from dualarm_drake.scenario import ScenarioError, load_scenario
+
+DIAGRAMS_DIR = Path(__file__).resolve().parents[1] / "diagrams"
+
+
+def add_scenario_args(parser: argparse.ArgumentParser) -> None:
+    """The scenario flags of Drake's hardware_sim."""
+    parser.add_argument("--scenario_file", type=Path, help="YAML file of named scenarios")
+    parser.add_argument("--scenario_name", help="which scenario of the file")
+    parser.add_argument(
+        "--scenario_text", default="{}", help="YAML overrides, e.g. '{duration: 1.0}'"
+    )
+
+
+def _load(args: argparse.Namespace):
+    if args.scenario_file is not None and args.scenario_name is None:
+        raise ScenarioError(f"{args.scenario_file}: --scenario_name is required")
+    return load_scenario(args.scenario_file, args.scenario_name, args.scenario_text)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Simulate one scenario into an output folder."""
+    from dualarm_drake.run import run_to_folder
+
+    scenario = _load(args)
+    out = run_to_folder(scenario, args.output, force=args.force)
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_graph(args: argparse.Namespace) -> int:
+    """Write the scenario's diagram as Graphviz to ``--output`` (default diagrams/)."""
+    from dualarm_drake.diagram import make_diagram
+    from dualarm_drake.graph import write_graph
+
+    scenario = _load(args)
+    name = args.scenario_name or "default"
+    stem = Path(args.output) / (args.stem or name)
+    for path in write_graph(make_diagram(scenario).diagram, stem):
+        print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``dualarm``."""
+    parser = argparse.ArgumentParser(prog="dualarm", description=__doc__)
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="simulate a scenario into an output folder")
+    add_scenario_args(run)
+    run.add_argument("--output", required=True, type=Path)
+    run.add_argument("--force", action="store_true", help="replace an existing output folder")
+    run.set_defaults(func=cmd_run)
+    graph = sub.add_parser("graph", help="export the diagram as Graphviz (.dot, .svg)")
+    add_scenario_args(graph)
+    graph.add_argument("--output", type=Path, default=DIAGRAMS_DIR)
+    graph.add_argument("--stem", help="file name without suffix (default: scenario name)")
+    graph.set_defaults(func=cmd_graph)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; bad input exits 2 with a one-line message (``--debug`` for tracebacks)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ScenarioError, FileExistsError, FileNotFoundError) as err:
+        if args.debug:
+            raise
+        print(f"dualarm: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

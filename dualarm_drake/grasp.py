@@ -1,0 +1,100 @@
+"""Object dynamics, grasp matrix and the internal/external force split (paper eq. 12-16).
+
+Sign convention: F_A, F_B are the wrenches [f; n] that end-effectors A and B apply *on the
+object*, in the world frame. F_oA = [f_A; n_A + r_A x f_A] is F_A moved to the object's COM
+(eq. 13-14), with r_A = p_A - p_o. F_e = [F_oA; F_oB], F_o = G_o F_e with G_o = [I6, I6]
+(eq. 15). A squeeze has F_eI,A pointing from A towards B.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dualarm_drake.kinematics import skew
+
+G_O = np.hstack([np.eye(6), np.eye(6)])
+"""The paper's grasp matrix G_o = [I6, I6] acting on COM-referred wrenches (eq. 15)."""
+
+
+def wrench_to_com(F: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Eq. 13: a wrench [f; n] applied at r (relative to the COM) referred to the COM."""
+    f, n = F[:3], F[3:]
+    return np.concatenate([f, n + np.cross(r, f)])
+
+
+def full_grasp_matrix(r_A: np.ndarray, r_B: np.ndarray) -> np.ndarray:
+    """6x12 map from the end-effector wrenches [F_A; F_B] (at the tools) to F_o (eq. 13-15)."""
+    out = np.zeros((6, 12))
+    for k, r in enumerate((r_A, r_B)):
+        out[:3, 6 * k : 6 * k + 3] = np.eye(3)
+        out[3:, 6 * k : 6 * k + 3] = skew(r)
+        out[3:, 6 * k + 3 : 6 * k + 6] = np.eye(3)
+    return out
+
+
+def grasp_pinv(W: np.ndarray | None = None) -> np.ndarray:
+    """Weighted pseudo-inverse G_o^+ = W^-1 G_o^T (G_o W^-1 G_o^T)^-1 (eq. 16).
+
+    W = I (the paper's choice) gives 1/2 [I6; I6]: each arm carries half of the object.
+    """
+    if W is None:
+        W = np.eye(12)
+    W = np.asarray(W, float)
+    if W.shape != (12, 12):
+        raise ValueError(f"W must be 12x12, got {W.shape}")
+    Wi_Gt = np.linalg.solve(W, G_O.T)
+    return Wi_Gt @ np.linalg.inv(G_O @ Wi_Gt)
+
+
+GO_PINV = grasp_pinv()
+INTERNAL_PROJECTOR = np.eye(12) - GO_PINV @ G_O
+"""I12 - G_o^+ G_o: maps F_e to its internal part F_eI (eq. 16, W = I)."""
+
+
+def object_wrench(
+    mass: float,
+    inertia_W: np.ndarray,
+    a_o: np.ndarray,
+    w_o: np.ndarray,
+    wd_o: np.ndarray,
+    gravity: np.ndarray,
+) -> np.ndarray:
+    """Eq. 12: the net wrench F_o = [m (a - g); I wd + w x I w] the arms must apply."""
+    f = mass * (np.asarray(a_o) - np.asarray(gravity))
+    n = inertia_W @ wd_o + np.cross(w_o, inertia_W @ w_o)
+    return np.concatenate([f, n])
+
+
+def split_wrench(
+    F_e: np.ndarray, projector: np.ndarray = INTERNAL_PROJECTOR
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 16: F_e = F_eE + F_eI with F_eI = (I - G_o^+ G_o) F_e."""
+    F_eI = projector @ F_e
+    return F_e - F_eI, F_eI
+
+
+def sensed_wrenches(
+    reaction_T: np.ndarray,
+    R_WT: np.ndarray,
+    p_T: np.ndarray,
+    p_o: np.ndarray,
+    tool_mass: float,
+    gravity: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Wrist reaction wrenches -> (F_A, F_B) at the tools and F_e at the COM, world frame.
+
+    ``reaction_T`` (2,6): each sensor joint's reaction, the spatial force [n; f] on the tool
+    body by link 7, at the tool origin, in the tool frame (Drake's reaction-force port). The
+    tool's own weight is removed (tool COM at its origin; its inertial force is neglected:
+    0.01 kg), so F_k = R_WT [f; n] + m_t g is what the tool applies on the object.
+    """
+    F_tools = np.empty(12)
+    F_e = np.empty(12)
+    g = np.asarray(gravity)
+    for k in range(2):
+        n = R_WT[k] @ reaction_T[k, :3]
+        f = R_WT[k] @ reaction_T[k, 3:] + tool_mass * g
+        F_tools[6 * k : 6 * k + 3] = f
+        F_tools[6 * k + 3 : 6 * k + 6] = n
+        F_e[6 * k : 6 * k + 6] = wrench_to_com(F_tools[6 * k : 6 * k + 6], p_T[k] - p_o)
+    return F_tools[:6], F_tools[6:], F_e

@@ -1,0 +1,130 @@
+"""Combinative kinematics of the two arms (paper eq. 1-7, 17-18).
+
+Pose representation: each end-effector pose is its tool origin p (world) and rotation matrix
+R (world). The paper's orientation vector omega is never differenced as Euler angles: an
+orientation error is the rotation vector (axis * angle, world frame) of R_d R^T, and a
+compliant orientation offset xi is applied as exp([xi]x) R_d. Velocities are twists
+[v; w] with linear before angular, as in eq. 5.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+N_ARM = 7
+
+DEFAULT_SIGMA0 = 0.05
+"""Smallest singular value of a 6x7 arm Jacobian below which damping starts [m or rad]."""
+DEFAULT_LAMBDA_MAX = 0.05
+"""Damping at an exact singularity (damped least squares, Nakamura & Hanafusa 1986)."""
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """[w]x such that [w]x u = w x u."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def rotation_log(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis * angle) of the rotation matrix R, angle in [0, pi]."""
+    cos = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
+    angle = np.arccos(cos)
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-6:
+        return w  # sin(angle) ~ angle: the skew part is already the rotation vector
+    if np.pi - angle < 1e-6:
+        # Near pi the skew part vanishes; take the axis from the symmetric part.
+        k = int(np.argmax(np.diag(R)))
+        axis = (R[:, k] + np.eye(3)[k]) / np.sqrt(2.0 * (1.0 + R[k, k]))
+        return angle * axis
+    return angle / np.sin(angle) * w
+
+
+def rotation_exp(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix exp([w]x) (Rodrigues)."""
+    angle = float(np.linalg.norm(w))
+    if angle < 1e-12:
+        return np.eye(3) + skew(w)
+    K = skew(w / angle)
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
+def pose_error(
+    p_d: np.ndarray, R_d: np.ndarray, p: np.ndarray, R: np.ndarray
+) -> np.ndarray:
+    """Stacked 12-vector [p_d - p; log(R_d R^T)] for both arms ((2,3) and (2,3,3) inputs)."""
+    out = np.empty(12)
+    for k in range(2):
+        out[6 * k : 6 * k + 3] = p_d[k] - p[k]
+        out[6 * k + 3 : 6 * k + 6] = rotation_log(R_d[k] @ R[k].T)
+    return out
+
+
+def damped_pinv(
+    J: np.ndarray,
+    sigma0: float = DEFAULT_SIGMA0,
+    lambda_max: float = DEFAULT_LAMBDA_MAX,
+) -> np.ndarray:
+    """Damped least-squares pseudo-inverse J^T (J J^T + lambda^2 I)^-1 (eq. 7 and at eq. 9).
+
+    lambda is zero while the smallest singular value s_min of J is at least ``sigma0`` (so
+    J J^+ = I exactly there) and grows smoothly to ``lambda_max`` as s_min goes to zero:
+    lambda^2 = lambda_max^2 (1 - (s_min / sigma0)^2). ``J`` is one arm's 6x7 or the 12x14
+    block-diagonal Jacobian, which is handled one 6x7 block at a time.
+    """
+    if J.shape == (12, 2 * N_ARM):
+        out = np.zeros((2 * N_ARM, 12))
+        for k in range(2):
+            rows, cols = slice(6 * k, 6 * k + 6), slice(N_ARM * k, N_ARM * (k + 1))
+            out[cols, rows] = damped_pinv(J[rows, cols], sigma0, lambda_max)
+        return out
+    if J.ndim != 2 or J.shape[0] > J.shape[1]:
+        raise ValueError(f"damped_pinv expects a wide 6x7 or 12x14 Jacobian, got {J.shape}")
+    A = J @ J.T
+    s_min_sq = max(float(np.linalg.eigvalsh(A)[0]), 0.0)
+    lam_sq = 0.0
+    if s_min_sq < sigma0**2:
+        lam_sq = lambda_max**2 * (1.0 - s_min_sq / sigma0**2)
+    A[np.diag_indices_from(A)] += lam_sq
+    return np.linalg.solve(A, J).T
+
+
+def null_space_projector(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:
+    """I - J^+ J: joint motions that leave both end-effectors still (redundancy)."""
+    return np.eye(J.shape[1]) - J_pinv @ J
+
+
+def end_effector_targets(
+    p_o: np.ndarray, R_o: np.ndarray, r_O: np.ndarray, R_OE: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 17: end-effector poses from the object pose, for both arms.
+
+    ``r_O`` (2,3): each tool origin in the object frame; ``R_OE`` (2,3,3): each tool's
+    orientation in the object frame (constant for a rigid grasp).
+    """
+    p = p_o[None, :] + (R_o @ r_O.T).T
+    R = np.einsum("ij,kjl->kil", R_o, R_OE)
+    return p, R
+
+
+def end_effector_twists(
+    v_o: np.ndarray, w_o: np.ndarray, r_W: np.ndarray
+) -> np.ndarray:
+    """Eq. 18 for a rigid grasp: tool twists from the object twist; r_W (2,3) in world."""
+    out = np.empty(12)
+    for k in range(2):
+        out[6 * k : 6 * k + 3] = v_o + np.cross(w_o, r_W[k])
+        out[6 * k + 3 : 6 * k + 6] = w_o
+    return out
+
+
+def end_effector_accelerations(
+    a_o: np.ndarray, w_o: np.ndarray, wd_o: np.ndarray, r_W: np.ndarray
+) -> np.ndarray:
+    """Time derivative of ``end_effector_twists`` for a rigid grasp."""
+    out = np.empty(12)
+    for k in range(2):
+        out[6 * k : 6 * k + 3] = (
+            a_o + np.cross(wd_o, r_W[k]) + np.cross(w_o, np.cross(w_o, r_W[k]))
+        )
+        out[6 * k + 3 : 6 * k + 6] = wd_o
+    return out

@@ -1,0 +1,116 @@
+"""Scenario dataclasses and loading (Drake ``yaml_load_typed``, as examples/hardware_sim does).
+
+A scenario file holds named scenarios at its root; ``load_scenario(file, name, text)`` picks
+one, applies ``--scenario_text`` overrides, and checks every key against the schema so a typo
+is an error that names it instead of a silently ignored setting.
+"""
+
+
+import dataclasses as dc
+import typing
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from dualarm_drake import iiwa_params as P
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names the file and the field."""
+
+
+def _list(values) -> typing.Callable[[], list[float]]:
+    return lambda: [float(v) for v in values]
+
+
+@dc.dataclass
+class StationConfig:
+    """The paper's station (section 5): two iiwa14 arms, the cube, the welds, the sensors."""
+
+    time_step: float = 1e-3
+    """Plant step [s]; the weld constraints need a discrete SAP plant."""
+    discrete_contact_approximation: str = "sap"
+    gravity: list[float] = dc.field(default_factory=_list(P.GRAVITY))
+    base_a: list[float] = dc.field(default_factory=_list(P.BASE_A))
+    base_b: list[float] = dc.field(default_factory=_list(P.BASE_B))
+    q_start_a: list[float] = dc.field(default_factory=_list(P.Q_START_A))
+    q_start_b: list[float] = dc.field(default_factory=_list(P.Q_START_B))
+    object_mass: float = P.OBJECT_MASS
+    object_side: float = P.OBJECT_SIDE
+    with_object: bool = True
+    """False drops the cube and both welds (the arms are then independent)."""
+
+
+@dc.dataclass
+class ModelErrorConfig:
+    """How the controller's model differs from the plant (the paper's Phi, eq. 10)."""
+
+    payload_scale: float = 1.0
+    """Scale on the object mass/inertia the controller's model carries (0: unknown load)."""
+    link_mass_scale: float = 1.0
+    """Scale on every link's mass and rotational inertia in the controller's model."""
+
+
+@dc.dataclass
+class Scenario:
+    """Everything one simulation needs."""
+
+    station: StationConfig = dc.field(default_factory=StationConfig)
+    duration: float = 2.0
+    controller: str = "gravity_compensation"
+    model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
+
+
+def _check_keys(data, schema, path: str) -> None:
+    """Raise ScenarioError naming the first key of ``data`` that ``schema`` does not have."""
+    if not (dc.is_dataclass(schema) and isinstance(data, dict)):
+        return
+    hints = typing.get_type_hints(schema)
+    for key, value in data.items():
+        if key not in hints:
+            known = ", ".join(sorted(hints))
+            raise ScenarioError(f"{path}{key}: unknown key (known keys here: {known})")
+        _check_keys(value, hints[key], f"{path}{key}.")
+
+
+def load_scenario(
+    scenario_file: str | Path | None = None,
+    scenario_name: str | None = None,
+    scenario_text: str = "{}",
+) -> Scenario:
+    """Load ``scenario_name`` from ``scenario_file`` then apply the YAML ``scenario_text``."""
+    scenario = Scenario()
+    sources: list[tuple[str, str, str | None]] = []
+    if scenario_file is not None:
+        text = Path(scenario_file).read_text()
+        sources.append((str(scenario_file), text, scenario_name))
+    sources.append(("--scenario_text", scenario_text, None))
+    for label, text, child in sources:
+        try:
+            root = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ScenarioError(f"{label}: malformed YAML: {err}".splitlines()[0]) from err
+        if root is None:
+            root = {}
+        if child is not None:
+            if not isinstance(root, dict) or child not in root:
+                names = ", ".join(sorted(root)) if isinstance(root, dict) else "none"
+                raise ScenarioError(f"{label}: no scenario named '{child}' (has: {names})")
+            root = root[child]
+            text = yaml.safe_dump({child: root})
+        if not isinstance(root, dict):
+            raise ScenarioError(f"{label}: a scenario must be a mapping of keys, got {root!r}")
+        _check_keys(root, Scenario, f"{label}: ")
+        try:
+            scenario = yaml_load_typed(
+                schema=Scenario, data=text, child_name=child, defaults=scenario
+            )
+        except Exception as err:  # Drake raises plain Runtime/Type/ValueErrors here.
+            raise ScenarioError(f"{label}: {err}") from err
+    return scenario
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The resolved scenario as YAML, loadable again with ``load_scenario``."""
+    return yaml_dump_typed(scenario)

@@ -1,0 +1,160 @@
+"""The paper's station as a Drake MultibodyPlant (section 5, Fig. 7).
+
+Two iiwa14 arms (``iiwa_a`` at -y, ``iiwa_b`` at +y) start at the paper's q_start; the cube is
+placed at the midpoint of the two flanges and held by one weld constraint to each arm's tool
+body. Each tool hangs from link 7 through a weld joint, ``iiwa_ft_sensor``, whose reaction
+force is the wrist force/torque reading (DESIGN.md section 5).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    ApplyMultibodyPlantConfig,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import (
+    ModelInstanceIndex,
+    RigidBody,
+    SpatialInertia,
+    UnitInertia,
+)
+from pydrake.systems.framework import DiagramBuilder
+
+from dualarm_drake import iiwa_params as P
+from dualarm_drake.scenario import StationConfig
+
+ARMS = ("iiwa_a", "iiwa_b")
+SENSOR_JOINT = "iiwa_ft_sensor"
+TOOL_BODY = "iiwa_tool"
+
+
+@dc.dataclass
+class Station:
+    """Handles into the station plant; built by ``add_station``."""
+
+    plant: MultibodyPlant
+    config: StationConfig
+    arms: dict[str, ModelInstanceIndex]
+    tools: dict[str, RigidBody]
+    sensor_joint_index: dict[str, int]
+    object_body: RigidBody | None
+    weld_ids: list
+    q_index: np.ndarray
+    """Indices of the 14 arm positions (arm A joints 1-7, then arm B) in the plant's q."""
+    v_index: np.ndarray
+    """Indices of the 14 arm velocities in the plant's v."""
+    X_WO_start: RigidTransform
+    """Initial pose of the object frame (COM, world-aligned)."""
+
+
+def arm_bases(config: StationConfig) -> dict[str, np.ndarray]:
+    """World positions of the two arm bases."""
+    return {"iiwa_a": np.asarray(config.base_a, float), "iiwa_b": np.asarray(config.base_b, float)}
+
+
+def arm_q_start(config: StationConfig) -> dict[str, np.ndarray]:
+    """Initial joint angles of the two arms."""
+    return {
+        "iiwa_a": np.asarray(config.q_start_a, float),
+        "iiwa_b": np.asarray(config.q_start_b, float),
+    }
+
+
+def flange_poses_at_start(config: StationConfig) -> dict[str, RigidTransform]:
+    """Flange (tool frame) poses at q_start, from the D-H product (tests check it vs Drake)."""
+    bases, q0 = arm_bases(config), arm_q_start(config)
+    return {
+        arm: RigidTransform(P.dh_forward_kinematics(q0[arm], bases[arm])) for arm in ARMS
+    }
+
+
+def object_pose_at_start(config: StationConfig) -> RigidTransform:
+    """The cube starts world-aligned at the midpoint of the two flanges."""
+    X = flange_poses_at_start(config)
+    p = 0.5 * (X["iiwa_a"].translation() + X["iiwa_b"].translation())
+    return RigidTransform(p)
+
+
+def add_iiwa_arms(plant: MultibodyPlant, config: StationConfig) -> dict[str, ModelInstanceIndex]:
+    """Parse both arms from the generated URDF and weld their bases to the world."""
+    parser = Parser(plant)
+    bases = arm_bases(config)
+    arms = {}
+    for arm in ARMS:
+        parser.SetAutoRenaming(True)
+        (instance,) = parser.AddModels(str(P.IIWA_URDF))
+        plant.RenameModelInstance(instance, arm)
+        plant.WeldFrames(
+            plant.world_frame(),
+            plant.GetFrameByName("iiwa_link_0", instance),
+            RigidTransform(bases[arm]),
+        )
+        arms[arm] = instance
+    return arms
+
+
+def add_station(builder: DiagramBuilder, config: StationConfig) -> Station:
+    """Add the finalized station plant to ``builder`` and set its default state to q_start."""
+    plant = MultibodyPlant(config.time_step)
+    ApplyMultibodyPlantConfig(
+        MultibodyPlantConfig(
+            time_step=config.time_step,
+            discrete_contact_approximation=config.discrete_contact_approximation,
+        ),
+        plant,
+    )
+    builder.AddNamedSystem("plant", plant)
+    plant.mutable_gravity_field().set_gravity_vector(np.asarray(config.gravity, float))
+    arms = add_iiwa_arms(plant, config)
+    tools = {arm: plant.GetBodyByName(TOOL_BODY, arms[arm]) for arm in ARMS}
+    X_WO = object_pose_at_start(config)
+    object_body = None
+    weld_ids = []
+    if config.with_object:
+        instance = plant.AddModelInstance("object")
+        side, mass = config.object_side, config.object_mass
+        object_body = plant.AddRigidBody(
+            "cube",
+            instance,
+            SpatialInertia(mass, np.zeros(3), UnitInertia.SolidBox(side, side, side)),
+        )
+        X_WF = flange_poses_at_start(config)
+        for arm in ARMS:
+            weld_ids.append(
+                plant.AddWeldConstraint(
+                    tools[arm], RigidTransform(), object_body, X_WO.inverse() @ X_WF[arm]
+                )
+            )
+    plant.Finalize()
+    q0 = arm_q_start(config)
+    for arm in ARMS:
+        plant.SetDefaultPositions(arms[arm], q0[arm])
+    if object_body is not None:
+        plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO)
+    q_index, v_index = [], []
+    for arm in ARMS:
+        for i in range(1, 8):
+            joint = plant.GetJointByName(f"iiwa_joint_{i}", arms[arm])
+            q_index.append(joint.position_start())
+            v_index.append(joint.velocity_start())
+    sensor_joint_index = {
+        arm: int(plant.GetJointByName(SENSOR_JOINT, arms[arm]).index()) for arm in ARMS
+    }
+    return Station(
+        plant=plant,
+        config=config,
+        arms=arms,
+        tools=tools,
+        sensor_joint_index=sensor_joint_index,
+        object_body=object_body,
+        weld_ids=weld_ids,
+        q_index=np.asarray(q_index),
+        v_index=np.asarray(v_index),
+        X_WO_start=X_WO,
+    )

@@ -1,0 +1,1 @@
+"""The paper's Simulink blocks as Drake LeafSystems, one concern per module."""

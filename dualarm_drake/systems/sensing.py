@@ -1,0 +1,74 @@
+"""Wrist force/torque sensing: reaction wrenches -> F_A, F_B, F_e, F_eI (eq. 13-16)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue, Value
+from pydrake.multibody.math import SpatialForce
+from pydrake.systems.framework import Context, LeafSystem, ValueProducer
+
+from dualarm_drake import grasp
+from dualarm_drake.dynamics import ModelEval
+from dualarm_drake.station import ARMS, Station
+
+
+class WristSensing(LeafSystem):
+    """Inputs ``reaction_forces`` (plant) and ``model``; outputs F_A, F_B (6 each: the
+    wrench each end-effector applies on the object, referred to its COM, world frame,
+    eq. 13-14), F_e (12), F_eI (12, eq. 16) and p_obj_est (3).
+
+    The object's COM is estimated from the tool poses and the grasp offsets at q_start
+    (the rigid grasp of eq. 17), not read from the simulator. All outputs share one cached
+    computation per tick.
+    """
+
+    def __init__(self, station: Station, tool_mass: float) -> None:
+        super().__init__()
+        self._joints = [station.sensor_joint_index[a] for a in ARMS]
+        self._tool_mass = tool_mass
+        self._gravity = np.asarray(station.config.gravity, float)
+        plant = station.plant
+        ctx = plant.CreateDefaultContext()
+        X_WO = station.X_WO_start
+        self._p_TO = np.array(
+            [
+                (plant.EvalBodyPoseInWorld(ctx, station.tools[a]).inverse() @ X_WO).translation()
+                for a in ARMS
+            ]
+        )
+        self.reaction_forces = self.DeclareAbstractInputPort(
+            "reaction_forces", Value([SpatialForce()] * plant.num_joints())
+        )
+        self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
+        self._bundle = self.DeclareCacheEntry(
+            "sensed wrenches",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(27)), calc=self._calc),
+            {
+                self.input_port_ticket(self.reaction_forces.get_index()),
+                self.input_port_ticket(self.model.get_index()),
+            },
+        )
+        for name, lo, hi in (
+            ("F_A", 0, 6), ("F_B", 6, 12), ("F_e", 0, 12), ("F_eI", 12, 24), ("p_obj_est", 24, 27)
+        ):
+            port = self.DeclareVectorOutputPort(
+                name, hi - lo, self._slicer(lo, hi), {self._bundle.ticket()}
+            )
+            setattr(self, name, port)
+
+    def _slicer(self, lo: int, hi: int):
+        def calc(context: Context, out) -> None:
+            out.SetFromVector(self._bundle.Eval(context)[lo:hi])
+
+        return calc
+
+    def _calc(self, context: Context, value: AbstractValue) -> None:
+        ev: ModelEval = self.model.Eval(context)
+        forces = self.reaction_forces.Eval(context)
+        reaction = np.array([forces[j].get_coeffs() for j in self._joints])
+        p_o = 0.5 * (ev.p[0] + ev.R[0] @ self._p_TO[0] + ev.p[1] + ev.R[1] @ self._p_TO[1])
+        _, _, F_e = grasp.sensed_wrenches(
+            reaction, ev.R, ev.p, p_o, self._tool_mass, self._gravity
+        )
+        _, F_eI = grasp.split_wrench(F_e)
+        value.set_value(np.concatenate([F_e, F_eI, p_o]))

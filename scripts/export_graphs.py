@@ -1,0 +1,43 @@
+"""Regenerate the committed diagrams/*.dot (and .svg) for every named scenario.
+
+Run ``make graphs`` (or ``python scripts/export_graphs.py``); ``tests/test_graphs.py`` fails
+when a committed .dot is stale.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import yaml
+
+from dualarm_drake.diagram import make_diagram
+from dualarm_drake.graph import graphviz_string, write_graph
+from dualarm_drake.scenario import load_scenario
+
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+# One exported diagram per scenario file: the first named scenario in it.
+def graph_targets() -> list[tuple[Path, str, Path]]:
+    """(scenario file, scenario name, output stem) of every committed diagram."""
+    out = []
+    for path in sorted(DIAGRAMS.glob("*.yaml")):
+        names = list(yaml.safe_load(path.read_text()))
+        out.append((path, names[0], DIAGRAMS / path.stem))
+    return out
+
+
+def expected_dot(path: Path, name: str) -> str:
+    """The Graphviz text the committed ``.dot`` for this scenario must hold."""
+    return graphviz_string(make_diagram(load_scenario(path, name)).diagram)
+
+
+def main() -> int:
+    """Write every diagram."""
+    for path, name, stem in graph_targets():
+        for written in write_graph(make_diagram(load_scenario(path, name)).diagram, stem):
+            print(f"wrote {written}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,36 @@
+"""Shared fixtures: the station built once per test session where it is read-only."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+
+from dualarm_drake.scenario import StationConfig
+from dualarm_drake.station import add_station
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_script(name: str):
+    """Import ``scripts/<name>.py`` as a module."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def station():
+    builder = DiagramBuilder()
+    return add_station(builder, StationConfig())
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20210707)
