@@ -4,16 +4,21 @@ from __future__ import annotations
 
 import dataclasses as dc
 
+import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
 
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.scenario import Scenario
-from dualarm_drake.station import Station, add_station
+from dualarm_drake.station import ARMS, Station, add_station
+from dualarm_drake.systems.impedance import ObjectImpedance
 from dualarm_drake.systems.model import GravityCompensation, ModelEvaluator, ObjectState
 from dualarm_drake.systems.sensing import WristSensing
+from dualarm_drake.systems.sliding_mode import SlidingModeController
+from dualarm_drake.systems.trajectory import ObjectTrajectory
 
 TOOL_MASS = 0.01  # kg, the generated model's tool body (scripts/generate_iiwa14_model.py)
+CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
 
 
 @dc.dataclass
@@ -22,18 +27,23 @@ class DualArmDiagram:
 
     diagram: Diagram
     station: Station
+    model: DualArmModel
     loggers: dict[str, VectorLogSink]
 
 
 def make_diagram(scenario: Scenario) -> DualArmDiagram:
-    """Build the station, the shared model evaluation, sensing and the controller."""
+    """Build station, shared model evaluation, sensing, trajectory, impedance, torque law."""
+    if scenario.controller not in CONTROLLERS:
+        raise ValueError(
+            f"controller: unknown controller '{scenario.controller}' (known: {CONTROLLERS})"
+        )
     builder = DiagramBuilder()
     station = add_station(builder, scenario.station)
     plant = station.plant
     model = DualArmModel(scenario.station, scenario.model_error)
     evaluator = builder.AddNamedSystem("model", ModelEvaluator(station, model))
     builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
-    period = scenario.station.time_step
+    period = scenario.control_period
     loggers: dict[str, VectorLogSink] = {}
 
     def log(name: str, port) -> None:
@@ -42,6 +52,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
 
     log("q", evaluator.q_port)
     log("v", evaluator.v_port)
+    sensing = None
     if station.object_body is not None:
         obj = builder.AddNamedSystem("object_state", ObjectState(station))
         builder.Connect(plant.get_state_output_port(), obj.plant_state)
@@ -51,11 +62,58 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         builder.Connect(evaluator.model_port, sensing.model)
         for name in ("F_A", "F_B", "F_eI"):
             log(name, getattr(sensing, name))
-    controller = builder.AddNamedSystem("controller", GravityCompensation())
-    builder.Connect(evaluator.model_port, controller.model)
+
+    if scenario.controller == "gravity_compensation":
+        controller = builder.AddNamedSystem("controller", GravityCompensation())
+        builder.Connect(evaluator.model_port, controller.model)
+    else:
+        controller = _add_tracking_controller(builder, scenario, station, model, evaluator,
+                                              sensing, log)
     builder.Connect(controller.torque, plant.get_actuation_input_port())
     log("tau", controller.torque)
     builder.ExportOutput(plant.get_state_output_port(), "plant.state")
     diagram = builder.Build()
     diagram.set_name("dualarm_" + scenario.controller)
-    return DualArmDiagram(diagram=diagram, station=station, loggers=loggers)
+    return DualArmDiagram(diagram=diagram, station=station, model=model, loggers=loggers)
+
+
+def _add_tracking_controller(builder, scenario, station, model, evaluator, sensing, log):
+    """Trajectory -> impedance -> sliding-mode law, for msmic_tanh, smic_sgn and ifc."""
+    period = scenario.control_period
+    plant = station.plant
+    ctx = plant.CreateDefaultContext()
+    X_WT = [plant.EvalBodyPoseInWorld(ctx, station.tools[a]) for a in ARMS]
+    traj = builder.AddNamedSystem(
+        "trajectory", ObjectTrajectory(scenario.trajectory, station.X_WO_start, X_WT)
+    )
+    q_start = np.concatenate([scenario.station.q_start_a, scenario.station.q_start_b])
+    use_impedance = scenario.controller != "ifc"
+    impedance = builder.AddNamedSystem(
+        "impedance",
+        ObjectImpedance(scenario.impedance, scenario.sliding_mode, q_start, period, use_impedance),
+    )
+    for name in ("ee_pose_d", "ee_twist_d", "ee_accel_d"):
+        builder.Connect(getattr(traj, name), getattr(impedance, name))
+    builder.Connect(evaluator.model_port, impedance.model)
+    if sensing is not None:
+        builder.Connect(sensing.F_eI, impedance.F_eI)
+    else:
+        zero = builder.AddNamedSystem("no_force", ConstantVectorSource(np.zeros(12)))
+        builder.Connect(zero.get_output_port(), impedance.F_eI)
+    f_d = builder.AddNamedSystem("F_d", ConstantVectorSource(np.zeros(12)))
+    builder.Connect(f_d.get_output_port(), impedance.F_d)
+    law = "msmic_tanh" if scenario.controller == "ifc" else scenario.controller
+    ev0 = model.evaluate(q_start, np.zeros(14))
+    smc = builder.AddNamedSystem(
+        "sliding_mode",
+        SlidingModeController(scenario.sliding_mode, law, ev0.M, period, tau_start=ev0.G),
+    )
+    for name in ("q_d", "v_d", "a_d", "tau_ff"):
+        builder.Connect(getattr(impedance, name), getattr(smc, name))
+    builder.Connect(evaluator.model_port, smc.model)
+    log("q_d", impedance.q_d)
+    log("v_d", impedance.v_d)
+    log("p_obj_d", traj.p_obj_d)
+    log("F_eId", impedance.F_eId_port)
+    log("s", smc.s)
+    return smc

@@ -27,16 +27,22 @@ def skew(w: np.ndarray) -> np.ndarray:
 def rotation_log(R: np.ndarray) -> np.ndarray:
     """Rotation vector (axis * angle) of the rotation matrix R, angle in [0, pi]."""
     cos = np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0)
-    angle = np.arccos(cos)
     w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    sin = float(np.linalg.norm(w))
+    # atan2, not arccos: arccos(cos) loses digits near 0 and pi (its slope is unbounded there).
+    angle = float(np.arctan2(sin, cos))
     if angle < 1e-6:
         return w  # sin(angle) ~ angle: the skew part is already the rotation vector
-    if np.pi - angle < 1e-6:
-        # Near pi the skew part vanishes; take the axis from the symmetric part.
-        k = int(np.argmax(np.diag(R)))
-        axis = (R[:, k] + np.eye(3)[k]) / np.sqrt(2.0 * (1.0 + R[k, k]))
+    if cos < 0.0 and sin < 1e-3:
+        # Near pi the skew part vanishes; the symmetric part is (1 - cos) a a^T exactly,
+        # and the skew part still gives the sign of the axis.
+        B = 0.5 * (R + R.T) - cos * np.eye(3)
+        k = int(np.argmax(np.diag(B)))
+        axis = B[:, k] / np.linalg.norm(B[:, k])
+        if axis @ w < 0.0:
+            axis = -axis
         return angle * axis
-    return angle / np.sin(angle) * w
+    return angle / sin * w
 
 
 def rotation_exp(w: np.ndarray) -> np.ndarray:

@@ -1,15 +1,30 @@
-"""Pure functions Logs -> matplotlib figures (Agg backend, files only, no viewer)."""
+"""Pure functions Logs -> matplotlib figures (Agg backend, files only, no viewer).
+
+One function per figure of the paper's section 5 (Liu et al. 2021): ``internal_force`` (Figs. 8
+and 16), ``joint_torques`` (Figs. 9, 13, 14), ``joint_positions`` (Figs. 11, 12), ``object_path``
+(Fig. 15) and ``disturbance_tracking`` (Figs. 17-19). Each takes the log ``arrays`` (see
+``dualarm_drake.metrics``) and returns a Figure; ``save`` writes it. The default size is 7 in
+wide, 840 px at ``save``'s 120 dpi.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Mapping
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from dualarm_drake import metrics  # noqa: E402
+
 AXES = ("x", "y", "z")
+WIDTH_IN = 7.0
+PANELS = ((0, 1, 2), (3, 4, 5, 6))  # the paper's (a) joints 1-2-3 and (b) joints 4-5-6-7
+JOINT_COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 
 
 def wrist_forces(arrays: dict[str, np.ndarray], title: str = "") -> Figure:
@@ -34,6 +49,225 @@ def wrist_forces(arrays: dict[str, np.ndarray], title: str = "") -> Figure:
         fig.suptitle(title)
     fig.tight_layout()
     return fig
+
+
+def _arm_offset(arm: str) -> int:
+    if arm not in ("A", "B"):
+        raise ValueError(f"arm must be 'A' or 'B', got {arm!r}")
+    return 0 if arm == "A" else 7
+
+
+def _finish(fig: Figure, title: str) -> Figure:
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _style(
+    ax: Axes,
+    ylabel: str,
+    xlabel: str = "time [s]",
+    legend: bool = True,
+    loc: str = "upper right",
+    outside: bool = False,
+) -> None:
+    """Axis labels, grid and legend (a fixed corner, or outside right: "best" is slow)."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    if legend and outside:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    elif legend:
+        ax.legend(fontsize=8, loc=loc, framealpha=0.85)
+
+
+def internal_force(
+    arrays: Mapping[str, np.ndarray],
+    title: str = "Fig. 16: internal force tracking, arm A, y axis",
+    component: int = 1,
+    rel_tol: float = metrics.SETTLING_TOLERANCE,
+) -> Figure:
+    """Figs. 8/16: measured F_eI[:, component] vs desired F_eId, the +-5 % band shaded and the
+    settling time (``metrics.settling_time``) marked."""
+    t = metrics.time_vector(arrays)
+    y = metrics.get_array(arrays, "F_eI", 12)[:, component]
+    y_d = metrics.get_array(arrays, "F_eId", 12)[:, component]
+    arm, axis = "AB"[component // 6], ("f_x", "f_y", "f_z", "m_x", "m_y", "m_z")[component % 6]
+    unit = "N" if component % 6 < 3 else "N·m"
+    fig, ax = plt.subplots(figsize=(WIDTH_IN, 3.6))
+    band = rel_tol * np.abs(y_d)
+    ax.fill_between(
+        t,
+        y_d - band,
+        y_d + band,
+        color="tab:green",
+        alpha=0.2,
+        lw=0,
+        label=f"±{100 * rel_tol:g} % band",
+    )
+    ax.plot(t, y_d, "k--", lw=1.5, label=f"desired F_eId ({arm}, {axis})")
+    ax.plot(t, y, color="tab:blue", lw=1.5, label=f"measured F_eI ({arm}, {axis})")
+    t_s = metrics.settling_time(t, y, y_d, rel_tol) if np.any(y_d != 0) else np.inf
+    if np.isfinite(t_s):
+        ax.axvline(t_s, color="tab:red", ls=":", lw=1.2, label=f"settled at {t_s:.2f} s")
+    else:
+        ax.plot([], [], " ", label="never settles in the band")
+    _style(ax, f"internal force [{unit}]", loc="lower right")
+    return _finish(fig, title)
+
+
+def _joint_panels(
+    arrays: Mapping[str, np.ndarray],
+    key: str,
+    arm: str,
+    ylabel: str,
+    symbol: str,
+    desired_key: str | None = None,
+    zoom: tuple[float, float] | None = None,
+) -> Figure:
+    """Two stacked panels, (a) joints 1-3 and (b) joints 4-7 of ``arm``, of arrays[key]."""
+    off = _arm_offset(arm)
+    t = metrics.time_vector(arrays)
+    x = metrics.get_array(arrays, key, metrics.N_JOINTS)
+    x_d = None if desired_key is None else metrics.get_array(arrays, desired_key, metrics.N_JOINTS)
+    fig, axs = plt.subplots(2, 1, figsize=(WIDTH_IN, 6.4), sharex=True)
+    for ax, joints, letter in zip(axs, PANELS, "ab", strict=True):
+        for i in joints:
+            c = JOINT_COLORS[i % len(JOINT_COLORS)]
+            ax.plot(t, x[:, off + i], color=c, lw=1.3, label=f"${symbol}_{i + 1}$")
+            if x_d is not None:
+                label = f"${symbol}_{{d,{i + 1}}}$ (desired)"
+                ax.plot(t, x_d[:, off + i], color=c, ls="--", lw=1.3, label=label)
+        first, last = joints[0] + 1, joints[-1] + 1
+        ax.set_title(f"({letter}) arm {arm}, joints {first}-{last}", fontsize=10)
+        _style(ax, ylabel, xlabel="time [s]" if letter == "b" else "", outside=True)
+        if zoom is not None:
+            m = (t >= zoom[0]) & (t <= zoom[1])
+            if np.count_nonzero(m) >= 2:
+                ins = ax.inset_axes((0.58, 0.08, 0.4, 0.38))
+                for i in joints:
+                    c = JOINT_COLORS[i % len(JOINT_COLORS)]
+                    ins.plot(t[m], x[m, off + i], color=c, lw=1.0)
+                ins.set_title(f"zoom {zoom[0]:g}-{zoom[1]:g} s", fontsize=7)
+                ins.tick_params(labelsize=7)
+                ins.grid(alpha=0.3)
+    return fig
+
+
+def joint_torques(
+    arrays: Mapping[str, np.ndarray],
+    arm: str = "A",
+    title: str | None = None,
+    zoom: tuple[float, float] | None = None,
+) -> Figure:
+    """Figs. 9/13/14: joint torques tau of ``arm`` ('A' or 'B'), (a) joints 1-3, (b) joints 4-7.
+
+    ``zoom`` = (t0, t1) adds an inset of that time window to each panel (the paper's zoom).
+    Default title: Fig. 13 (arm A) or Fig. 14 (arm B); pass "Fig. 9 ..." for SMIC(sgn).
+    """
+    if title is None:
+        title = f"Fig. {13 if _arm_offset(arm) == 0 else 14}: joint torques, arm {arm}"
+    fig = _joint_panels(arrays, "tau", arm, "torque [N·m]", r"\tau", zoom=zoom)
+    return _finish(fig, title)
+
+
+def joint_positions(
+    arrays: Mapping[str, np.ndarray], arm: str = "A", title: str | None = None
+) -> Figure:
+    """Figs. 11/12: joint positions q (solid) and q_d (dashed) of ``arm``, joints 1-3 and 4-7.
+
+    Default title: Fig. 11 (arm A) or Fig. 12 (arm B).
+    """
+    if title is None:
+        title = f"Fig. {11 if _arm_offset(arm) == 0 else 12}: joint positions, arm {arm}"
+    fig = _joint_panels(arrays, "q", arm, "joint angle [rad]", "q", desired_key="q_d")
+    return _finish(fig, title)
+
+
+def object_path(
+    arrays: Mapping[str, np.ndarray],
+    title: str = "Fig. 15: desired vs actual object trajectory",
+) -> Figure:
+    """Fig. 15: desired vs actual x-y path of the object COM (equal aspect) and, beside it, the
+    position error ||p_obj_d - p_obj|| in mm vs time (and ||rot_err|| in mrad when logged)."""
+    t = metrics.time_vector(arrays)
+    p = metrics.get_array(arrays, "p_obj", 3)
+    p_d = metrics.get_array(arrays, "p_obj_d", 3)
+    err_mm = 1e3 * metrics.position_error_norm(arrays)
+    rot = metrics.orientation_error_norm(arrays)
+    fig, (ax0, ax1) = plt.subplots(
+        1, 2, figsize=(WIDTH_IN + 1.0, 3.9), gridspec_kw={"width_ratios": (1.0, 1.15)}
+    )
+    ax0.plot(p_d[:, 0], p_d[:, 1], "k--", lw=1.5, label="desired")
+    ax0.plot(p[:, 0], p[:, 1], color="tab:blue", lw=1.3, label="actual")
+    ax0.plot(p[0, 0], p[0, 1], "o", color="tab:green", ms=5, label="start")
+    ax0.plot(p[-1, 0], p[-1, 1], "s", color="tab:red", ms=5, label="end")
+    ax0.set_aspect("equal", adjustable="datalim")
+    ax0.set_title("(a) object COM path, x-y plane", fontsize=10)
+    _style(ax0, "y [m]", xlabel="x [m]", loc="center")
+    ax1.plot(t, err_mm, color="tab:blue", lw=1.3, label="position ‖p_obj,d − p_obj‖")
+    if rot is not None:
+        ax2 = ax1.twinx()
+        ax2.plot(t, 1e3 * rot, color="tab:orange", lw=1.1)
+        ax2.set_ylabel("orientation error ‖rot_err‖ [mrad]", color="tab:orange")
+        ax2.tick_params(axis="y", colors="tab:orange")
+        ax1.plot([], [], color="tab:orange", lw=1.1, label="orientation ‖rot_err‖ (right)")
+    ax1.set_title("(b) tracking error", fontsize=10)
+    _style(ax1, "position error [mm]")
+    return _finish(fig, title)
+
+
+def disturbance_tracking(
+    arrays_by_controller: Mapping[str, Mapping[str, np.ndarray]],
+    joint: int = 1,
+    title: str = "Figs. 17-19: disturbance test, joint 2 of arm A",
+) -> Figure:
+    """Figs. 17-19: rows position (q, q_d), velocity (v, v_d), torque of ``joint`` (0-13, 1 =
+    joint 2 of arm A); one column per controller, rows share their y axis for comparison."""
+    if not arrays_by_controller:
+        raise ValueError("arrays_by_controller is empty: give at least one controller's arrays")
+    j = metrics.check_joint(joint)
+    name = metrics.JOINT_NAMES[j]
+    label = f"joint {name[1]} of arm {name[0]}"
+    n = len(arrays_by_controller)
+    fig, axs = plt.subplots(
+        3, n, figsize=(max(WIDTH_IN, 3.8 * n), 7.2), sharex="col", sharey="row", squeeze=False
+    )
+    rows = (
+        ("q", "q_d", "position [rad]", "q", "rad"),
+        ("v", "v_d", "velocity [rad/s]", r"\dot{q}", "rad/s"),
+        ("tau", None, "torque [N·m]", r"\tau", ""),
+    )
+    twins: dict[int, Axes] = {}
+    for col, (controller, arrays) in enumerate(arrays_by_controller.items()):
+        t = metrics.time_vector(arrays)
+        for row, (key, dkey, ylabel, sym, unit) in enumerate(rows):
+            ax = axs[row, col]
+            x = metrics.get_array(arrays, key, metrics.N_JOINTS)[:, j]
+            if dkey is not None:
+                x_d = metrics.get_array(arrays, dkey, metrics.N_JOINTS)[:, j]
+                ax.plot(t, x_d, "k--", lw=1.4, label=f"desired ${sym}_d$")
+            ax.plot(t, x, color="tab:blue", lw=1.2, label=f"actual ${sym}$")
+            if dkey is not None:
+                # The tracking error on a right-hand axis shared along the row.
+                err = ax.twinx()
+                if row in twins:
+                    err.sharey(twins[row])
+                twins.setdefault(row, err)
+                err.plot(t, x_d - x, color="tab:red", lw=0.8, alpha=0.8)
+                err.tick_params(axis="y", colors="tab:red", labelsize=8)
+                err.set_ylabel(f"error ${sym}_d - {sym}$ [{unit}]", color="tab:red", fontsize=9)
+                ax.plot([], [], color="tab:red", lw=0.8, label="error (right axis)")
+            if row == 0:
+                ax.set_title(f"({chr(ord('a') + col)}) {controller}", fontsize=10)
+            _style(
+                ax,
+                ylabel if col == 0 else "",
+                xlabel="time [s]" if row == 2 else "",
+                legend=dkey is not None or col == 0,
+            )
+            ax.tick_params(labelleft=True)
+    return _finish(fig, f"{title} ({label})" if label not in title else title)
 
 
 def save(fig: Figure, path) -> None:

@@ -52,6 +52,77 @@ class ModelErrorConfig:
     """Scale on every link's mass and rotational inertia in the controller's model."""
 
 
+def _rep(value: float, n: int) -> typing.Callable[[], list[float]]:
+    return lambda: [float(value)] * n
+
+
+def _y_only(value: float) -> typing.Callable[[], list[float]]:
+    """12-vector with ``value`` on each arm's y force and 0 elsewhere (the paper's K_eId)."""
+    return lambda: [0.0, value, 0.0, 0.0, 0.0, 0.0, 0.0, value, 0.0, 0.0, 0.0, 0.0]
+
+
+@dc.dataclass
+class TrajectoryConfig:
+    """Desired motion. ``circle``: the object circle of eq. 38; ``hold``: stay at the start;
+    ``joint_sine``: one joint tracks offset + amplitude sin(omega t) (Figs. 17-19)."""
+
+    kind: str = "circle"
+    radius: float = 0.2
+    """Circle radius r [m]; the circle starts (theta = 0) at the object's initial position."""
+    period: float = 10.0
+    """T [s]: theta(t) is a quintic from 0 to 2 pi over T with zero end rates."""
+    joint: int = 1
+    """joint_sine: index in the 14 joints (1 = joint 2 of arm A)."""
+    amplitude: float = 1.0
+    omega: float = 1.0
+    offset: str = "q_start"
+    """joint_sine: ``q_start`` (q2 = q_start2 + sin t) or ``zero`` (q2 = sin t, as printed)."""
+
+
+@dc.dataclass
+class ImpedanceConfig:
+    """Object impedance with internal-force regulation (eq. 20-23), 12-diagonals.
+
+    Order per arm: [x, y, z, rx, ry, rz] (force then moment), arm A then arm B.
+    """
+
+    M_m: list[float] = dc.field(
+        default_factory=lambda: [1.0, 100.0, 1.0, 1.0, 1.0, 1.0] * 2
+    )
+    B_m: list[float] = dc.field(
+        default_factory=lambda: [40.0, 100.0, 40.0, 40.0, 40.0, 40.0] * 2
+    )
+    K_m: list[float] = dc.field(
+        default_factory=lambda: [400.0, 0.0, 400.0, 400.0, 400.0, 400.0] * 2
+    )
+    K_eId: list[float] = dc.field(default_factory=_y_only(5.0))
+    F_eId: list[float] = dc.field(
+        default_factory=lambda: [0.0, 15.0, 0.0, 0.0, 0.0, 0.0, 0.0, -15.0, 0.0, 0.0, 0.0, 0.0]
+    )
+    """Desired internal force [N, N m]: 15 N squeeze along world y (A pushes +y, B -y)."""
+    internal_force_feedforward: bool = True
+    """Add J^T F_eId to the torque (eq. 19's F_eI in the unified model)."""
+
+
+@dc.dataclass
+class SlidingModeConfig:
+    """Sliding-mode torque law (eq. 24-29)."""
+
+    Lambda: list[float] = dc.field(default_factory=_rep(60.0, 14))
+    """Sliding surface s = de + Lambda e (eq. 25) [1/s]."""
+    eta: float = 2.0
+    """MSMIC reaching rate (eq. 29) [1/s]; the paper's 2."""
+    epsilon: float = 10.0
+    """tanh boundary (eq. 28-29); the paper's 10."""
+    switching_gain: list[float] = dc.field(default_factory=_rep(5.0, 14))
+    """k_i [rad/s^2]: SMIC uses K = diag(k) inside M (eq. 26); MSMIC uses
+    K = diag(k_i M_ii(q_start)) [N m] (eq. 29), so both switch with the same torque size."""
+    null_space_gain: float = 1.0
+    """Posture term (I - J^+ J)(q_start - q) added to the joint error, as a fraction."""
+    pinv_sigma0: float = 0.05
+    pinv_lambda_max: float = 0.05
+
+
 @dc.dataclass
 class Scenario:
     """Everything one simulation needs."""
@@ -59,6 +130,12 @@ class Scenario:
     station: StationConfig = dc.field(default_factory=StationConfig)
     duration: float = 2.0
     controller: str = "gravity_compensation"
+    """``msmic_tanh`` (eq. 29), ``smic_sgn`` (eq. 26), ``ifc`` (eq. 29 law on the nominal
+    trajectory, no impedance, no internal force), or ``gravity_compensation`` (hold)."""
+    control_period: float = 1e-3
+    trajectory: TrajectoryConfig = dc.field(default_factory=TrajectoryConfig)
+    impedance: ImpedanceConfig = dc.field(default_factory=ImpedanceConfig)
+    sliding_mode: SlidingModeConfig = dc.field(default_factory=SlidingModeConfig)
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
 
 

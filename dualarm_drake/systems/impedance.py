@@ -1,0 +1,160 @@
+"""Object impedance with internal-force regulation (eq. 20-23), read as an admittance.
+
+The literal eq. 22 feeds the *measured* object error back through M_m^-1; on a rigid grasp the
+internal (squeeze) direction cannot move, so that loop integrates the force error with no
+damping and diverges (DESIGN.md section 6). Here the impedance model instead moves a
+compliant reference X_c = X_d + xi for the end-effectors:
+
+    M_m xi'' + B_m xi' + K_m xi = K_eId (F_eId - F_eI) + F_d          (eq. 21, admittance)
+
+F_eI is the internal wrench the end-effectors apply *on* the object (sensing.py), so a squeeze
+that is too weak (F_eI,A,y < 15 N) pushes arm A's reference further into the object. With the
+joint servo's Cartesian stiffness k = eta Lambda M_X on a rigid grasp, the squeeze loop is
+(M_m + K_eId m) xi'' + (B_m + K_eId m (Lambda + eta)) xi' + (K_m + K_eId m eta Lambda) xi =
+K_eId F_eId: every coefficient is positive, so it is stable for any positive gains, and
+K_m = 0 on the force axes gives zero steady-state force error.
+
+The joint references (eq. 23) are then the compliant Cartesian reference mapped through the
+damped pseudo-inverse at the measured configuration:
+
+    e = J^+ (X_c - x(q)) + g_n (I - J^+ J)(q_rest - q),  q_d = q + e
+    qd_d = J^+ Xd_c (+ the null-space term's rate, zero),
+    qdd_d = J^+ (Xdd_c - Jdot qdot)                                  (eq. 7, 23)
+
+Eq. 19 puts F_eI in the unified arm-object dynamics, so the torque law's model term includes
+the desired internal wrench, tau_ff = J^T F_eId (``internal_force_feedforward``); the force
+loop above then only removes the residual. Without it the squeeze must come from servo error,
+and the servo's anisotropic Cartesian stiffness (eta Lambda M_X) turns a y squeeze into a
+millimetre-scale z sag of the object.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from dualarm_drake.dynamics import ModelEval
+from dualarm_drake.kinematics import damped_pinv, pose_error, rotation_exp
+from dualarm_drake.scenario import ImpedanceConfig, SlidingModeConfig
+
+
+class ObjectImpedance(LeafSystem):
+    """Inputs: ``ee_pose_d`` (24), ``ee_twist_d`` (12), ``ee_accel_d`` (12), ``F_eI`` (12),
+    ``F_d`` (12), ``model``. State: xi, xi' (24), updated every control period.
+    Outputs: ``q_d``, ``v_d``, ``a_d`` (14 each), ``tau_ff`` (14: J^T F_eId, the desired
+    internal wrench of the unified model eq. 19), ``F_eId`` (12), ``xi`` (12).
+
+    ``use_impedance=False`` is the IFC baseline: xi stays 0 and F_eI is ignored.
+    """
+
+    def __init__(
+        self,
+        config: ImpedanceConfig,
+        servo: SlidingModeConfig,
+        q_rest: np.ndarray,
+        period: float,
+        use_impedance: bool = True,
+    ) -> None:
+        super().__init__()
+        self._M = np.asarray(config.M_m, float)
+        self._B = np.asarray(config.B_m, float)
+        self._K = np.asarray(config.K_m, float)
+        self._KeId = np.asarray(config.K_eId, float)
+        self._F_eId = np.asarray(config.F_eId, float)
+        self._use = use_impedance
+        self._feedforward = use_impedance and config.internal_force_feedforward
+        self._zero14 = np.zeros(14)
+        self._q_rest = np.asarray(q_rest, float)
+        self._g_null = servo.null_space_gain
+        self._sigma0, self._lam = servo.pinv_sigma0, servo.pinv_lambda_max
+        self._h = period
+        self.ee_pose_d = self.DeclareVectorInputPort("ee_pose_d", 24)
+        self.ee_twist_d = self.DeclareVectorInputPort("ee_twist_d", 12)
+        self.ee_accel_d = self.DeclareVectorInputPort("ee_accel_d", 12)
+        self.F_eI = self.DeclareVectorInputPort("F_eI", 12)
+        self.F_d = self.DeclareVectorInputPort("F_d", 12)
+        self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
+        self._state = self.DeclareDiscreteState(24)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self._refs = self.DeclareCacheEntry(
+            "joint references",
+            _producer(self._calc_refs),
+            {self.all_input_ports_ticket(), self.xd_ticket()},
+        )
+        for name, lo in (("q_d", 0), ("v_d", 14), ("a_d", 28), ("tau_ff", 42)):
+            port = self.DeclareVectorOutputPort(
+                name, 14, self._slicer(lo, lo + 14), {self._refs.ticket()}
+            )
+            setattr(self, name, port)
+        self.F_eId_port = self.DeclareVectorOutputPort(
+            "F_eId", 12, lambda c, o: o.SetFromVector(self._F_eId), {self.nothing_ticket()}
+        )
+        self.xi_port = self.DeclareVectorOutputPort(
+            "xi", 12, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[:12]),
+            {self.xd_ticket()},
+        )
+
+    def _slicer(self, lo: int, hi: int):
+        def calc(context: Context, out: BasicVector) -> None:
+            out.SetFromVector(self._refs.Eval(context)[lo:hi])
+
+        return calc
+
+    def _xi_ddot(self, context: Context, xi: np.ndarray, xi_dot: np.ndarray) -> np.ndarray:
+        """Eq. 21 solved for xi'' (diagonal M_m)."""
+        force = self._KeId * (self._F_eId - self.F_eI.Eval(context)) + self.F_d.Eval(context)
+        return (force - self._B * xi_dot - self._K * xi) / self._M
+
+    def _update(self, context: Context, state) -> None:
+        if not self._use:
+            return
+        x = context.get_discrete_state(self._state).value()
+        xi, xi_dot = x[:12], x[12:]
+        xi_dot_new = xi_dot + self._h * self._xi_ddot(context, xi, xi_dot)
+        xi_new = xi + self._h * xi_dot_new  # semi-implicit Euler
+        state.get_mutable_vector(self._state).SetFromVector(np.concatenate([xi_new, xi_dot_new]))
+
+    def compliant_reference(self, context: Context):
+        """X_c = X_d (+) xi and its rates: (p (2,3), R (2,3,3), twist (12), accel (12))."""
+        pose = self.ee_pose_d.Eval(context)
+        twist = self.ee_twist_d.Eval(context).copy()
+        accel = self.ee_accel_d.Eval(context).copy()
+        p = np.stack([pose[0:3], pose[12:15]])
+        R = np.stack([pose[3:12].reshape(3, 3), pose[15:24].reshape(3, 3)])
+        if self._use:
+            x = context.get_discrete_state(self._state).value()
+            xi, xi_dot = x[:12], x[12:]
+            for k in range(2):
+                p[k] += xi[6 * k : 6 * k + 3]
+                R[k] = rotation_exp(xi[6 * k + 3 : 6 * k + 6]) @ R[k]
+            twist += xi_dot
+            accel += self._xi_ddot(context, xi, xi_dot)
+        return p, R, twist, accel
+
+    def _calc_refs(self, context: Context, value) -> None:
+        ev: ModelEval = self.model.Eval(context)
+        p_c, R_c, twist_c, accel_c = self.compliant_reference(context)
+        J_pinv = damped_pinv(ev.J, self._sigma0, self._lam)
+        e = J_pinv @ pose_error(p_c, R_c, ev.p, ev.R)
+        if self._g_null:
+            dq = self._q_rest - ev.q
+            e += self._g_null * (dq - J_pinv @ (ev.J @ dq))
+        v_d = J_pinv @ twist_c
+        a_d = J_pinv @ (accel_c - ev.Jdot_v)
+        tau_ff = self._zero14
+        if self._feedforward:
+            # F_eId is referred to the COM (eq. 13-14); at the tool point n = n_o - r x f.
+            W = self._F_eId.copy()
+            r_A = 0.5 * (ev.p[0] - ev.p[1])
+            W[3:6] -= np.cross(r_A, W[0:3])
+            W[9:12] -= np.cross(-r_A, W[6:9])
+            tau_ff = ev.J.T @ W
+        value.set_value(np.concatenate([ev.q + e, v_d, a_d, tau_ff]))
+
+
+def _producer(calc):
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.framework import ValueProducer
+
+    return ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(56)), calc=calc)
