@@ -15,7 +15,8 @@ from dualarm_drake.systems.impedance import ObjectImpedance
 from dualarm_drake.systems.model import GravityCompensation, ModelEvaluator, ObjectState
 from dualarm_drake.systems.sensing import WristSensing
 from dualarm_drake.systems.sliding_mode import SlidingModeController
-from dualarm_drake.systems.trajectory import ObjectTrajectory
+from dualarm_drake.systems.disturbance import EndEffectorDisturbance
+from dualarm_drake.systems.trajectory import JointSineTrajectory, ObjectTrajectory
 
 TOOL_MASS = 0.01  # kg, the generated model's tool body (scripts/generate_iiwa14_model.py)
 CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
@@ -71,6 +72,15 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
                                               sensing, log)
     builder.Connect(controller.torque, plant.get_actuation_input_port())
     log("tau", controller.torque)
+    if scenario.disturbance.enabled:
+        cfg = scenario.disturbance
+        if cfg.arm not in ARMS:
+            raise ValueError(f"disturbance.arm: '{cfg.arm}' is not one of {ARMS}")
+        dist = builder.AddNamedSystem(
+            "disturbance", EndEffectorDisturbance(cfg, station.tools[cfg.arm])
+        )
+        builder.Connect(dist.spatial_force, plant.get_applied_spatial_force_input_port())
+        log("f_d", dist.f_d)
     builder.ExportOutput(plant.get_state_output_port(), "plant.state")
     diagram = builder.Build()
     diagram.set_name("dualarm_" + scenario.controller)
@@ -78,15 +88,35 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
 
 
 def _add_tracking_controller(builder, scenario, station, model, evaluator, sensing, log):
-    """Trajectory -> impedance -> sliding-mode law, for msmic_tanh, smic_sgn and ifc."""
+    """Trajectory -> impedance -> sliding-mode law, for msmic_tanh, smic_sgn and ifc.
+
+    A ``joint_sine`` trajectory feeds joint references straight to the law (no impedance).
+    """
     period = scenario.control_period
     plant = station.plant
+    q_start = np.concatenate([scenario.station.q_start_a, scenario.station.q_start_b])
+    law = "msmic_tanh" if scenario.controller == "ifc" else scenario.controller
+    ev0 = model.evaluate(q_start, np.zeros(14))
+    smc = builder.AddNamedSystem(
+        "sliding_mode",
+        SlidingModeController(scenario.sliding_mode, law, ev0.M, period, tau_start=ev0.G),
+    )
+    builder.Connect(evaluator.model_port, smc.model)
+    log("s", smc.s)
+    if scenario.trajectory.kind == "joint_sine":
+        refs = builder.AddNamedSystem(
+            "trajectory", JointSineTrajectory(scenario.trajectory, q_start)
+        )
+        for name in ("q_d", "v_d", "a_d", "tau_ff"):
+            builder.Connect(getattr(refs, name), getattr(smc, name))
+        log("q_d", refs.q_d)
+        log("v_d", refs.v_d)
+        return smc
     ctx = plant.CreateDefaultContext()
     X_WT = [plant.EvalBodyPoseInWorld(ctx, station.tools[a]) for a in ARMS]
     traj = builder.AddNamedSystem(
         "trajectory", ObjectTrajectory(scenario.trajectory, station.X_WO_start, X_WT)
     )
-    q_start = np.concatenate([scenario.station.q_start_a, scenario.station.q_start_b])
     use_impedance = scenario.controller != "ifc"
     impedance = builder.AddNamedSystem(
         "impedance",
@@ -102,18 +132,10 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
         builder.Connect(zero.get_output_port(), impedance.F_eI)
     f_d = builder.AddNamedSystem("F_d", ConstantVectorSource(np.zeros(12)))
     builder.Connect(f_d.get_output_port(), impedance.F_d)
-    law = "msmic_tanh" if scenario.controller == "ifc" else scenario.controller
-    ev0 = model.evaluate(q_start, np.zeros(14))
-    smc = builder.AddNamedSystem(
-        "sliding_mode",
-        SlidingModeController(scenario.sliding_mode, law, ev0.M, period, tau_start=ev0.G),
-    )
     for name in ("q_d", "v_d", "a_d", "tau_ff"):
         builder.Connect(getattr(impedance, name), getattr(smc, name))
-    builder.Connect(evaluator.model_port, smc.model)
     log("q_d", impedance.q_d)
     log("v_d", impedance.v_d)
     log("p_obj_d", traj.p_obj_d)
     log("F_eId", impedance.F_eId_port)
-    log("s", smc.s)
     return smc

@@ -244,13 +244,23 @@ def chatter_max(t: np.ndarray, tau: np.ndarray, transient: float = DEFAULT_TRANS
 
 
 def _detrended_window(t: np.ndarray, tau: np.ndarray, transient: float):
-    """Samples ``t >= transient`` minus their least-squares line (per column); and dt."""
+    """Samples ``t >= transient`` minus their least-squares line (per column); dt; window t."""
     m = _after_mask(t, transient, "transient")
     tw, x = t[m], tau[m]
     dt = float(np.median(np.diff(tw)))
     basis = np.column_stack([np.ones_like(tw), tw - tw[0]])
     coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
-    return x - basis @ coef, dt
+    x = x - basis @ coef
+    # Round-off of an exactly linear torque is no chattering.
+    scale = np.max(np.abs(tau[m]), axis=0) + 1.0
+    x = np.where(np.max(np.abs(x), axis=0) <= 1e-12 * scale, 0.0, x)
+    return x, dt, tw
+
+
+def _even_spectrum(x: np.ndarray, dt: float):
+    """Real FFT of the even extension ``[x, x reversed]`` (length 2n) and its frequencies."""
+    y = np.concatenate([x, x[::-1]], axis=0)
+    return np.fft.rfft(y, axis=0), np.fft.rfftfreq(y.shape[0], dt)
 
 
 def high_frequency_power_fraction(
@@ -261,24 +271,21 @@ def high_frequency_power_fraction(
 ):
     """Fraction of the power of ``tau`` above ``cutoff_hz`` (in [0, 1]) after ``transient``.
 
-    The window ``t >= transient`` is linearly detrended (least squares), transformed with the
-    real FFT (uniform sampling at the median period assumed), and the one-sided power
-    ``w_f |X_f|**2`` (w = 2, except 1 at DC and Nyquist) summed over ``f > cutoff_hz`` is divided
-    by its sum over all f. A window with zero power (constant or linear torque) gives 0.
+    The window ``t >= transient`` is linearly detrended (least squares), extended evenly
+    (``[x, x reversed]``, so the periodic extension has no jump: no leakage from the window's
+    ends) and transformed with the real FFT (uniform sampling at the median period assumed).
+    The one-sided power ``w_f |X_f|**2`` (w = 2, 1 at DC and Nyquist) summed over
+    ``f > cutoff_hz`` is divided by its sum over all f. Zero power (constant or linear torque)
+    gives 0.
     """
-    x, dt = _detrended_window(t, tau, transient)
-    n = x.shape[0]
-    spec = np.fft.rfft(x, axis=0)
-    freqs = np.fft.rfftfreq(n, dt)
+    x, dt, _ = _detrended_window(t, tau, transient)
+    spec, freqs = _even_spectrum(x, dt)
     w = np.full(freqs.shape, 2.0)
-    w[0] = 1.0
-    if n % 2 == 0:
-        w[-1] = 1.0
+    w[0] = w[-1] = 1.0  # the extension has even length: the last bin is Nyquist
     power = (w * np.abs(spec).T ** 2).T
     total = power.sum(axis=0)
     high = power[freqs > cutoff_hz].sum(axis=0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frac = np.where(total > 0, high / np.where(total > 0, total, 1.0), 0.0)
+    frac = np.where(total > 0, high / np.where(total > 0, total, 1.0), 0.0)
     return frac if np.ndim(frac) else float(frac)
 
 
@@ -290,14 +297,19 @@ def high_frequency_peak_to_peak(
 ):
     """Peak-to-peak [N m] of the part of ``tau`` above ``cutoff_hz`` after ``transient``.
 
-    Same detrended window and FFT as ``high_frequency_power_fraction``; bins ``f <= cutoff_hz``
-    are zeroed, the inverse FFT taken, and ``max - min`` reported: the chattering amplitude.
+    Same detrended, evenly extended window and FFT as ``high_frequency_power_fraction``; bins
+    ``f <= cutoff_hz`` are zeroed and the inverse FFT taken (an ideal high-pass). ``max - min``
+    of it over the window, without ``2 / cutoff_hz`` s at each end (the filter's ringing) when
+    the window is longer than three times that: the chattering amplitude.
     """
-    x, dt = _detrended_window(t, tau, transient)
+    x, dt, tw = _detrended_window(t, tau, transient)
     n = x.shape[0]
-    spec = np.fft.rfft(x, axis=0)
-    spec[np.fft.rfftfreq(n, dt) <= cutoff_hz] = 0.0
-    hf = np.fft.irfft(spec, n=n, axis=0)
+    spec, freqs = _even_spectrum(x, dt)
+    spec[freqs <= cutoff_hz] = 0.0
+    hf = np.fft.irfft(spec, n=2 * n, axis=0)[:n]
+    edge = 2.0 / cutoff_hz
+    if tw[-1] - tw[0] > 3 * edge:
+        hf = hf[(tw >= tw[0] + edge) & (tw <= tw[-1] - edge)]
     return np.ptp(hf, axis=0)
 
 

@@ -89,6 +89,8 @@ def internal_force(
 ) -> Figure:
     """Figs. 8/16: measured F_eI[:, component] vs desired F_eId, the +-5 % band shaded and the
     settling time (``metrics.settling_time``) marked."""
+    if not isinstance(component, (int, np.integer)) or not 0 <= component < 12:
+        raise ValueError(f"component must be an index in 0..11, got {component!r}")
     t = metrics.time_vector(arrays)
     y = metrics.get_array(arrays, "F_eI", 12)[:, component]
     y_d = metrics.get_array(arrays, "F_eId", 12)[:, component]
@@ -220,10 +222,14 @@ def object_path(
 def disturbance_tracking(
     arrays_by_controller: Mapping[str, Mapping[str, np.ndarray]],
     joint: int = 1,
-    title: str = "Figs. 17-19: disturbance test, joint 2 of arm A",
+    title: str | None = None,
 ) -> Figure:
     """Figs. 17-19: rows position (q, q_d), velocity (v, v_d), torque of ``joint`` (0-13, 1 =
-    joint 2 of arm A); one column per controller, rows share their y axis for comparison."""
+    joint 2 of arm A); one column per controller, rows share their y axis for comparison.
+
+    The tracking errors q_d - q and v_d - v are drawn on right-hand axes. Default title:
+    "Figs. 17-19: disturbance test, joint <i> of arm <X>".
+    """
     if not arrays_by_controller:
         raise ValueError("arrays_by_controller is empty: give at least one controller's arrays")
     j = metrics.check_joint(joint)
@@ -267,7 +273,7 @@ def disturbance_tracking(
                 legend=dkey is not None or col == 0,
             )
             ax.tick_params(labelleft=True)
-    return _finish(fig, f"{title} ({label})" if label not in title else title)
+    return _finish(fig, f"Figs. 17-19: disturbance test, {label}" if title is None else title)
 
 
 def save(fig: Figure, path) -> None:

@@ -124,6 +124,17 @@ class SlidingModeConfig:
 
 
 @dc.dataclass
+class DisturbanceConfig:
+    """External force on an end-effector: amplitude sin(omega t) along direction (world)."""
+
+    enabled: bool = False
+    arm: str = "iiwa_a"
+    amplitude: float = 10.0
+    omega: float = 1.0
+    direction: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 1.0])
+
+
+@dc.dataclass
 class Scenario:
     """Everything one simulation needs."""
 
@@ -137,6 +148,7 @@ class Scenario:
     impedance: ImpedanceConfig = dc.field(default_factory=ImpedanceConfig)
     sliding_mode: SlidingModeConfig = dc.field(default_factory=SlidingModeConfig)
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
+    disturbance: DisturbanceConfig = dc.field(default_factory=DisturbanceConfig)
 
 
 def _check_keys(data, schema, path: str) -> None:

@@ -94,3 +94,52 @@ class ObjectTrajectory(LeafSystem):
     def _calc_accel(self, context: Context, out: BasicVector) -> None:
         acc = self.object_motion(context.get_time())[2]
         out.SetFromVector(np.concatenate([acc, np.zeros(3), acc, np.zeros(3)]))
+
+
+class JointSineTrajectory(LeafSystem):
+    """Joint references for the disturbance test (Figs. 17-19): every joint holds q_start but
+    ``joint``, which tracks offset + amplitude sin(omega t) with its exact rates.
+
+    Outputs ``q_d``, ``v_d``, ``a_d`` (14 each) and ``tau_ff`` (14 zeros: no internal force),
+    the same ports the object impedance feeds to the sliding-mode law.
+    """
+
+    def __init__(self, config: TrajectoryConfig, q_start: np.ndarray) -> None:
+        super().__init__()
+        if not 0 <= config.joint < 14:
+            raise ValueError(f"trajectory.joint: {config.joint} is not a joint index 0..13")
+        if config.offset not in ("q_start", "zero"):
+            raise ValueError(f"trajectory.offset: '{config.offset}' is not q_start or zero")
+        self._config = config
+        self._q0 = np.asarray(q_start, float).copy()
+        self._offset = self._q0[config.joint] if config.offset == "q_start" else 0.0
+        self.q_d = self.DeclareVectorOutputPort("q_d", 14, self._calc_q)
+        self.v_d = self.DeclareVectorOutputPort("v_d", 14, self._calc_v)
+        self.a_d = self.DeclareVectorOutputPort("a_d", 14, self._calc_a)
+        self.tau_ff = self.DeclareVectorOutputPort(
+            "tau_ff", 14, lambda c, o: o.SetFromVector(np.zeros(14))
+        )
+
+    def joint_motion(self, t: float) -> tuple[float, float, float]:
+        """Desired position, velocity and acceleration of the driven joint."""
+        c = self._config
+        w = c.omega
+        return (
+            self._offset + c.amplitude * np.sin(w * t),
+            c.amplitude * w * np.cos(w * t),
+            -c.amplitude * w * w * np.sin(w * t),
+        )
+
+    def _calc(self, context: Context, out: BasicVector, which: int, hold: np.ndarray) -> None:
+        v = hold.copy()
+        v[self._config.joint] = self.joint_motion(context.get_time())[which]
+        out.SetFromVector(v)
+
+    def _calc_q(self, context: Context, out: BasicVector) -> None:
+        self._calc(context, out, 0, self._q0)
+
+    def _calc_v(self, context: Context, out: BasicVector) -> None:
+        self._calc(context, out, 1, np.zeros(14))
+
+    def _calc_a(self, context: Context, out: BasicVector) -> None:
+        self._calc(context, out, 2, np.zeros(14))

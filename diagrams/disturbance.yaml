@@ -1,0 +1,40 @@
+# Disturbance test (paper section 5, Figs. 17-19).
+# Run one: dualarm run --scenario_file diagrams/disturbance.yaml \
+#            --scenario_name msmic_tanh --output results/disturbance_msmic
+#
+# The paper's words: joint 2 of arm A tracks q2 = sin(t), qd2 = cos(t), while
+# f_d = 10 sin(t) N acts on arm A's end-effector along world z. Our choices:
+# - The reference is the printed q2 = sin(t), not offset from q_start: the arm starts at
+#   q_start2 = -0.61 rad, so the test opens with a 0.61 rad error, which is what makes
+#   "the error is small after 2.5 s" a statement about convergence (offset: q_start
+#   gives the variant without the initial error).
+# - Every other joint of both arms holds q_start under the same law.
+# - No cube (with_object: false): the paper's test is a single-arm joint-tracking test and
+#   a welded cube would couple arm A's joint-2 swing into arm B through the closed chain.
+# - Same gains as the circle (eta = 2, epsilon = 10, Lambda = 60, k = 5 rad/s^2), so the
+#   two experiments compare one controller, not two tunings.
+# - 10 s, the paper's run length.
+
+msmic_tanh:
+  controller: msmic_tanh
+  duration: 10.0
+  station: {with_object: false}
+  trajectory: {kind: joint_sine, joint: 1, amplitude: 1.0, omega: 1.0, offset: zero}
+  disturbance: {enabled: true, arm: iiwa_a, amplitude: 10.0, omega: 1.0, direction: [0, 0, 1]}
+  sliding_mode:
+    eta: 2.0
+    epsilon: 10.0
+    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
+
+smic_sgn:
+  controller: smic_sgn
+  duration: 10.0
+  station: {with_object: false}
+  trajectory: {kind: joint_sine, joint: 1, amplitude: 1.0, omega: 1.0, offset: zero}
+  disturbance: {enabled: true, arm: iiwa_a, amplitude: 10.0, omega: 1.0, direction: [0, 0, 1]}
+  sliding_mode:
+    eta: 2.0
+    epsilon: 10.0
+    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
