@@ -11,8 +11,12 @@
 # - Every other joint of both arms holds q_start under the same law.
 # - No cube (with_object: false): the paper's test is a single-arm joint-tracking test and
 #   a welded cube would couple arm A's joint-2 swing into arm B through the closed chain.
-# - Same gains as the circle (eta = 2, epsilon = 10, Lambda = 60, k = 5 rad/s^2), so the
-#   two experiments compare one controller, not two tunings.
+# - The paper's eta = 2 and epsilon = 10, the circle's switching gain k = 5 rad/s^2, and
+#   Lambda = 200 1/s instead of the circle's 60: f_d puts about 1.3 N m on the light wrist
+#   joints, more than their switching amplitude K_i = k M_ii, and through M^-1 that wrist
+#   error leaks into joint 2. Measured (MSMIC, joint-2 RMS error after 2.5 s): Lambda = 60
+#   gives 0.015 rad, Lambda = 200 gives 0.0022 rad; raising k to 15 instead makes MSMIC's
+#   tanh chatter (33 N m steps) and the error worse (0.027 rad).
 # - 10 s, the paper's run length.
 
 msmic_tanh:
@@ -24,7 +28,7 @@ msmic_tanh:
   sliding_mode:
     eta: 2.0
     epsilon: 10.0
-    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    Lambda: [200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200]
     switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
 
 smic_sgn:
@@ -36,5 +40,5 @@ smic_sgn:
   sliding_mode:
     eta: 2.0
     epsilon: 10.0
-    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    Lambda: [200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200]
     switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]

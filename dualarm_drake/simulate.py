@@ -43,7 +43,10 @@ def collect_logs(built: DualArmDiagram, context) -> dict[str, np.ndarray]:
             arrays["t"] = np.array(log.sample_times())
         arrays[name] = np.array(log.data().T)
     n = min(len(a) for a in arrays.values())
-    return {k: v[:n] for k, v in arrays.items()}
+    arrays = {k: v[:n] for k, v in arrays.items()}
+    if "s" in arrays:
+        arrays["V"] = 0.5 * np.einsum("ij,ij->i", arrays["s"], arrays["s"])  # eq. 33
+    return arrays
 
 
 def simulate(

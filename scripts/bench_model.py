@@ -1,0 +1,86 @@
+"""Microbenchmark of the per-tick model computations (not a test).
+
+Times, in microseconds per call, one full ``DualArmModel.evaluate`` (M, C qdot, G, both tool
+poses, the 12x14 J and Jdot qdot), ``damped_pinv`` of the 12x14 J (at a regular and at a
+near-singular configuration, where the damping is active), and the sensing path
+``grasp.sensed_wrenches`` + ``grasp.split_wrench``. Each figure is the median over
+``--repeats`` repetitions of ``--calls`` calls; the 1 ms control period is the budget.
+
+    .venv/bin/python scripts/bench_model.py [--calls 2000] [--repeats 7]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from dualarm_drake import grasp
+from dualarm_drake.dynamics import DualArmModel
+from dualarm_drake.kinematics import damped_pinv
+from dualarm_drake.scenario import StationConfig
+
+TOOL_MASS = 0.01  # kg, the generated model's tool body
+
+
+def time_per_call(fn: Callable[[], object], calls: int, repeats: int) -> list[float]:
+    """Microseconds per call of ``fn`` for each of ``repeats`` runs of ``calls`` calls."""
+    fn()  # warm up (first-call allocations, caches)
+    out = []
+    for _ in range(repeats):
+        start = time.perf_counter_ns()
+        for _ in range(calls):
+            fn()
+        out.append((time.perf_counter_ns() - start) / calls / 1e3)
+    return out
+
+
+def cases() -> dict[str, Callable[[], object]]:
+    """The benchmarked callables, each closed over realistic inputs."""
+    config = StationConfig()
+    model = DualArmModel(config)
+    rng = np.random.default_rng(0)
+    q0 = np.r_[config.q_start_a, config.q_start_b]
+    q = q0 + rng.uniform(-0.05, 0.05, 14)
+    v = rng.uniform(-0.5, 0.5, 14)
+    ev = model.evaluate(q, v)
+    J = ev.J
+    J_near = model.evaluate(0.3 * q0, v).J  # s_min ~ 0.035 < sigma0: damped branch
+    g = np.asarray(config.gravity, float)
+    reaction = rng.normal(size=(2, 6))
+    p_o = ev.p.mean(axis=0)
+
+    def sensing() -> object:
+        _, _, F_e = grasp.sensed_wrenches(reaction, ev.R, ev.p, p_o, TOOL_MASS, g)
+        return grasp.split_wrench(F_e)
+
+    return {
+        "DualArmModel.evaluate (both arms)": lambda: model.evaluate(q, v),
+        "damped_pinv(J 12x14), regular": lambda: damped_pinv(J),
+        "damped_pinv(J 12x14), damped": lambda: damped_pinv(J_near),
+        "sensed_wrenches + split_wrench": sensing,
+    }
+
+
+def main() -> None:
+    """Run every case and print a table of microseconds per call."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calls", type=int, default=2000, help="calls per repetition")
+    parser.add_argument("--repeats", type=int, default=7, help="repetitions per case")
+    args = parser.parse_args()
+    rows = []
+    for name, fn in cases().items():
+        runs = time_per_call(fn, args.calls, args.repeats)
+        rows.append((name, statistics.median(runs), min(runs), max(runs)))
+    width = max(len(r[0]) for r in rows)
+    print(f"{args.repeats} repetitions x {args.calls} calls; microseconds per call")
+    print(f"{'case':<{width}}  {'median':>8}  {'min':>8}  {'max':>8}  {'% of 1 ms':>9}")
+    for name, med, lo, hi in rows:
+        print(f"{name:<{width}}  {med:8.1f}  {lo:8.1f}  {hi:8.1f}  {med / 10.0:8.1f}%")
+
+
+if __name__ == "__main__":
+    main()
