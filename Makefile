@@ -23,8 +23,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: setup
-	$(BIN)/dualarm run --scenario_file diagrams/station.yaml --scenario_name hold \
-	  --output results/hold --force
+	$(BIN)/dualarm run --scenario_file diagrams/circle_transport.yaml \
+	  --scenario_name msmic_tanh --output results/msmic_tanh --force
 
 test: setup
 	$(BIN)/python -m pytest -q

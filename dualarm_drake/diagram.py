@@ -11,11 +11,11 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Ve
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.scenario import Scenario
 from dualarm_drake.station import ARMS, Station, add_station
+from dualarm_drake.systems.disturbance import EndEffectorDisturbance
 from dualarm_drake.systems.impedance import ObjectImpedance
 from dualarm_drake.systems.model import GravityCompensation, ModelEvaluator, ObjectState
 from dualarm_drake.systems.sensing import WristSensing
 from dualarm_drake.systems.sliding_mode import SlidingModeController
-from dualarm_drake.systems.disturbance import EndEffectorDisturbance
 from dualarm_drake.systems.trajectory import JointSineTrajectory, ObjectTrajectory
 
 TOOL_MASS = 0.01  # kg, the generated model's tool body (scripts/generate_iiwa14_model.py)
@@ -103,6 +103,7 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     )
     builder.Connect(evaluator.model_port, smc.model)
     log("s", smc.s)
+    log("tau_law", smc.tau_law)
     if scenario.trajectory.kind == "joint_sine":
         refs = builder.AddNamedSystem(
             "trajectory", JointSineTrajectory(scenario.trajectory, q_start)

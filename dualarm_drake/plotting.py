@@ -276,6 +276,34 @@ def disturbance_tracking(
     return _finish(fig, f"Figs. 17-19: disturbance test, {label}" if title is None else title)
 
 
+def lyapunov(
+    series: Mapping[str, np.ndarray], eta: float, epsilon: float, title: str = ""
+) -> Figure:
+    """Section 4.3: V(t) = 1/2 s^T s (eq. 33, log scale), the eq. 37 bound from the first
+    state and its limit rho epsilon / (2 eta); shaded where the eq. 36 assumption fails.
+
+    ``series``: ``t``, ``V``, ``assumption_holds`` as returned by ``stability.analyze``.
+    """
+    from dualarm_drake import stability
+
+    t = np.asarray(series["t"], float)
+    V = np.asarray(series["V"], float)
+    holds = np.asarray(series["assumption_holds"], bool)
+    fig, ax = plt.subplots(figsize=(WIDTH_IN, 3.6))
+    ax.fill_between(t, 0, 1, where=~holds, color="tab:red", alpha=0.12, step="post",
+                    transform=ax.get_xaxis_transform(), label="eq. 36 assumption fails")
+    ax.semilogy(t, np.maximum(V, 1e-12), label="V = 1/2 s^T s (logged)")
+    ax.semilogy(t, stability.lyapunov_bound(t, V[0], eta, epsilon, t[0]), "--",
+                label="eq. 37 bound from V(t0)")
+    ax.axhline(stability.RHO * epsilon / (2 * eta), color="grey", ls=":",
+               label="limit rho eps / (2 eta)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("V [rad^2/s^2]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return _finish(fig, title or "Section 4.3: Lyapunov function")
+
+
 def save(fig: Figure, path) -> None:
     """Save a figure as PNG (120 dpi) and close it."""
     fig.savefig(path, dpi=120)

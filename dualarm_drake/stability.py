@@ -73,3 +73,84 @@ def check_bound(
         "fraction_over_bound": float(len(over) / max(len(t) - k0, 1)),
         "first_time_over_bound_s": float(over[0]) if len(over) else None,
     }
+
+
+def unmodelled_torque(
+    model, arrays: Mapping[str, np.ndarray], period: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """tau* of eq. 32 from a log: tau_law - (M qdd + C qdot + G) of the controller's model.
+
+    Substituting the plant (eq. 8) into s' gives s' = -eta s - M^-1 K tanh(.) + M^-1 tau*
+    with this tau*: the true tau_d + tau_end (eq. 8), less what the law did not apply as
+    written (the internal-force feed-forward, torque saturation), plus any model error.
+    Alignment: the logged ``tau_law[k]`` is held over [t_k, t_k+1] (zero-order hold), so
+    qdd[k] = (v[k+1] - v[k]) / h at state k. Returns (tau_star (N-1, 14), Minv (N-1, 14, 14)).
+    """
+    q, v, tau = (np.asarray(arrays[k], float) for k in ("q", "v", "tau_law"))
+    n = len(q) - 1
+    tau_star = np.empty((n, 14))
+    Minv = np.empty((n, 14, 14))
+    for k in range(n):
+        ev = model.evaluate(q[k], v[k])
+        qdd = (v[k + 1] - v[k]) / period
+        tau_star[k] = tau[k] - (ev.M @ qdd + ev.Cv + ev.G)
+        Minv[k] = np.linalg.inv(ev.M)
+    return tau_star, Minv
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) index pairs of the runs of True in ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+
+
+def analyze(
+    model,
+    arrays: Mapping[str, np.ndarray],
+    K: np.ndarray,
+    eta: float,
+    epsilon: float,
+    period: float,
+    min_run_s: float = 0.05,
+) -> tuple[dict, dict]:
+    """Section 4.3 along a logged run.
+
+    The comparison lemma (Theorem 2) only applies on an interval where the differential
+    inequality holds, so on every interval of at least ``min_run_s`` where the assumption
+    under eq. 36 holds, the bound of eq. 37 is restarted at the interval's start and V is
+    checked against it there. ``s`` is logged one tick late (it is the controller's held
+    state), so s[k + 1] belongs to state k. Returns (summary, series) where series has
+    ``t``, ``V``, ``assumption_holds`` and ``margin`` per state.
+    """
+    t = np.asarray(arrays["t"], float)
+    s = np.asarray(arrays["s"], float)[1:]  # s of state k, k = 0 .. N-2
+    tau_star, Minv = unmodelled_torque(model, arrays, period)
+    n = min(len(s), len(tau_star))
+    s, tau_star, Minv, tk = s[:n], tau_star[:n], Minv[:n], t[:n]
+    margin = assumption_margin(s, Minv, np.asarray(K, float), tau_star)
+    holds = margin <= 0.0
+    V = lyapunov(s)
+    worst = 0.0
+    checked = 0
+    violations = 0
+    min_len = max(int(round(min_run_s / period)), 2)
+    for a, b in _runs(holds):
+        if b - a < min_len:
+            continue
+        bound = lyapunov_bound(tk[a:b], V[a], eta, epsilon, tk[a])
+        ratio = V[a:b] / np.maximum(bound, 1e-300)
+        worst = max(worst, float(ratio.max()))
+        checked += b - a
+        violations += int(np.count_nonzero(ratio > 1.0 + 1e-6))
+    fails = tk[~holds]
+    summary = {
+        "assumption_holds_fraction": float(np.mean(holds)),
+        "assumption_first_failure_s": float(fails[0]) if len(fails) else None,
+        "assumption_max_margin": float(margin.max()),
+        "bound_checked_fraction": checked / n,
+        "bound_max_ratio_where_assumption_holds": worst,
+        "bound_violations_where_assumption_holds": violations,
+        "V_limit_rho_eps_over_2eta": RHO * epsilon / (2 * eta),
+        "V_final": float(V[-1]),
+    }
+    return summary, {"t": tk, "V": V, "assumption_holds": holds, "margin": margin}

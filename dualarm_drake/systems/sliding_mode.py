@@ -12,7 +12,8 @@ the discrete loop at 1 ms chatters: DESIGN.md section 6-7.)
 
 The torque is computed at each control tick from the state sampled at that tick and held
 (zero-order hold) until the next: one control period of computational delay, as on a real
-1 kHz controller.
+1 kHz controller. It is saturated at the iiwa14's effort limits, as the drives (and the
+plant, which clips actuation) would; the logged torque is therefore the applied one.
 """
 
 from __future__ import annotations
@@ -22,14 +23,23 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import Context, LeafSystem
 
 from dualarm_drake.dynamics import ModelEval
+from dualarm_drake.iiwa_params import EFFORT_LIMITS_ARRAY
 from dualarm_drake.scenario import SlidingModeConfig
 
 LAWS = ("smic_sgn", "msmic_tanh")
+EFFORT_LIMITS_14 = np.tile(EFFORT_LIMITS_ARRAY, 2)
+
+
+def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) -> np.ndarray:
+    """Diagonal of K as the law applies it: k [rad/s^2] for SMIC, k_i M_ii(q_start) [N m]
+    for MSMIC (see the module docstring)."""
+    k = np.asarray(config.switching_gain, float)
+    return k * np.diag(M_start) if law == "msmic_tanh" else k
 
 
 class SlidingModeController(LeafSystem):
     """Inputs ``q_d``, ``v_d``, ``a_d``, ``tau_ff`` (14 each), ``model``; outputs ``torque``
-    (14) and
+    (14, applied: law + tau_ff, saturated), ``tau_law`` (14, eq. 26/29 alone) and
     ``s`` (14, the sliding variable of the last tick), both held between ticks."""
 
     def __init__(
@@ -47,17 +57,17 @@ class SlidingModeController(LeafSystem):
         self._Lambda = np.asarray(config.Lambda, float)
         self._eta = float(config.eta)
         self._eps = float(config.epsilon)
-        k = np.asarray(config.switching_gain, float)
-        self._K = k * np.diag(M_start) if law == "msmic_tanh" else k
+        self._K = switching_gains(config, law, M_start)
         self.q_d = self.DeclareVectorInputPort("q_d", 14)
         self.v_d = self.DeclareVectorInputPort("v_d", 14)
         self.a_d = self.DeclareVectorInputPort("a_d", 14)
         self.tau_ff = self.DeclareVectorInputPort("tau_ff", 14)
         self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
         # Start from tau_start (gravity of the model at q_start) so the first tick is not a drop.
-        x0 = np.zeros(28)
+        x0 = np.zeros(42)
         if tau_start is not None:
             x0[:14] = tau_start
+            x0[28:] = tau_start
         self._state = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.torque = self.DeclareVectorOutputPort(
@@ -66,7 +76,13 @@ class SlidingModeController(LeafSystem):
             {self.xd_ticket()},
         )
         self.s = self.DeclareVectorOutputPort(
-            "s", 14, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[14:]),
+            "s", 14,
+            lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[14:28]),
+            {self.xd_ticket()},
+        )
+        self.tau_law = self.DeclareVectorOutputPort(
+            "tau_law", 14,
+            lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[28:]),
             {self.xd_ticket()},
         )
 
@@ -96,5 +112,5 @@ class SlidingModeController(LeafSystem):
         tau, s = self.torque_law(
             ev, self.q_d.Eval(context), self.v_d.Eval(context), self.a_d.Eval(context)
         )
-        tau += self.tau_ff.Eval(context)
-        state.get_mutable_vector(self._state).SetFromVector(np.concatenate([tau, s]))
+        applied = np.clip(tau + self.tau_ff.Eval(context), -EFFORT_LIMITS_14, EFFORT_LIMITS_14)
+        state.get_mutable_vector(self._state).SetFromVector(np.concatenate([applied, s, tau]))
