@@ -44,5 +44,8 @@ model: setup
 graphs: setup
 	$(BIN)/python scripts/export_graphs.py
 
+figures: setup
+	$(BIN)/dualarm reproduce --output results/reproduce --force --docs docs
+
 clean:
 	rm -rf $(VENV) results .pytest_cache

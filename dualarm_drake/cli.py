@@ -1,4 +1,4 @@
-"""The ``dualarm`` command: run | graph."""
+"""The ``dualarm`` command: run | graph | reproduce."""
 
 from __future__ import annotations
 
@@ -49,6 +49,20 @@ def cmd_graph(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Every paper experiment in worker processes, figures and RESULTS.md."""
+    from dualarm_drake.reproduce import reproduce
+
+    if args.duration is not None and not args.duration > 0:
+        raise ScenarioError(f"--duration: must be positive, got {args.duration}")
+    if args.workers < 0:
+        raise ScenarioError(f"--workers: must be 0 or more, got {args.workers}")
+    out = reproduce(args.output, force=args.force, workers=args.workers,
+                    duration=args.duration, docs=args.docs)
+    print(f"wrote {out / 'RESULTS.md'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``dualarm``."""
     parser = argparse.ArgumentParser(prog="dualarm", description=__doc__)
@@ -64,6 +78,13 @@ def build_parser() -> argparse.ArgumentParser:
     graph.add_argument("--output", type=Path, default=DIAGRAMS_DIR)
     graph.add_argument("--stem", help="file name without suffix (default: scenario name)")
     graph.set_defaults(func=cmd_graph)
+    rep = sub.add_parser("reproduce", help="run every paper experiment, write RESULTS.md")
+    rep.add_argument("--output", required=True, type=Path)
+    rep.add_argument("--force", action="store_true", help="replace an existing output folder")
+    rep.add_argument("--workers", type=int, default=2, help="worker processes (0: in-process)")
+    rep.add_argument("--duration", type=float, help="shorten every run [s] (for tests)")
+    rep.add_argument("--docs", type=Path, help="also copy the headline figures here")
+    rep.set_defaults(func=cmd_reproduce)
     return parser
 
 

@@ -273,6 +273,17 @@ def disturbance_tracking(
                 legend=dkey is not None or col == 0,
             )
             ax.tick_params(labelleft=True)
+    # The start transient (a 0.61 rad error, torque at its limit) would flatten the torque
+    # row; scale it to what follows the first 0.2 s and say so.
+    late = [metrics.get_array(a, "tau", metrics.N_JOINTS)[metrics.time_vector(a) > 0.2, j]
+            for a in arrays_by_controller.values()]
+    late = [x for x in late if len(x)]
+    if late:
+        lo, hi = min(x.min() for x in late), max(x.max() for x in late)
+        pad = 0.1 * max(hi - lo, 1e-6)
+        axs[2, 0].set_ylim(lo - pad, hi + pad)
+        axs[2, 0].annotate("start transient clipped from view", (0.02, 0.92), fontsize=7,
+                           xycoords="axes fraction", color="grey")
     return _finish(fig, f"Figs. 17-19: disturbance test, {label}" if title is None else title)
 
 
