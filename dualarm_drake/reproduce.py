@@ -164,8 +164,9 @@ def claims(m: dict[str, dict], logs: dict[str, dict]) -> list[Claim]:
         "agree" if round(rho, 4) == 0.2785 else "differ", "u* = 1.1997 solves the maximum"))
     out.append(Claim(
         "§4.3, eq. 37", "V ≤ e^(-2η t) V(0) + ρε/(2η)(1 - e^(-2η t)), V → ρε/(2η)",
-        f"disturbance run: assumption of eq. 36 holds {dms['lyapunov_assumption_holds_fraction']:.0%}"
-        f" of the time; where it holds V stays under the bound (max ratio "
+        "disturbance run: assumption of eq. 36 holds "
+        f"{dms['lyapunov_assumption_holds_fraction']:.0%} of the time; "
+        "where it holds V stays under the bound (max ratio "
         f"{dms['lyapunov_bound_max_ratio_where_assumption_holds']:.3f}, "
         f"{dms['lyapunov_bound_violations_where_assumption_holds']} violations); final V "
         f"{dms['lyapunov_V_final']:.3g} vs limit {dms['lyapunov_V_limit_rho_eps_over_2eta']:.3g}",
