@@ -6,8 +6,8 @@
 # y (arm A pushes +y, arm B -y), K_eId = 5 on each arm's y force only.
 # Our choices (the paper printed them as figures that did not survive):
 # - Lambda = 60 1/s: with eta = 2 the joint servo's position gain is eta*Lambda*M; 60 keeps the
-#   object path error well under a millimetre at a 1 ms control period (pole at 60 rad/s,
-#   far below the 1 kHz loop rate, so the one-tick delay costs little phase).
+#   object path error about a millimetre at a 1 ms control period (pole at 60 rad/s, far
+#   below the 1 kHz loop rate). Lambda = 200 measured worse here (1.24 mm RMS vs 0.99 mm).
 # - switching gain k = 5 rad/s^2 per joint: SMIC applies K = diag(k) inside M (eq. 26); MSMIC
 #   applies K_i = k_i M_ii(q_start) N m outside (eq. 29), so both switch with the same torque
 #   size, and MSMIC's discrete loop (rate about k^2/epsilon = 2.5 1/s) is far from the

@@ -26,12 +26,24 @@ def _load(args: argparse.Namespace):
     return load_scenario(args.scenario_file, args.scenario_name, args.scenario_text)
 
 
+EXIT_BAD_INPUT = 2
+EXIT_INCOMPLETE = 3
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    """Simulate one scenario into an output folder."""
+    """Simulate one scenario into an output folder; exit 3 if a guard stopped the run."""
+    import json
+
     from dualarm_drake.run import run_to_folder
 
     scenario = _load(args)
     out = run_to_folder(scenario, args.output, force=args.force)
+    metrics = json.loads((out / "metrics.json").read_text())
+    if not metrics.get("complete", True):
+        print(f"dualarm: run stopped early: {metrics['stop_reason']}", file=sys.stderr)
+        print(f"wrote partial result {out} ({metrics['samples']} samples; metrics.json "
+              "has complete: false)")
+        return EXIT_INCOMPLETE
     print(f"wrote {out}")
     return 0
 
@@ -89,7 +101,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; bad input exits 2 with a one-line message (``--debug`` for tracebacks)."""
+    """Entry point. Exit codes: 0 done; 2 bad input (one-line message, ``--debug`` for the
+    traceback); 3 a run stopped early by a guard or solver error (its partial result is
+    written, marked ``complete: false``)."""
+    from dualarm_drake.simulate import IncompleteRunError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -98,7 +114,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"dualarm: error: {err}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
+    except IncompleteRunError as err:
+        if args.debug:
+            raise
+        print(f"dualarm: error: {err}", file=sys.stderr)
+        return EXIT_INCOMPLETE
 
 
 if __name__ == "__main__":

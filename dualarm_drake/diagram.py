@@ -3,19 +3,21 @@
 from __future__ import annotations
 
 import dataclasses as dc
+import typing
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.scenario import Scenario
 from dualarm_drake.station import ARMS, Station, add_station
 from dualarm_drake.systems.disturbance import EndEffectorDisturbance
 from dualarm_drake.systems.impedance import ObjectImpedance
-from dualarm_drake.systems.model import GravityCompensation, ModelEvaluator, ObjectState
+from dualarm_drake.systems.model import GravityCompensation, ModelEvaluator
 from dualarm_drake.systems.sensing import WristSensing
 from dualarm_drake.systems.sliding_mode import SlidingModeController
+from dualarm_drake.systems.sources import ConstantVector
 from dualarm_drake.systems.trajectory import JointSineTrajectory, ObjectTrajectory
 
 TOOL_MASS = 0.01  # kg, the generated model's tool body (scripts/generate_iiwa14_model.py)
@@ -24,12 +26,31 @@ CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
 
 @dc.dataclass
 class DualArmDiagram:
-    """The built diagram with handles to its parts and loggers (by log array name)."""
+    """The built diagram with handles to its parts and loggers.
+
+    ``loggers`` are Drake VectorLogSinks by stream name; ``columns`` says which log array
+    (``log.npz`` name) is which columns of which stream, so a few C++-served streams (the
+    plant state, held controller state) carry most arrays without per-tick Python.
+    """
 
     diagram: Diagram
     station: Station
     model: DualArmModel
     loggers: dict[str, VectorLogSink]
+    columns: dict[str, tuple[str, np.ndarray]]
+    object_motion: typing.Callable | None = None
+    """t -> desired object (p, v, a): ``p_obj_d`` is computed from it, not logged."""
+
+    def read_logs(self, context) -> dict[str, np.ndarray]:
+        """Every log array, N x k (``t`` is N), from the loggers in ``context``."""
+        data = {name: logger.FindLog(context) for name, logger in self.loggers.items()}
+        first = next(iter(data.values()))
+        arrays = {"t": np.array(first.sample_times())}
+        for name, (stream, cols) in self.columns.items():
+            arrays[name] = np.array(data[stream].data()[cols].T)
+        if self.object_motion is not None:
+            arrays["p_obj_d"] = np.array([self.object_motion(t)[0] for t in arrays["t"]])
+        return arrays
 
 
 def make_diagram(scenario: Scenario) -> DualArmDiagram:
@@ -42,34 +63,42 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     station = add_station(builder, scenario.station)
     plant = station.plant
     model = DualArmModel(scenario.station, scenario.model_error)
-    evaluator = builder.AddNamedSystem("model", ModelEvaluator(station, model))
+    evaluator = builder.AddNamedSystem(
+        "model", ModelEvaluator(station, model, split=scenario.controller == "gravity_compensation")
+    )
     builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
     period = scenario.control_period
     loggers: dict[str, VectorLogSink] = {}
+    columns: dict[str, tuple[str, np.ndarray]] = {}
 
-    def log(name: str, port) -> None:
+    def log(name: str, port, split: dict[str, np.ndarray] | None = None) -> None:
         loggers[name] = LogVectorOutput(port, builder, period)
         loggers[name].set_name(f"log_{name}")
+        for array, cols in (split or {name: np.arange(port.size())}).items():
+            columns[array] = (name, np.asarray(cols))
 
-    log("q", evaluator.q_port)
-    log("v", evaluator.v_port)
+    nq = plant.num_positions()
+    state_split = {"q": station.q_index, "v": nq + station.v_index}
+    if station.object_body is not None:
+        start = station.object_body.floating_positions_start() + 4  # after the quaternion
+        state_split["p_obj"] = np.arange(start, start + 3)
+    log("plant_state", plant.get_state_output_port(), state_split)
     sensing = None
     if station.object_body is not None:
-        obj = builder.AddNamedSystem("object_state", ObjectState(station))
-        builder.Connect(plant.get_state_output_port(), obj.plant_state)
-        log("p_obj", obj.p_obj)
         sensing = builder.AddNamedSystem("sensing", WristSensing(station, TOOL_MASS))
         builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)
         builder.Connect(evaluator.model_port, sensing.model)
-        for name in ("F_A", "F_B", "F_eI"):
-            log(name, getattr(sensing, name))
+        log("sensing", sensing.bundle, {"F_A": np.arange(0, 6), "F_B": np.arange(6, 12),
+                                        "F_eI": np.arange(12, 24)})
 
+    object_motion = None
     if scenario.controller == "gravity_compensation":
         controller = builder.AddNamedSystem("controller", GravityCompensation())
         builder.Connect(evaluator.model_port, controller.model)
     else:
-        controller = _add_tracking_controller(builder, scenario, station, model, evaluator,
-                                              sensing, log)
+        controller, object_motion = _add_tracking_controller(
+            builder, scenario, station, model, evaluator, sensing, log
+        )
     builder.Connect(controller.torque, plant.get_actuation_input_port())
     log("tau", controller.torque)
     if scenario.disturbance.enabled:
@@ -84,7 +113,8 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     builder.ExportOutput(plant.get_state_output_port(), "plant.state")
     diagram = builder.Build()
     diagram.set_name("dualarm_" + scenario.controller)
-    return DualArmDiagram(diagram=diagram, station=station, model=model, loggers=loggers)
+    return DualArmDiagram(diagram=diagram, station=station, model=model, loggers=loggers,
+                          columns=columns, object_motion=object_motion)
 
 
 def _add_tracking_controller(builder, scenario, station, model, evaluator, sensing, log):
@@ -93,30 +123,35 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     A ``joint_sine`` trajectory feeds joint references straight to the law (no impedance).
     """
     period = scenario.control_period
+    # Drake steps the discrete plant before the controllers' updates at the same time, so a
+    # controller tick at t sees the plant state of t + time_step (tests/test_timing.py):
+    # the targets it tracks are those of that time, and its torque has no delay.
+    lookahead = scenario.station.time_step
     plant = station.plant
     q_start = np.concatenate([scenario.station.q_start_a, scenario.station.q_start_b])
     law = "msmic_tanh" if scenario.controller == "ifc" else scenario.controller
     ev0 = model.evaluate(q_start, np.zeros(14))
     smc = builder.AddNamedSystem(
         "sliding_mode",
-        SlidingModeController(scenario.sliding_mode, law, ev0.M, period, tau_start=ev0.G),
+        SlidingModeController(scenario.sliding_mode, law, ev0.M, period, tau_start=ev0.G,
+                              q_start=q_start),
     )
     builder.Connect(evaluator.model_port, smc.model)
     log("s", smc.s)
     log("tau_law", smc.tau_law)
+    log("q_d", smc.q_d_used)  # what the law used, so no second evaluation of the references
+    log("v_d", smc.v_d_used)
     if scenario.trajectory.kind == "joint_sine":
         refs = builder.AddNamedSystem(
-            "trajectory", JointSineTrajectory(scenario.trajectory, q_start)
+            "trajectory", JointSineTrajectory(scenario.trajectory, q_start, lookahead)
         )
-        for name in ("q_d", "v_d", "a_d", "tau_ff"):
-            builder.Connect(getattr(refs, name), getattr(smc, name))
-        log("q_d", refs.q_d)
-        log("v_d", refs.v_d)
-        return smc
+        builder.Connect(refs.refs, smc.refs)
+        return smc, None
     ctx = plant.CreateDefaultContext()
     X_WT = [plant.EvalBodyPoseInWorld(ctx, station.tools[a]) for a in ARMS]
     traj = builder.AddNamedSystem(
-        "trajectory", ObjectTrajectory(scenario.trajectory, station.X_WO_start, X_WT)
+        "trajectory",
+        ObjectTrajectory(scenario.trajectory, station.X_WO_start, X_WT, lookahead),
     )
     use_impedance = scenario.controller != "ifc"
     impedance = builder.AddNamedSystem(
@@ -129,14 +164,10 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     if sensing is not None:
         builder.Connect(sensing.F_eI, impedance.F_eI)
     else:
-        zero = builder.AddNamedSystem("no_force", ConstantVectorSource(np.zeros(12)))
-        builder.Connect(zero.get_output_port(), impedance.F_eI)
-    f_d = builder.AddNamedSystem("F_d", ConstantVectorSource(np.zeros(12)))
-    builder.Connect(f_d.get_output_port(), impedance.F_d)
-    for name in ("q_d", "v_d", "a_d", "tau_ff"):
-        builder.Connect(getattr(impedance, name), getattr(smc, name))
-    log("q_d", impedance.q_d)
-    log("v_d", impedance.v_d)
-    log("p_obj_d", traj.p_obj_d)
+        zero = builder.AddNamedSystem("no_force", ConstantVector(np.zeros(12)))
+        builder.Connect(zero.y, impedance.F_eI)
+    f_d = builder.AddNamedSystem("F_d", ConstantVector(np.zeros(12)))
+    builder.Connect(f_d.y, impedance.F_d)
+    builder.Connect(impedance.refs, smc.refs)
     log("F_eId", impedance.F_eId_port)
-    return smc
+    return smc, traj.object_motion

@@ -19,6 +19,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
     JacobianWrtVariable,
+    MultibodyForces,
     SpatialInertia,
     UnitInertia,
 )
@@ -34,6 +35,9 @@ from dualarm_drake.station import (
 
 N_ARM = 7
 N_Q = 2 * N_ARM
+_PAPER_ORDER = np.array([3, 4, 5, 0, 1, 2, 9, 10, 11, 6, 7, 8])
+_BLOCK_ROWS = np.arange(12).reshape(2, 6, 1)
+_BLOCK_COLS = np.arange(14).reshape(2, 1, 7)
 
 
 @dc.dataclass
@@ -48,12 +52,16 @@ class ModelEval:
     q: np.ndarray
     v: np.ndarray
     M: np.ndarray
-    Cv: np.ndarray
-    G: np.ndarray
+    h: np.ndarray
+    """C(q, qdot) qdot + G(q), the only combination the torque laws use (one Drake call)."""
+    Cv: np.ndarray | None
+    """C(q, qdot) qdot; None when evaluated with ``split=False`` (the per-tick path)."""
+    G: np.ndarray | None
     p: np.ndarray  # (2, 3)
     R: np.ndarray  # (2, 3, 3)
     J: np.ndarray  # (12, 14)
     Jdot_v: np.ndarray  # (12,)
+    blocks: np.ndarray  # (2, 6, 7): each arm's own 6x7 block of J
 
     def x_dot(self) -> np.ndarray:
         """End-effector twists [v_A; w_A; v_B; w_B] = J qdot (eq. 5)."""
@@ -113,6 +121,8 @@ class DualArmModel:
         assert plant.num_positions() == N_Q and plant.num_velocities() == N_Q
         self._world = plant.world_frame()
         self._origin = np.zeros(3)
+        self._zero_vdot = np.zeros(N_Q)
+        self._forces = MultibodyForces(plant)
 
     def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
         """Point the model's context at the arms' state (14 + 14)."""
@@ -120,37 +130,42 @@ class DualArmModel:
 
     def kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Tool poses, the 12x14 Jacobian and Jdot qdot at the context's state."""
-        plant, ctx, world = self.plant, self.context, self._world
-        p = np.empty((2, 3))
-        R = np.empty((2, 3, 3))
-        J = np.zeros((12, N_Q))
-        Jdot_v = np.empty(12)
-        for k, frame in enumerate(self.tool_frames):
-            X = frame.CalcPoseInWorld(ctx)
-            p[k] = X.translation()
-            R[k] = X.rotation().matrix()
-            Jk = plant.CalcJacobianSpatialVelocity(
-                ctx, JacobianWrtVariable.kV, frame, self._origin, world, world
-            )
-            cols = slice(N_ARM * k, N_ARM * (k + 1))
-            J[6 * k : 6 * k + 3, cols] = Jk[3:, cols]
-            J[6 * k + 3 : 6 * k + 6, cols] = Jk[:3, cols]
-            A = plant.CalcBiasSpatialAcceleration(
-                ctx, JacobianWrtVariable.kV, frame, self._origin, world, world
-            )
-            Jdot_v[6 * k : 6 * k + 3] = A.translational()
-            Jdot_v[6 * k + 3 : 6 * k + 6] = A.rotational()
-        return p, R, J, Jdot_v
+        plant, ctx, world, o = self.plant, self.context, self._world, self._origin
+        fa, fb = self.tool_frames
+        kv = JacobianWrtVariable.kV
+        X = np.array([fa.CalcPoseInWorld(ctx).GetAsMatrix34(),
+                      fb.CalcPoseInWorld(ctx).GetAsMatrix34()])
+        # Drake orders spatial vectors [angular; linear]; the paper (eq. 5) linear first.
+        J = np.concatenate([
+            plant.CalcJacobianSpatialVelocity(ctx, kv, fa, o, world, world),
+            plant.CalcJacobianSpatialVelocity(ctx, kv, fb, o, world, world),
+        ])[_PAPER_ORDER]
+        Jdot_v = np.concatenate([
+            plant.CalcBiasSpatialAcceleration(ctx, kv, fa, o, world, world).get_coeffs(),
+            plant.CalcBiasSpatialAcceleration(ctx, kv, fb, o, world, world).get_coeffs(),
+        ])[_PAPER_ORDER]
+        return X[:, :, 3], X[:, :, :3], J, Jdot_v
 
-    def evaluate(self, q: np.ndarray, v: np.ndarray) -> ModelEval:
-        """Every model quantity the controllers need at (q, v), each computed once."""
+    def evaluate(self, q: np.ndarray, v: np.ndarray, split: bool = True) -> ModelEval:
+        """Every model quantity the controllers need at (q, v), each computed once.
+
+        ``split=False`` skips the separate C qdot and G (one more Drake call): the torque
+        laws only need their sum h, which inverse dynamics at zero acceleration gives.
+        """
         self.set_state(q, v)
         plant, ctx = self.plant, self.context
         M = plant.CalcMassMatrix(ctx)
-        Cv = plant.CalcBiasTerm(ctx)
-        G = -plant.CalcGravityGeneralizedForces(ctx)
+        # Inverse dynamics at zero acceleration with the force elements (gravity) as applied
+        # forces is C qdot - tau_g = C qdot + G, in fewer operations than the two calls.
+        plant.CalcForceElementsContribution(ctx, self._forces)
+        h = plant.CalcInverseDynamics(ctx, self._zero_vdot, self._forces)
+        Cv = G = None
+        if split:
+            Cv = plant.CalcBiasTerm(ctx)
+            G = h - Cv
         p, R, J, Jdot_v = self.kinematics()
-        return ModelEval(q=q, v=v, M=M, Cv=Cv, G=G, p=p, R=R, J=J, Jdot_v=Jdot_v)
+        return ModelEval(q=q, v=v, M=M, h=h, Cv=Cv, G=G, p=p, R=R, J=J, Jdot_v=Jdot_v,
+                         blocks=J[_BLOCK_ROWS, _BLOCK_COLS])
 
 
 def task_space_dynamics(
@@ -162,6 +177,8 @@ def task_space_dynamics(
     """
     JpT = J_pinv.T
     M_X = JpT @ ev.M @ J_pinv
+    if ev.Cv is None or ev.G is None:
+        raise ValueError("task_space_dynamics needs a ModelEval evaluated with split=True")
     Cx_xdot = JpT @ (ev.Cv - ev.M @ (J_pinv @ ev.Jdot_v))
     G_X = JpT @ ev.G
     return M_X, Cx_xdot, G_X

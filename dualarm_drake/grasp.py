@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualarm_drake.kinematics import skew
+from dualarm_drake.kinematics import cross_rows, skew
 
 G_O = np.hstack([np.eye(6), np.eye(6)])
 """The paper's grasp matrix G_o = [I6, I6] acting on COM-referred wrenches (eq. 15)."""
@@ -88,13 +88,8 @@ def sensed_wrenches(
     tool's own weight is removed (tool COM at its origin; its inertial force is neglected:
     0.01 kg), so F_k = R_WT [f; n] + m_t g is what the tool applies on the object.
     """
-    F_tools = np.empty(12)
-    F_e = np.empty(12)
-    g = np.asarray(gravity)
-    for k in range(2):
-        n = R_WT[k] @ reaction_T[k, :3]
-        f = R_WT[k] @ reaction_T[k, 3:] + tool_mass * g
-        F_tools[6 * k : 6 * k + 3] = f
-        F_tools[6 * k + 3 : 6 * k + 6] = n
-        F_e[6 * k : 6 * k + 6] = wrench_to_com(F_tools[6 * k : 6 * k + 6], p_T[k] - p_o)
-    return F_tools[:6], F_tools[6:], F_e
+    nf = R_WT @ np.asarray(reaction_T).reshape(2, 2, 3).transpose(0, 2, 1)  # (2,3,[n, f])
+    n, f = nf[:, :, 0], nf[:, :, 1] + tool_mass * np.asarray(gravity)
+    F_tools = np.concatenate([f, n], axis=1)  # (2, 6) [f; n] at each tool origin
+    F_e = np.concatenate([f, n + cross_rows(p_T - p_o, f)], axis=1).ravel()  # eq. 13-14
+    return F_tools[0], F_tools[1], F_e

@@ -78,10 +78,12 @@ def damped_pinv(
     block-diagonal Jacobian, which is handled one 6x7 block at a time.
     """
     if J.shape == (12, 2 * N_ARM):
+        blocks = damped_pinv_blocks(
+            np.stack([J[0:6, 0:N_ARM], J[6:12, N_ARM:]]), sigma0, lambda_max
+        )
         out = np.zeros((2 * N_ARM, 12))
-        for k in range(2):
-            rows, cols = slice(6 * k, 6 * k + 6), slice(N_ARM * k, N_ARM * (k + 1))
-            out[cols, rows] = damped_pinv(J[rows, cols], sigma0, lambda_max)
+        out[0:N_ARM, 0:6] = blocks[0]
+        out[N_ARM:, 6:12] = blocks[1]
         return out
     if J.ndim != 2 or J.shape[0] > J.shape[1]:
         raise ValueError(f"damped_pinv expects a wide 6x7 or 12x14 Jacobian, got {J.shape}")
@@ -92,6 +94,62 @@ def damped_pinv(
         lam_sq = lambda_max**2 * (1.0 - s_min_sq / sigma0**2)
     A[np.diag_indices_from(A)] += lam_sq
     return np.linalg.solve(A, J).T
+
+
+_C1 = np.array([1, 2, 0])
+_C2 = np.array([2, 0, 1])
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (k,3) arrays (np.cross costs several times more here)."""
+    return a[:, _C1] * b[:, _C2] - a[:, _C2] * b[:, _C1]
+
+
+_EPS = np.zeros((3, 3, 3))
+_EPS[0, 1, 2] = _EPS[1, 2, 0] = _EPS[2, 0, 1] = 1.0
+_EPS[0, 2, 1] = _EPS[2, 1, 0] = _EPS[1, 0, 2] = -1.0
+_I6 = np.eye(6)
+
+
+def rotation_log_batch(R: np.ndarray) -> np.ndarray:
+    """``rotation_log`` of a stack of rotation matrices (k,3,3) -> (k,3), vectorised.
+
+    Angles within 1e-3 of pi (where the skew part vanishes) fall back to ``rotation_log``.
+    """
+    w = 0.5 * np.einsum("ijk,nkj->ni", _EPS, R)  # vee of the skew part: sin(angle) * axis
+    cos = 0.5 * (np.einsum("nii->n", R) - 1.0)
+    sin = np.sqrt(np.einsum("ni,ni->n", w, w))
+    angle = np.arctan2(sin, cos)
+    scale = np.divide(angle, sin, out=np.ones_like(angle), where=sin > 1e-12)
+    out = w * scale[:, None]
+    near_pi = (cos < 0.0) & (sin < 1e-3)
+    if near_pi.any():
+        for k in np.flatnonzero(near_pi):
+            out[k] = rotation_log(R[k])
+    return out
+
+
+def pose_error_batch(
+    p_d: np.ndarray, R_d: np.ndarray, p: np.ndarray, R: np.ndarray
+) -> np.ndarray:
+    """``pose_error`` for both arms in a few vectorised operations: (2,6) rows [dp; dw]."""
+    R_err = np.einsum("kij,klj->kil", R_d, R)  # R_d R^T per arm
+    return np.concatenate([p_d - p, rotation_log_batch(R_err)], axis=1)
+
+
+def damped_pinv_blocks(
+    JB: np.ndarray,
+    sigma0: float = DEFAULT_SIGMA0,
+    lambda_max: float = DEFAULT_LAMBDA_MAX,
+) -> np.ndarray:
+    """``damped_pinv`` of a stack of 6x7 arm Jacobians (k,6,7) -> (k,7,6), vectorised."""
+    A = JB @ JB.transpose(0, 2, 1)
+    s_min_sq = np.maximum(np.linalg.eigvalsh(A)[:, 0], 0.0)
+    lam_sq = np.where(
+        s_min_sq < sigma0**2, lambda_max**2 * (1.0 - s_min_sq / sigma0**2), 0.0
+    )
+    A += lam_sq[:, None, None] * _I6
+    return np.linalg.solve(A, JB).transpose(0, 2, 1)
 
 
 def null_space_projector(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:

@@ -68,6 +68,8 @@ def default_progress(done: int, total: int, result: JobResult, elapsed: float) -
     """Print one line per finished job with an estimate of the time left."""
     eta = elapsed / done * (total - done)
     status = "ok" if result.error is None else "FAILED"
+    if result.metrics is not None and not result.metrics.get("complete", True):
+        status = f"stopped early ({result.metrics.get('stop_reason')})"
     sys.stderr.write(
         f"  [{done}/{total}] {result.name}: {status} in {result.wall_time_s:.1f} s"
         f" (elapsed {elapsed:.0f} s, about {eta:.0f} s left)\n"
@@ -94,7 +96,10 @@ def run_jobs(
                 progress(len(results), len(jobs), results[job.name],
                          time.perf_counter() - start)
         return [results[j.name] for j in jobs]
-    context = multiprocessing.get_context("spawn")
+    # A forkserver that has imported pydrake once forks each fresh worker in milliseconds
+    # (a spawned worker would spend about a second importing Drake again).
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["dualarm_drake.run", "dualarm_drake.parallel"])
     with ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1) as pool:
         futures = {pool.submit(run_job, job, force): job for job in jobs}
         for future in as_completed(futures):

@@ -19,6 +19,7 @@ import numpy as np
 from dualarm_drake import io, plotting, stability
 from dualarm_drake.parallel import Job, run_jobs
 from dualarm_drake.scenario import dump_scenario, load_scenario
+from dualarm_drake.simulate import IncompleteRunError
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 RUNS = (
@@ -224,6 +225,10 @@ def reproduce(output: Path, force: bool = False, workers: int = 2,
         if failed:
             raise RuntimeError("runs failed: " + "; ".join(f"{r.name}: {r.error}"
                                                             for r in failed))
+        stopped = [r for r in results if not r.metrics.get("complete", True)]
+        if stopped:  # the claims need whole runs; the partial folder is kept as .partial
+            raise IncompleteRunError("runs stopped early: " + "; ".join(
+                f"{r.name}: {r.metrics['stop_reason']}" for r in stopped))
         m = {r.name: r.metrics for r in results}
         logs = {r.name: io.load_logs(r.output / "log.npz") for r in results}
         disturbance_figure(logs, tmp / "fig17_19_disturbance.png")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -40,31 +41,59 @@ def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None
     """The metrics.json content for this scenario's experiment.
 
     ``lyapunov``: the summary of ``stability_analysis`` when the caller already has it.
+    A partial log (a run stopped by a guard) gets the metrics its samples allow: windows
+    shrink with the run, and a metric that still cannot be computed (too few samples,
+    non-finite values) is reported under ``metrics_error`` instead of failing the run.
     """
     out: dict = {
         "controller": scenario.controller,
         "experiment": experiment_kind(scenario),
         "complete": logs.complete,
         "stop_reason": logs.stop_reason,
+        "stopped_by": logs.stopped_by,
+        "stop_time_s": logs.stop_time_s,
         "wall_time_s": logs.wall_time_s,
         "duration_s": scenario.duration,
+        "samples": len(logs.t),
         "simulated_s": float(logs.t[-1]) if len(logs.t) else 0.0,
     }
     kind = out["experiment"]
     if len(logs.t) < 3:
+        if len(logs.t) or not logs.complete:
+            out["metrics_error"] = f"only {len(logs.t)} samples logged"
         return out
-    if "s" in logs:
-        out.update(lyapunov if lyapunov is not None else stability_analysis(scenario, logs)[0])
-    end = float(logs.t[-1])
-    if kind == "circle":
-        # Shortened runs (tests, --scenario_text) keep windows inside the log.
-        out.update(metrics.circle_metrics(logs.arrays, after=min(0.5, 0.5 * end),
-                                          transient=min(0.2, 0.25 * end)))
-    elif kind == "disturbance":
-        after = min(2.5, 0.5 * end)
-        out.update(metrics.disturbance_metrics(logs.arrays, joint=scenario.trajectory.joint,
-                                               after=after))
+    errors = []
+    try:
+        if "s" in logs:
+            out.update(lyapunov if lyapunov is not None
+                       else stability_analysis(scenario, logs)[0])
+        end = float(logs.t[-1])
+        if kind == "circle":
+            # Shortened runs (tests, --scenario_text) keep windows inside the log.
+            out.update(metrics.circle_metrics(logs.arrays, after=min(0.5, 0.5 * end),
+                                              transient=min(0.2, 0.25 * end)))
+        elif kind == "disturbance":
+            after = min(2.5, 0.5 * end)
+            out.update(metrics.disturbance_metrics(
+                logs.arrays, joint=scenario.trajectory.joint, after=after))
+    except (ValueError, ArithmeticError, IndexError) as err:
+        if logs.complete:
+            raise  # a complete log must score; anything else is a bug to see
+        errors.append(f"{type(err).__name__}: {err}")
+    if errors:
+        out["metrics_error"] = "; ".join(errors)
     return out
+
+
+def json_safe(value):
+    """``value`` with every non-finite float replaced by None (JSON has no NaN or inf)."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float | np.floating) and not np.isfinite(value):
+        return None
+    return value
 
 
 def stability_analysis(scenario: Scenario, logs: Logs) -> tuple[dict, dict | None]:
@@ -85,42 +114,55 @@ def stability_analysis(scenario: Scenario, logs: Logs) -> tuple[dict, dict | Non
 
 
 def write_figures(
-    scenario: Scenario, arrays: dict, folder: Path, lyapunov: dict | None = None
+    scenario: Scenario, arrays: dict, folder: Path, lyapunov: dict | None = None,
+    failed: list[str] | None = None, note: str = "",
 ) -> list[Path]:
-    """The paper's figures for this experiment, as PNGs in ``folder``."""
+    """The paper's figures for this experiment, as PNGs in ``folder``.
+
+    ``failed`` (if given) collects ``name: error`` for each figure a partial log cannot
+    draw (too few samples); with ``failed=None`` such an error propagates. ``note`` is added
+    to every title (a stopped run's "stopped at ... s").
+    """
     kind = experiment_kind(scenario)
-    label = LABELS.get(scenario.controller, scenario.controller)
-    figs = {}
+    label = LABELS.get(scenario.controller, scenario.controller) + (f"; {note}" if note else "")
+    figs: dict[str, Callable[[], object]] = {}
     if "F_A" in arrays:
-        figs["wrist_forces"] = plotting.wrist_forces(arrays, f"{label}: sensed wrist forces")
+        figs["wrist_forces"] = lambda: plotting.wrist_forces(
+            arrays, f"{label}: sensed wrist forces")
     if kind == "circle":
         fig_no = {"ifc": "Fig. 8", "msmic_tanh": "Fig. 16"}.get(scenario.controller, "cf. Fig. 16")
-        figs["internal_force"] = plotting.internal_force(
-            arrays, f"{fig_no}: internal force, arm A, y axis ({label})")
         torque_a = "Fig. 9" if scenario.controller == "smic_sgn" else "Fig. 13"
-        figs["torques_A"] = plotting.joint_torques(
+        figs["internal_force"] = lambda: plotting.internal_force(
+            arrays, f"{fig_no}: internal force, arm A, y axis ({label})")
+        figs["torques_A"] = lambda: plotting.joint_torques(
             arrays, "A", f"{torque_a}: joint torques, arm A ({label})", zoom=(2.0, 2.5))
-        figs["torques_B"] = plotting.joint_torques(
+        figs["torques_B"] = lambda: plotting.joint_torques(
             arrays, "B", f"Fig. 14: joint torques, arm B ({label})", zoom=(2.0, 2.5))
-        figs["positions_A"] = plotting.joint_positions(
+        figs["positions_A"] = lambda: plotting.joint_positions(
             arrays, "A", f"Fig. 11: joint positions, arm A ({label})")
-        figs["positions_B"] = plotting.joint_positions(
+        figs["positions_B"] = lambda: plotting.joint_positions(
             arrays, "B", f"Fig. 12: joint positions, arm B ({label})")
-        figs["object_path"] = plotting.object_path(
+        figs["object_path"] = lambda: plotting.object_path(
             arrays, f"Fig. 15: desired vs actual object path ({label})")
     elif kind == "disturbance":
-        figs["disturbance"] = plotting.disturbance_tracking(
+        figs["disturbance"] = lambda: plotting.disturbance_tracking(
             {label: arrays}, joint=scenario.trajectory.joint,
             title=f"Figs. 17-19: disturbance test, joint {scenario.trajectory.joint % 7 + 1}"
             f" of arm {'AB'[scenario.trajectory.joint // 7]} ({label})")
     if lyapunov is not None:
-        figs["lyapunov"] = plotting.lyapunov(
+        figs["lyapunov"] = lambda: plotting.lyapunov(
             lyapunov, scenario.sliding_mode.eta, scenario.sliding_mode.epsilon,
             f"Section 4.3: V = 1/2 s^T s and the eq. 37 bound ({label})")
     paths = []
-    for name, fig in figs.items():
+    for name, make in figs.items():
         path = folder / f"{name}.png"
-        plotting.save(fig, path)
+        try:
+            plotting.save(make(), path)
+        except (ValueError, ArithmeticError, IndexError) as err:
+            if failed is None:
+                raise
+            failed.append(f"{name}: {type(err).__name__}: {err}")
+            continue
         paths.append(path)
     return paths
 
@@ -128,15 +170,42 @@ def write_figures(
 def run_to_folder(
     scenario: Scenario, output: str | Path, force: bool = False, progress: bool = True
 ) -> Path:
-    """Simulate ``scenario`` and write log.npz, metrics.json, scenario.yaml, figures, graph."""
+    """Simulate ``scenario`` and write log.npz, metrics.json, scenario.yaml, figures, graph.
+
+    Everything is written into a temporary sibling folder renamed to ``output`` at the end
+    (``io.output_folder``); an existing ``output`` is refused unless ``force``. A run stopped
+    by a guard or a solver error is still written, as a readable partial result:
+    ``metrics.json`` says ``complete: false`` with ``stop_reason``, the log holds every sample
+    up to the stop, and the figures the partial log can draw are drawn.
+    """
     output = Path(output)
     with io.output_folder(output, force=force) as tmp:
         io.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
-        io.save_json(tmp / "versions.json", io.package_versions())
+        io.save_json(tmp / "versions.json", io.provenance())
         logs = simulate(scenario, progress=progress_bar if progress else None)
+        if progress and not logs.complete:
+            sys.stderr.write("\n")
         io.save_logs(tmp / "log.npz", logs.arrays)
-        summary, series = stability_analysis(scenario, logs) if "s" in logs else ({}, None)
-        io.save_json(tmp / "metrics.json", compute_metrics(scenario, logs, summary))
-        write_figures(scenario, logs.arrays, tmp, series)
+        summary, series = {}, None
+        problems: list[str] = []
+        if "s" in logs and len(logs.t) >= 3:
+            try:
+                summary, series = stability_analysis(scenario, logs)
+            except (ValueError, ArithmeticError, IndexError) as err:
+                if logs.complete:
+                    raise
+                problems.append(f"stability: {type(err).__name__}: {err}")
+        result = compute_metrics(scenario, logs, summary)
+        figures_failed: list[str] = []
+        note = "" if logs.complete else f"stopped at {logs.stop_time_s:.4g} s"
+        write_figures(scenario, logs.arrays, tmp, series,
+                      failed=None if logs.complete else figures_failed, note=note)
+        if figures_failed:
+            result["figures_not_drawn"] = figures_failed
+        if "metrics_error" in result:
+            problems.append(result["metrics_error"])
+        if problems:
+            result["metrics_error"] = "; ".join(problems)
+        io.save_json(tmp / "metrics.json", json_safe(result))
         write_graph(make_diagram(scenario).diagram, tmp / "diagram")
     return output

@@ -135,8 +135,36 @@ class DisturbanceConfig:
 
 
 @dc.dataclass
+class GuardConfig:
+    """Run-time guards (simulate.py, guards.py): the run stops, keeping its log, when one trips.
+
+    The state and torque are checked for non-finite values every plant step; the bounds below
+    every control tick. A tripped guard ends the run as incomplete (``metrics.json``:
+    ``complete: false`` and ``stop_reason``), never as a lost or silently wrong result.
+    """
+
+    enabled: bool = True
+    max_object_error_m: float = 0.05
+    """Stop when the cube is this far from its desired path (circle and hold only)."""
+    max_internal_force_N: float = 200.0
+    """Stop when the force part of either arm's internal force F_eI is this large."""
+    joint_limit_margin_rad: float = 0.0
+    """Stop when a joint comes this close to its position limit (0: when it reaches it)."""
+    max_weld_force_N: float = 2000.0
+    """Grasp lost: the sensed wrist force (the weld constraint's force) is this large."""
+    max_grasp_slip_m: float = 0.01
+    """Grasp lost: the cube has moved this far relative to a tool (a weld that does not
+    hold, or a contact grasp that slips)."""
+
+
+@dc.dataclass
 class Scenario:
-    """Everything one simulation needs."""
+    """Everything one simulation needs.
+
+    Runs are deterministic: nothing here or in the simulation draws random numbers, so the
+    same scenario (and the same versions.json) gives a bit-identical log.npz; there is no
+    seed to set.
+    """
 
     station: StationConfig = dc.field(default_factory=StationConfig)
     duration: float = 2.0
@@ -149,37 +177,58 @@ class Scenario:
     sliding_mode: SlidingModeConfig = dc.field(default_factory=SlidingModeConfig)
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
     disturbance: DisturbanceConfig = dc.field(default_factory=DisturbanceConfig)
+    guards: GuardConfig = dc.field(default_factory=GuardConfig)
 
 
-def _check_keys(data, schema, path: str) -> None:
-    """Raise ScenarioError naming the first key of ``data`` that ``schema`` does not have."""
-    if not (dc.is_dataclass(schema) and isinstance(data, dict)):
-        return
-    hints = typing.get_type_hints(schema)
-    for key, value in data.items():
-        if key not in hints:
-            known = ", ".join(sorted(hints))
-            raise ScenarioError(f"{path}{key}: unknown key (known keys here: {known})")
-        _check_keys(value, hints[key], f"{path}{key}.")
+def _yaml_error(label: str, err: yaml.YAMLError) -> ScenarioError:
+    """One line: where the YAML broke and why."""
+    mark = getattr(err, "problem_mark", None)
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return ScenarioError(f"{label}: malformed YAML{at}: {problem}")
+
+
+def _key_paths(data, prefix: str = "") -> set[str]:
+    """Every dotted key path set in the YAML mapping ``data``."""
+    out: set[str] = set()
+    if isinstance(data, dict):
+        for key, value in data.items():
+            out.add(prefix + str(key))
+            out |= _key_paths(value, f"{prefix}{key}.")
+    return out
 
 
 def load_scenario(
     scenario_file: str | Path | None = None,
     scenario_name: str | None = None,
     scenario_text: str = "{}",
+    validate: bool = True,
 ) -> Scenario:
-    """Load ``scenario_name`` from ``scenario_file`` then apply the YAML ``scenario_text``."""
+    """Load ``scenario_name`` from ``scenario_file`` then apply the YAML ``scenario_text``.
+
+    Every key is checked against the schema, every value's type before Drake parses it, and
+    the resolved scenario with ``validate.validate_scenario`` (``validate=False`` skips the
+    last, for tools that want to inspect a bad scenario). Errors are ScenarioErrors that name
+    the source (``file[name]`` or ``--scenario_text``) and the dotted field.
+    """
+    from dualarm_drake.validate import check_yaml_types, validate_scenario
+
     scenario = Scenario()
     sources: list[tuple[str, str, str | None]] = []
     if scenario_file is not None:
-        text = Path(scenario_file).read_text()
+        try:
+            text = Path(scenario_file).read_text()
+        except OSError as err:
+            raise ScenarioError(f"{scenario_file}: cannot read: {err.strerror}") from err
         sources.append((str(scenario_file), text, scenario_name))
     sources.append(("--scenario_text", scenario_text, None))
+    overridden: set[str] = set()
+    file_label = "--scenario_text"
     for label, text, child in sources:
         try:
             root = yaml.safe_load(text)
         except yaml.YAMLError as err:
-            raise ScenarioError(f"{label}: malformed YAML: {err}".splitlines()[0]) from err
+            raise _yaml_error(label, err) from err
         if root is None:
             root = {}
         if child is not None:
@@ -188,15 +237,26 @@ def load_scenario(
                 raise ScenarioError(f"{label}: no scenario named '{child}' (has: {names})")
             root = root[child]
             text = yaml.safe_dump({child: root})
+            label = file_label = f"{label}[{child}]"
         if not isinstance(root, dict):
             raise ScenarioError(f"{label}: a scenario must be a mapping of keys, got {root!r}")
-        _check_keys(root, Scenario, f"{label}: ")
+        check_yaml_types(root, label)
+        if child is None:
+            overridden = _key_paths(root)
         try:
             scenario = yaml_load_typed(
                 schema=Scenario, data=text, child_name=child, defaults=scenario
             )
         except Exception as err:  # Drake raises plain Runtime/Type/ValueErrors here.
             raise ScenarioError(f"{label}: {err}") from err
+    if validate:
+
+        def where(path: str) -> str:
+            hit = any(p == path or p.startswith(path + ".") or path.startswith(p + ".")
+                      or path.startswith(p + "[") for p in overridden)
+            return "--scenario_text" if hit else file_label
+
+        validate_scenario(scenario, where)
     return scenario
 
 

@@ -1,4 +1,9 @@
-"""simulate(scenario) -> Logs. No file I/O here."""
+"""simulate(scenario) -> Logs. No file I/O here.
+
+A run that goes wrong is not lost: a tripped guard (guards.py) or a solver error from
+``AdvanceTo`` ends it early with ``Logs.complete = False``, ``Logs.stop_reason`` (``"<guard>:
+<what> at t = <time> s"``) and the logs up to that moment.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +12,20 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import Simulator, SimulatorStatus
 
 from dualarm_drake.diagram import DualArmDiagram, make_diagram
+from dualarm_drake.guards import GuardMonitor
 from dualarm_drake.scenario import Scenario
+from dualarm_drake.validate import validate_scenario
+
+RUN_ERRORS = (RuntimeError, ArithmeticError, ValueError)
+"""Errors from ``AdvanceTo`` that end a run as incomplete (SAP not converging, a singular
+matrix, a NaN reaching Drake) rather than as a traceback; others are bugs and propagate."""
+
+
+class IncompleteRunError(RuntimeError):
+    """A run that had to be complete (``dualarm reproduce``) stopped early."""
 
 
 @dc.dataclass
@@ -20,7 +35,12 @@ class Logs:
     arrays: dict[str, np.ndarray]
     complete: bool = True
     stop_reason: str = ""
+    """Why an incomplete run stopped: ``"<guard>: <what> at t = <time> s"``."""
     wall_time_s: float = 0.0
+    stopped_by: str = ""
+    """The guard that stopped the run (``non_finite``, ``joint_limit``, ``object_error``,
+    ``internal_force``, ``grasp_lost``) or ``solver``; empty for a complete run."""
+    stop_time_s: float | None = None
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.arrays[key]
@@ -36,12 +56,7 @@ class Logs:
 
 def collect_logs(built: DualArmDiagram, context) -> dict[str, np.ndarray]:
     """Read every logger into N x k arrays with a shared time vector ``t``."""
-    arrays: dict[str, np.ndarray] = {}
-    for name, logger in built.loggers.items():
-        log = logger.FindLog(context)
-        if "t" not in arrays:
-            arrays["t"] = np.array(log.sample_times())
-        arrays[name] = np.array(log.data().T)
+    arrays = built.read_logs(context)
     n = min(len(a) for a in arrays.values())
     arrays = {k: v[:n] for k, v in arrays.items()}
     if "s" in arrays:
@@ -52,22 +67,48 @@ def collect_logs(built: DualArmDiagram, context) -> dict[str, np.ndarray]:
 def simulate(
     scenario: Scenario,
     progress: Callable[[float, float], None] | None = None,
+    validate: bool = True,
 ) -> Logs:
-    """Run ``scenario`` for its duration and return its logs.
+    """Run ``scenario`` for its duration (or until a guard trips) and return its logs.
 
-    ``progress(t, duration)`` is called about every 0.5 s of simulated time.
+    The scenario is validated first (``validate.validate_scenario``; ``validate=False`` for a
+    caller that just did). ``progress(t, duration)`` is called about every 0.5 s of
+    simulated time.
     """
+    if validate:
+        validate_scenario(scenario, "scenario")
     built = make_diagram(scenario)
     simulator = Simulator(built.diagram)
-    simulator.Initialize()
+    context = simulator.get_mutable_context()
+    monitor = GuardMonitor(built, scenario, context)
+    simulator.set_monitor(monitor)
     start = time.perf_counter()
     step = 0.5
     t = 0.0
-    while t < scenario.duration - 1e-12:
-        t = min(scenario.duration, t + step)
-        simulator.AdvanceTo(t)
-        if progress is not None:
-            progress(t, scenario.duration)
+    error = None
+    try:
+        simulator.Initialize()
+        while monitor.trip is None and t < scenario.duration - 1e-12:
+            t = min(scenario.duration, t + step)
+            status = simulator.AdvanceTo(t)
+            if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+                break
+            if progress is not None:
+                progress(t, scenario.duration)
+    except RUN_ERRORS as err:
+        message = " ".join(str(err).split()) or type(err).__name__
+        error = (f"{type(err).__name__}: {message[:300]}", context.get_time())
     wall = time.perf_counter() - start
+    stopped = monitor.trip is not None or error is not None
+    if stopped and progress is not None:
+        progress(context.get_time(), scenario.duration)  # where it stopped
     arrays = collect_logs(built, simulator.get_context())
-    return Logs(arrays=arrays, wall_time_s=wall)
+    logs = Logs(arrays=arrays, wall_time_s=wall)
+    if monitor.trip is not None:
+        trip = monitor.trip
+        logs.complete, logs.stop_reason = False, trip.reason
+        logs.stopped_by, logs.stop_time_s = trip.guard, trip.time
+    elif error is not None:
+        logs.complete, logs.stopped_by, logs.stop_time_s = False, "solver", error[1]
+        logs.stop_reason = f"solver: {error[0]} at t = {error[1]:.6g} s"
+    return logs

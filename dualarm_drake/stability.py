@@ -83,17 +83,18 @@ def unmodelled_torque(
     Substituting the plant (eq. 8) into s' gives s' = -eta s - M^-1 K tanh(.) + M^-1 tau*
     with this tau*: the true tau_d + tau_end (eq. 8), less what the law did not apply as
     written (the internal-force feed-forward, torque saturation), plus any model error.
-    Alignment: the logged ``tau_law[k]`` is held over [t_k, t_k+1] (zero-order hold), so
-    qdd[k] = (v[k+1] - v[k]) / h at state k. Returns (tau_star (N-1, 14), Minv (N-1, 14, 14)).
+    Alignment: the logged ``tau_law[k]`` was computed from state k and is held over
+    [t_k, t_k+1] (zero-order hold), so qdd[k] = (v[k+1] - v[k]) / h at state k.
+    Returns (tau_star (N-1, 14), Minv (N-1, 14, 14)).
     """
     q, v, tau = (np.asarray(arrays[k], float) for k in ("q", "v", "tau_law"))
     n = len(q) - 1
     tau_star = np.empty((n, 14))
     Minv = np.empty((n, 14, 14))
     for k in range(n):
-        ev = model.evaluate(q[k], v[k])
+        ev = model.evaluate(q[k], v[k], split=False)
         qdd = (v[k + 1] - v[k]) / period
-        tau_star[k] = tau[k] - (ev.M @ qdd + ev.Cv + ev.G)
+        tau_star[k] = tau[k] - (ev.M @ qdd + ev.h)
         Minv[k] = np.linalg.inv(ev.M)
     return tau_star, Minv
 
@@ -118,12 +119,11 @@ def analyze(
     The comparison lemma (Theorem 2) only applies on an interval where the differential
     inequality holds, so on every interval of at least ``min_run_s`` where the assumption
     under eq. 36 holds, the bound of eq. 37 is restarted at the interval's start and V is
-    checked against it there. ``s`` is logged one tick late (it is the controller's held
-    state), so s[k + 1] belongs to state k. Returns (summary, series) where series has
-    ``t``, ``V``, ``assumption_holds`` and ``margin`` per state.
+    checked against it there. Returns (summary, series) where series has ``t``, ``V``,
+    ``assumption_holds`` and ``margin`` per state (the last sample has no qdd, so N - 1).
     """
     t = np.asarray(arrays["t"], float)
-    s = np.asarray(arrays["s"], float)[1:]  # s of state k, k = 0 .. N-2
+    s = np.asarray(arrays["s"], float)
     tau_star, Minv = unmodelled_torque(model, arrays, period)
     n = min(len(s), len(tau_star))
     s, tau_star, Minv, tk = s[:n], tau_star[:n], Minv[:n], t[:n]

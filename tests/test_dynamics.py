@@ -334,8 +334,9 @@ def test_task_space_dynamics_non_redundant(full_model: DualArmModel, rng) -> Non
         v[[2, 9]] = 0.0  # locked joints do not move
         full = full_model.evaluate(q, v)
         ev = ModelEval(
-            q=q, v=v[keep], M=full.M[np.ix_(keep, keep)], Cv=full.Cv[keep], G=full.G[keep],
-            p=full.p, R=full.R, J=full.J[:, keep], Jdot_v=full.Jdot_v,
+            q=q, v=v[keep], M=full.M[np.ix_(keep, keep)], h=full.h[keep], Cv=full.Cv[keep],
+            G=full.G[keep], p=full.p, R=full.R, J=full.J[:, keep], Jdot_v=full.Jdot_v,
+            blocks=full.blocks[:, :, [0, 1, 3, 4, 5, 6]],
         )
         if np.linalg.svd(ev.J, compute_uv=False)[-1] < 0.05:
             continue

@@ -183,7 +183,7 @@ def perturbed_run() -> dict:
     builder = DiagramBuilder()
     station = add_station(builder, config)
     plant = station.plant
-    evaluator = builder.AddSystem(ModelEvaluator(station, DualArmModel(config)))
+    evaluator = builder.AddSystem(ModelEvaluator(station, DualArmModel(config), split=True))
     builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
     sensing = builder.AddSystem(WristSensing(station, TOOL_MASS))
     builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)

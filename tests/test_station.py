@@ -44,8 +44,7 @@ def test_gravity_compensation_hold():
     built = make_diagram(scenario)
     sim = Simulator(built.diagram)
     sim.AdvanceTo(1.0)
-    ctx = sim.get_context()
-    logs = {k: v.FindLog(ctx).data().T for k, v in built.loggers.items()}
+    logs = built.read_logs(sim.get_context())
     p = logs["p_obj"]
     assert np.linalg.norm(p - p[0], axis=1).max() < 1e-3
     weight = scenario.station.object_mass * 9.8

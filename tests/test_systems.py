@@ -62,9 +62,11 @@ def test_circle_starts_at_object_and_closes():
 def test_trajectory_system_ports():
     X_WO = RigidTransform([0.2, 0.0, 0.8])
     X_WT = [RigidTransform([0.2, -0.075, 0.8]), RigidTransform([0.2, 0.075, 0.8])]
-    traj = ObjectTrajectory(TrajectoryConfig(), X_WO, X_WT)
+    traj = ObjectTrajectory(TrajectoryConfig(), X_WO, X_WT, lookahead=1e-3)
     ctx = traj.CreateDefaultContext()
-    ctx.SetTime(2.5)
+    ctx.SetTime(2.499)
+    # The outputs at t are the targets of t + lookahead.
+    np.testing.assert_allclose(traj.p_obj_d.Eval(ctx), traj.object_motion(2.5)[0])
     sizes = {traj.get_output_port(i).get_name(): traj.get_output_port(i).size()
              for i in range(traj.num_output_ports())}
     assert sizes == {"p_obj_d": 3, "v_obj_d": 3, "a_obj_d": 3, "ee_pose_d": 24,
@@ -154,7 +156,7 @@ def test_sliding_mode_ports_and_hold(model):
     ctx = smc.CreateDefaultContext()
     np.testing.assert_allclose(smc.torque.Eval(ctx), ev.G)  # starts at the model's gravity
     names = [smc.get_input_port(i).get_name() for i in range(smc.num_input_ports())]
-    assert names == ["q_d", "v_d", "a_d", "tau_ff", "model"]
+    assert names == ["refs", "model"]
     with pytest.raises(ValueError, match="unknown sliding-mode law"):
         SlidingModeController(SlidingModeConfig(), "pid", ev.M, 1e-3)
 

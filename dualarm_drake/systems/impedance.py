@@ -35,7 +35,12 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from dualarm_drake.dynamics import ModelEval
-from dualarm_drake.kinematics import damped_pinv, pose_error, rotation_exp
+from dualarm_drake.kinematics import (
+    cross_rows,
+    damped_pinv_blocks,
+    pose_error_batch,
+    rotation_exp,
+)
 from dualarm_drake.scenario import ImpedanceConfig, SlidingModeConfig
 
 
@@ -43,7 +48,8 @@ class ObjectImpedance(LeafSystem):
     """Inputs: ``ee_pose_d`` (24), ``ee_twist_d`` (12), ``ee_accel_d`` (12), ``F_eI`` (12),
     ``F_d`` (12), ``model``. State: xi, xi' (24), updated every control period.
     Outputs: ``q_d``, ``v_d``, ``a_d`` (14 each), ``tau_ff`` (14: J^T F_eId, the desired
-    internal wrench of the unified model eq. 19), ``F_eId`` (12), ``xi`` (12).
+    internal wrench of the unified model eq. 19), ``refs`` (56: those four stacked, what the
+    sliding-mode law reads), ``F_eId`` (12), ``xi`` (12).
 
     ``use_impedance=False`` is the IFC baseline: xi stays 0 and F_eI is ignored.
     """
@@ -64,7 +70,6 @@ class ObjectImpedance(LeafSystem):
         self._F_eId = np.asarray(config.F_eId, float)
         self._use = use_impedance
         self._feedforward = use_impedance and config.internal_force_feedforward
-        self._zero14 = np.zeros(14)
         self._q_rest = np.asarray(q_rest, float)
         self._g_null = servo.null_space_gain
         self._sigma0, self._lam = servo.pinv_sigma0, servo.pinv_lambda_max
@@ -80,7 +85,12 @@ class ObjectImpedance(LeafSystem):
         self._refs = self.DeclareCacheEntry(
             "joint references",
             _producer(self._calc_refs),
-            {self.all_input_ports_ticket(), self.xd_ticket()},
+            {self.input_port_ticket(port.get_index()) for port in (
+                self.ee_pose_d, self.ee_twist_d, self.ee_accel_d, self.F_eI, self.F_d, self.model
+            )} | {self.xd_ticket()},
+        )
+        self.refs = self.DeclareVectorOutputPort(
+            "refs", 56, self._slicer(0, 56), {self._refs.ticket()}
         )
         for name, lo in (("q_d", 0), ("v_d", 14), ("a_d", 28), ("tau_ff", 42)):
             port = self.DeclareVectorOutputPort(
@@ -117,40 +127,50 @@ class ObjectImpedance(LeafSystem):
 
     def compliant_reference(self, context: Context):
         """X_c = X_d (+) xi and its rates: (p (2,3), R (2,3,3), twist (12), accel (12))."""
-        pose = self.ee_pose_d.Eval(context)
-        twist = self.ee_twist_d.Eval(context).copy()
-        accel = self.ee_accel_d.Eval(context).copy()
-        p = np.stack([pose[0:3], pose[12:15]])
-        R = np.stack([pose[3:12].reshape(3, 3), pose[15:24].reshape(3, 3)])
+        pose = self.ee_pose_d.Eval(context).reshape(2, 12)
+        twist = self.ee_twist_d.Eval(context)
+        accel = self.ee_accel_d.Eval(context)
+        p = pose[:, :3]
+        R = pose[:, 3:].reshape(2, 3, 3)
         if self._use:
             x = context.get_discrete_state(self._state).value()
             xi, xi_dot = x[:12], x[12:]
-            for k in range(2):
-                p[k] += xi[6 * k : 6 * k + 3]
-                R[k] = rotation_exp(xi[6 * k + 3 : 6 * k + 6]) @ R[k]
-            twist += xi_dot
-            accel += self._xi_ddot(context, xi, xi_dot)
+            xi2 = xi.reshape(2, 6)
+            p = p + xi2[:, :3]
+            if xi2[:, 3:].any():  # orientation offsets only arise from moment errors or F_d
+                R = np.array([rotation_exp(xi2[k, 3:]) @ R[k] for k in range(2)])
+            twist = twist + xi_dot
+            accel = accel + self._xi_ddot(context, xi, xi_dot)
         return p, R, twist, accel
 
     def _calc_refs(self, context: Context, value) -> None:
         ev: ModelEval = self.model.Eval(context)
         p_c, R_c, twist_c, accel_c = self.compliant_reference(context)
-        J_pinv = damped_pinv(ev.J, self._sigma0, self._lam)
-        e = J_pinv @ pose_error(p_c, R_c, ev.p, ev.R)
+        pinv = damped_pinv_blocks(ev.blocks, self._sigma0, self._lam)  # (2, 7, 6)
+        # Columns: pose error, reference twist, reference acceleration less Jdot qdot.
+        rhs = np.stack(
+            [pose_error_batch(p_c, R_c, ev.p, ev.R),
+             twist_c.reshape(2, 6),
+             (accel_c - ev.Jdot_v).reshape(2, 6)],
+            axis=2,
+        )
+        mapped = pinv @ rhs  # (2, 7, 3)
+        e = mapped[:, :, 0].ravel()
         if self._g_null:
-            dq = self._q_rest - ev.q
-            e += self._g_null * (dq - J_pinv @ (ev.J @ dq))
-        v_d = J_pinv @ twist_c
-        a_d = J_pinv @ (accel_c - ev.Jdot_v)
-        tau_ff = self._zero14
+            dq = (self._q_rest - ev.q).reshape(2, 7, 1)
+            e += self._g_null * (dq - pinv @ (ev.blocks @ dq)).ravel()
+        out = value.get_mutable_value()
+        out[0:14] = ev.q + e
+        out[14:28] = mapped[:, :, 1].ravel()
+        out[28:42] = mapped[:, :, 2].ravel()
         if self._feedforward:
             # F_eId is referred to the COM (eq. 13-14); at the tool point n = n_o - r x f.
-            W = self._F_eId.copy()
-            r_A = 0.5 * (ev.p[0] - ev.p[1])
-            W[3:6] -= np.cross(r_A, W[0:3])
-            W[9:12] -= np.cross(-r_A, W[6:9])
-            tau_ff = ev.J.T @ W
-        value.set_value(np.concatenate([ev.q + e, v_d, a_d, tau_ff]))
+            W = self._F_eId.reshape(2, 6).copy()
+            r = 0.5 * (ev.p[0] - ev.p[1]) * np.array([[1.0], [-1.0]])  # r_A, r_B
+            W[:, 3:] -= cross_rows(r, W[:, :3])
+            out[42:56] = (ev.blocks.transpose(0, 2, 1) @ W[:, :, None]).ravel()
+        else:
+            out[42:56] = 0.0
 
 
 def _producer(calc):

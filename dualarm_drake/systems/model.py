@@ -13,12 +13,14 @@ from dualarm_drake.station import Station
 class ModelEvaluator(LeafSystem):
     """plant_state -> model (ModelEval: M, C qdot, G, tool poses, J, Jdot qdot), q, v.
 
-    Output ports are cached, so every consumer in a tick reads one evaluation.
+    Output ports are cached, so every consumer in a tick reads one evaluation. ``split``
+    also fills ModelEval.Cv and .G separately (two more Drake calls; the hold needs G).
     """
 
-    def __init__(self, station: Station, model: DualArmModel) -> None:
+    def __init__(self, station: Station, model: DualArmModel, split: bool = False) -> None:
         super().__init__()
         self._model = model
+        self._split = split
         plant = station.plant
         nq = plant.num_positions()
         self._qi = np.asarray(station.q_index)
@@ -38,30 +40,13 @@ class ModelEvaluator(LeafSystem):
 
     def _calc_model(self, context: Context, out: Value) -> None:
         x = self.plant_state.Eval(context)
-        out.set_value(self._model.evaluate(x[self._qi], x[self._vi]))
+        out.set_value(self._model.evaluate(x[self._qi], x[self._vi], self._split))
 
     def _calc_q(self, context: Context, out: BasicVector) -> None:
         out.SetFromVector(self.plant_state.Eval(context)[self._qi])
 
     def _calc_v(self, context: Context, out: BasicVector) -> None:
         out.SetFromVector(self.plant_state.Eval(context)[self._vi])
-
-
-class ObjectState(LeafSystem):
-    """plant_state -> p_obj (3): the simulated cube's COM in the world (ground truth)."""
-
-    def __init__(self, station: Station) -> None:
-        super().__init__()
-        plant = station.plant
-        self.plant_state = self.DeclareVectorInputPort(
-            "plant_state", plant.num_positions() + plant.num_velocities()
-        )
-        start = station.object_body.floating_positions_start() + 4  # after the quaternion
-        self._pi = np.arange(start, start + 3)
-        self.p_obj = self.DeclareVectorOutputPort("p_obj", 3, self._calc)
-
-    def _calc(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(self.plant_state.Eval(context)[self._pi])
 
 
 class GravityCompensation(LeafSystem):

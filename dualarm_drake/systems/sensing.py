@@ -15,7 +15,8 @@ from dualarm_drake.station import ARMS, Station
 class WristSensing(LeafSystem):
     """Inputs ``reaction_forces`` (plant) and ``model``; outputs F_A, F_B (6 each: the
     wrench each end-effector applies on the object, referred to its COM, world frame,
-    eq. 13-14), F_e (12), F_eI (12, eq. 16) and p_obj_est (3).
+    eq. 13-14), F_e (12), F_eI (12, eq. 16), p_obj_est (3), and ``bundle`` (27: all of them,
+    [F_A, F_B, F_eI, p_obj_est], so a single logger records them).
 
     The object's COM is estimated from the tool poses and the grasp offsets at q_start
     (the rigid grasp of eq. 17), not read from the simulator. All outputs share one cached
@@ -48,6 +49,9 @@ class WristSensing(LeafSystem):
                 self.input_port_ticket(self.model.get_index()),
             },
         )
+        self.bundle = self.DeclareVectorOutputPort(
+            "bundle", 27, self._slicer(0, 27), {self._bundle.ticket()}
+        )
         for name, lo, hi in (
             ("F_A", 0, 6), ("F_B", 6, 12), ("F_e", 0, 12), ("F_eI", 12, 24), ("p_obj_est", 24, 27)
         ):
@@ -65,10 +69,13 @@ class WristSensing(LeafSystem):
     def _calc(self, context: Context, value: AbstractValue) -> None:
         ev: ModelEval = self.model.Eval(context)
         forces = self.reaction_forces.Eval(context)
-        reaction = np.array([forces[j].get_coeffs() for j in self._joints])
-        p_o = 0.5 * (ev.p[0] + ev.R[0] @ self._p_TO[0] + ev.p[1] + ev.R[1] @ self._p_TO[1])
+        ja, jb = self._joints
+        reaction = np.concatenate([forces[ja].get_coeffs(), forces[jb].get_coeffs()])
+        p_o = (ev.p + (ev.R @ self._p_TO[:, :, None])[:, :, 0]).mean(axis=0)
         _, _, F_e = grasp.sensed_wrenches(
             reaction, ev.R, ev.p, p_o, self._tool_mass, self._gravity
         )
-        _, F_eI = grasp.split_wrench(F_e)
-        value.set_value(np.concatenate([F_e, F_eI, p_o]))
+        out = value.get_mutable_value()
+        out[0:12] = F_e
+        out[12:24] = grasp.INTERNAL_PROJECTOR @ F_e
+        out[24:27] = p_o

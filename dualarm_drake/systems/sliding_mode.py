@@ -10,9 +10,10 @@ K is per joint: SMIC's K = diag(k) [rad/s^2] sits inside M; MSMIC's K = diag(k_i
 same K in both, MSMIC's tanh argument K M^-1 s / epsilon is huge on the light wrist joints and
 the discrete loop at 1 ms chatters: DESIGN.md section 6-7.)
 
-The torque is computed at each control tick from the state sampled at that tick and held
-(zero-order hold) until the next: one control period of computational delay, as on a real
-1 kHz controller. It is saturated at the iiwa14's effort limits, as the drives (and the
+The torque is computed at each control tick and held (zero-order hold) until the next.
+Drake steps the discrete plant before the controllers' updates at the same time, so the
+state a tick sees is the one its torque is applied from: no computational delay
+(tests/test_timing.py). It is saturated at the iiwa14's effort limits, as the drives (and the
 plant, which clips actuation) would; the logged torque is therefore the applied one.
 """
 
@@ -28,6 +29,8 @@ from dualarm_drake.scenario import SlidingModeConfig
 
 LAWS = ("smic_sgn", "msmic_tanh")
 EFFORT_LIMITS_14 = np.tile(EFFORT_LIMITS_ARRAY, 2)
+HELD = ("torque", "s", "tau_law", "q_d_used", "v_d_used")
+"""The held outputs, one discrete-state group each (so Drake serves them without Python)."""
 
 
 def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) -> np.ndarray:
@@ -38,9 +41,9 @@ def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) ->
 
 
 class SlidingModeController(LeafSystem):
-    """Inputs ``q_d``, ``v_d``, ``a_d``, ``tau_ff`` (14 each), ``model``; outputs ``torque``
-    (14, applied: law + tau_ff, saturated), ``tau_law`` (14, eq. 26/29 alone) and
-    ``s`` (14, the sliding variable of the last tick), both held between ticks."""
+    """Inputs ``refs`` (56: q_d, v_d, a_d, tau_ff, 14 each) and ``model``; held outputs
+    ``torque`` (14, applied: law + tau_ff, saturated), ``s`` (14), ``tau_law`` (14, eq. 26/29
+    alone) and ``q_d_used`` / ``v_d_used`` (the references of the last tick)."""
 
     def __init__(
         self,
@@ -49,6 +52,7 @@ class SlidingModeController(LeafSystem):
         M_start: np.ndarray,
         period: float,
         tau_start: np.ndarray | None = None,
+        q_start: np.ndarray | None = None,
     ) -> None:
         super().__init__()
         if law not in LAWS:
@@ -58,33 +62,18 @@ class SlidingModeController(LeafSystem):
         self._eta = float(config.eta)
         self._eps = float(config.epsilon)
         self._K = switching_gains(config, law, M_start)
-        self.q_d = self.DeclareVectorInputPort("q_d", 14)
-        self.v_d = self.DeclareVectorInputPort("v_d", 14)
-        self.a_d = self.DeclareVectorInputPort("a_d", 14)
-        self.tau_ff = self.DeclareVectorInputPort("tau_ff", 14)
+        self._K_over_eps = self._K / self._eps
+        self.refs = self.DeclareVectorInputPort("refs", 56)
         self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
         # Start from tau_start (gravity of the model at q_start) so the first tick is not a drop.
-        x0 = np.zeros(42)
-        if tau_start is not None:
-            x0[:14] = tau_start
-            x0[28:] = tau_start
-        self._state = self.DeclareDiscreteState(x0)
+        tau0 = np.zeros(14) if tau_start is None else np.asarray(tau_start, float)
+        q0 = np.zeros(14) if q_start is None else np.asarray(q_start, float)
+        initial = {"torque": tau0, "s": np.zeros(14), "tau_law": tau0, "q_d_used": q0,
+                   "v_d_used": np.zeros(14)}
+        self._groups = [self.DeclareDiscreteState(initial[name]) for name in HELD]
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.torque = self.DeclareVectorOutputPort(
-            "torque", 14,
-            lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[:14]),
-            {self.xd_ticket()},
-        )
-        self.s = self.DeclareVectorOutputPort(
-            "s", 14,
-            lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[14:28]),
-            {self.xd_ticket()},
-        )
-        self.tau_law = self.DeclareVectorOutputPort(
-            "tau_law", 14,
-            lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[28:]),
-            {self.xd_ticket()},
-        )
+        for name, group in zip(HELD, self._groups, strict=True):
+            setattr(self, name, self.DeclareStateOutputPort(name, group))
 
     @property
     def K(self) -> np.ndarray:
@@ -99,18 +88,18 @@ class SlidingModeController(LeafSystem):
         de = v_d - ev.v
         s = de + self._Lambda * e
         if self._law == "smic_sgn":
-            qdd_u = a_d + self._Lambda * de + self._K * np.sign(s)
-            tau = ev.M @ qdd_u + ev.Cv + ev.G
+            tau = ev.M @ (a_d + self._Lambda * de + self._K * np.sign(s)) + ev.h
         else:
-            qdd_u = a_d + self._Lambda * de + self._eta * s
             Minv_s = np.linalg.solve(ev.M, s)
-            tau = ev.M @ qdd_u + ev.Cv + ev.G + self._K * np.tanh(self._K * Minv_s / self._eps)
+            tau = (ev.M @ (a_d + self._Lambda * de + self._eta * s) + ev.h
+                   + self._K * np.tanh(self._K_over_eps * Minv_s))
         return tau, s
 
     def _update(self, context: Context, state) -> None:
         ev: ModelEval = self.model.Eval(context)
-        tau, s = self.torque_law(
-            ev, self.q_d.Eval(context), self.v_d.Eval(context), self.a_d.Eval(context)
-        )
-        applied = np.clip(tau + self.tau_ff.Eval(context), -EFFORT_LIMITS_14, EFFORT_LIMITS_14)
-        state.get_mutable_vector(self._state).SetFromVector(np.concatenate([applied, s, tau]))
+        refs = self.refs.Eval(context)
+        q_d, v_d = refs[0:14], refs[14:28]
+        tau, s = self.torque_law(ev, q_d, v_d, refs[28:42])
+        applied = np.clip(tau + refs[42:56], -EFFORT_LIMITS_14, EFFORT_LIMITS_14)
+        for group, value in zip(self._groups, (applied, s, tau, q_d, v_d), strict=True):
+            state.get_mutable_vector(group).SetFromVector(value)

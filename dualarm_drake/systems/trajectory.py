@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from dualarm_drake.scenario import TrajectoryConfig
 
@@ -39,6 +40,25 @@ def circle_point(
     return p, v, a
 
 
+def _bundle_outputs(system: LeafSystem, layout: dict[str, int], calc) -> dict:
+    """One time-dependent cache entry computed by ``calc(t)`` (concatenated in ``layout``
+    order), served by one output port per entry of ``layout``: a single evaluation per tick."""
+    size = sum(layout.values())
+    cache = system.DeclareCacheEntry(
+        "sample", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(size)),
+                                calc=lambda c, v: v.set_value(calc(c))),
+        {system.time_ticket()},
+    )
+    ports, lo = {}, 0
+    for name, n in layout.items():
+        def out(context, o, lo=lo, hi=lo + n):
+            o.SetFromVector(cache.Eval(context)[lo:hi])
+
+        ports[name] = system.DeclareVectorOutputPort(name, n, out, {cache.ticket()})
+        lo += n
+    return ports
+
+
 class ObjectTrajectory(LeafSystem):
     """Time -> desired object and end-effector motion (eq. 17-18, 38).
 
@@ -46,24 +66,35 @@ class ObjectTrajectory(LeafSystem):
     ``ee_pose_d`` (24: per arm p (3) then R (9, row-major)), ``ee_twist_d`` (12) and
     ``ee_accel_d`` (12) of both tools, [linear; angular] per arm. The object orientation is
     constant (R_o = its initial orientation), so the tools translate with the object.
+
+    ``lookahead``: the outputs at context time t are the targets of t + lookahead. Drake
+    steps the discrete plant before the controllers' updates at the same time, so a
+    controller tick at t sees the plant state of t + time_step (measured; see diagram.py),
+    and its targets must be those of that time.
     """
 
+    LAYOUT = {"p_obj_d": 3, "v_obj_d": 3, "a_obj_d": 3, "ee_pose_d": 24, "ee_twist_d": 12,
+              "ee_accel_d": 12}
+
     def __init__(
-        self, config: TrajectoryConfig, X_WO: RigidTransform, X_WT: list[RigidTransform]
+        self,
+        config: TrajectoryConfig,
+        X_WO: RigidTransform,
+        X_WT: list[RigidTransform],
+        lookahead: float = 0.0,
     ) -> None:
         super().__init__()
         if config.kind not in ("circle", "hold"):
             raise ValueError(f"trajectory.kind: ObjectTrajectory cannot do '{config.kind}'")
         self._config = config
+        self._lookahead = lookahead
         self._p0 = X_WO.translation().copy()
         self._r = np.array([X.translation() - self._p0 for X in X_WT])
         self._R = np.concatenate([X.rotation().matrix().ravel() for X in X_WT])
-        self.p_obj_d = self.DeclareVectorOutputPort("p_obj_d", 3, self._calc_p)
-        self.v_obj_d = self.DeclareVectorOutputPort("v_obj_d", 3, self._calc_v)
-        self.a_obj_d = self.DeclareVectorOutputPort("a_obj_d", 3, self._calc_a)
-        self.ee_pose_d = self.DeclareVectorOutputPort("ee_pose_d", 24, self._calc_pose)
-        self.ee_twist_d = self.DeclareVectorOutputPort("ee_twist_d", 12, self._calc_twist)
-        self.ee_accel_d = self.DeclareVectorOutputPort("ee_accel_d", 12, self._calc_accel)
+        for name, port in _bundle_outputs(
+            self, self.LAYOUT, lambda c: self.sample(c.get_time() + self._lookahead)
+        ).items():
+            setattr(self, name, port)
 
     def object_motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired object COM position, velocity, acceleration at time t."""
@@ -71,54 +102,40 @@ class ObjectTrajectory(LeafSystem):
             return self._p0.copy(), np.zeros(3), np.zeros(3)
         return circle_point(t, self._p0, self._config.radius, self._config.period)
 
-    def _calc_p(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(self.object_motion(context.get_time())[0])
-
-    def _calc_v(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(self.object_motion(context.get_time())[1])
-
-    def _calc_a(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(self.object_motion(context.get_time())[2])
-
-    def _calc_pose(self, context: Context, out: BasicVector) -> None:
-        p = self.object_motion(context.get_time())[0]
-        v = out.get_mutable_value()
-        for k in range(2):
-            v[12 * k : 12 * k + 3] = p + self._r[k]
-            v[12 * k + 3 : 12 * k + 12] = self._R[9 * k : 9 * k + 9]
-
-    def _calc_twist(self, context: Context, out: BasicVector) -> None:
-        vel = self.object_motion(context.get_time())[1]
-        out.SetFromVector(np.concatenate([vel, np.zeros(3), vel, np.zeros(3)]))
-
-    def _calc_accel(self, context: Context, out: BasicVector) -> None:
-        acc = self.object_motion(context.get_time())[2]
-        out.SetFromVector(np.concatenate([acc, np.zeros(3), acc, np.zeros(3)]))
+    def sample(self, t: float) -> np.ndarray:
+        """Every output at time t, concatenated in ``LAYOUT`` order."""
+        p, v, a = self.object_motion(t)
+        z3 = np.zeros(3)
+        return np.concatenate(
+            [p, v, a, p + self._r[0], self._R[:9], p + self._r[1], self._R[9:],
+             v, z3, v, z3, a, z3, a, z3]
+        )
 
 
 class JointSineTrajectory(LeafSystem):
     """Joint references for the disturbance test (Figs. 17-19): every joint holds q_start but
     ``joint``, which tracks offset + amplitude sin(omega t) with its exact rates.
 
-    Outputs ``q_d``, ``v_d``, ``a_d`` (14 each) and ``tau_ff`` (14 zeros: no internal force),
-    the same ports the object impedance feeds to the sliding-mode law.
+    Output ``refs`` (56): [q_d, v_d, a_d, tau_ff = 0 (no internal force)], what the object
+    impedance feeds to the sliding-mode law; ``lookahead`` as in ``ObjectTrajectory``.
     """
 
-    def __init__(self, config: TrajectoryConfig, q_start: np.ndarray) -> None:
+    def __init__(
+        self, config: TrajectoryConfig, q_start: np.ndarray, lookahead: float = 0.0
+    ) -> None:
         super().__init__()
         if not 0 <= config.joint < 14:
             raise ValueError(f"trajectory.joint: {config.joint} is not a joint index 0..13")
         if config.offset not in ("q_start", "zero"):
             raise ValueError(f"trajectory.offset: '{config.offset}' is not q_start or zero")
         self._config = config
+        self._lookahead = lookahead
         self._q0 = np.asarray(q_start, float).copy()
         self._offset = self._q0[config.joint] if config.offset == "q_start" else 0.0
-        self.q_d = self.DeclareVectorOutputPort("q_d", 14, self._calc_q)
-        self.v_d = self.DeclareVectorOutputPort("v_d", 14, self._calc_v)
-        self.a_d = self.DeclareVectorOutputPort("a_d", 14, self._calc_a)
-        self.tau_ff = self.DeclareVectorOutputPort(
-            "tau_ff", 14, lambda c, o: o.SetFromVector(np.zeros(14))
-        )
+        for name, port in _bundle_outputs(
+            self, {"refs": 56}, lambda c: self.sample(c.get_time() + self._lookahead),
+        ).items():
+            setattr(self, name, port)
 
     def joint_motion(self, t: float) -> tuple[float, float, float]:
         """Desired position, velocity and acceleration of the driven joint."""
@@ -130,16 +147,9 @@ class JointSineTrajectory(LeafSystem):
             -c.amplitude * w * w * np.sin(w * t),
         )
 
-    def _calc(self, context: Context, out: BasicVector, which: int, hold: np.ndarray) -> None:
-        v = hold.copy()
-        v[self._config.joint] = self.joint_motion(context.get_time())[which]
-        out.SetFromVector(v)
-
-    def _calc_q(self, context: Context, out: BasicVector) -> None:
-        self._calc(context, out, 0, self._q0)
-
-    def _calc_v(self, context: Context, out: BasicVector) -> None:
-        self._calc(context, out, 1, np.zeros(14))
-
-    def _calc_a(self, context: Context, out: BasicVector) -> None:
-        self._calc(context, out, 2, np.zeros(14))
+    def sample(self, t: float) -> np.ndarray:
+        """[q_d, v_d, a_d, tau_ff = 0] at time t."""
+        out = np.concatenate([self._q0, np.zeros(42)])
+        for k, value in enumerate(self.joint_motion(t)):
+            out[14 * k + self._config.joint] = value
+        return out

@@ -1,0 +1,185 @@
+"""Run-time guards: a Simulator monitor that stops a run gone wrong, with the reason and time.
+
+``GuardMonitor`` is installed by ``simulate`` with ``Simulator.set_monitor``. Drake calls it
+after ``Initialize`` and after every plant step; it reads the plant state, the applied
+actuation and the sensing outputs from the diagram context (nothing in the diagram changes)
+and returns ``EventStatus.ReachedTermination`` when a guard trips, so ``AdvanceTo`` returns
+early with every logger holding its samples up to that moment.
+
+Guards (bounds from ``Scenario.guards``, ``GuardConfig``):
+
+- ``non_finite``: a NaN/inf in the plant state or the applied torque. Checked every plant
+  step and always, even with ``guards.enabled: false``: such a result is never meaningful.
+- every control tick, when ``guards.enabled``:
+  - ``joint_limit``: a joint within ``joint_limit_margin_rad`` of its position limit (margin 0:
+    at the limit, to 1e-6 rad; the SAP plant holds joints at their limits, so reaching one
+    means the controller is no longer tracking);
+  - ``object_error``: the cube farther than ``max_object_error_m`` from its desired path
+    (tracking controllers with an object trajectory: circle or hold);
+  - ``internal_force``: the force part of either arm's internal force F_eI (eq. 16) above
+    ``max_internal_force_N``;
+  - ``grasp_lost``: a sensed wrist force (the weld constraint's force on the cube) above
+    ``max_weld_force_N``, or the cube moved more than ``max_grasp_slip_m`` relative to a tool
+    since the start (a weld that does not hold; in a contact grasp, slip).
+
+A trip's reason reads ``"<guard>: <what> at t = <time> s"``.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pydrake.systems.framework import Context, EventStatus
+
+from dualarm_drake.scenario import Scenario
+
+if TYPE_CHECKING:
+    from dualarm_drake.diagram import DualArmDiagram
+
+JOINT_NAMES = tuple(f"{arm}{i}" for arm in "AB" for i in range(1, 8))
+LIMIT_TOL_RAD = 1e-6
+"""A joint "reaches" its limit within this (the SAP limit constraint is compliant)."""
+
+
+@dc.dataclass
+class Trip:
+    """A tripped guard: which, what it saw, and the simulated time [s]."""
+
+    guard: str
+    what: str
+    time: float
+
+    @property
+    def reason(self) -> str:
+        """``"<guard>: <what> at t = <time> s"``."""
+        return f"{self.guard}: {self.what} at t = {self.time:.6g} s"
+
+
+class GuardMonitor:
+    """``Simulator.set_monitor`` callable checking ``scenario.guards`` on ``built``'s context.
+
+    ``trip`` holds the first tripped guard (None while the run is healthy).
+    """
+
+    def __init__(self, built: DualArmDiagram, scenario: Scenario,
+                 root_context: Context) -> None:
+        self.config = scenario.guards
+        self.trip: Trip | None = None
+        self._diagram = built.diagram
+        station = built.station
+        plant = self._plant = station.plant
+        self._pc = plant.GetMyContextFromRoot(root_context)
+        self._actuation = plant.get_actuation_input_port()
+        nq = plant.num_positions()
+        names = plant.GetPositionNames(add_model_instance_prefix=True, always_add_suffix=False)
+        vnames = plant.GetVelocityNames(add_model_instance_prefix=True, always_add_suffix=False)
+        for k, (i, j) in enumerate(zip(station.q_index, station.v_index, strict=True)):
+            names[i] = vnames[j] = JOINT_NAMES[k]
+        self._state_names = [f"q[{n}]" for n in names] + [f"v[{n}]" for n in vnames]
+        self._nq = nq
+        self._qi = np.asarray(station.q_index)
+        self._upper = plant.GetPositionUpperLimits()[self._qi]
+        self._lower = plant.GetPositionLowerLimits()[self._qi]
+        self._period = scenario.control_period
+        self._tick = -1
+        # Signals are found by system and port name, so the guards do not depend on how
+        # the diagram is wired; ``armed`` lists the guards this diagram can evaluate.
+        d = built.diagram
+        self._obj = station.object_body
+        self._F = self._p_obj_d = None
+        if self._obj is not None and d.HasSubsystemNamed("sensing"):
+            sensing = d.GetSubsystemByName("sensing")
+            sc = sensing.GetMyContextFromRoot(root_context)
+            self._F = [(sensing.GetOutputPort(n), sc) for n in ("F_eI", "F_A", "F_B")]
+        if self._obj is not None and d.HasSubsystemNamed("trajectory"):
+            traj = d.GetSubsystemByName("trajectory")
+            if traj.HasOutputPort("p_obj_d"):
+                self._p_obj_d = (traj.GetOutputPort("p_obj_d"),
+                                 traj.GetMyContextFromRoot(root_context))
+        self.armed = ["non_finite"]
+        if self.config.enabled:
+            self.armed.append("joint_limit")
+            if self._p_obj_d is not None:
+                self.armed.append("object_error")
+            if self._F is not None:
+                self.armed += ["internal_force", "grasp_lost (weld force)"]
+            if self._obj is not None:
+                self.armed.append("grasp_lost (slip)")
+        if self._obj is not None:
+            ctx = plant.CreateDefaultContext()
+            X_WO = plant.EvalBodyPoseInWorld(ctx, self._obj)
+            self._tools = [station.tools[a] for a in ("iiwa_a", "iiwa_b")]
+            self._p_TO = [(plant.EvalBodyPoseInWorld(ctx, t).inverse() @ X_WO).translation()
+                          for t in self._tools]
+
+    def __call__(self, root_context: Context) -> EventStatus:
+        """The monitor: Succeeded, or ReachedTermination with the trip's reason."""
+        if self.trip is None:
+            self.trip = self.check(root_context.get_time())
+        if self.trip is None:
+            return EventStatus.Succeeded()
+        return EventStatus.ReachedTermination(self._diagram, self.trip.reason)
+
+    def check(self, t: float) -> Trip | None:
+        """The first guard that trips at the context's current state (time ``t``), or None."""
+        x = self._plant.GetPositionsAndVelocities(self._pc)
+        if not np.isfinite(x).all():
+            i = int(np.flatnonzero(~np.isfinite(x))[0])
+            return Trip("non_finite", f"plant state {self._state_names[i]} is {x[i]}", t)
+        tau = self._actuation.Eval(self._pc)
+        if not np.isfinite(tau).all():
+            i = int(np.flatnonzero(~np.isfinite(tau))[0])
+            return Trip("non_finite", f"torque[{JOINT_NAMES[i]}] is {tau[i]}", t)
+        if not self.config.enabled:
+            return None
+        tick = int(round(t / self._period))
+        if tick <= self._tick or abs(t - tick * self._period) > 1e-6 * self._period:
+            return None  # bounds once per control tick
+        self._tick = tick
+        return self._check_bounds(x[: self._nq][self._qi], t)
+
+    def _check_bounds(self, q: np.ndarray, t: float) -> Trip | None:
+        g = self.config
+        reach = g.joint_limit_margin_rad + LIMIT_TOL_RAD
+        hit = (q >= self._upper - reach) | (q <= self._lower + reach)
+        if hit.any():
+            i = int(np.flatnonzero(hit)[0])
+            within = "reached its limit" if not g.joint_limit_margin_rad else (
+                f"came within guards.joint_limit_margin_rad = {g.joint_limit_margin_rad:g} "
+                "of its limit")
+            return Trip("joint_limit", f"joint {JOINT_NAMES[i]} at {q[i]:.4f} rad {within} "
+                        f"(limits [{self._lower[i]:.4f}, {self._upper[i]:.4f}] rad)", t)
+        if self._obj is None:
+            return None
+        plant, pc = self._plant, self._pc
+        X_WO = plant.EvalBodyPoseInWorld(pc, self._obj)
+        if self._p_obj_d is not None:
+            port, ctx = self._p_obj_d
+            err = float(np.linalg.norm(X_WO.translation() - port.Eval(ctx)))
+            if not err <= g.max_object_error_m:
+                return Trip("object_error", f"the cube is {err:.4g} m from its desired path "
+                            f"(guards.max_object_error_m = {g.max_object_error_m:g})", t)
+        if self._F is not None:
+            (p_eI, sc), (p_A, _), (p_B, _) = self._F
+            F_eI = p_eI.Eval(sc)
+            for k, arm in enumerate("AB"):
+                f = float(np.linalg.norm(F_eI[6 * k : 6 * k + 3]))
+                if not f <= g.max_internal_force_N:
+                    return Trip("internal_force", f"arm {arm}'s internal force |F_eI| is "
+                                f"{f:.4g} N (guards.max_internal_force_N = "
+                                f"{g.max_internal_force_N:g})", t)
+            for arm, port in (("A", p_A), ("B", p_B)):
+                f = float(np.linalg.norm(port.Eval(sc)[:3]))
+                if not f <= g.max_weld_force_N:
+                    return Trip("grasp_lost", f"arm {arm}'s wrist (weld) force is {f:.4g} N "
+                                f"(guards.max_weld_force_N = {g.max_weld_force_N:g})", t)
+        for arm, tool, p_TO in zip("AB", self._tools, self._p_TO, strict=True):
+            p = (plant.EvalBodyPoseInWorld(pc, tool).inverse() @ X_WO).translation()
+            slip = float(np.linalg.norm(p - p_TO))
+            if not slip <= g.max_grasp_slip_m:
+                return Trip("grasp_lost", f"the cube slipped {slip:.4g} m relative to arm "
+                            f"{arm}'s tool (guards.max_grasp_slip_m = {g.max_grasp_slip_m:g})",
+                            t)
+        return None

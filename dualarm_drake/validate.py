@@ -1,0 +1,425 @@
+"""Scenario validation before anything is built: types, dimensions, signs, timing, reach.
+
+``validate_scenario(scenario, source)`` raises ``ScenarioError`` with one line that names the
+source (file and scenario name, or ``--scenario_text``), the dotted field and what is wrong::
+
+    diagrams/x.yaml[msmic_tanh]: sliding_mode.epsilon: must be positive, got -1
+
+``load_scenario`` calls it on every scenario it returns and ``simulate`` calls it again for
+Scenario objects built in code, so no path (CLI, scripts, reproduce, API) runs unchecked
+values. The checks, in order:
+
+- types: every field has its schema's type (numbers are numbers, lists are lists of numbers;
+  ``check_yaml_types`` does the same on the raw YAML before it is parsed, so the message can
+  name the field instead of Drake's "could not convert string to float");
+- dimensions: 3-vectors (gravity, bases, disturbance direction), 7-vectors (q_start_a/b),
+  12-vectors (impedance, arm A [x y z rx ry rz] then arm B), 14-vectors (Lambda,
+  switching_gain: joints A1..A7 then B1..B7);
+- signs: every number finite; durations, time steps, masses, sizes, eta, epsilon, Lambda and
+  the impedance mass M_m positive; the other gains non-negative (see ``_check_values``);
+- names: controller, trajectory kind and offset, contact approximation, disturbance arm;
+- timing: control_period a positive integer multiple of station.time_step (the controller's
+  periodic events must land on plant steps);
+- reach: q_start inside the joint limits; a joint_sine reference inside its joint's limits;
+  a circle followed by inverse kinematics of each arm's tool pose every 0.1 s (at most 0.1 rad
+  of circle angle per sample), damped least squares warm-started from the previous sample,
+  joints clamped to their limits (less the joint-limit guard's margin). About 0.1 s for the
+  paper's 10 s circle.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+import re
+import typing
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from dualarm_drake import iiwa_params as P
+from dualarm_drake.scenario import Scenario, ScenarioError
+
+CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
+TRAJECTORY_KINDS = ("circle", "hold", "joint_sine")
+JOINT_SINE_OFFSETS = ("q_start", "zero")
+ARMS = ("iiwa_a", "iiwa_b")
+WELD_APPROXIMATIONS = ("sap", "lagged")
+"""Discrete contact approximations that support weld constraints (DESIGN.md section 5)."""
+ALL_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
+JOINT_NAMES = tuple(f"{arm}{i}" for arm in "AB" for i in range(1, 8))
+AXIS_NAMES = tuple(f"{arm}.{ax}" for arm in "AB" for ax in ("x", "y", "z", "rx", "ry", "rz"))
+PERIOD_REL_TOL = 1e-9
+IK_SAMPLE_S = 0.1
+IK_MAX_ANGLE_STEP = 0.1
+IK_TOL_POS = 1e-4
+IK_TOL_ROT = 1e-3
+IK_MAX_ITER = 60
+IK_DAMPING = 1e-2
+
+# A callable giving the source label for a dotted field path (where the value came from).
+Where = Callable[[str], str]
+
+
+def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
+                      reach: bool = True) -> None:
+    """Raise ScenarioError naming ``source``, the field and the problem; None if runnable.
+
+    ``source`` is a label (``diagrams/x.yaml[name]``) or a function of the field path that
+    returns one (``load_scenario`` uses that to blame ``--scenario_text`` for overrides).
+    ``reach=False`` skips the inverse-kinematics workspace check.
+    """
+    where = source if callable(source) else (lambda _path, s=source: s)
+    check = _Checker(where)
+    check.types(scenario, Scenario, "")
+    _check_values(scenario, check)
+    if reach:
+        _check_reach(scenario, check)
+
+
+class _Checker:
+    """Raises one-line ScenarioErrors ``<source>: <field>: <problem>``."""
+
+    def __init__(self, where: Where) -> None:
+        self.where = where
+
+    def fail(self, path: str, problem: str, blame: Sequence[str] = ()) -> typing.NoReturn:
+        """Raise for ``path``; ``blame`` lists other fields the problem also depends on."""
+        labels = [self.where(p) for p in (path, *blame)]
+        # An override of any field involved is the likely culprit: name it first.
+        label = next((x for x in labels if x == "--scenario_text"), labels[0])
+        raise ScenarioError(f"{label}: {path}: {problem}")
+
+    # ---------------------------------------------------------------- types
+
+    def types(self, value, hint, path: str) -> None:
+        """Check ``value`` (dataclass instance, or raw YAML data) against the type ``hint``."""
+        if dc.is_dataclass(hint):
+            if isinstance(value, dict):
+                items = value.items()
+            elif isinstance(value, hint):
+                items = ((f.name, getattr(value, f.name)) for f in dc.fields(hint))
+            else:
+                self.fail(path.rstrip(".") or "scenario",
+                          f"must be a mapping of keys, got {_show(value)}")
+            hints = typing.get_type_hints(hint)
+            for key, item in items:
+                if key not in hints:
+                    known = ", ".join(sorted(hints))
+                    self.fail(f"{path}{key}", f"unknown key (known keys here: {known})")
+                self.types(item, hints[key], f"{path}{key}.")
+            return
+        path = path.rstrip(".")
+        origin = typing.get_origin(hint)
+        if origin is list:
+            if isinstance(value, (str, bytes, dict)) or not isinstance(
+                value, (Sequence, np.ndarray)
+            ):
+                self.fail(path, f"must be a list of numbers, got {_show(value)}")
+            (inner,) = typing.get_args(hint)
+            for i, item in enumerate(value):
+                self.types(item, inner, f"{path}[{i}]")
+        elif hint is float:
+            if not _is_number(value):
+                self.fail(path, f"must be a number, got {_show(value)}")
+        elif hint is int:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                self.fail(path, f"must be an integer, got {_show(value)}")
+        elif hint is bool:
+            if not isinstance(value, (bool, np.bool_)):
+                self.fail(path, f"must be true or false, got {_show(value)}")
+        elif hint is str:
+            if not isinstance(value, str):
+                self.fail(path, f"must be a string, got {_show(value)}")
+
+    # ---------------------------------------------------------------- values
+
+    def finite(self, path: str, x) -> float:
+        x = float(x)
+        if not math.isfinite(x):
+            self.fail(path, f"must be finite, got {_num(x)}")
+        return x
+
+    def positive(self, path: str, x, why: str = "") -> float:
+        x = self.finite(path, x)
+        if not x > 0:
+            self.fail(path, f"must be positive{why}, got {_num(x)}")
+        return x
+
+    def non_negative(self, path: str, x, why: str = "") -> float:
+        x = self.finite(path, x)
+        if not x >= 0:
+            self.fail(path, f"must be >= 0{why}, got {_num(x)}")
+        return x
+
+    def vector(self, path: str, v, n: int, what: str = "") -> np.ndarray:
+        """``v`` as a length-``n`` finite array."""
+        if len(v) != n:
+            self.fail(path, f"must have {n} entries{what}, got {len(v)}")
+        out = np.asarray([float(x) for x in v])
+        for i, x in enumerate(out):
+            self.finite(f"{path}[{i}]", x)
+        return out
+
+    def one_of(self, path: str, x: str, options: Sequence[str], what: str = "") -> None:
+        if x not in options:
+            self.fail(path, f"unknown {what or 'value'} '{x}' (known: {', '.join(options)})")
+
+    def entries(self, path: str, v: np.ndarray, names: Sequence[str], strict: bool,
+                why: str) -> None:
+        """Every entry > 0 (``strict``) or >= 0; the message names the entry."""
+        for i, x in enumerate(v):
+            if not (x > 0 if strict else x >= 0):
+                rule = "positive" if strict else ">= 0"
+                self.fail(f"{path}[{i}]", f"must be {rule} ({names[i]}{why}), got {_num(x)}")
+
+
+_YAML11_FLOAT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+"""Numbers such as ``1e-3`` that YAML 1.1 (PyYAML) leaves as strings: no dot before the e."""
+
+
+def _is_number(x) -> bool:
+    """An int/float (not a bool), or a YAML 1.1 exponent string such as ``1e-3``."""
+    if isinstance(x, (bool, np.bool_)):
+        return False
+    if isinstance(x, (int, float, np.integer, np.floating)):
+        return True
+    return isinstance(x, str) and _YAML11_FLOAT.fullmatch(x.strip()) is not None
+
+
+def _show(x) -> str:
+    return repr(x) if isinstance(x, str) else str(x)
+
+
+def _num(x: float) -> str:
+    return f"{x:g}"
+
+
+def check_yaml_types(data: dict, source: str) -> None:
+    """Raise ScenarioError naming the first key of raw YAML ``data`` with a wrong type."""
+    _Checker(lambda _path: source).types(data, Scenario, "")
+
+
+# ------------------------------------------------------------------------------- values
+
+
+def _check_values(s: Scenario, c: _Checker) -> None:
+    """Dimensions, signs, names and timing of every field (module docstring)."""
+    st = s.station
+    c.one_of("controller", s.controller, CONTROLLERS, "controller")
+    c.positive("duration", s.duration)
+    ts = c.positive("station.time_step", st.time_step)
+    cp = c.positive("control_period", s.control_period)
+    ratio = cp / ts
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > PERIOD_REL_TOL * ratio:
+        c.fail("control_period",
+               f"must be a positive integer multiple of station.time_step = {_num(ts)} s, "
+               f"got {_num(cp)} s ({ratio:.6g} steps)", blame=("station.time_step",))
+    approx = st.discrete_contact_approximation
+    if st.with_object and approx not in WELD_APPROXIMATIONS:
+        c.fail("station.discrete_contact_approximation",
+               f"the cube's weld constraints need one of {', '.join(WELD_APPROXIMATIONS)}, "
+               f"got '{approx}'", blame=("station.with_object",))
+    c.one_of("station.discrete_contact_approximation", approx, ALL_APPROXIMATIONS,
+             "contact approximation")
+    c.vector("station.gravity", st.gravity, 3, " [m/s^2]")
+    c.vector("station.base_a", st.base_a, 3, " (x, y, z) [m]")
+    c.vector("station.base_b", st.base_b, 3, " (x, y, z) [m]")
+    margin = s.guards.joint_limit_margin_rad if s.guards.enabled else 0.0
+    for arm, q in (("a", st.q_start_a), ("b", st.q_start_b)):
+        path = f"station.q_start_{arm}"
+        q = c.vector(path, q, 7, " (joints 1..7) [rad]")
+        for i, (qi, lim) in enumerate(zip(q, P.POSITION_LIMITS, strict=True)):
+            name = f"{arm.upper()}{i + 1}"
+            if abs(qi) > lim:
+                c.fail(f"{path}[{i}]", f"joint {name} starts at {qi:.4g} rad, outside its "
+                       f"limits ±{lim:.4g} rad")
+            if abs(qi) >= lim - margin:
+                c.fail(f"{path}[{i}]", f"joint {name} starts at {qi:.4g} rad, within "
+                       f"guards.joint_limit_margin_rad = {_num(margin)} of its limit "
+                       f"±{lim:.4g} rad: the joint-limit guard would stop the run at t = 0",
+                       blame=("guards.joint_limit_margin_rad",))
+    c.positive("station.object_mass", st.object_mass)
+    c.positive("station.object_side", st.object_side)
+
+    c.non_negative("model_error.payload_scale", s.model_error.payload_scale)
+    c.positive("model_error.link_mass_scale", s.model_error.link_mass_scale,
+               " (a massless link makes M singular)")
+
+    tr = s.trajectory
+    c.one_of("trajectory.kind", tr.kind, TRAJECTORY_KINDS, "trajectory kind")
+    c.non_negative("trajectory.radius", tr.radius)
+    c.positive("trajectory.period", tr.period)
+    c.finite("trajectory.amplitude", tr.amplitude)
+    c.finite("trajectory.omega", tr.omega)
+    if not 0 <= tr.joint < 14:
+        c.fail("trajectory.joint", f"must be a joint index 0..13 (0 = A1, 7 = B1), "
+               f"got {tr.joint}")
+    c.one_of("trajectory.offset", tr.offset, JOINT_SINE_OFFSETS, "offset")
+
+    imp = s.impedance
+    # Diagonal M_m, B_m, K_m: M_m must be positive definite (eq. 21 divides by it); B_m and
+    # K_m only positive semi-definite, because K_m = 0 on the squeeze axis is deliberate (it
+    # gives zero steady-state force error, README), and the squeeze loop's damping comes
+    # from the servo even with B_m = 0.
+    M_m = c.vector("impedance.M_m", imp.M_m, 12, " (arm A x y z rx ry rz, then arm B)")
+    c.entries("impedance.M_m", M_m, AXIS_NAMES, True,
+              "; M_m must be positive definite: eq. 21 is solved for xi'' with M_m^-1")
+    B_m = c.vector("impedance.B_m", imp.B_m, 12, " (arm A x y z rx ry rz, then arm B)")
+    c.entries("impedance.B_m", B_m, AXIS_NAMES, False,
+              "; B_m must be positive semi-definite")
+    K_m = c.vector("impedance.K_m", imp.K_m, 12, " (arm A x y z rx ry rz, then arm B)")
+    c.entries("impedance.K_m", K_m, AXIS_NAMES, False,
+              "; K_m must be positive semi-definite (0 on the force axes is intended)")
+    K_eId = c.vector("impedance.K_eId", imp.K_eId, 12, " (arm A x y z rx ry rz, then arm B)")
+    c.entries("impedance.K_eId", K_eId, AXIS_NAMES, False,
+              "; a negative force gain turns the squeeze loop's feedback positive")
+    c.vector("impedance.F_eId", imp.F_eId, 12, " (arm A x y z rx ry rz, then arm B)")
+
+    sm = s.sliding_mode
+    Lam = c.vector("sliding_mode.Lambda", sm.Lambda, 14, " (joints A1..A7, B1..B7)")
+    c.entries("sliding_mode.Lambda", Lam, JOINT_NAMES, True,
+              "; s = de + Lambda e converges only for Lambda > 0")
+    k = c.vector("sliding_mode.switching_gain", sm.switching_gain, 14,
+                 " (joints A1..A7, B1..B7)")
+    c.entries("sliding_mode.switching_gain", k, JOINT_NAMES, False, "")
+    c.positive("sliding_mode.eta", sm.eta)
+    c.positive("sliding_mode.epsilon", sm.epsilon, " (the tanh boundary divides by it)")
+    c.non_negative("sliding_mode.null_space_gain", sm.null_space_gain)
+    c.positive("sliding_mode.pinv_sigma0", sm.pinv_sigma0)
+    c.non_negative("sliding_mode.pinv_lambda_max", sm.pinv_lambda_max)
+
+    d = s.disturbance
+    c.one_of("disturbance.arm", d.arm, ARMS, "arm")
+    direction = c.vector("disturbance.direction", d.direction, 3, " (x, y, z)")
+    if d.enabled and not np.linalg.norm(direction) > 0:
+        c.fail("disturbance.direction", "must be a non-zero vector when the disturbance is "
+               "enabled, got [0, 0, 0]", blame=("disturbance.enabled",))
+    c.finite("disturbance.amplitude", d.amplitude)
+    c.finite("disturbance.omega", d.omega)
+
+    g = s.guards
+    c.positive("guards.max_object_error_m", g.max_object_error_m)
+    c.positive("guards.max_internal_force_N", g.max_internal_force_N)
+    c.non_negative("guards.joint_limit_margin_rad", g.joint_limit_margin_rad)
+    c.positive("guards.max_weld_force_N", g.max_weld_force_N)
+    c.positive("guards.max_grasp_slip_m", g.max_grasp_slip_m)
+
+
+# ------------------------------------------------------------------------------- reach
+
+
+def _check_reach(s: Scenario, c: _Checker) -> None:
+    """The desired motion stays inside the joint limits and the arms' workspace."""
+    if s.controller == "gravity_compensation":
+        return  # no desired motion
+    tr = s.trajectory
+    margin = s.guards.joint_limit_margin_rad if s.guards.enabled else 0.0
+    if tr.kind == "joint_sine":
+        q0 = np.concatenate([s.station.q_start_a, s.station.q_start_b])
+        j = tr.joint
+        center = q0[j] if tr.offset == "q_start" else 0.0
+        amp = abs(tr.amplitude) if tr.omega != 0 else 0.0
+        lim = P.POSITION_LIMITS[j % 7] - margin
+        if center + amp > lim or center - amp < -lim:
+            c.fail("trajectory.amplitude",
+                   f"joint {JOINT_NAMES[j]} would track {center:.4g} ± {amp:.4g} rad, "
+                   f"beyond its limits ±{lim:.4g} rad", blame=("trajectory.offset",
+                                                              "trajectory.joint"))
+        return
+    if tr.kind != "circle" or tr.radius == 0:
+        return  # hold: the start pose, inside the limits (checked above)
+    failure = circle_reach_failure(s, margin)
+    if failure is not None:
+        c.fail("trajectory", failure, blame=("trajectory.radius", "station.base_a",
+                                              "station.base_b", "duration"))
+
+
+def circle_sample_times(s: Scenario) -> np.ndarray:
+    """IK sample times: every 0.1 s and every 0.1 rad of circle angle, over the motion."""
+    from dualarm_drake.systems.trajectory import quintic
+
+    end = min(s.duration, s.trajectory.period)
+    angle = 2 * np.pi * quintic(end, s.trajectory.period)[0]
+    n = max(int(np.ceil(end / IK_SAMPLE_S)), int(np.ceil(angle / IK_MAX_ANGLE_STEP)), 1)
+    return np.linspace(0.0, end, n + 1)
+
+
+def circle_reach_failure(s: Scenario, margin: float = 0.0) -> str | None:
+    """None if both tools can follow the circle within the joint limits, else why not."""
+    from dualarm_drake.systems.trajectory import circle_point
+
+    st = s.station
+    bases = [np.asarray(st.base_a, float), np.asarray(st.base_b, float)]
+    q_start = [np.asarray(st.q_start_a, float), np.asarray(st.q_start_b, float)]
+    X0 = [P.dh_forward_kinematics(q, b) for q, b in zip(q_start, bases, strict=True)]
+    p0 = 0.5 * (X0[0][:3, 3] + X0[1][:3, 3])  # the cube starts at the flanges' midpoint
+    lim = P.POSITION_LIMITS - margin
+    q = [qs.copy() for qs in q_start]
+    for t in circle_sample_times(s):
+        p_obj = circle_point(t, p0, s.trajectory.radius, s.trajectory.period)[0]
+        for k in range(2):
+            target = p_obj + (X0[k][:3, 3] - p0)
+            q[k], err = ik_dls(q[k], bases[k], target, X0[k][:3, :3], lim)
+            if err is not None:
+                arm = ARMS[k]
+                return (f"the circle leaves arm {arm}'s workspace at t = {t:.3g} s: no "
+                        f"joint angles within the limits put its tool at "
+                        f"({target[0]:.3f}, {target[1]:.3f}, {target[2]:.3f}) m with its "
+                        f"start orientation (closest: {err}; inverse kinematics along the "
+                        f"path)")
+    return None
+
+
+def flange_pose_and_jacobian(q: np.ndarray, base: np.ndarray) -> tuple[np.ndarray,
+                                                                        np.ndarray]:
+    """Flange pose (4x4) and its 6x7 geometric Jacobian [v; w] (world) from the D-H table."""
+    T = np.eye(4)
+    T[:3, 3] = base
+    z = np.empty((7, 3))
+    o = np.empty((7, 3))
+    for i, (qi, row) in enumerate(zip(q, P.DH_TABLE, strict=True)):
+        z[i], o[i] = T[:3, 2], T[:3, 3]
+        Rz = np.eye(4)
+        Rz[:3, :3] = P.rot_z(qi)
+        T = T @ Rz @ P.dh_row_constant(*row)
+    J = np.empty((6, 7))
+    J[:3] = np.cross(z, T[:3, 3] - o).T
+    J[3:] = z.T
+    return T, J
+
+
+def _rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Axis * angle of R (enough for an IK error; exact away from angle pi)."""
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    sin = float(np.linalg.norm(w))
+    angle = math.atan2(sin, 0.5 * (np.trace(R) - 1.0))
+    return w * (angle / sin) if sin > 1e-12 else w
+
+
+def ik_dls(q: np.ndarray, base: np.ndarray, p_d: np.ndarray, R_d: np.ndarray,
+           limits: np.ndarray) -> tuple[np.ndarray, str | None]:
+    """Damped least-squares IK of one arm's flange pose from ``q``, clamped to ``limits``.
+
+    Joints at a limit that the step would push further out are frozen for that step.
+    Returns (q, None) on success or (best q, "e_p m, e_R rad") if it did not converge.
+    """
+    q = np.clip(q, -limits, limits)
+    e_p = e_r = np.inf
+    for _ in range(IK_MAX_ITER):
+        T, J = flange_pose_and_jacobian(q, base)
+        e = np.concatenate([p_d - T[:3, 3], _rotation_vector(R_d @ T[:3, :3].T)])
+        e_p, e_r = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        if e_p < IK_TOL_POS and e_r < IK_TOL_ROT:
+            return q, None
+        free = np.ones(7)
+        for _pass in range(3):
+            Jf = J * free
+            dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + IK_DAMPING**2 * np.eye(6), e)
+            out = ((q <= -limits + 1e-12) & (dq < 0)) | ((q >= limits - 1e-12) & (dq > 0))
+            out &= free > 0
+            if not out.any():
+                break
+            free[out] = 0.0
+        q = np.clip(q + dq, -limits, limits)
+    return q, f"{e_p:.3g} m and {e_r:.3g} rad away"

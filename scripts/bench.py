@@ -1,0 +1,188 @@
+"""Benchmarks (``make bench``, ``dualarm bench``): simulation speed, controller cost, memory,
+and the sweep runner, all measured in one run on this machine. Writes ``bench.json``.
+
+Timing on a shared 2-core machine is noisy: every figure is the median of several
+repetitions (min/median/max are printed), and the targets are ratios measured in one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CIRCLE = ROOT / "diagrams" / "circle_transport.yaml"
+TARGETS = {"ratio": 1.35, "controller_us_per_tick": 60.0, "msmic_circle_s": 1.6,
+           "sweep_speedup": 1.7}
+
+
+def plant_only_s(duration: float) -> float:
+    """The paper's station (arms, cube, welds, sensors) with zero torque, 1 ms step."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from dualarm_drake.scenario import StationConfig
+    from dualarm_drake.station import add_station
+
+    builder = DiagramBuilder()
+    station = add_station(builder, StationConfig())
+    zero = builder.AddSystem(ConstantVectorSource(np.zeros(14)))
+    builder.Connect(zero.get_output_port(), station.plant.get_actuation_input_port())
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - start
+
+
+def msmic_circle(duration: float) -> tuple[float, float]:
+    """(wall s, controller us per tick) of the msmic_tanh circle, logging on.
+
+    The controller cost is the in-simulation time of the two control updates per tick (the
+    sliding-mode update, which evaluates the shared model, the sensing and the impedance
+    references, and the impedance state update), timed by wrapping them.
+    """
+    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.simulate import simulate
+    from dualarm_drake.systems.impedance import ObjectImpedance
+    from dualarm_drake.systems.sliding_mode import SlidingModeController
+
+    spent = [0.0, 0]
+    originals = []
+    for cls in (SlidingModeController, ObjectImpedance):
+        original = cls._update
+        originals.append((cls, original))
+
+        def timed(self, context, state, original=original):
+            t0 = time.perf_counter()
+            original(self, context, state)
+            spent[0] += time.perf_counter() - t0
+            spent[1] += 1
+
+        cls._update = timed
+    try:
+        scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
+        logs = simulate(scenario)
+    finally:
+        for cls, original in originals:
+            cls._update = original
+    ticks = spent[1] / 2
+    return logs.wall_time_s, spent[0] / ticks * 1e6
+
+
+def peak_rss_of_one_run(duration: float) -> float:
+    """Peak RSS [MB] of a fresh process that runs the msmic_tanh circle once."""
+    code = (
+        "import resource; from dualarm_drake.scenario import load_scenario;"
+        "from dualarm_drake.simulate import simulate;"
+        f"simulate(load_scenario(r'{CIRCLE}', 'msmic_tanh', '{{duration: {duration}}}'));"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def sweep(n: int, duration: float, workers: int) -> tuple[float, list[float]]:
+    """Wall time of ``n`` circle runs through the runner, and each worker's peak RSS."""
+    from dualarm_drake.parallel import Job, run_jobs
+    from dualarm_drake.scenario import load_scenario
+
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = [
+            Job(f"run{k:02d}", load_scenario(CIRCLE, "msmic_tanh",
+                                             f"{{duration: {duration}}}"), Path(tmp) / f"r{k}")
+            for k in range(n)
+        ]
+        start = time.perf_counter()
+        results = run_jobs(jobs, workers=workers, progress=None)
+        wall = time.perf_counter() - start
+    failed = [r.name for r in results if r.error]
+    if failed:
+        raise RuntimeError(f"sweep runs failed: {failed}")
+    return wall, [r.peak_rss_mb for r in results]
+
+
+def stats(values: list[float]) -> dict:
+    """min / median / max of repeated measurements."""
+    return {"min": min(values), "median": statistics.median(values), "max": max(values),
+            "n": len(values)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run every benchmark and write ``--output`` (bench.json)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--output", type=Path, default=ROOT / "bench.json")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
+    parser.add_argument("--sweep-duration", type=float, default=2.0)
+    parser.add_argument("--memory-runs", type=int, default=50)
+    parser.add_argument("--quick", action="store_true", help="1 repeat, short runs (smoke)")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.repeats, args.duration, args.sweep_duration, args.memory_runs = 1, 1.0, 0.3, 4
+    r = args.repeats
+    say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    plant, circle, ctrl = [], [], []
+    for k in range(r):
+        say(f"[{k + 1}/{r}] plant only and msmic_tanh circle, {args.duration:g} s simulated")
+        plant.append(plant_only_s(args.duration))
+        wall, us = msmic_circle(args.duration)
+        circle.append(wall)
+        ctrl.append(us)
+    ratios = [c / p for c, p in zip(circle, plant, strict=True)]
+    say("peak RSS of one run")
+    rss_one = peak_rss_of_one_run(args.duration)
+    seq, par = [], []
+    for k in range(r):
+        say(f"[{k + 1}/{r}] sweep: 8 runs sequential in one process vs 2 workers")
+        seq.append(sweep(8, args.sweep_duration, workers=0)[0])
+        par.append(sweep(8, args.sweep_duration, workers=2)[0])
+    say(f"memory: {args.memory_runs} runs through the runner")
+    _, rss_workers = sweep(args.memory_runs, args.sweep_duration, workers=2)
+    parent_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    result = {
+        "plant_only_s": stats(plant),
+        "msmic_circle_s": stats(circle),
+        "ratio": stats(ratios),
+        "controller_us_per_tick": stats(ctrl),
+        "closed_loop_overhead_us_per_tick": stats(
+            [(c - p) / (args.duration / 1e-3) * 1e6 for c, p in zip(circle, plant, strict=True)]
+        ),
+        "peak_rss_mb": rss_one,
+        "sweep_sequential_s": stats(seq),
+        "sweep_parallel_s": stats(par),
+        "sweep_speedup": stats([s / p for s, p in zip(seq, par, strict=True)]),
+        "memory_runs": args.memory_runs,
+        "worker_peak_rss_mb": stats(rss_workers),
+        "worker_rss_spread": (max(rss_workers) - min(rss_workers)) / min(rss_workers),
+        "bench_process_peak_rss_mb": parent_rss,
+        "simulated_s": args.duration,
+        "targets": TARGETS,
+    }
+    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
+    for key in ("plant_only_s", "msmic_circle_s", "ratio", "controller_us_per_tick",
+                "closed_loop_overhead_us_per_tick", "sweep_sequential_s", "sweep_parallel_s",
+                "sweep_speedup", "worker_peak_rss_mb"):
+        v = result[key]
+        target = TARGETS.get(key, "")
+        print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")
+    print(f"peak_rss_mb (one run, fresh process): {rss_one:.0f}")
+    print(f"worker RSS spread over {args.memory_runs} runs: {result['worker_rss_spread']:.1%}")
+    print(f"wrote {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

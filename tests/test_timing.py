@@ -1,0 +1,27 @@
+"""Pins the sampled-data timing the controllers rely on (diagram.py, sliding_mode.py).
+
+Drake steps the discrete plant before the controllers' discrete updates at the same time,
+so a control tick at t sees the plant state of t + h, and its torque is applied from that
+state on: no computational delay. The logs pair each state with the values computed from it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dualarm_drake.scenario import load_scenario
+from dualarm_drake.simulate import simulate
+from tests.conftest import ROOT
+
+
+def test_logged_sliding_variable_belongs_to_the_logged_state():
+    scenario = load_scenario(ROOT / "diagrams/disturbance.yaml", "msmic_tanh",
+                             "{duration: 0.2}")
+    logs = simulate(scenario)
+    lam = np.asarray(scenario.sliding_mode.Lambda)
+    s = (logs["v_d"] - logs["v"]) + lam * (logs["q_d"] - logs["q"])
+    # From the first tick on (sample 0 is the initial state, before any tick).
+    np.testing.assert_allclose(logs["s"][1:], s[1:], rtol=0, atol=1e-9)
+    # The reference the law used at sample k is the desired motion at t_k.
+    np.testing.assert_allclose(logs["q_d"][1:, 1], np.sin(logs.t[1:]), atol=1e-12)
+    np.testing.assert_allclose(logs["v_d"][1:, 1], np.cos(logs.t[1:]), atol=1e-12)
