@@ -44,6 +44,9 @@ model: setup
 graphs: setup
 	$(BIN)/python scripts/export_graphs.py
 
+bench: setup
+	$(BIN)/python scripts/bench.py
+
 figures: setup
 	$(BIN)/dualarm reproduce --output results/reproduce --force --docs docs
 

@@ -1,4 +1,4 @@
-"""The ``dualarm`` command: run | graph | reproduce."""
+"""The ``dualarm`` command: run | graph | reproduce | sweep | bench."""
 
 from __future__ import annotations
 
@@ -75,6 +75,33 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """A grid of overrides of one scenario, in worker processes."""
+    from dualarm_drake.sweep import parse_axis, parse_shard, run_sweep
+
+    if args.scenario_file is None or args.scenario_name is None:
+        raise ScenarioError("sweep: --scenario_file and --scenario_name are required")
+    if not args.set:
+        raise ScenarioError("sweep: give at least one --set key=v1,v2,...")
+    if args.workers < 0:
+        raise ScenarioError(f"--workers: must be 0 or more, got {args.workers}")
+    axes = [parse_axis(text) for text in args.set]
+    results = run_sweep(args.scenario_file, args.scenario_name, axes, args.output,
+                        base_text=args.scenario_text, workers=args.workers,
+                        shard=parse_shard(args.shard), force=args.force, figures=args.figures)
+    failed = [r.name for r in results if r.error]
+    print(f"wrote {args.output / 'summary.csv'} ({len(results)} runs, {len(failed)} failed)")
+    return 0 if not failed else 3
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """The benchmark suite (scripts/bench.py)."""
+    import runpy
+
+    bench = runpy.run_path(str(Path(__file__).resolve().parents[1] / "scripts" / "bench.py"))
+    return bench["main"](args.bench_args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``dualarm``."""
     parser = argparse.ArgumentParser(prog="dualarm", description=__doc__)
@@ -97,6 +124,20 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--duration", type=float, help="shorten every run [s] (for tests)")
     rep.add_argument("--docs", type=Path, help="also copy the headline figures here")
     rep.set_defaults(func=cmd_reproduce)
+    sw = sub.add_parser("sweep", help="run a grid of scenario overrides in worker processes")
+    add_scenario_args(sw)
+    sw.add_argument("--set", action="append", default=[],
+                    help="key=v1,v2,... one swept field (repeatable: the grid is the product)")
+    sw.add_argument("--output", required=True, type=Path)
+    sw.add_argument("--workers", type=int, default=2)
+    sw.add_argument("--shard", help="i/n: run every n-th point from i (split across machines)")
+    sw.add_argument("--figures", action="store_true", help="also draw every run's figures")
+    sw.add_argument("--force", action="store_true", help="replace an existing output folder")
+    sw.set_defaults(func=cmd_sweep)
+    bench = sub.add_parser("bench", help="benchmarks (scripts/bench.py), writes bench.json")
+    bench.add_argument("bench_args", nargs=argparse.REMAINDER,
+                       help="arguments for scripts/bench.py (--quick, --output, ...)")
+    bench.set_defaults(func=cmd_bench)
     return parser
 
 

@@ -158,8 +158,7 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
         "impedance",
         ObjectImpedance(scenario.impedance, scenario.sliding_mode, q_start, period, use_impedance),
     )
-    for name in ("ee_pose_d", "ee_twist_d", "ee_accel_d"):
-        builder.Connect(getattr(traj, name), getattr(impedance, name))
+    builder.Connect(traj.ee_targets, impedance.ee_targets)
     builder.Connect(evaluator.model_port, impedance.model)
     if sensing is not None:
         builder.Connect(sensing.F_eI, impedance.F_eI)

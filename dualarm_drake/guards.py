@@ -88,16 +88,14 @@ class GuardMonitor:
         # the diagram is wired; ``armed`` lists the guards this diagram can evaluate.
         d = built.diagram
         self._obj = station.object_body
-        self._F = self._p_obj_d = None
+        self._F = None
         if self._obj is not None and d.HasSubsystemNamed("sensing"):
             sensing = d.GetSubsystemByName("sensing")
-            sc = sensing.GetMyContextFromRoot(root_context)
-            self._F = [(sensing.GetOutputPort(n), sc) for n in ("F_eI", "F_A", "F_B")]
-        if self._obj is not None and d.HasSubsystemNamed("trajectory"):
-            traj = d.GetSubsystemByName("trajectory")
-            if traj.HasOutputPort("p_obj_d"):
-                self._p_obj_d = (traj.GetOutputPort("p_obj_d"),
-                                 traj.GetMyContextFromRoot(root_context))
+            # One evaluation of the sensing bundle [F_A, F_B, F_eI, p_obj_est] per tick.
+            self._F = (sensing.GetOutputPort("bundle"), sensing.GetMyContextFromRoot(root_context))
+        # The desired path is a pure function of time (the trajectory's output port looks
+        # one plant step ahead for the controller, and recomputing it here costs more).
+        self._p_obj_d = built.object_motion if self._obj is not None else None
         self.armed = ["non_finite"]
         if self.config.enabled:
             self.armed.append("joint_limit")
@@ -156,25 +154,23 @@ class GuardMonitor:
         plant, pc = self._plant, self._pc
         X_WO = plant.EvalBodyPoseInWorld(pc, self._obj)
         if self._p_obj_d is not None:
-            port, ctx = self._p_obj_d
-            err = float(np.linalg.norm(X_WO.translation() - port.Eval(ctx)))
+            err = float(np.linalg.norm(X_WO.translation() - self._p_obj_d(t)[0]))
             if not err <= g.max_object_error_m:
                 return Trip("object_error", f"the cube is {err:.4g} m from its desired path "
                             f"(guards.max_object_error_m = {g.max_object_error_m:g})", t)
         if self._F is not None:
-            (p_eI, sc), (p_A, _), (p_B, _) = self._F
-            F_eI = p_eI.Eval(sc)
+            port, sc = self._F
+            # Force norms of [F_A, F_B, F_eI,A, F_eI,B] in one operation.
+            f = np.sqrt(np.sum(port.Eval(sc)[:24].reshape(4, 2, 3)[:, 0] ** 2, axis=1))
             for k, arm in enumerate("AB"):
-                f = float(np.linalg.norm(F_eI[6 * k : 6 * k + 3]))
-                if not f <= g.max_internal_force_N:
+                if not f[2 + k] <= g.max_internal_force_N:
                     return Trip("internal_force", f"arm {arm}'s internal force |F_eI| is "
-                                f"{f:.4g} N (guards.max_internal_force_N = "
+                                f"{f[2 + k]:.4g} N (guards.max_internal_force_N = "
                                 f"{g.max_internal_force_N:g})", t)
-            for arm, port in (("A", p_A), ("B", p_B)):
-                f = float(np.linalg.norm(port.Eval(sc)[:3]))
-                if not f <= g.max_weld_force_N:
-                    return Trip("grasp_lost", f"arm {arm}'s wrist (weld) force is {f:.4g} N "
-                                f"(guards.max_weld_force_N = {g.max_weld_force_N:g})", t)
+            for k, arm in enumerate("AB"):
+                if not f[k] <= g.max_weld_force_N:
+                    return Trip("grasp_lost", f"arm {arm}'s wrist (weld) force is {f[k]:.4g} "
+                                f"N (guards.max_weld_force_N = {g.max_weld_force_N:g})", t)
         for arm, tool, p_TO in zip("AB", self._tools, self._p_TO, strict=True):
             p = (plant.EvalBodyPoseInWorld(pc, tool).inverse() @ X_WO).translation()
             slip = float(np.linalg.norm(p - p_TO))

@@ -26,6 +26,8 @@ class Job:
     name: str
     scenario: Scenario
     output: Path
+    figures: bool = True
+    """False skips the PNGs and the diagram export (sweeps)."""
 
 
 @dc.dataclass
@@ -54,7 +56,8 @@ def run_job(job: Job, force: bool = True) -> JobResult:
 
     start = time.perf_counter()
     try:
-        run_to_folder(job.scenario, job.output, force=force, progress=False)
+        run_to_folder(job.scenario, job.output, force=force, progress=False,
+                      figures=job.figures)
         metrics = json.loads((job.output / "metrics.json").read_text())
         error = None
     except Exception as err:  # reported per job; one failed run must not lose the others

@@ -168,7 +168,11 @@ def write_figures(
 
 
 def run_to_folder(
-    scenario: Scenario, output: str | Path, force: bool = False, progress: bool = True
+    scenario: Scenario,
+    output: str | Path,
+    force: bool = False,
+    progress: bool = True,
+    figures: bool = True,
 ) -> Path:
     """Simulate ``scenario`` and write log.npz, metrics.json, scenario.yaml, figures, graph.
 
@@ -176,7 +180,8 @@ def run_to_folder(
     (``io.output_folder``); an existing ``output`` is refused unless ``force``. A run stopped
     by a guard or a solver error is still written, as a readable partial result:
     ``metrics.json`` says ``complete: false`` with ``stop_reason``, the log holds every sample
-    up to the stop, and the figures the partial log can draw are drawn.
+    up to the stop, and the figures the partial log can draw are drawn. ``figures=False``
+    (sweeps) skips the PNGs and the diagram export, which cost more than a short run.
     """
     output = Path(output)
     with io.output_folder(output, force=force) as tmp:
@@ -198,8 +203,9 @@ def run_to_folder(
         result = compute_metrics(scenario, logs, summary)
         figures_failed: list[str] = []
         note = "" if logs.complete else f"stopped at {logs.stop_time_s:.4g} s"
-        write_figures(scenario, logs.arrays, tmp, series,
-                      failed=None if logs.complete else figures_failed, note=note)
+        if figures:
+            write_figures(scenario, logs.arrays, tmp, series,
+                          failed=None if logs.complete else figures_failed, note=note)
         if figures_failed:
             result["figures_not_drawn"] = figures_failed
         if "metrics_error" in result:
@@ -207,5 +213,6 @@ def run_to_folder(
         if problems:
             result["metrics_error"] = "; ".join(problems)
         io.save_json(tmp / "metrics.json", json_safe(result))
-        write_graph(make_diagram(scenario).diagram, tmp / "diagram")
+        if figures:
+            write_graph(make_diagram(scenario).diagram, tmp / "diagram")
     return output

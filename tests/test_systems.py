@@ -70,7 +70,7 @@ def test_trajectory_system_ports():
     sizes = {traj.get_output_port(i).get_name(): traj.get_output_port(i).size()
              for i in range(traj.num_output_ports())}
     assert sizes == {"p_obj_d": 3, "v_obj_d": 3, "a_obj_d": 3, "ee_pose_d": 24,
-                     "ee_twist_d": 12, "ee_accel_d": 12}
+                     "ee_twist_d": 12, "ee_accel_d": 12, "ee_targets": 48}
     p = traj.p_obj_d.Eval(ctx)
     pose = traj.ee_pose_d.Eval(ctx)
     np.testing.assert_allclose(pose[0:3] - p, [0, -0.075, 0], atol=1e-12)  # eq. 17, R_o = I
@@ -85,9 +85,7 @@ def _impedance_context(model, q, use_impedance=True):
     ev = model.evaluate(q, np.zeros(14))
     ev0 = model.evaluate(Q0, np.zeros(14))
     pose = np.concatenate([np.r_[ev0.p[k], ev0.R[k].ravel()] for k in range(2)])
-    imp.ee_pose_d.FixValue(ctx, pose)
-    imp.ee_twist_d.FixValue(ctx, np.zeros(12))
-    imp.ee_accel_d.FixValue(ctx, np.zeros(12))
+    imp.ee_targets.FixValue(ctx, np.concatenate([pose, np.zeros(24)]))
     imp.F_d.FixValue(ctx, np.zeros(12))
     imp.model.FixValue(ctx, ev)
     return imp, ctx, ev

@@ -45,8 +45,9 @@ from dualarm_drake.scenario import ImpedanceConfig, SlidingModeConfig
 
 
 class ObjectImpedance(LeafSystem):
-    """Inputs: ``ee_pose_d`` (24), ``ee_twist_d`` (12), ``ee_accel_d`` (12), ``F_eI`` (12),
-    ``F_d`` (12), ``model``. State: xi, xi' (24), updated every control period.
+    """Inputs: ``ee_targets`` (48: tool poses (24), twists (12), accelerations (12), as
+    ObjectTrajectory), ``F_eI`` (12), ``F_d`` (12), ``model``. State: xi, xi' (24),
+    updated every control period.
     Outputs: ``q_d``, ``v_d``, ``a_d`` (14 each), ``tau_ff`` (14: J^T F_eId, the desired
     internal wrench of the unified model eq. 19), ``refs`` (56: those four stacked, what the
     sliding-mode law reads), ``F_eId`` (12), ``xi`` (12).
@@ -74,9 +75,7 @@ class ObjectImpedance(LeafSystem):
         self._g_null = servo.null_space_gain
         self._sigma0, self._lam = servo.pinv_sigma0, servo.pinv_lambda_max
         self._h = period
-        self.ee_pose_d = self.DeclareVectorInputPort("ee_pose_d", 24)
-        self.ee_twist_d = self.DeclareVectorInputPort("ee_twist_d", 12)
-        self.ee_accel_d = self.DeclareVectorInputPort("ee_accel_d", 12)
+        self.ee_targets = self.DeclareVectorInputPort("ee_targets", 48)
         self.F_eI = self.DeclareVectorInputPort("F_eI", 12)
         self.F_d = self.DeclareVectorInputPort("F_d", 12)
         self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
@@ -86,7 +85,7 @@ class ObjectImpedance(LeafSystem):
             "joint references",
             _producer(self._calc_refs),
             {self.input_port_ticket(port.get_index()) for port in (
-                self.ee_pose_d, self.ee_twist_d, self.ee_accel_d, self.F_eI, self.F_d, self.model
+                self.ee_targets, self.F_eI, self.F_d, self.model
             )} | {self.xd_ticket()},
         )
         self.refs = self.DeclareVectorOutputPort(
@@ -127,9 +126,9 @@ class ObjectImpedance(LeafSystem):
 
     def compliant_reference(self, context: Context):
         """X_c = X_d (+) xi and its rates: (p (2,3), R (2,3,3), twist (12), accel (12))."""
-        pose = self.ee_pose_d.Eval(context).reshape(2, 12)
-        twist = self.ee_twist_d.Eval(context)
-        accel = self.ee_accel_d.Eval(context)
+        targets = self.ee_targets.Eval(context)
+        pose = targets[:24].reshape(2, 12)
+        twist, accel = targets[24:36], targets[36:48]
         p = pose[:, :3]
         R = pose[:, 3:].reshape(2, 3, 3)
         if self._use:

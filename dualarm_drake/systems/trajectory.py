@@ -40,9 +40,12 @@ def circle_point(
     return p, v, a
 
 
-def _bundle_outputs(system: LeafSystem, layout: dict[str, int], calc) -> dict:
-    """One time-dependent cache entry computed by ``calc(t)`` (concatenated in ``layout``
-    order), served by one output port per entry of ``layout``: a single evaluation per tick."""
+def _bundle_outputs(
+    system: LeafSystem, layout: dict[str, int], calc, extra: dict | None = None
+) -> dict:
+    """One time-dependent cache entry computed by ``calc(context)`` (concatenated in
+    ``layout`` order), served by one output port per entry of ``layout`` (and per
+    ``extra`` name -> (start, stop) slice): a single evaluation per tick."""
     size = sum(layout.values())
     cache = system.DeclareCacheEntry(
         "sample", ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(size)),
@@ -56,6 +59,11 @@ def _bundle_outputs(system: LeafSystem, layout: dict[str, int], calc) -> dict:
 
         ports[name] = system.DeclareVectorOutputPort(name, n, out, {cache.ticket()})
         lo += n
+    for name, (a, b) in (extra or {}).items():
+        def out(context, o, a=a, b=b):
+            o.SetFromVector(cache.Eval(context)[a:b])
+
+        ports[name] = system.DeclareVectorOutputPort(name, b - a, out, {cache.ticket()})
     return ports
 
 
@@ -64,8 +72,9 @@ class ObjectTrajectory(LeafSystem):
 
     Outputs: ``p_obj_d`` (3), ``v_obj_d`` (3), ``a_obj_d`` (3) of the object COM;
     ``ee_pose_d`` (24: per arm p (3) then R (9, row-major)), ``ee_twist_d`` (12) and
-    ``ee_accel_d`` (12) of both tools, [linear; angular] per arm. The object orientation is
-    constant (R_o = its initial orientation), so the tools translate with the object.
+    ``ee_accel_d`` (12) of both tools, [linear; angular] per arm, and ``ee_targets`` (48:
+    those three stacked, what the impedance reads). The object orientation is constant
+    (R_o = its initial orientation), so the tools translate with the object.
 
     ``lookahead``: the outputs at context time t are the targets of t + lookahead. Drake
     steps the discrete plant before the controllers' updates at the same time, so a
@@ -91,9 +100,11 @@ class ObjectTrajectory(LeafSystem):
         self._p0 = X_WO.translation().copy()
         self._r = np.array([X.translation() - self._p0 for X in X_WT])
         self._R = np.concatenate([X.rotation().matrix().ravel() for X in X_WT])
-        for name, port in _bundle_outputs(
-            self, self.LAYOUT, lambda c: self.sample(c.get_time() + self._lookahead)
-        ).items():
+        ports = _bundle_outputs(
+            self, self.LAYOUT, lambda c: self.sample(c.get_time() + self._lookahead),
+            extra={"ee_targets": (9, 57)},
+        )
+        for name, port in ports.items():
             setattr(self, name, port)
 
     def object_motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
