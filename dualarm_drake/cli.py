@@ -141,6 +141,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def run_script(default_file: Path, argv: list[str] | None = None) -> int:
+    """``dualarm run`` with ``--scenario_file`` defaulting to ``default_file`` (the thin
+    scripts in scripts/ share this one code path with the CLI)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if "--scenario_file" not in args:
+        args = ["--scenario_file", str(default_file)] + args
+    return main(["run"] + args)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point. Exit codes: 0 done; 2 bad input (one-line message, ``--debug`` for the
     traceback); 3 a run stopped early by a guard or solver error (its partial result is

@@ -3,17 +3,10 @@
     python scripts/circle_transport.py --scenario_name msmic_tanh --output results/msmic_tanh
 """
 
-from __future__ import annotations
-
 import sys
 from pathlib import Path
 
-from dualarm_drake.cli import main
-
-DEFAULT_FILE = Path(__file__).resolve().parents[1] / "diagrams" / "circle_transport.yaml"
+from dualarm_drake.cli import run_script
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    if "--scenario_file" not in args:
-        args = ["--scenario_file", str(DEFAULT_FILE)] + args
-    sys.exit(main(["run"] + args))
+    sys.exit(run_script(Path(__file__).resolve().parents[1] / "diagrams" / "circle_transport.yaml"))
