@@ -10,6 +10,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from dualarm_drake.dynamics import DualArmModel
+from dualarm_drake.kinematics import rotation_log_batch
 from dualarm_drake.scenario import Scenario
 from dualarm_drake.station import ARMS, Station, add_station
 from dualarm_drake.systems.disturbance import EndEffectorDisturbance
@@ -48,9 +49,25 @@ class DualArmDiagram:
         arrays = {"t": np.array(first.sample_times())}
         for name, (stream, cols) in self.columns.items():
             arrays[name] = np.array(data[stream].data()[cols].T)
+        if "quat_obj" in arrays:
+            arrays["rot_err"] = orientation_error(arrays.pop("quat_obj"),
+                                                  self.station.X_WO_start.rotation().matrix())
         if self.object_motion is not None:
             arrays["p_obj_d"] = np.array([self.object_motion(t)[0] for t in arrays["t"]])
         return arrays
+
+
+def orientation_error(quat_wxyz: np.ndarray, R_d: np.ndarray) -> np.ndarray:
+    """Object orientation error log(R_d R^T) (rotation vector, world, rad) per sample, from
+    the plant's unit quaternions (w, x, y, z); the desired orientation R_d is constant."""
+    q = quat_wxyz / np.linalg.norm(quat_wxyz, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    R = np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], axis=1)
+    return rotation_log_batch(np.einsum("ij,nkj->nik", R_d, R))
 
 
 def make_diagram(scenario: Scenario) -> DualArmDiagram:
@@ -80,8 +97,9 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     nq = plant.num_positions()
     state_split = {"q": station.q_index, "v": nq + station.v_index}
     if station.object_body is not None:
-        start = station.object_body.floating_positions_start() + 4  # after the quaternion
-        state_split["p_obj"] = np.arange(start, start + 3)
+        start = station.object_body.floating_positions_start()
+        state_split["quat_obj"] = np.arange(start, start + 4)  # turned into rot_err below
+        state_split["p_obj"] = np.arange(start + 4, start + 7)
     log("plant_state", plant.get_state_output_port(), state_split)
     sensing = None
     if station.object_body is not None:

@@ -326,3 +326,13 @@ def test_end_effector_targets_twists_accelerations_consistent() -> None:
         fd_acc = (twist_at(t + h) - twist_at(t - h)) / (2 * h)
         acc = end_effector_accelerations(a_o, w_o, wd_o, r_W)
         np.testing.assert_allclose(acc, fd_acc, atol=1e-7)
+
+
+def test_object_orientation_error_from_quaternions():
+    """diagram.orientation_error: a quaternion turned by 0.3 rad about z reads -0.3 z."""
+    from dualarm_drake.diagram import orientation_error
+
+    a = 0.3
+    quat = np.array([[1.0, 0, 0, 0], [np.cos(a / 2), 0, 0, np.sin(a / 2)]])
+    err = orientation_error(quat, np.eye(3))
+    np.testing.assert_allclose(err, [[0, 0, 0], [0, 0, -a]], atol=1e-12)

@@ -25,3 +25,12 @@ def test_logged_sliding_variable_belongs_to_the_logged_state():
     # The reference the law used at sample k is the desired motion at t_k.
     np.testing.assert_allclose(logs["q_d"][1:, 1], np.sin(logs.t[1:]), atol=1e-12)
     np.testing.assert_allclose(logs["v_d"][1:, 1], np.cos(logs.t[1:]), atol=1e-12)
+
+
+def test_object_orientation_error_is_logged_and_small():
+    scenario = load_scenario(ROOT / "diagrams/circle_transport.yaml", "msmic_tanh",
+                             "{duration: 0.3}")
+    logs = simulate(scenario)
+    assert logs["rot_err"].shape == (len(logs.t), 3)
+    np.testing.assert_allclose(logs["rot_err"][0], 0, atol=1e-12)  # starts at R_d
+    assert np.abs(logs["rot_err"]).max() < 1e-3  # the cube keeps its orientation
