@@ -108,9 +108,16 @@ class GuardMonitor:
         if self._obj is not None:
             ctx = plant.CreateDefaultContext()
             X_WO = plant.EvalBodyPoseInWorld(ctx, self._obj)
-            self._tools = [station.tools[a] for a in ("iiwa_a", "iiwa_b")]
-            self._p_TO = [(plant.EvalBodyPoseInWorld(ctx, t).inverse() @ X_WO).translation()
-                          for t in self._tools]
+            self._p_TO = np.array([
+                (plant.EvalBodyPoseInWorld(ctx, station.tools[a]).inverse() @ X_WO)
+                .translation() for a in ("iiwa_a", "iiwa_b")])
+            self._p_obj_index = np.arange(4, 7) + self._obj.floating_positions_start()
+        # The tool poses come from the controller's shared model evaluation of this state
+        # (the next control tick reuses it), not from more plant queries.
+        self._model = None
+        if d.HasSubsystemNamed("model"):
+            model = d.GetSubsystemByName("model")
+            self._model = (model.GetOutputPort("model"), model.GetMyContextFromRoot(root_context))
 
     def __call__(self, root_context: Context) -> EventStatus:
         """The monitor: Succeeded, or ReachedTermination with the trip's reason."""
@@ -136,10 +143,11 @@ class GuardMonitor:
         if tick <= self._tick or abs(t - tick * self._period) > 1e-6 * self._period:
             return None  # bounds once per control tick
         self._tick = tick
-        return self._check_bounds(x[: self._nq][self._qi], t)
+        return self._check_bounds(x[: self._nq], t)
 
-    def _check_bounds(self, q: np.ndarray, t: float) -> Trip | None:
+    def _check_bounds(self, q_all: np.ndarray, t: float) -> Trip | None:
         g = self.config
+        q = q_all[self._qi]
         reach = g.joint_limit_margin_rad + LIMIT_TOL_RAD
         hit = (q >= self._upper - reach) | (q <= self._lower + reach)
         if hit.any():
@@ -151,10 +159,9 @@ class GuardMonitor:
                         f"(limits [{self._lower[i]:.4f}, {self._upper[i]:.4f}] rad)", t)
         if self._obj is None:
             return None
-        plant, pc = self._plant, self._pc
-        X_WO = plant.EvalBodyPoseInWorld(pc, self._obj)
+        p_WO = q_all[self._p_obj_index]
         if self._p_obj_d is not None:
-            err = float(np.linalg.norm(X_WO.translation() - self._p_obj_d(t)[0]))
+            err = float(np.linalg.norm(p_WO - self._p_obj_d(t)[0]))
             if not err <= g.max_object_error_m:
                 return Trip("object_error", f"the cube is {err:.4g} m from its desired path "
                             f"(guards.max_object_error_m = {g.max_object_error_m:g})", t)
@@ -171,11 +178,15 @@ class GuardMonitor:
                 if not f[k] <= g.max_weld_force_N:
                     return Trip("grasp_lost", f"arm {arm}'s wrist (weld) force is {f[k]:.4g} "
                                 f"N (guards.max_weld_force_N = {g.max_weld_force_N:g})", t)
-        for arm, tool, p_TO in zip("AB", self._tools, self._p_TO, strict=True):
-            p = (plant.EvalBodyPoseInWorld(pc, tool).inverse() @ X_WO).translation()
-            slip = float(np.linalg.norm(p - p_TO))
-            if not slip <= g.max_grasp_slip_m:
-                return Trip("grasp_lost", f"the cube slipped {slip:.4g} m relative to arm "
-                            f"{arm}'s tool (guards.max_grasp_slip_m = {g.max_grasp_slip_m:g})",
-                            t)
+        if self._model is not None:
+            port, mc = self._model
+            ev = port.Eval(mc)
+            # The cube's COM in each tool frame, against where the grasp put it at the start.
+            p_TO = np.einsum("kji,kj->ki", ev.R, p_WO - ev.p)
+            slip = np.sqrt(np.sum((p_TO - self._p_TO) ** 2, axis=1))
+            for k, arm in enumerate("AB"):
+                if not slip[k] <= g.max_grasp_slip_m:
+                    return Trip("grasp_lost", f"the cube slipped {slip[k]:.4g} m relative to "
+                                f"arm {arm}'s tool (guards.max_grasp_slip_m = "
+                                f"{g.max_grasp_slip_m:g})", t)
         return None
