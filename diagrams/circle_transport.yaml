@@ -7,7 +7,7 @@
 # Our choices (the paper printed them as figures that did not survive):
 # - Lambda = 60 1/s: with eta = 2 the joint servo's position gain is eta*Lambda*M; 60 keeps the
 #   object path error about a millimetre at a 1 ms control period (pole at 60 rad/s, far
-#   below the 1 kHz loop rate). Lambda = 200 measured worse here (1.24 mm RMS vs 0.99 mm).
+#   below the 1 kHz loop rate). Lambda = 200 measured worse here (1.35 mm RMS vs 1.10 mm).
 # - switching gain k = 5 rad/s^2 per joint: SMIC applies K = diag(k) inside M (eq. 26); MSMIC
 #   applies K_i = k_i M_ii(q_start) N m outside (eq. 29), so both switch with the same torque
 #   size, and MSMIC's discrete loop (rate about k^2/epsilon = 2.5 1/s) is far from the
@@ -62,3 +62,24 @@ ifc:
     epsilon: 10.0
     Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
     switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
+
+# MSMIC(tanh) without the J^T F_eId feed-forward: the squeeze comes only from the impedance
+# loop through servo error, closer to the paper's structure. Measured: internal force inside
+# +-5 % from 0.34 s (the paper: 1.74 s), but the anisotropic servo stiffness sags the object:
+# position error 2.8 mm RMS, 4.2 mm max (with the feed-forward: 1.1 mm, 2.7 mm).
+msmic_tanh_no_ff:
+  controller: msmic_tanh
+  duration: 10.0
+  trajectory: {kind: circle, radius: 0.2, period: 10.0}
+  sliding_mode:
+    eta: 2.0
+    epsilon: 10.0
+    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
+  impedance:
+    M_m: [1, 100, 1, 1, 1, 1, 1, 100, 1, 1, 1, 1]
+    B_m: [40, 100, 40, 40, 40, 40, 40, 100, 40, 40, 40, 40]
+    K_m: [400, 0, 400, 400, 400, 400, 400, 0, 400, 400, 400, 400]
+    K_eId: [0, 5, 0, 0, 0, 0, 0, 5, 0, 0, 0, 0]
+    F_eId: [0, 15, 0, 0, 0, 0, 0, -15, 0, 0, 0, 0]
+    internal_force_feedforward: false
