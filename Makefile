@@ -17,7 +17,11 @@ setup: $(STAMP)
 	    "diagrams are written as .dot only"; fi; }
 
 $(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	test -x $(BIN)/python || $(PY) -m venv $(VENV) || { \
+	  echo "setup: python3 -m venv failed; installing Debian's python3-venv"; \
+	  rm -rf $(VENV); apt-get install -y -q python3-venv >/dev/null 2>&1 || \
+	  (apt-get update -q >/dev/null 2>&1 && apt-get install -y -q python3-venv >/dev/null); \
+	  $(PY) -m venv $(VENV); }
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	touch $(STAMP)

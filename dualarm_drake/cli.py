@@ -54,7 +54,8 @@ def cmd_graph(args: argparse.Namespace) -> int:
     from dualarm_drake.graph import write_graph
 
     scenario = _load(args)
-    name = args.scenario_name or "default"
+    # Named after the scenario file (diagrams/circle_transport.dot), as `make graphs` does.
+    name = Path(args.scenario_file).stem if args.scenario_file else "default"
     stem = Path(args.output) / (args.stem or name)
     for path in write_graph(make_diagram(scenario).diagram, stem):
         print(f"wrote {path}")
@@ -115,7 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     graph = sub.add_parser("graph", help="export the diagram as Graphviz (.dot, .svg)")
     add_scenario_args(graph)
     graph.add_argument("--output", type=Path, default=DIAGRAMS_DIR)
-    graph.add_argument("--stem", help="file name without suffix (default: scenario name)")
+    graph.add_argument("--stem", help="file name without suffix (default: the file's stem)")
     graph.set_defaults(func=cmd_graph)
     rep = sub.add_parser("reproduce", help="run every paper experiment, write RESULTS.md")
     rep.add_argument("--output", required=True, type=Path)

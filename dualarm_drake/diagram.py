@@ -11,7 +11,7 @@ from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.kinematics import rotation_log_batch
-from dualarm_drake.scenario import Scenario
+from dualarm_drake.scenario import CONTROLLERS, Scenario
 from dualarm_drake.station import ARMS, Station, add_station
 from dualarm_drake.systems.disturbance import EndEffectorDisturbance
 from dualarm_drake.systems.impedance import ObjectImpedance
@@ -20,9 +20,6 @@ from dualarm_drake.systems.sensing import WristSensing
 from dualarm_drake.systems.sliding_mode import SlidingModeController
 from dualarm_drake.systems.sources import ConstantVector
 from dualarm_drake.systems.trajectory import JointSineTrajectory, ObjectTrajectory
-
-TOOL_MASS = 0.01  # kg, the generated model's tool body (scripts/generate_iiwa14_model.py)
-CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
 
 
 @dc.dataclass
@@ -103,7 +100,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     log("plant_state", plant.get_state_output_port(), state_split)
     sensing = None
     if station.object_body is not None:
-        sensing = builder.AddNamedSystem("sensing", WristSensing(station, TOOL_MASS))
+        sensing = builder.AddNamedSystem("sensing", WristSensing(station))
         builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)
         builder.Connect(evaluator.model_port, sensing.model)
         log("sensing", sensing.bundle, {"F_A": np.arange(0, 6), "F_B": np.arange(6, 12),
@@ -145,6 +142,10 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     # controller tick at t sees the plant state of t + time_step (tests/test_timing.py):
     # the targets it tracks are those of that time, and its torque has no delay.
     lookahead = scenario.station.time_step
+    # Ticks at k P + (P - h) see the state of (k + 1) P, which is when the loggers (period P,
+    # offset 0) sample: every logged state is paired with the values computed from it, for
+    # any control period P that is a multiple of the plant step h.
+    offset = period - lookahead
     plant = station.plant
     q_start = np.concatenate([scenario.station.q_start_a, scenario.station.q_start_b])
     law = "msmic_tanh" if scenario.controller == "ifc" else scenario.controller
@@ -152,7 +153,7 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     smc = builder.AddNamedSystem(
         "sliding_mode",
         SlidingModeController(scenario.sliding_mode, law, ev0.M, period, tau_start=ev0.G,
-                              q_start=q_start),
+                              q_start=q_start, offset=offset),
     )
     builder.Connect(evaluator.model_port, smc.model)
     log("s", smc.s)
@@ -174,7 +175,8 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     use_impedance = scenario.controller != "ifc"
     impedance = builder.AddNamedSystem(
         "impedance",
-        ObjectImpedance(scenario.impedance, scenario.sliding_mode, q_start, period, use_impedance),
+        ObjectImpedance(scenario.impedance, scenario.sliding_mode, q_start, period, use_impedance,
+                        offset),
     )
     builder.Connect(traj.ee_targets, impedance.ee_targets)
     builder.Connect(evaluator.model_port, impedance.model)

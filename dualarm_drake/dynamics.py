@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
-from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
     JacobianWrtVariable,
@@ -182,10 +181,3 @@ def task_space_dynamics(
     Cx_xdot = JpT @ (ev.Cv - ev.M @ (J_pinv @ ev.Jdot_v))
     G_X = JpT @ ev.G
     return M_X, Cx_xdot, G_X
-
-
-def transform_of(p: np.ndarray, R: np.ndarray) -> RigidTransform:
-    """RigidTransform from a position and a rotation matrix."""
-    from pydrake.math import RotationMatrix
-
-    return RigidTransform(RotationMatrix(R), p)

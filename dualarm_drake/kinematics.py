@@ -152,11 +152,6 @@ def damped_pinv_blocks(
     return np.linalg.solve(A, JB).transpose(0, 2, 1)
 
 
-def null_space_projector(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:
-    """I - J^+ J: joint motions that leave both end-effectors still (redundancy)."""
-    return np.eye(J.shape[1]) - J_pinv @ J
-
-
 def end_effector_targets(
     p_o: np.ndarray, R_o: np.ndarray, r_O: np.ndarray, R_OE: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

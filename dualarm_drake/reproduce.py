@@ -86,7 +86,7 @@ def torque_settling_time(t: np.ndarray, tau: np.ndarray, step: float = 0.1) -> f
     big = np.flatnonzero(np.any(np.abs(np.diff(tau, axis=0)) > step, axis=1))
     if len(big) == 0:
         return float(t[0])
-    k = big[-1] + 2
+    k = big[-1] + 1  # the step between samples b and b + 1 is over at t[b + 1]
     return float(t[k]) if k < len(t) else None
 
 
@@ -112,7 +112,7 @@ def claims(m: dict[str, dict], logs: dict[str, dict]) -> list[Claim]:
     out.append(Claim(
         "§5, Figs. 11-12", "MSMIC joint angles smooth, within their limits",
         f"smallest joint-limit margin {msmic['q_limit_margin_min_rad']:.3f} rad",
-        "agree" if msmic["q_limit_margin_min_rad"] > 0 else "differ",
+        "agree" if msmic["q_limit_margin_min_rad"] > 0.05 else "differ",
         "the circle stays inside the workspace"))
     lg = logs["circle_msmic_tanh"]
     ts = torque_settling_time(lg["t"], lg["tau"])
@@ -132,7 +132,8 @@ def claims(m: dict[str, dict], logs: dict[str, dict]) -> list[Claim]:
         "§5, Fig. 16", "internal force tracks 15 N from about t = 1.74 s, then stays",
         f"inside ±5 % of 15 N from {_fmt(msmic.get('fI_settling_time_s'), 's')}; RMS error "
         f"after {_fmt(msmic.get('fI_err_rms_after_settling_N'), 'N')}",
-        "agree" if (msmic.get("fI_settling_time_s") or 99) <= 1.74 else "differ",
+        "agree" if msmic.get("fI_settling_time_s") is not None
+        and msmic["fI_settling_time_s"] <= 1.74 else "differ",
         "faster than the paper: J^T F_eId feed-forward (eq. 19) gives the squeeze at once"))
     out.append(Claim(
         "§5, Fig. 17a", "SMIC(sgn) tracks joint 2 poorly under f_d",
@@ -167,13 +168,21 @@ def claims(m: dict[str, dict], logs: dict[str, dict]) -> list[Claim]:
         "§4.3, eq. 37", "V ≤ e^(-2η t) V(0) + ρε/(2η)(1 - e^(-2η t)), V → ρε/(2η)",
         "disturbance run: assumption of eq. 36 holds "
         f"{dms['lyapunov_assumption_holds_fraction']:.0%} of the time; "
-        "where it holds V stays under the bound (max ratio "
+        "where it holds, V against the bound: max ratio "
         f"{dms['lyapunov_bound_max_ratio_where_assumption_holds']:.3f}, "
-        f"{dms['lyapunov_bound_violations_where_assumption_holds']} violations); final V "
+        f"{dms['lyapunov_bound_violations_where_assumption_holds']} violations; final V "
         f"{dms['lyapunov_V_final']:.3g} vs limit {dms['lyapunov_V_limit_rho_eps_over_2eta']:.3g}",
-        "partly",
+        _bound_verdict(dms),
         "the bound needs K_i above the disturbance torque; f_d exceeds the light joints' K"))
     return out
+
+
+def _bound_verdict(m: dict) -> str:
+    """eq. 37: agree if V never exceeds the bound where the assumption holds and the
+    assumption holds throughout; partly if it only holds in places; differ otherwise."""
+    if m["lyapunov_bound_violations_where_assumption_holds"] > 0:
+        return "differ"
+    return "agree" if m["lyapunov_assumption_holds_fraction"] == 1.0 else "partly"
 
 
 def disturbance_figure(logs: dict[str, dict], path: Path) -> None:

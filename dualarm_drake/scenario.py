@@ -15,6 +15,9 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from dualarm_drake import iiwa_params as P
 
+CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
+"""The controller names a scenario may ask for (diagram.py builds each)."""
+
 
 class ScenarioError(ValueError):
     """A scenario that cannot be run; the message names the file and the field."""

@@ -52,29 +52,6 @@ def assumption_margin(
     return -np.linalg.norm(sM * K, axis=1) + np.einsum("ni,ni->n", sM, tau_star)
 
 
-def check_bound(
-    arrays: Mapping[str, np.ndarray], eta: float, epsilon: float, t0: float = 0.0
-) -> dict:
-    """Compare the logged V with the eq. 37 bound started at ``t0``.
-
-    Returns the largest V / bound ratio and the times where V exceeds the bound.
-    """
-    t = np.asarray(arrays["t"], float)
-    V = lyapunov(arrays["s"])
-    k0 = int(np.searchsorted(t, t0))
-    bound = lyapunov_bound(t[k0:], V[k0], eta, epsilon, t[k0])
-    ratio = V[k0:] / np.maximum(bound, 1e-300)
-    over = t[k0:][V[k0:] > bound * (1 + 1e-9)]
-    return {
-        "V0": float(V[k0]),
-        "V_final": float(V[-1]),
-        "bound_limit": RHO * epsilon / (2 * eta),
-        "max_ratio": float(ratio.max()),
-        "fraction_over_bound": float(len(over) / max(len(t) - k0, 1)),
-        "first_time_over_bound_s": float(over[0]) if len(over) else None,
-    }
-
-
 def unmodelled_torque(
     model, arrays: Mapping[str, np.ndarray], period: float
 ) -> tuple[np.ndarray, np.ndarray]:

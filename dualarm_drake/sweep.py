@@ -107,15 +107,17 @@ def run_sweep(
     if not mine:
         raise ScenarioError(f"--shard {i}/{n}: no grid points for this shard")
     output = Path(output)
+    # Every point is validated before the output folder exists: bad input writes nothing.
+    base = dump_scenario(load_scenario(scenario_file, scenario_name, base_text))
+    scenarios = []
+    for k, point in mine:
+        try:
+            scenarios.append(load_scenario(None, None, _merge(base, override_text(point))))
+        except ScenarioError as err:
+            raise ScenarioError(f"sweep point {k} {point}: {err}") from err
     with io.output_folder(output, force=force) as tmp:
-        base = dump_scenario(load_scenario(scenario_file, scenario_name, base_text))
-        jobs = []
-        for k, point in mine:
-            try:
-                scenario = load_scenario(None, None, _merge(base, override_text(point)))
-            except ScenarioError as err:
-                raise ScenarioError(f"sweep point {k} {point}: {err}") from err
-            jobs.append(Job(f"point{k:04d}", scenario, tmp / f"point{k:04d}", figures=figures))
+        jobs = [Job(f"point{k:04d}", scenario, tmp / f"point{k:04d}", figures=figures)
+                for (k, _), scenario in zip(mine, scenarios, strict=True)]
         results = run_jobs(jobs, workers=workers)
         rows = []
         for (k, point), result in zip(mine, results, strict=True):

@@ -38,9 +38,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from dualarm_drake import iiwa_params as P
-from dualarm_drake.scenario import Scenario, ScenarioError
+from dualarm_drake.scenario import CONTROLLERS, Scenario, ScenarioError
 
-CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
 TRAJECTORY_KINDS = ("circle", "hold", "joint_sine")
 JOINT_SINE_OFFSETS = ("q_start", "zero")
 ARMS = ("iiwa_a", "iiwa_b")
@@ -256,6 +255,10 @@ def _check_values(s: Scenario, c: _Checker) -> None:
         c.fail("trajectory.joint", f"must be a joint index 0..13 (0 = A1, 7 = B1), "
                f"got {tr.joint}")
     c.one_of("trajectory.offset", tr.offset, JOINT_SINE_OFFSETS, "offset")
+    tracking = s.controller in ("msmic_tanh", "smic_sgn", "ifc")
+    if tracking and tr.kind in ("circle", "hold") and not st.with_object:
+        c.fail("trajectory.kind", f"'{tr.kind}' moves the cube, but station.with_object is "
+               "false (use joint_sine, or keep the cube)", blame=("station.with_object",))
 
     imp = s.impedance
     # Diagonal M_m, B_m, K_m: M_m must be positive definite (eq. 21 divides by it); B_m and

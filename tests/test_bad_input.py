@@ -144,7 +144,7 @@ def test_paper_scenarios_validate_and_reach_check_is_fast():
     assert scenario.duration == 10.0
     start = time.perf_counter()
     validate.validate_scenario(scenario, "paper circle")
-    assert time.perf_counter() - start < 1.0
+    assert time.perf_counter() - start < 5.0  # about 0.1 s; generous for a loaded machine
     assert validate.circle_reach_failure(scenario) is None
     scenario.trajectory.radius = 1.5
     assert "workspace" in validate.circle_reach_failure(scenario)
@@ -173,7 +173,7 @@ def test_simulate_refuses_a_bad_scenario_built_in_code():
 
 
 def test_controller_names_match_the_diagram():
-    assert validate.CONTROLLERS == diagram.CONTROLLERS
+    assert validate.CONTROLLERS is diagram.CONTROLLERS  # one definition, in scenario.py
 
 
 def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys):

@@ -44,4 +44,4 @@ def test_sweep_runs_a_shard_and_validates_points(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert "sweep point 1" in err and "sliding_mode.epsilon" in err
-    assert not (tmp_path / "bad").exists()
+    assert not (tmp_path / "bad").exists() and not (tmp_path / "bad.partial").exists()

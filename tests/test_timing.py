@@ -34,3 +34,14 @@ def test_object_orientation_error_is_logged_and_small():
     assert logs["rot_err"].shape == (len(logs.t), 3)
     np.testing.assert_allclose(logs["rot_err"][0], 0, atol=1e-12)  # starts at R_d
     assert np.abs(logs["rot_err"]).max() < 1e-3  # the cube keeps its orientation
+
+
+def test_logs_stay_paired_with_a_slower_control_period():
+    scenario = load_scenario(ROOT / "diagrams/disturbance.yaml", "msmic_tanh",
+                             "{duration: 0.2, control_period: 0.002}")
+    logs = simulate(scenario)
+    assert logs.t[1] - logs.t[0] == 0.002
+    lam = np.asarray(scenario.sliding_mode.Lambda)
+    s = (logs["v_d"] - logs["v"]) + lam * (logs["q_d"] - logs["q"])
+    np.testing.assert_allclose(logs["s"][1:], s[1:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(logs["q_d"][1:, 1], np.sin(logs.t[1:]), atol=1e-12)

@@ -62,6 +62,7 @@ class ObjectImpedance(LeafSystem):
         q_rest: np.ndarray,
         period: float,
         use_impedance: bool = True,
+        offset: float = 0.0,
     ) -> None:
         super().__init__()
         self._M = np.asarray(config.M_m, float)
@@ -80,7 +81,7 @@ class ObjectImpedance(LeafSystem):
         self.F_d = self.DeclareVectorInputPort("F_d", 12)
         self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
         self._state = self.DeclareDiscreteState(24)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
         self._refs = self.DeclareCacheEntry(
             "joint references",
             _producer(self._calc_refs),

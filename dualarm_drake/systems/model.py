@@ -14,7 +14,7 @@ class ModelEvaluator(LeafSystem):
     """plant_state -> model (ModelEval: M, C qdot, G, tool poses, J, Jdot qdot), q, v.
 
     Output ports are cached, so every consumer in a tick reads one evaluation. ``split``
-    also fills ModelEval.Cv and .G separately (two more Drake calls; the hold needs G).
+    also fills ModelEval.Cv and .G separately (one more Drake call; the hold needs G).
     """
 
     def __init__(self, station: Station, model: DualArmModel, split: bool = False) -> None:

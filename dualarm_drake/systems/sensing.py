@@ -23,10 +23,12 @@ class WristSensing(LeafSystem):
     computation per tick.
     """
 
-    def __init__(self, station: Station, tool_mass: float) -> None:
+    def __init__(self, station: Station, tool_mass: float | None = None) -> None:
         super().__init__()
         self._joints = [station.sensor_joint_index[a] for a in ARMS]
-        self._tool_mass = tool_mass
+        # The tool body's mass from the model (the sensor reads its weight too).
+        self._tool_mass = (station.tools["iiwa_a"].default_mass() if tool_mass is None
+                           else tool_mass)
         self._gravity = np.asarray(station.config.gravity, float)
         plant = station.plant
         ctx = plant.CreateDefaultContext()

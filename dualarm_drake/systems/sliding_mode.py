@@ -53,6 +53,7 @@ class SlidingModeController(LeafSystem):
         period: float,
         tau_start: np.ndarray | None = None,
         q_start: np.ndarray | None = None,
+        offset: float = 0.0,
     ) -> None:
         super().__init__()
         if law not in LAWS:
@@ -71,7 +72,7 @@ class SlidingModeController(LeafSystem):
         initial = {"torque": tau0, "s": np.zeros(14), "tau_law": tau0, "q_d_used": q0,
                    "v_d_used": np.zeros(14)}
         self._groups = [self.DeclareDiscreteState(initial[name]) for name in HELD]
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
         for name, group in zip(HELD, self._groups, strict=True):
             setattr(self, name, self.DeclareStateOutputPort(name, group))
 
