@@ -1,5 +1,12 @@
 """Paper section 4.3: the Lyapunov function V = 1/2 s^T s (eq. 33), the bound of eq. 37, the
-assumption under eq. 36, and Theorem 1's constant rho."""
+assumption under eq. 36, and Theorem 1's constant rho.
+
+The bound is checked as the paper states it. Note that applying Theorem 1 to each of the 14
+components of x = K M^-1 s gives -sum x_i tanh(x_i / eps) <= -||x||_1 + 14 rho eps, so a
+rigorous eq. 35-37 would carry 14 rho eps (limit 14 rho eps / (2 eta)); the paper's single
+rho eps is the stricter bound, and V staying under it where the assumption holds is the
+stronger statement.
+"""
 
 from __future__ import annotations
 
