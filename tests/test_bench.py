@@ -1,0 +1,30 @@
+"""`make bench` keeps working: a quick smoke run writes every documented figure.
+
+Timing targets are not asserted here (they live in bench.json and the README); this checks
+the benchmark measures what it says and that memory stays flat across recycled workers.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import ROOT
+
+
+@pytest.mark.experiment
+def test_bench_quick_writes_every_figure(tmp_path):
+    out = tmp_path / "bench.json"
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "bench.py"), "--quick",
+                    "--output", str(out)], check=True, capture_output=True, text=True)
+    bench = json.loads(out.read_text())
+    for key in ("plant_only_s", "msmic_circle_s", "ratio", "controller_us_per_tick",
+                "sweep_speedup"):
+        assert {"min", "median", "max"} <= set(bench[key]), key
+        assert bench[key]["median"] > 0, key
+    assert bench["msmic_circle_s"]["median"] > bench["plant_only_s"]["median"]
+    assert bench["peak_rss_mb"] > 50
+    assert bench["worker_rss_spread"] < 0.1  # fresh worker per run: no growth
