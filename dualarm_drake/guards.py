@@ -33,12 +33,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.systems.framework import Context, EventStatus
 
+from dualarm_drake.iiwa_params import JOINT_NAMES
 from dualarm_drake.scenario import Scenario
 
 if TYPE_CHECKING:
     from dualarm_drake.diagram import DualArmDiagram
 
-JOINT_NAMES = tuple(f"{arm}{i}" for arm in "AB" for i in range(1, 8))
 LIMIT_TOL_RAD = 1e-6
 """A joint "reaches" its limit within this (the SAP limit constraint is compliant)."""
 

@@ -27,6 +27,13 @@ POSITION_LIMITS = np.deg2rad(POSITION_LIMITS_DEG)
 VELOCITY_LIMITS = np.deg2rad(VELOCITY_LIMITS_DEG)
 EFFORT_LIMITS_ARRAY = np.asarray(EFFORT_LIMITS, dtype=float)
 
+ARMS = ("iiwa_a", "iiwa_b")
+"""Model instance names, arm A (at -y) first everywhere."""
+JOINT_NAMES: tuple[str, ...] = tuple(f"{arm}{i}" for arm in "AB" for i in range(1, 8))
+"""Names of the 14 joints in the order of every 14-vector: A1..A7, B1..B7."""
+POSITION_LIMITS_14 = np.tile(POSITION_LIMITS, 2)
+EFFORT_LIMITS_14 = np.tile(EFFORT_LIMITS_ARRAY, 2)
+
 # Paper section 5: initial joint angles [rad] of arm A (at -y) and arm B (at +y).
 Q_START_A = (1.61, -0.61, -0.56, -1.85, -2.28, -0.56, 0.46)
 Q_START_B = (-1.61, -0.61, 0.56, -1.85, 2.28, -0.56, -0.46)

@@ -22,12 +22,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from dualarm_drake.iiwa_params import EFFORT_LIMITS_ARRAY, POSITION_LIMITS
+from dualarm_drake.iiwa_params import EFFORT_LIMITS_14, JOINT_NAMES, POSITION_LIMITS_14
 
 N_JOINTS = 14
-JOINT_NAMES: tuple[str, ...] = tuple(f"{arm}{i}" for arm in "AB" for i in range(1, 8))
-POSITION_LIMITS_14 = np.tile(POSITION_LIMITS, 2)
-EFFORT_LIMITS_14 = np.tile(EFFORT_LIMITS_ARRAY, 2)
 CHATTER_CUTOFF_HZ = 10.0
 SATURATION_FRACTION = 0.999
 SETTLING_TOLERANCE = 0.05

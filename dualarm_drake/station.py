@@ -29,7 +29,7 @@ from pydrake.systems.framework import DiagramBuilder
 from dualarm_drake import iiwa_params as P
 from dualarm_drake.scenario import StationConfig
 
-ARMS = ("iiwa_a", "iiwa_b")
+ARMS = P.ARMS
 SENSOR_JOINT = "iiwa_ft_sensor"
 TOOL_BODY = "iiwa_tool"
 

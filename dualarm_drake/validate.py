@@ -38,15 +38,15 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from dualarm_drake import iiwa_params as P
+from dualarm_drake.iiwa_params import ARMS, JOINT_NAMES
+from dualarm_drake.kinematics import rotation_log
 from dualarm_drake.scenario import CONTROLLERS, Scenario, ScenarioError
 
 TRAJECTORY_KINDS = ("circle", "hold", "joint_sine")
 JOINT_SINE_OFFSETS = ("q_start", "zero")
-ARMS = ("iiwa_a", "iiwa_b")
 WELD_APPROXIMATIONS = ("sap", "lagged")
 """Discrete contact approximations that support weld constraints (DESIGN.md section 5)."""
 ALL_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
-JOINT_NAMES = tuple(f"{arm}{i}" for arm in "AB" for i in range(1, 8))
 AXIS_NAMES = tuple(f"{arm}.{ax}" for arm in "AB" for ax in ("x", "y", "z", "rx", "ry", "rz"))
 PERIOD_REL_TOL = 1e-9
 IK_SAMPLE_S = 0.1
@@ -392,14 +392,6 @@ def flange_pose_and_jacobian(q: np.ndarray, base: np.ndarray) -> tuple[np.ndarra
     return T, J
 
 
-def _rotation_vector(R: np.ndarray) -> np.ndarray:
-    """Axis * angle of R (enough for an IK error; exact away from angle pi)."""
-    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    sin = float(np.linalg.norm(w))
-    angle = math.atan2(sin, 0.5 * (np.trace(R) - 1.0))
-    return w * (angle / sin) if sin > 1e-12 else w
-
-
 def ik_dls(q: np.ndarray, base: np.ndarray, p_d: np.ndarray, R_d: np.ndarray,
            limits: np.ndarray) -> tuple[np.ndarray, str | None]:
     """Damped least-squares IK of one arm's flange pose from ``q``, clamped to ``limits``.
@@ -411,7 +403,7 @@ def ik_dls(q: np.ndarray, base: np.ndarray, p_d: np.ndarray, R_d: np.ndarray,
     e_p = e_r = np.inf
     for _ in range(IK_MAX_ITER):
         T, J = flange_pose_and_jacobian(q, base)
-        e = np.concatenate([p_d - T[:3, 3], _rotation_vector(R_d @ T[:3, :3].T)])
+        e = np.concatenate([p_d - T[:3, 3], rotation_log(R_d @ T[:3, :3].T)])
         e_p, e_r = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
         if e_p < IK_TOL_POS and e_r < IK_TOL_ROT:
             return q, None

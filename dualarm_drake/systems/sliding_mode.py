@@ -24,11 +24,10 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import Context, LeafSystem
 
 from dualarm_drake.dynamics import ModelEval
-from dualarm_drake.iiwa_params import EFFORT_LIMITS_ARRAY
+from dualarm_drake.iiwa_params import EFFORT_LIMITS_14
 from dualarm_drake.scenario import SlidingModeConfig
 
 LAWS = ("smic_sgn", "msmic_tanh")
-EFFORT_LIMITS_14 = np.tile(EFFORT_LIMITS_ARRAY, 2)
 HELD = ("torque", "s", "tau_law", "q_d_used", "v_d_used")
 """The held outputs, one discrete-state group each (so Drake serves them without Python)."""
 
