@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
+from dualarm_drake import kernels
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.kinematics import rotation_log_batch
 from dualarm_drake.scenario import CONTROLLERS, Scenario
@@ -73,12 +74,14 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         raise ValueError(
             f"controller: unknown controller '{scenario.controller}' (known: {CONTROLLERS})"
         )
+    kernels.warm_up()  # compile or load the per-tick kernels before any tick runs
     builder = DiagramBuilder()
     station = add_station(builder, scenario.station)
     plant = station.plant
     model = DualArmModel(scenario.station, scenario.model_error)
     evaluator = builder.AddNamedSystem(
-        "model", ModelEvaluator(station, model, split=scenario.controller == "gravity_compensation")
+        "model", ModelEvaluator(station, model, split=scenario.controller == "gravity_compensation",
+                                backend=scenario.model_backend)
     )
     builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
     period = scenario.control_period

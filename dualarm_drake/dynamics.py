@@ -7,7 +7,15 @@ Newton-Euler wrench). Scale factors on the payload and on the links' masses and 
 give the controller a wrong model on purpose (the paper's uncertainty term Phi, eq. 10).
 
 One ``ModelEval`` per tick holds every model quantity (M, C qdot, G, tool poses, J, Jdot qdot);
-the systems that need them share it instead of evaluating the plant again.
+the systems that need them share it instead of evaluating the plant again. Between the
+systems it travels as one flat array (``kernels.MODEL_SIZE``, ``ModelEval.pack``), which the
+compiled kernels read directly.
+
+Two evaluations of the same model (``Scenario.model_backend``): ``DualArmModel.evaluate``,
+Drake's MultibodyPlant queries (the reference), and ``FastDualArmModel``, a compiled
+Newton-Euler / composite-rigid-body pass (``kernels.model_eval``) over the parameters read from
+that same plant (joint frames, axes, and the inertias after ``model_error``), so both
+describe exactly one model. tests/test_fast_model.py compares them.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from pydrake.multibody.tree import (
     UnitInertia,
 )
 
+from dualarm_drake import kernels as K
 from dualarm_drake.scenario import ModelErrorConfig, StationConfig
 from dualarm_drake.station import (
     ARMS,
@@ -65,6 +74,40 @@ class ModelEval:
     def x_dot(self) -> np.ndarray:
         """End-effector twists [v_A; w_A; v_B; w_B] = J qdot (eq. 5)."""
         return self.J @ self.v
+
+    def pack(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The flat layout the kernels read (``kernels.OFF_*``); C qdot, G as NaN if absent."""
+        if out is None:
+            out = np.empty(K.MODEL_SIZE)
+        out[K.OFF_Q:K.OFF_Q + 14] = self.q
+        out[K.OFF_V:K.OFF_V + 14] = self.v
+        out[K.OFF_M:K.OFF_H] = np.stack([self.M[:7, :7], self.M[7:, 7:]]).ravel()
+        out[K.OFF_H:K.OFF_P] = self.h
+        out[K.OFF_P:K.OFF_R] = self.p.ravel()
+        out[K.OFF_R:K.OFF_J] = self.R.ravel()
+        out[K.OFF_J:K.OFF_JDV] = self.blocks.ravel()
+        out[K.OFF_JDV:K.OFF_CV] = self.Jdot_v
+        out[K.OFF_CV:K.OFF_G] = np.nan if self.Cv is None else self.Cv
+        out[K.OFF_G:K.MODEL_SIZE] = np.nan if self.G is None else self.G
+        return out
+
+    @classmethod
+    def from_flat(cls, flat: np.ndarray, split: bool = True) -> ModelEval:
+        """Named copies of a flat evaluation (``pack``'s inverse; Cv, G None unless split)."""
+        f = np.asarray(flat, float)
+        Mb = f[K.OFF_M:K.OFF_H].reshape(2, 7, 7)
+        M = np.zeros((N_Q, N_Q))
+        M[:7, :7], M[7:, 7:] = Mb[0], Mb[1]
+        blocks = f[K.OFF_J:K.OFF_JDV].reshape(2, 6, 7).copy()
+        J = np.zeros((12, N_Q))
+        J[:6, :7], J[6:, 7:] = blocks[0], blocks[1]
+        return cls(q=f[K.OFF_Q:K.OFF_Q + 14].copy(), v=f[K.OFF_V:K.OFF_V + 14].copy(), M=M,
+                   h=f[K.OFF_H:K.OFF_P].copy(),
+                   Cv=f[K.OFF_CV:K.OFF_G].copy() if split else None,
+                   G=f[K.OFF_G:K.MODEL_SIZE].copy() if split else None,
+                   p=f[K.OFF_P:K.OFF_R].reshape(2, 3).copy(),
+                   R=f[K.OFF_R:K.OFF_J].reshape(2, 3, 3).copy(), J=J,
+                   Jdot_v=f[K.OFF_JDV:K.OFF_CV].copy(), blocks=blocks)
 
 
 class DualArmModel:
@@ -165,6 +208,62 @@ class DualArmModel:
         p, R, J, Jdot_v = self.kinematics()
         return ModelEval(q=q, v=v, M=M, h=h, Cv=Cv, G=G, p=p, R=R, J=J, Jdot_v=Jdot_v,
                          blocks=J[_BLOCK_ROWS, _BLOCK_COLS])
+
+
+class FastDualArmModel:
+    """``DualArmModel``'s evaluation compiled (``kernels.model_eval``).
+
+    The parameters come from the Drake model itself: each joint's frame on its parent and
+    axis, each link's spatial inertia in the model's context (so ``model_error``'s link
+    scale), link 7 carrying the composite inertia of everything welded to it (tool and
+    payload), the tool frame and gravity. The algorithm is the world-frame recursive
+    Newton-Euler (C qdot + G at zero acceleration) and the composite-rigid-body M.
+    """
+
+    def __init__(self, model: DualArmModel) -> None:
+        plant, ctx = model.plant, model.context
+        params = np.zeros((2, 8, K.PARAM_WIDTH))
+        for k, tool in enumerate(model.tool_frames):
+            instance = tool.body().model_instance()
+            for i in range(N_ARM):
+                joint = plant.GetJointByName(f"iiwa_joint_{i + 1}", instance)
+                X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()
+                X_CM = joint.frame_on_child().GetFixedPoseInBodyFrame()
+                if not X_CM.IsExactlyIdentity():
+                    raise ValueError(f"{joint.name()}: child frame offset not supported")
+                if i == 0:  # the base is welded to the world: fold its pose in
+                    X_PF = plant.EvalBodyPoseInWorld(ctx, joint.parent_body()) @ X_PF
+                child = joint.child_body()
+                bodies = ([b.index() for b in plant.GetBodiesWeldedTo(child)]
+                          if i == N_ARM - 1 else [child.index()])
+                Mi = plant.CalcSpatialInertia(ctx, child.body_frame(), bodies)
+                com = Mi.get_com()
+                row = params[k, i]
+                row[0:9] = X_PF.rotation().matrix().ravel()
+                row[9:12] = X_PF.translation()
+                row[K._AXIS:K._AXIS + 3] = joint.revolute_axis()
+                row[K._MASS] = Mi.get_mass()
+                row[K._COM:K._COM + 3] = com
+                row[K._INERTIA:K._INERTIA + 9] = (
+                    Mi.Shift(com).CalcRotationalInertia().CopyToFullMatrix3().ravel())
+            link7 = plant.GetJointByName("iiwa_joint_7", instance).child_body()
+            X_7T = tool.CalcPose(ctx, link7.body_frame())
+            params[k, 7, 0:9] = X_7T.rotation().matrix().ravel()
+            params[k, 7, 9:12] = X_7T.translation()
+            params[k, 7, 12:15] = plant.gravity_field().gravity_vector()
+        self.params = params
+        self.index = np.concatenate([np.arange(N_Q), N_Q + np.arange(N_Q)]).astype(np.int64)
+
+    def evaluate_into(self, x: np.ndarray, index: np.ndarray, split: bool,
+                      out: np.ndarray) -> None:
+        """The flat evaluation at the arms' state picked from ``x`` by ``index`` into out."""
+        K.model_eval(x, index, self.params, split, out)
+
+    def evaluate(self, q: np.ndarray, v: np.ndarray, split: bool = True) -> ModelEval:
+        """``DualArmModel.evaluate``'s ModelEval, from the compiled pass."""
+        out = np.empty(K.MODEL_SIZE)
+        K.model_eval(np.concatenate([q, v]).astype(float), self.index, self.params, split, out)
+        return ModelEval.from_flat(out, split)
 
 
 def task_space_dynamics(

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.systems.framework import Context, EventStatus
 
+from dualarm_drake import kernels as K
 from dualarm_drake.iiwa_params import JOINT_NAMES
 from dualarm_drake.scenario import Scenario
 
@@ -41,6 +42,7 @@ if TYPE_CHECKING:
 
 LIMIT_TOL_RAD = 1e-6
 """A joint "reaches" its limit within this (the SAP limit constraint is compliant)."""
+_EMPTY = np.zeros(0)
 
 
 @dc.dataclass
@@ -112,6 +114,10 @@ class GuardMonitor:
                 (plant.EvalBodyPoseInWorld(ctx, station.tools[a]).inverse() @ X_WO)
                 .translation() for a in ("iiwa_a", "iiwa_b")])
             self._p_obj_index = np.arange(4, 7) + self._obj.floating_positions_start()
+        self._obj_start = int(self._p_obj_index[0]) if self._obj is not None else -1
+        if self._obj is None:
+            self._p_TO = np.zeros((2, 3))
+        self._out = np.zeros(K.GUARD_SIZE)
         # The tool poses come from the controller's shared model evaluation of this state
         # (the next control tick reuses it), not from more plant queries.
         self._model = None
@@ -130,12 +136,12 @@ class GuardMonitor:
     def check(self, t: float) -> Trip | None:
         """The first guard that trips at the context's current state (time ``t``), or None."""
         x = self._plant.GetPositionsAndVelocities(self._pc)
-        if not np.isfinite(x).all():
-            i = int(np.flatnonzero(~np.isfinite(x))[0])
+        i = K.first_non_finite(x)
+        if i >= 0:
             return Trip("non_finite", f"plant state {self._state_names[i]} is {x[i]}", t)
         tau = self._actuation.Eval(self._pc)
-        if not np.isfinite(tau).all():
-            i = int(np.flatnonzero(~np.isfinite(tau))[0])
+        i = K.first_non_finite(tau)
+        if i >= 0:
             return Trip("non_finite", f"torque[{JOINT_NAMES[i]}] is {tau[i]}", t)
         if not self.config.enabled:
             return None
@@ -143,50 +149,45 @@ class GuardMonitor:
         if tick <= self._tick or abs(t - tick * self._period) > 1e-6 * self._period:
             return None  # bounds once per control tick
         self._tick = tick
-        return self._check_bounds(x[: self._nq], t)
+        return self._check_bounds(x, t)
 
-    def _check_bounds(self, q_all: np.ndarray, t: float) -> Trip | None:
+    def _check_bounds(self, x: np.ndarray, t: float) -> Trip | None:
         g = self.config
-        q = q_all[self._qi]
-        reach = g.joint_limit_margin_rad + LIMIT_TOL_RAD
-        hit = (q >= self._upper - reach) | (q <= self._lower + reach)
-        if hit.any():
-            i = int(np.flatnonzero(hit)[0])
+        p_obj_d = self._p_obj_d(t)[0] if self._p_obj_d is not None else _EMPTY
+        bundle = self._F[0].Eval(self._F[1]) if self._F is not None else _EMPTY
+        model = self._model[0].Eval(self._model[1]) if self._model is not None else _EMPTY
+        out = self._out  # every guard's quantity in one compiled pass (kernels.py)
+        K.guard_quantities(x, self._qi, self._lower, self._upper,
+                           g.joint_limit_margin_rad + LIMIT_TOL_RAD, self._obj_start,
+                           p_obj_d, bundle, model, self._p_TO, out)
+        if out[0] >= 0:
+            i = int(out[0])
+            q = x[self._qi[i]]
             within = "reached its limit" if not g.joint_limit_margin_rad else (
                 f"came within guards.joint_limit_margin_rad = {g.joint_limit_margin_rad:g} "
                 "of its limit")
-            return Trip("joint_limit", f"joint {JOINT_NAMES[i]} at {q[i]:.4f} rad {within} "
+            return Trip("joint_limit", f"joint {JOINT_NAMES[i]} at {q:.4f} rad {within} "
                         f"(limits [{self._lower[i]:.4f}, {self._upper[i]:.4f}] rad)", t)
         if self._obj is None:
             return None
-        p_WO = q_all[self._p_obj_index]
-        if self._p_obj_d is not None:
-            err = float(np.linalg.norm(p_WO - self._p_obj_d(t)[0]))
-            if not err <= g.max_object_error_m:
-                return Trip("object_error", f"the cube is {err:.4g} m from its desired path "
-                            f"(guards.max_object_error_m = {g.max_object_error_m:g})", t)
+        if self._p_obj_d is not None and not out[1] <= g.max_object_error_m:
+            return Trip("object_error", f"the cube is {out[1]:.4g} m from its desired path "
+                        f"(guards.max_object_error_m = {g.max_object_error_m:g})", t)
         if self._F is not None:
-            port, sc = self._F
-            # Force norms of [F_A, F_B, F_eI,A, F_eI,B] in one operation.
-            f = np.sqrt(np.sum(port.Eval(sc)[:24].reshape(4, 2, 3)[:, 0] ** 2, axis=1))
             for k, arm in enumerate("AB"):
-                if not f[2 + k] <= g.max_internal_force_N:
+                if not out[2 + k] <= g.max_internal_force_N:
                     return Trip("internal_force", f"arm {arm}'s internal force |F_eI| is "
-                                f"{f[2 + k]:.4g} N (guards.max_internal_force_N = "
+                                f"{out[2 + k]:.4g} N (guards.max_internal_force_N = "
                                 f"{g.max_internal_force_N:g})", t)
             for k, arm in enumerate("AB"):
-                if not f[k] <= g.max_weld_force_N:
-                    return Trip("grasp_lost", f"arm {arm}'s wrist (weld) force is {f[k]:.4g} "
-                                f"N (guards.max_weld_force_N = {g.max_weld_force_N:g})", t)
+                if not out[4 + k] <= g.max_weld_force_N:
+                    return Trip("grasp_lost", f"arm {arm}'s wrist (weld) force is "
+                                f"{out[4 + k]:.4g} N (guards.max_weld_force_N = "
+                                f"{g.max_weld_force_N:g})", t)
         if self._model is not None:
-            port, mc = self._model
-            ev = port.Eval(mc)
-            # The cube's COM in each tool frame, against where the grasp put it at the start.
-            p_TO = np.einsum("kji,kj->ki", ev.R, p_WO - ev.p)
-            slip = np.sqrt(np.sum((p_TO - self._p_TO) ** 2, axis=1))
             for k, arm in enumerate("AB"):
-                if not slip[k] <= g.max_grasp_slip_m:
-                    return Trip("grasp_lost", f"the cube slipped {slip[k]:.4g} m relative to "
-                                f"arm {arm}'s tool (guards.max_grasp_slip_m = "
+                if not out[6 + k] <= g.max_grasp_slip_m:
+                    return Trip("grasp_lost", f"the cube slipped {out[6 + k]:.4g} m relative "
+                                f"to arm {arm}'s tool (guards.max_grasp_slip_m = "
                                 f"{g.max_grasp_slip_m:g})", t)
         return None

@@ -18,6 +18,9 @@ from dualarm_drake import iiwa_params as P
 CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
 """The controller names a scenario may ask for (diagram.py builds each)."""
 
+MODEL_BACKENDS = ("fast", "drake")
+"""How the controller's model is evaluated each tick (``Scenario.model_backend``)."""
+
 
 class ScenarioError(ValueError):
     """A scenario that cannot be run; the message names the file and the field."""
@@ -179,6 +182,9 @@ class Scenario:
     impedance: ImpedanceConfig = dc.field(default_factory=ImpedanceConfig)
     sliding_mode: SlidingModeConfig = dc.field(default_factory=SlidingModeConfig)
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
+    model_backend: str = "fast"
+    """The controller model's evaluation: ``fast`` (compiled Newton-Euler, kernels.py) or
+    ``drake`` (MultibodyPlant queries, the reference; same model, results equal to ~1e-15)."""
     disturbance: DisturbanceConfig = dc.field(default_factory=DisturbanceConfig)
     guards: GuardConfig = dc.field(default_factory=GuardConfig)
 

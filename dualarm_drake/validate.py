@@ -40,7 +40,7 @@ import numpy as np
 from dualarm_drake import iiwa_params as P
 from dualarm_drake.iiwa_params import ARMS, JOINT_NAMES
 from dualarm_drake.kinematics import rotation_log
-from dualarm_drake.scenario import CONTROLLERS, Scenario, ScenarioError
+from dualarm_drake.scenario import CONTROLLERS, MODEL_BACKENDS, Scenario, ScenarioError
 
 TRAJECTORY_KINDS = ("circle", "hold", "joint_sine")
 JOINT_SINE_OFFSETS = ("q_start", "zero")
@@ -206,6 +206,7 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     """Dimensions, signs, names and timing of every field (module docstring)."""
     st = s.station
     c.one_of("controller", s.controller, CONTROLLERS, "controller")
+    c.one_of("model_backend", s.model_backend, MODEL_BACKENDS, "model backend")
     c.positive("duration", s.duration)
     ts = c.positive("station.time_step", st.time_step)
     cp = c.positive("control_period", s.control_period)

@@ -19,7 +19,7 @@ from dualarm_drake.dynamics import DualArmModel, ModelEval
 from dualarm_drake.kinematics import rotation_exp, skew
 from dualarm_drake.scenario import StationConfig
 from dualarm_drake.station import ARMS, add_station
-from dualarm_drake.systems.model import ModelEvaluator
+from dualarm_drake.systems.model import ModelEvaluator, model_value
 from dualarm_drake.systems.sensing import WristSensing
 
 TOOL_MASS = 0.01  # kg, the generated model's tool body (models/iiwa14_dh.urdf)
@@ -151,11 +151,11 @@ class PerturbedGravityCompensation(LeafSystem):
 
     def __init__(self) -> None:
         super().__init__()
-        self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
+        self.model = self.DeclareAbstractInputPort("model", model_value())
         self.torque = self.DeclareVectorOutputPort("torque", 14, self._calc)
 
     def _calc(self, context: Context, out: BasicVector) -> None:
-        ev: ModelEval = self.model.Eval(context)
+        ev = ModelEval.from_flat(self.model.Eval(context))
         t = context.get_time()
         out.SetFromVector(
             ev.G + PERTURB_AMP * np.sin(2 * np.pi * PERTURB_FREQ * t) - DAMPING * ev.v

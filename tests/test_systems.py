@@ -87,7 +87,7 @@ def _impedance_context(model, q, use_impedance=True):
     pose = np.concatenate([np.r_[ev0.p[k], ev0.R[k].ravel()] for k in range(2)])
     imp.ee_targets.FixValue(ctx, np.concatenate([pose, np.zeros(24)]))
     imp.F_d.FixValue(ctx, np.zeros(12))
-    imp.model.FixValue(ctx, ev)
+    imp.model.FixValue(ctx, ev.pack())
     return imp, ctx, ev
 
 

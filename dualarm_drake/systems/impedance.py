@@ -31,17 +31,11 @@ millimetre-scale z sag of the object.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from dualarm_drake.dynamics import ModelEval
-from dualarm_drake.kinematics import (
-    cross_rows,
-    damped_pinv_blocks,
-    pose_error_batch,
-    rotation_exp,
-)
+from dualarm_drake import kernels as K
 from dualarm_drake.scenario import ImpedanceConfig, SlidingModeConfig
+from dualarm_drake.systems.model import model_value
 
 
 class ObjectImpedance(LeafSystem):
@@ -52,7 +46,8 @@ class ObjectImpedance(LeafSystem):
     internal wrench of the unified model eq. 19), ``refs`` (56: those four stacked, what the
     sliding-mode law reads), ``F_eId`` (12), ``xi`` (12).
 
-    ``use_impedance=False`` is the IFC baseline: xi stays 0 and F_eI is ignored.
+    ``use_impedance=False`` is the IFC baseline: xi stays 0 and F_eI is ignored. The
+    arithmetic is ``kernels.impedance_refs`` (eq. 7, 21-23) and ``kernels.xi_step`` (eq. 21).
     """
 
     def __init__(
@@ -65,36 +60,34 @@ class ObjectImpedance(LeafSystem):
         offset: float = 0.0,
     ) -> None:
         super().__init__()
-        self._M = np.asarray(config.M_m, float)
-        self._B = np.asarray(config.B_m, float)
-        self._K = np.asarray(config.K_m, float)
-        self._KeId = np.asarray(config.K_eId, float)
         self._F_eId = np.asarray(config.F_eId, float)
         self._use = use_impedance
-        self._feedforward = use_impedance and config.internal_force_feedforward
-        self._q_rest = np.asarray(q_rest, float)
-        self._g_null = servo.null_space_gain
-        self._sigma0, self._lam = servo.pinv_sigma0, servo.pinv_lambda_max
+        feedforward = use_impedance and config.internal_force_feedforward
+        self._params = np.concatenate([
+            np.asarray(config.M_m, float), np.asarray(config.B_m, float),
+            np.asarray(config.K_m, float), np.asarray(config.K_eId, float), self._F_eId,
+            np.asarray(q_rest, float),
+            [servo.null_space_gain, servo.pinv_sigma0, servo.pinv_lambda_max,
+             float(use_impedance), float(feedforward)],
+        ])
+        assert self._params.size == K.IMP_SIZE
         self._h = period
+        self._next = np.zeros(24)
         self.ee_targets = self.DeclareVectorInputPort("ee_targets", 48)
         self.F_eI = self.DeclareVectorInputPort("F_eI", 12)
         self.F_d = self.DeclareVectorInputPort("F_d", 12)
-        self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
+        self.model = self.DeclareAbstractInputPort("model", model_value())
         self._state = self.DeclareDiscreteState(24)
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
-        self._refs = self.DeclareCacheEntry(
-            "joint references",
-            _producer(self._calc_refs),
+        self.refs = self.DeclareVectorOutputPort(
+            "refs", K.REFS_SIZE, self._calc_refs,
             {self.input_port_ticket(port.get_index()) for port in (
                 self.ee_targets, self.F_eI, self.F_d, self.model
             )} | {self.xd_ticket()},
         )
-        self.refs = self.DeclareVectorOutputPort(
-            "refs", 56, self._slicer(0, 56), {self._refs.ticket()}
-        )
         for name, lo in (("q_d", 0), ("v_d", 14), ("a_d", 28), ("tau_ff", 42)):
             port = self.DeclareVectorOutputPort(
-                name, 14, self._slicer(lo, lo + 14), {self._refs.ticket()}
+                name, 14, self._slicer(lo, lo + 14), {self.refs.cache_entry().ticket()}
             )
             setattr(self, name, port)
         self.F_eId_port = self.DeclareVectorOutputPort(
@@ -107,74 +100,19 @@ class ObjectImpedance(LeafSystem):
 
     def _slicer(self, lo: int, hi: int):
         def calc(context: Context, out: BasicVector) -> None:
-            out.SetFromVector(self._refs.Eval(context)[lo:hi])
+            out.SetFromVector(self.refs.Eval(context)[lo:hi])
 
         return calc
-
-    def _xi_ddot(self, context: Context, xi: np.ndarray, xi_dot: np.ndarray) -> np.ndarray:
-        """Eq. 21 solved for xi'' (diagonal M_m)."""
-        force = self._KeId * (self._F_eId - self.F_eI.Eval(context)) + self.F_d.Eval(context)
-        return (force - self._B * xi_dot - self._K * xi) / self._M
 
     def _update(self, context: Context, state) -> None:
         if not self._use:
             return
-        x = context.get_discrete_state(self._state).value()
-        xi, xi_dot = x[:12], x[12:]
-        xi_dot_new = xi_dot + self._h * self._xi_ddot(context, xi, xi_dot)
-        xi_new = xi + self._h * xi_dot_new  # semi-implicit Euler
-        state.get_mutable_vector(self._state).SetFromVector(np.concatenate([xi_new, xi_dot_new]))
+        K.xi_step(context.get_discrete_state(self._state).value(), self.F_eI.Eval(context),
+                  self.F_d.Eval(context), self._params, self._h, self._next)
+        state.get_mutable_vector(self._state).SetFromVector(self._next)
 
-    def compliant_reference(self, context: Context):
-        """X_c = X_d (+) xi and its rates: (p (2,3), R (2,3,3), twist (12), accel (12))."""
-        targets = self.ee_targets.Eval(context)
-        pose = targets[:24].reshape(2, 12)
-        twist, accel = targets[24:36], targets[36:48]
-        p = pose[:, :3]
-        R = pose[:, 3:].reshape(2, 3, 3)
-        if self._use:
-            x = context.get_discrete_state(self._state).value()
-            xi, xi_dot = x[:12], x[12:]
-            xi2 = xi.reshape(2, 6)
-            p = p + xi2[:, :3]
-            if xi2[:, 3:].any():  # orientation offsets only arise from moment errors or F_d
-                R = np.array([rotation_exp(xi2[k, 3:]) @ R[k] for k in range(2)])
-            twist = twist + xi_dot
-            accel = accel + self._xi_ddot(context, xi, xi_dot)
-        return p, R, twist, accel
-
-    def _calc_refs(self, context: Context, value) -> None:
-        ev: ModelEval = self.model.Eval(context)
-        p_c, R_c, twist_c, accel_c = self.compliant_reference(context)
-        pinv = damped_pinv_blocks(ev.blocks, self._sigma0, self._lam)  # (2, 7, 6)
-        # Columns: pose error, reference twist, reference acceleration less Jdot qdot.
-        rhs = np.stack(
-            [pose_error_batch(p_c, R_c, ev.p, ev.R),
-             twist_c.reshape(2, 6),
-             (accel_c - ev.Jdot_v).reshape(2, 6)],
-            axis=2,
-        )
-        mapped = pinv @ rhs  # (2, 7, 3)
-        e = mapped[:, :, 0].ravel()
-        if self._g_null:
-            dq = (self._q_rest - ev.q).reshape(2, 7, 1)
-            e += self._g_null * (dq - pinv @ (ev.blocks @ dq)).ravel()
-        out = value.get_mutable_value()
-        out[0:14] = ev.q + e
-        out[14:28] = mapped[:, :, 1].ravel()
-        out[28:42] = mapped[:, :, 2].ravel()
-        if self._feedforward:
-            # F_eId is referred to the COM (eq. 13-14); at the tool point n = n_o - r x f.
-            W = self._F_eId.reshape(2, 6).copy()
-            r = 0.5 * (ev.p[0] - ev.p[1]) * np.array([[1.0], [-1.0]])  # r_A, r_B
-            W[:, 3:] -= cross_rows(r, W[:, :3])
-            out[42:56] = (ev.blocks.transpose(0, 2, 1) @ W[:, :, None]).ravel()
-        else:
-            out[42:56] = 0.0
-
-
-def _producer(calc):
-    from pydrake.common.value import AbstractValue
-    from pydrake.systems.framework import ValueProducer
-
-    return ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(56)), calc=calc)
+    def _calc_refs(self, context: Context, out: BasicVector) -> None:
+        K.impedance_refs(self.model.Eval(context), self.ee_targets.Eval(context),
+                         context.get_discrete_state(self._state).value(),
+                         self.F_eI.Eval(context), self.F_d.Eval(context), self._params,
+                         out.get_mutable_value())

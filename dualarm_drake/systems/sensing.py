@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import AbstractValue, Value
+from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
-from pydrake.systems.framework import Context, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from dualarm_drake import grasp
-from dualarm_drake.dynamics import ModelEval
+from dualarm_drake import kernels as K
 from dualarm_drake.station import ARMS, Station
+from dualarm_drake.systems.model import model_value
 
 
 class WristSensing(LeafSystem):
@@ -19,65 +19,52 @@ class WristSensing(LeafSystem):
     [F_A, F_B, F_eI, p_obj_est], so a single logger records them).
 
     The object's COM is estimated from the tool poses and the grasp offsets at q_start
-    (the rigid grasp of eq. 17), not read from the simulator. All outputs share one cached
-    computation per tick.
+    (the rigid grasp of eq. 17), not read from the simulator. ``bundle`` is computed once per
+    tick by ``kernels.sensing_eval``; the other outputs are slices of it.
     """
 
     def __init__(self, station: Station, tool_mass: float | None = None) -> None:
         super().__init__()
         self._joints = [station.sensor_joint_index[a] for a in ARMS]
         # The tool body's mass from the model (the sensor reads its weight too).
-        self._tool_mass = (station.tools["iiwa_a"].default_mass() if tool_mass is None
-                           else tool_mass)
-        self._gravity = np.asarray(station.config.gravity, float)
+        tool_mass = station.tools["iiwa_a"].default_mass() if tool_mass is None else tool_mass
         plant = station.plant
         ctx = plant.CreateDefaultContext()
         X_WO = station.X_WO_start
-        self._p_TO = np.array(
-            [
-                (plant.EvalBodyPoseInWorld(ctx, station.tools[a]).inverse() @ X_WO).translation()
-                for a in ARMS
-            ]
-        )
+        p_TO = np.array([
+            (plant.EvalBodyPoseInWorld(ctx, station.tools[a]).inverse() @ X_WO).translation()
+            for a in ARMS
+        ])
+        self._params = np.concatenate(
+            [p_TO.ravel(), [tool_mass], np.asarray(station.config.gravity, float)])
+        self._reaction = np.zeros(12)
         self.reaction_forces = self.DeclareAbstractInputPort(
             "reaction_forces", Value([SpatialForce()] * plant.num_joints())
         )
-        self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
-        self._bundle = self.DeclareCacheEntry(
-            "sensed wrenches",
-            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(27)), calc=self._calc),
-            {
-                self.input_port_ticket(self.reaction_forces.get_index()),
-                self.input_port_ticket(self.model.get_index()),
-            },
-        )
+        self.model = self.DeclareAbstractInputPort("model", model_value())
         self.bundle = self.DeclareVectorOutputPort(
-            "bundle", 27, self._slicer(0, 27), {self._bundle.ticket()}
+            "bundle", K.SENSING_SIZE, self._calc,
+            {self.input_port_ticket(self.reaction_forces.get_index()),
+             self.input_port_ticket(self.model.get_index())},
         )
         for name, lo, hi in (
             ("F_A", 0, 6), ("F_B", 6, 12), ("F_e", 0, 12), ("F_eI", 12, 24), ("p_obj_est", 24, 27)
         ):
             port = self.DeclareVectorOutputPort(
-                name, hi - lo, self._slicer(lo, hi), {self._bundle.ticket()}
+                name, hi - lo, self._slicer(lo, hi), {self.bundle.cache_entry().ticket()}
             )
             setattr(self, name, port)
 
     def _slicer(self, lo: int, hi: int):
-        def calc(context: Context, out) -> None:
-            out.SetFromVector(self._bundle.Eval(context)[lo:hi])
+        def calc(context: Context, out: BasicVector) -> None:
+            out.SetFromVector(self.bundle.Eval(context)[lo:hi])
 
         return calc
 
-    def _calc(self, context: Context, value: AbstractValue) -> None:
-        ev: ModelEval = self.model.Eval(context)
+    def _calc(self, context: Context, out: BasicVector) -> None:
         forces = self.reaction_forces.Eval(context)
         ja, jb = self._joints
-        reaction = np.concatenate([forces[ja].get_coeffs(), forces[jb].get_coeffs()])
-        p_o = (ev.p + (ev.R @ self._p_TO[:, :, None])[:, :, 0]).mean(axis=0)
-        _, _, F_e = grasp.sensed_wrenches(
-            reaction, ev.R, ev.p, p_o, self._tool_mass, self._gravity
-        )
-        out = value.get_mutable_value()
-        out[0:12] = F_e
-        out[12:24] = grasp.INTERNAL_PROJECTOR @ F_e
-        out[24:27] = p_o
+        r = self._reaction  # [n; f] on each tool, tool frame: add sensor-frame terms here
+        r[0:6] = forces[ja].get_coeffs()
+        r[6:12] = forces[jb].get_coeffs()
+        K.sensing_eval(r, self.model.Eval(context), self._params, out.get_mutable_value())

@@ -20,12 +20,13 @@ plant, which clips actuation) would; the logged torque is therefore the applied 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import Value
 from pydrake.systems.framework import Context, LeafSystem
 
+from dualarm_drake import kernels as K
 from dualarm_drake.dynamics import ModelEval
 from dualarm_drake.iiwa_params import EFFORT_LIMITS_14
 from dualarm_drake.scenario import SlidingModeConfig
+from dualarm_drake.systems.model import model_value
 
 LAWS = ("smic_sgn", "msmic_tanh")
 HELD = ("torque", "s", "tau_law", "q_d_used", "v_d_used")
@@ -42,7 +43,8 @@ def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) ->
 class SlidingModeController(LeafSystem):
     """Inputs ``refs`` (56: q_d, v_d, a_d, tau_ff, 14 each) and ``model``; held outputs
     ``torque`` (14, applied: law + tau_ff, saturated), ``s`` (14), ``tau_law`` (14, eq. 26/29
-    alone) and ``q_d_used`` / ``v_d_used`` (the references of the last tick)."""
+    alone) and ``q_d_used`` / ``v_d_used`` (the references of the last tick). The law is
+    ``kernels.sliding_mode_law``."""
 
     def __init__(
         self,
@@ -58,13 +60,15 @@ class SlidingModeController(LeafSystem):
         if law not in LAWS:
             raise ValueError(f"controller: unknown sliding-mode law '{law}' (known: {LAWS})")
         self._law = law
-        self._Lambda = np.asarray(config.Lambda, float)
-        self._eta = float(config.eta)
-        self._eps = float(config.epsilon)
         self._K = switching_gains(config, law, M_start)
-        self._K_over_eps = self._K / self._eps
+        self._params = np.concatenate([
+            np.asarray(config.Lambda, float), self._K, self._K / float(config.epsilon),
+            EFFORT_LIMITS_14, [float(config.eta), float(law == "msmic_tanh")],
+        ])
+        assert self._params.size == K.LAW_SIZE
+        self._out = np.zeros(K.LAW_OUT)
         self.refs = self.DeclareVectorInputPort("refs", 56)
-        self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
+        self.model = self.DeclareAbstractInputPort("model", model_value())
         # Start from tau_start (gravity of the model at q_start) so the first tick is not a drop.
         tau0 = np.zeros(14) if tau_start is None else np.asarray(tau_start, float)
         q0 = np.zeros(14) if q_start is None else np.asarray(q_start, float)
@@ -81,25 +85,17 @@ class SlidingModeController(LeafSystem):
         return self._K.copy()
 
     def torque_law(
-        self, ev: ModelEval, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray
+        self, ev: ModelEval | np.ndarray, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(tau, s) of eq. 26 or eq. 29 at the model state ``ev``."""
-        e = q_d - ev.q
-        de = v_d - ev.v
-        s = de + self._Lambda * e
-        if self._law == "smic_sgn":
-            tau = ev.M @ (a_d + self._Lambda * de + self._K * np.sign(s)) + ev.h
-        else:
-            Minv_s = np.linalg.solve(ev.M, s)
-            tau = (ev.M @ (a_d + self._Lambda * de + self._eta * s) + ev.h
-                   + self._K * np.tanh(self._K_over_eps * Minv_s))
-        return tau, s
+        """(tau, s) of eq. 26 or eq. 29 at the model state ``ev`` (ModelEval or flat)."""
+        flat = ev.pack() if isinstance(ev, ModelEval) else np.asarray(ev, float)
+        out = np.empty(K.LAW_OUT)
+        refs = np.concatenate([q_d, v_d, a_d, np.zeros(14)]).astype(float)
+        K.sliding_mode_law(flat, refs, self._params, out)
+        return out[28:42].copy(), out[14:28].copy()
 
     def _update(self, context: Context, state) -> None:
-        ev: ModelEval = self.model.Eval(context)
-        refs = self.refs.Eval(context)
-        q_d, v_d = refs[0:14], refs[14:28]
-        tau, s = self.torque_law(ev, q_d, v_d, refs[28:42])
-        applied = np.clip(tau + refs[42:56], -EFFORT_LIMITS_14, EFFORT_LIMITS_14)
-        for group, value in zip(self._groups, (applied, s, tau, q_d, v_d), strict=True):
-            state.get_mutable_vector(group).SetFromVector(value)
+        out = self._out
+        K.sliding_mode_law(self.model.Eval(context), self.refs.Eval(context), self._params, out)
+        for k, group in enumerate(self._groups):
+            state.get_mutable_vector(group).SetFromVector(out[14 * k:14 * k + 14])
