@@ -159,10 +159,10 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
                               q_start=q_start, offset=offset),
     )
     builder.Connect(evaluator.model_port, smc.model)
-    log("s", smc.s)
-    log("tau_law", smc.tau_law)
-    log("q_d", smc.q_d_used)  # what the law used, so no second evaluation of the references
-    log("v_d", smc.v_d_used)
+    # s, tau_law and the references the law used (so no second evaluation of them), from
+    # one state port that Drake serves without Python.
+    log("held", smc.held, {name: np.arange(14 * k, 14 * k + 14)
+                           for k, name in enumerate(("s", "tau_law", "q_d", "v_d"))})
     if scenario.trajectory.kind == "joint_sine":
         refs = builder.AddNamedSystem(
             "trajectory", JointSineTrajectory(scenario.trajectory, q_start, lookahead)

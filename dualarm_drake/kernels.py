@@ -342,15 +342,97 @@ def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> None:
 
 
 @nb.njit(cache=True)
+def _is_positive_definite(A: np.ndarray, shift: float, work: np.ndarray) -> bool:
+    """Whether A - shift I is positive definite (a Cholesky attempt in ``work``)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            work[i, j] = A[i, j]
+        work[i, i] -= shift
+    for j in range(n):
+        s = work[j, j]
+        for k in range(j):
+            s -= work[j, k] * work[j, k]
+        if s <= 0.0:
+            return False
+        d = np.sqrt(s)
+        work[j, j] = d
+        for i in range(j + 1, n):
+            s = work[i, j]
+            for k in range(j):
+                s -= work[i, k] * work[j, k]
+            work[i, j] = s / d
+    return True
+
+
+@nb.njit(cache=True)
+def min_eigenvalue(A: np.ndarray) -> float:
+    """Smallest eigenvalue of the symmetric A (cyclic Jacobi rotations, to rounding).
+
+    Written out rather than numba's np.linalg.eigvalsh, which needs LAPACK through scipy and
+    multiplies the compile time; it runs only where the damping is active.
+    """
+    n = A.shape[0]
+    a = A.copy()
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale += a[i, j] * a[i, j]
+    for _ in range(30):
+        off = 0.0
+        for p in range(n):
+            for q in range(p + 1, n):
+                off += a[p, q] * a[p, q]
+        if off <= 1e-32 * scale:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p] = c * akp - s * akq
+                    a[k, q] = s * akp + c * akq
+                for k in range(n):
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k] = c * apk - s * aqk
+                    a[q, k] = s * apk + c * aqk
+    out = a[0, 0]
+    for i in range(1, n):
+        out = min(out, a[i, i])
+    return out
+
+
+@nb.njit(cache=True)
 def damped_pinv_arm(Jb: np.ndarray, sigma0: float, lambda_max: float) -> np.ndarray:
     """One arm's damped least-squares pseudo-inverse J^T (J J^T + lambda^2 I)^-1 (eq. 7),
-    lambda^2 = lambda_max^2 (1 - (s_min / sigma0)^2) below s_min = sigma0, else 0."""
-    A = Jb @ Jb.T
-    s_min_sq = max(np.linalg.eigvalsh(A)[0], 0.0)
-    if s_min_sq < sigma0 * sigma0:
-        lam_sq = lambda_max * lambda_max * (1.0 - s_min_sq / (sigma0 * sigma0))
-        for i in range(6):
-            A[i, i] += lam_sq
+    lambda^2 = lambda_max^2 (1 - (s_min / sigma0)^2) below s_min = sigma0, else 0.
+
+    s_min >= sigma0 exactly when J J^T - sigma0^2 I is positive definite, which a Cholesky
+    attempt decides; only below it is the smallest eigenvalue computed.
+    """
+    A = np.empty((6, 6))
+    for i in range(6):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(7):
+                s += Jb[i, k] * Jb[j, k]
+            A[i, j] = s
+            A[j, i] = s
+    work = np.empty((6, 6))
+    if not _is_positive_definite(A, sigma0 * sigma0, work):
+        s_min_sq = max(min_eigenvalue(A), 0.0)
+        if s_min_sq < sigma0 * sigma0:
+            lam_sq = lambda_max * lambda_max * (1.0 - s_min_sq / (sigma0 * sigma0))
+            for i in range(6):
+                A[i, i] += lam_sq
     X = Jb.copy()
     _cholesky_solve(A, X)
     return X.T.copy()
@@ -457,7 +539,9 @@ def impedance_refs(model: np.ndarray, targets: np.ndarray, xi: np.ndarray, F_eI:
     rhs = np.empty((6, 3))
     Jb = np.empty((6, 7))
     dq = np.empty(7)
+    Jdq = np.empty(6)
     null = np.zeros(7)
+    mapped = np.empty((7, 3))
     gn = params[IMP_GN]
     for k in range(2):
         base = 12 * k
@@ -489,12 +573,25 @@ def impedance_refs(model: np.ndarray, targets: np.ndarray, xi: np.ndarray, F_eI:
             for b in range(7):
                 Jb[a, b] = model[OFF_J + 42 * k + 7 * a + b]
         pinv = damped_pinv_arm(Jb, params[IMP_S0], params[IMP_LM])
-        mapped = pinv @ rhs  # (7, 3)
+        for i in range(7):
+            for col in range(3):
+                acc = 0.0
+                for a in range(6):
+                    acc += pinv[i, a] * rhs[a, col]
+                mapped[i, col] = acc
         if gn != 0.0:
             for i in range(7):
                 dq[i] = params[IMP_QR + 7 * k + i] - model[OFF_Q + 7 * k + i]
-            Jdq = Jb @ dq
-            null = dq - pinv @ Jdq
+            for a in range(6):
+                acc = 0.0
+                for i in range(7):
+                    acc += Jb[a, i] * dq[i]
+                Jdq[a] = acc
+            for i in range(7):
+                acc = 0.0
+                for a in range(6):
+                    acc += pinv[i, a] * Jdq[a]
+                null[i] = dq[i] - acc
         for i in range(7):
             e = mapped[i, 0]
             if gn != 0.0:
@@ -527,14 +624,14 @@ def impedance_refs(model: np.ndarray, targets: np.ndarray, xi: np.ndarray, F_eI:
 # params: Lambda (14), K (14), K / epsilon (14), effort limits (14), eta, law (0 SMIC, 1 MSMIC)
 LAW_LAMBDA, LAW_K, LAW_KE, LAW_LIM, LAW_ETA, LAW_KIND = 0, 14, 28, 42, 56, 57
 LAW_SIZE = 58
-LAW_OUT = 70  # [applied torque, s, tau_law, q_d, v_d], 14 each
+HELD_SIZE = 56  # [s, tau_law, q_d, v_d], 14 each: what the law used and produced
 
 
 @nb.njit(cache=True)
 def sliding_mode_law(model: np.ndarray, refs: np.ndarray, params: np.ndarray,
-                     out: np.ndarray) -> None:
-    """tau of eq. 26 (SMIC, sgn) or eq. 29 (MSMIC, tanh) and s = de + Lambda e (eq. 25) into
-    out (70): [applied = clip(tau + tau_ff), s, tau, q_d, v_d]."""
+                     torque: np.ndarray, held: np.ndarray) -> None:
+    """tau of eq. 26 (SMIC, sgn) or eq. 29 (MSMIC, tanh) and s = de + Lambda e (eq. 25):
+    torque (14) = clip(tau + tau_ff) at the effort limits, held (56) = [s, tau, q_d, v_d]."""
     msmic = params[LAW_KIND] != 0.0
     eta = params[LAW_ETA]
     s = np.empty(14)
@@ -557,7 +654,7 @@ def sliding_mode_law(model: np.ndarray, refs: np.ndarray, params: np.ndarray,
             acc = model[OFF_H + 7 * k + i]
             for j in range(7):
                 acc += model[om + 7 * i + j] * u[7 * k + j]
-            out[28 + 7 * k + i] = acc
+            held[14 + 7 * k + i] = acc
         if msmic:
             for i in range(7):
                 ms[i, 0] = s[7 * k + i]
@@ -566,13 +663,13 @@ def sliding_mode_law(model: np.ndarray, refs: np.ndarray, params: np.ndarray,
             _cholesky_solve(Mk, ms)
             for i in range(7):
                 j = 7 * k + i
-                out[28 + j] += params[LAW_K + j] * np.tanh(params[LAW_KE + j] * ms[i, 0])
+                held[14 + j] += params[LAW_K + j] * np.tanh(params[LAW_KE + j] * ms[i, 0])
     for i in range(14):
         lim = params[LAW_LIM + i]
-        out[i] = min(max(out[28 + i] + refs[42 + i], -lim), lim)
-        out[14 + i] = s[i]
-        out[42 + i] = refs[i]
-        out[56 + i] = refs[14 + i]
+        torque[i] = min(max(held[14 + i] + refs[42 + i], -lim), lim)
+        held[i] = s[i]
+        held[28 + i] = refs[i]
+        held[42 + i] = refs[14 + i]
 
 
 # --- guards -----------------------------------------------------------------------------------
@@ -633,6 +730,67 @@ def guard_quantities(x: np.ndarray, q_index: np.ndarray, lower: np.ndarray,
             out[6 + k] = np.sqrt(s)
 
 
+# --- object trajectory (eq. 17-18, 38) ----------------------------------------------------------
+# params: kind (0 circle, 1 hold), p0 (3), radius, period T, tool offsets r (2, 3) from the
+# object, tool orientations (2, 3, 3).
+TRAJ_SIZE = 30
+SAMPLE_SIZE = 57  # p, v, a of the object (9), tool poses (24), twists (12), accelerations (12)
+
+
+@nb.njit(cache=True)
+def quintic(t: float, T: float) -> tuple[float, float, float]:
+    """s(t), ds, dds of the rest-to-rest quintic 10 u^3 - 15 u^4 + 6 u^5, u = t / T."""
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    if t >= T:
+        return 1.0, 0.0, 0.0
+    u = t / T
+    s = u ** 3 * (10.0 - 15.0 * u + 6.0 * u * u)
+    ds = 30.0 * u * u * (1.0 - u) ** 2 / T
+    dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / T ** 2
+    return s, ds, dds
+
+
+@nb.njit(cache=True)
+def circle_motion(t: float, p0: np.ndarray, radius: float, T: float, out: np.ndarray) -> None:
+    """Eq. 38 shifted to start at p0: p = c + r [cos th, sin th, 0], c = p0 - [r, 0, 0],
+    theta(t) = 2 pi quintic(t, T); position, velocity, acceleration into out (9)."""
+    s, ds, dds = quintic(t, T)
+    th, dth, ddth = 2 * np.pi * s, 2 * np.pi * ds, 2 * np.pi * dds
+    c, sn = np.cos(th), np.sin(th)
+    out[0] = p0[0] - radius + radius * c
+    out[1] = p0[1] + radius * sn
+    out[2] = p0[2]
+    out[3] = -radius * dth * sn
+    out[4] = radius * dth * c
+    out[5] = 0.0
+    out[6] = radius * (-ddth * sn - dth * dth * c)
+    out[7] = radius * (ddth * c - dth * dth * sn)
+    out[8] = 0.0
+
+
+@nb.njit(cache=True)
+def object_sample(t: float, params: np.ndarray, first: int, out: np.ndarray) -> None:
+    """The desired object motion and the tools' targets at time t (ObjectTrajectory.LAYOUT,
+    SAMPLE_SIZE entries), entries ``first`` to ``first + len(out)`` into out: the object
+    orientation is constant, so the tools translate with the object (eq. 17-18)."""
+    full = np.zeros(SAMPLE_SIZE)
+    if params[0] == 0.0:
+        circle_motion(t, params[1:4], params[4], params[5], full)
+    else:
+        full[0:3] = params[1:4]
+    for k in range(2):
+        base = 9 + 12 * k
+        for a in range(3):
+            full[base + a] = full[a] + params[6 + 3 * k + a]
+            full[33 + 6 * k + a] = full[3 + a]  # twist: linear part, angular 0
+            full[45 + 6 * k + a] = full[6 + a]
+        for a in range(9):
+            full[base + 3 + a] = params[12 + 9 * k + a]
+    for i in range(first, min(SAMPLE_SIZE, first + out.shape[0])):
+        out[i - first] = full[i]
+
+
 _WARM = False
 
 
@@ -663,10 +821,14 @@ def warm_up() -> float:
     model[OFF_M:OFF_H] = np.tile(np.eye(7).ravel(), 2)
     law = np.zeros(LAW_SIZE)
     law[LAW_KIND] = 1.0
-    sliding_mode_law(model, np.zeros(REFS_SIZE), law, np.zeros(LAW_OUT))
+    sliding_mode_law(model, np.zeros(REFS_SIZE), law, np.zeros(14), np.zeros(HELD_SIZE))
     first_non_finite(np.zeros(3))
     guard_quantities(np.zeros(28), np.arange(14, dtype=np.int64), -np.ones(14), np.ones(14),
                      0.0, 0, np.zeros(3), np.zeros(SENSING_SIZE), model, np.zeros((2, 3)),
                      np.zeros(GUARD_SIZE))
+    traj = np.zeros(TRAJ_SIZE)
+    traj[4:6] = 0.2, 10.0
+    object_sample(1.0, traj, 9, np.zeros(48))
+    quintic(1.0, 10.0)
     _WARM = True
     return time.perf_counter() - start

@@ -144,3 +144,16 @@ def test_compiled_kernels_are_cached() -> None:
     for name in ("model_eval", "sensing_eval", "impedance_refs", "xi_step",
                  "sliding_mode_law", "guard_quantities"):
         assert getattr(K, name)._cache.__class__.__name__ == "FunctionCache", name
+
+
+def test_min_eigenvalue_kernel_matches_lapack() -> None:
+    """The Jacobi routine behind the damped pseudo-inverse against LAPACK (numpy), on
+    well-conditioned, ill-conditioned and singular J J^T."""
+    rng = np.random.default_rng(7)
+    for n in range(100):
+        B = rng.normal(size=(6, 7)) * rng.uniform(1e-4, 1.0, (6, 1))
+        if n % 10 == 0:
+            B[5] = B[4]  # rank 5: smallest eigenvalue 0
+        A = B @ B.T
+        expected = np.linalg.eigvalsh(A)[0]
+        assert abs(K.min_eigenvalue(A) - expected) <= 1e-14 * np.abs(A).max()

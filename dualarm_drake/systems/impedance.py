@@ -72,7 +72,6 @@ class ObjectImpedance(LeafSystem):
         ])
         assert self._params.size == K.IMP_SIZE
         self._h = period
-        self._next = np.zeros(24)
         self.ee_targets = self.DeclareVectorInputPort("ee_targets", 48)
         self.F_eI = self.DeclareVectorInputPort("F_eI", 12)
         self.F_d = self.DeclareVectorInputPort("F_d", 12)
@@ -108,8 +107,8 @@ class ObjectImpedance(LeafSystem):
         if not self._use:
             return
         K.xi_step(context.get_discrete_state(self._state).value(), self.F_eI.Eval(context),
-                  self.F_d.Eval(context), self._params, self._h, self._next)
-        state.get_mutable_vector(self._state).SetFromVector(self._next)
+                  self.F_d.Eval(context), self._params, self._h,
+                  state.get_mutable_value(self._state))
 
     def _calc_refs(self, context: Context, out: BasicVector) -> None:
         K.impedance_refs(self.model.Eval(context), self.ee_targets.Eval(context),

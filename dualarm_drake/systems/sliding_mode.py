@@ -29,8 +29,8 @@ from dualarm_drake.scenario import SlidingModeConfig
 from dualarm_drake.systems.model import model_value
 
 LAWS = ("smic_sgn", "msmic_tanh")
-HELD = ("torque", "s", "tau_law", "q_d_used", "v_d_used")
-"""The held outputs, one discrete-state group each (so Drake serves them without Python)."""
+HELD = ("s", "tau_law", "q_d_used", "v_d_used")
+"""The held values besides the torque, 14 each, in the ``held`` state group and port."""
 
 
 def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) -> np.ndarray:
@@ -43,7 +43,9 @@ def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) ->
 class SlidingModeController(LeafSystem):
     """Inputs ``refs`` (56: q_d, v_d, a_d, tau_ff, 14 each) and ``model``; held outputs
     ``torque`` (14, applied: law + tau_ff, saturated), ``s`` (14), ``tau_law`` (14, eq. 26/29
-    alone) and ``q_d_used`` / ``v_d_used`` (the references of the last tick). The law is
+    alone) and ``q_d_used`` / ``v_d_used`` (the references of the last tick), and ``held``
+    (56: those four stacked). ``torque`` and ``held`` are discrete-state groups that Drake
+    serves without Python (the plant and the logger read them). The law is
     ``kernels.sliding_mode_law``."""
 
     def __init__(
@@ -66,18 +68,26 @@ class SlidingModeController(LeafSystem):
             EFFORT_LIMITS_14, [float(config.eta), float(law == "msmic_tanh")],
         ])
         assert self._params.size == K.LAW_SIZE
-        self._out = np.zeros(K.LAW_OUT)
         self.refs = self.DeclareVectorInputPort("refs", 56)
         self.model = self.DeclareAbstractInputPort("model", model_value())
         # Start from tau_start (gravity of the model at q_start) so the first tick is not a drop.
         tau0 = np.zeros(14) if tau_start is None else np.asarray(tau_start, float)
         q0 = np.zeros(14) if q_start is None else np.asarray(q_start, float)
-        initial = {"torque": tau0, "s": np.zeros(14), "tau_law": tau0, "q_d_used": q0,
-                   "v_d_used": np.zeros(14)}
-        self._groups = [self.DeclareDiscreteState(initial[name]) for name in HELD]
+        self._torque = self.DeclareDiscreteState(tau0)
+        self._held = self.DeclareDiscreteState(np.concatenate([np.zeros(14), tau0, q0,
+                                                               np.zeros(14)]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
-        for name, group in zip(HELD, self._groups, strict=True):
-            setattr(self, name, self.DeclareStateOutputPort(name, group))
+        self.torque = self.DeclareStateOutputPort("torque", self._torque)
+        self.held = self.DeclareStateOutputPort("held", self._held)
+        for k, name in enumerate(HELD):
+            setattr(self, name, self.DeclareVectorOutputPort(
+                name, 14, self._slicer(14 * k), {self.xd_ticket()}))
+
+    def _slicer(self, lo: int):
+        def calc(context: Context, out) -> None:
+            out.SetFromVector(context.get_discrete_state(self._held).value()[lo:lo + 14])
+
+        return calc
 
     @property
     def K(self) -> np.ndarray:
@@ -89,13 +99,12 @@ class SlidingModeController(LeafSystem):
     ) -> tuple[np.ndarray, np.ndarray]:
         """(tau, s) of eq. 26 or eq. 29 at the model state ``ev`` (ModelEval or flat)."""
         flat = ev.pack() if isinstance(ev, ModelEval) else np.asarray(ev, float)
-        out = np.empty(K.LAW_OUT)
+        torque, held = np.empty(14), np.empty(K.HELD_SIZE)
         refs = np.concatenate([q_d, v_d, a_d, np.zeros(14)]).astype(float)
-        K.sliding_mode_law(flat, refs, self._params, out)
-        return out[28:42].copy(), out[14:28].copy()
+        K.sliding_mode_law(flat, refs, self._params, torque, held)
+        return held[14:28].copy(), held[0:14].copy()
 
     def _update(self, context: Context, state) -> None:
-        out = self._out
-        K.sliding_mode_law(self.model.Eval(context), self.refs.Eval(context), self._params, out)
-        for k, group in enumerate(self._groups):
-            state.get_mutable_vector(group).SetFromVector(out[14 * k:14 * k + 14])
+        K.sliding_mode_law(self.model.Eval(context), self.refs.Eval(context), self._params,
+                           state.get_mutable_value(self._torque),
+                           state.get_mutable_value(self._held))

@@ -7,20 +7,14 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from dualarm_drake import kernels as K
 from dualarm_drake.scenario import TrajectoryConfig
 
 
 def quintic(t: float, T: float) -> tuple[float, float, float]:
-    """s(t), ds, dds of the rest-to-rest quintic 10 u^3 - 15 u^4 + 6 u^5, u = t / T."""
-    if t <= 0.0:
-        return 0.0, 0.0, 0.0
-    if t >= T:
-        return 1.0, 0.0, 0.0
-    u = t / T
-    s = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
-    ds = 30.0 * u * u * (1.0 - u) ** 2 / T
-    dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / T**2
-    return s, ds, dds
+    """s(t), ds, dds of the rest-to-rest quintic 10 u^3 - 15 u^4 + 6 u^5, u = t / T
+    (``kernels.quintic``, what the controller's trajectory evaluates)."""
+    return K.quintic(float(t), float(T))
 
 
 def circle_point(
@@ -28,16 +22,12 @@ def circle_point(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Eq. 38 shifted to start at p0: p = c + r [cos th, sin th, 0], c = p0 - [r, 0, 0].
 
-    Returns position, velocity and acceleration; theta(t) = 2 pi quintic(t, T).
+    Returns position, velocity and acceleration; theta(t) = 2 pi quintic(t, T)
+    (``kernels.circle_motion``).
     """
-    s, ds, dds = quintic(t, T)
-    th, dth, ddth = 2 * np.pi * s, 2 * np.pi * ds, 2 * np.pi * dds
-    c, sn = np.cos(th), np.sin(th)
-    center = p0 - np.array([radius, 0.0, 0.0])
-    p = center + radius * np.array([c, sn, 0.0])
-    v = radius * dth * np.array([-sn, c, 0.0])
-    a = radius * (ddth * np.array([-sn, c, 0.0]) - dth * dth * np.array([c, sn, 0.0]))
-    return p, v, a
+    out = np.empty(9)
+    K.circle_motion(float(t), np.asarray(p0, float), float(radius), float(T), out)
+    return out[0:3], out[3:6], out[6:9]
 
 
 def _bundle_outputs(
@@ -100,27 +90,33 @@ class ObjectTrajectory(LeafSystem):
         self._p0 = X_WO.translation().copy()
         self._r = np.array([X.translation() - self._p0 for X in X_WT])
         self._R = np.concatenate([X.rotation().matrix().ravel() for X in X_WT])
+        self._params = np.concatenate([[0.0 if config.kind == "circle" else 1.0], self._p0,
+                                       [config.radius, config.period], self._r.ravel(),
+                                       self._R])
         ports = _bundle_outputs(
-            self, self.LAYOUT, lambda c: self.sample(c.get_time() + self._lookahead),
-            extra={"ee_targets": (9, 57)},
+            self, self.LAYOUT, lambda c: self.sample(c.get_time() + self._lookahead)
         )
         for name, port in ports.items():
             setattr(self, name, port)
+        # What the impedance reads every tick: one compiled call, no intermediate cache.
+        self.ee_targets = self.DeclareVectorOutputPort(
+            "ee_targets", 48, self._calc_ee_targets, {self.time_ticket()})
+
+    def _calc_ee_targets(self, context, out) -> None:
+        K.object_sample(context.get_time() + self._lookahead, self._params, 9,
+                        out.get_mutable_value())
 
     def object_motion(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired object COM position, velocity, acceleration at time t."""
-        if self._config.kind == "hold":
-            return self._p0.copy(), np.zeros(3), np.zeros(3)
-        return circle_point(t, self._p0, self._config.radius, self._config.period)
+        out = np.empty(9)
+        K.object_sample(float(t), self._params, 0, out)
+        return out[0:3], out[3:6], out[6:9]
 
     def sample(self, t: float) -> np.ndarray:
         """Every output at time t, concatenated in ``LAYOUT`` order."""
-        p, v, a = self.object_motion(t)
-        z3 = np.zeros(3)
-        return np.concatenate(
-            [p, v, a, p + self._r[0], self._R[:9], p + self._r[1], self._R[9:],
-             v, z3, v, z3, a, z3, a, z3]
-        )
+        out = np.empty(K.SAMPLE_SIZE)
+        K.object_sample(float(t), self._params, 0, out)
+        return out
 
 
 class JointSineTrajectory(LeafSystem):
