@@ -25,6 +25,7 @@ def package_versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
     import matplotlib
+    import numba
 
     try:  # pydrake has no __version__; the wheel's metadata has it
         drake = version("drake")
@@ -35,6 +36,7 @@ def package_versions() -> dict[str, str]:
         "drake": drake,
         "numpy": np.__version__,
         "matplotlib": matplotlib.__version__,
+        "numba": numba.__version__,  # compiles the per-tick kernels
         "python": platform.python_version(),
     }
 

@@ -102,7 +102,7 @@ def run_jobs(
     # A forkserver that has imported pydrake once forks each fresh worker in milliseconds
     # (a spawned worker would spend about a second importing Drake again).
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["dualarm_drake.run", "dualarm_drake.parallel"])
+    context.set_forkserver_preload(["dualarm_drake.preload"])
     with ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1) as pool:
         futures = {pool.submit(run_job, job, force): job for job in jobs}
         for future in as_completed(futures):

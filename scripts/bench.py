@@ -28,7 +28,8 @@ TARGETS = {"ratio": 2.0, "controller_us_per_tick": 80.0, "msmic_circle_s": 2.5,
 PIECES = (
     ("model", "dualarm_drake.systems.model", "ModelEvaluator", "_calc_model"),
     ("sensing", "dualarm_drake.systems.sensing", "WristSensing", "_calc"),
-    ("trajectory", "dualarm_drake.systems.trajectory", "ObjectTrajectory", "sample"),
+    ("trajectory", "dualarm_drake.systems.trajectory", "ObjectTrajectory",
+     "_calc_ee_targets"),
     ("impedance_refs", "dualarm_drake.systems.impedance", "ObjectImpedance", "_calc_refs"),
     ("impedance_update", "dualarm_drake.systems.impedance", "ObjectImpedance", "_update"),
     ("law", "dualarm_drake.systems.sliding_mode", "SlidingModeController", "_update"),
@@ -57,39 +58,18 @@ def plant_only_s(duration: float) -> float:
     return time.perf_counter() - start
 
 
-def msmic_circle(duration: float) -> tuple[float, float]:
-    """(wall s, controller us per tick) of the msmic_tanh circle, logging on.
-
-    The controller cost is the in-simulation time of the two control updates per tick (the
-    sliding-mode update, which evaluates the shared model, the sensing and the impedance
-    references, and the impedance state update), timed by wrapping them.
-    """
+def msmic_circle(duration: float) -> float:
+    """Wall seconds of the msmic_tanh circle (AdvanceTo only), logging and guards on."""
     from dualarm_drake.scenario import load_scenario
     from dualarm_drake.simulate import simulate
-    from dualarm_drake.systems.impedance import ObjectImpedance
-    from dualarm_drake.systems.sliding_mode import SlidingModeController
 
-    spent = [0.0, 0]
-    originals = []
-    for cls in (SlidingModeController, ObjectImpedance):
-        original = cls._update
-        originals.append((cls, original))
+    scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
+    return simulate(scenario).wall_time_s
 
-        def timed(self, context, state, original=original):
-            t0 = time.perf_counter()
-            original(self, context, state)
-            spent[0] += time.perf_counter() - t0
-            spent[1] += 1
 
-        cls._update = timed
-    try:
-        scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
-        logs = simulate(scenario)
-    finally:
-        for cls, original in originals:
-            cls._update = original
-    ticks = spent[1] / 2
-    return logs.wall_time_s, spent[0] / ticks * 1e6
+CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impedance_update",
+                     "law")
+"""The controller blocks' per-tick callbacks (``controller_us_per_tick`` is their sum)."""
 
 
 def pieces(duration: float) -> dict[str, float]:
@@ -212,25 +192,31 @@ def main(argv: list[str] | None = None) -> int:
         args.repeats, args.duration, args.sweep_duration, args.memory_runs = 1, 1.0, 0.3, 4
     r = args.repeats
     say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
-    plant, circle, ctrl = [], [], []
+    from dualarm_drake import kernels
+
+    kernels.warm_up()
+    plant, circle = [], []
     for k in range(r):
         say(f"[{k + 1}/{r}] plant only and msmic_tanh circle, {args.duration:g} s simulated")
         plant.append(plant_only_s(args.duration))
-        wall, us = msmic_circle(args.duration)
-        circle.append(wall)
-        ctrl.append(us)
+        circle.append(msmic_circle(args.duration))
+        say(f"      plant alone {plant[-1]:.3f} s, circle {circle[-1]:.3f} s, "
+            f"ratio {circle[-1] / plant[-1]:.2f}")
     ratios = [c / p for c, p in zip(circle, plant, strict=True)]
     say("per-piece profile and plant alone, same durations")
     prof, plant_prof = [], []
     for _ in range(r):
         plant_prof.append(plant_only_s(args.duration) / (args.duration / 1e-3) * 1e6)
         prof.append(pieces(args.duration))
+        say("      " + ", ".join(f"{k} {v:.1f}" for k, v in prof[-1].items()) + " us/tick")
+    ctrl = [sum(p[name] for name in CONTROLLER_PIECES) for p in prof]
     profile = {name: statistics.median(p[name] for p in prof) for name in prof[0]}
     profile["plant_alone"] = statistics.median(plant_prof)
     profile["unprofiled"] = profile["wall"] - sum(
         profile[name] for name, *_ in PIECES) - profile["plant_alone"]
     say("kernel compile time (empty numba cache) and load time (cached)")
     compile_s = compile_times()
+    say(f"      {compile_s}")
     say("peak RSS of one run")
     rss_one = peak_rss_of_one_run(args.duration)
     seq, par = [], []
@@ -246,6 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         "msmic_circle_s": stats(circle),
         "ratio": stats(ratios),
         "controller_us_per_tick": stats(ctrl),
+        "controller_pieces": list(CONTROLLER_PIECES),
         "closed_loop_overhead_us_per_tick": stats(
             [(c - p) / (args.duration / 1e-3) * 1e6 for c, p in zip(circle, plant, strict=True)]
         ),

@@ -1,10 +1,13 @@
 """Microbenchmark of the per-tick model computations (not a test).
 
-Times, in microseconds per call, one full ``DualArmModel.evaluate`` (M, C qdot, G, both tool
-poses, the 12x14 J and Jdot qdot), ``damped_pinv`` of the 12x14 J (at a regular and at a
-near-singular configuration, where the damping is active), and the sensing path
-``grasp.sensed_wrenches`` + ``grasp.split_wrench``. Each figure is the median over
-``--repeats`` repetitions of ``--calls`` calls; the 1 ms control period is the budget.
+Times, in microseconds per call, one full model evaluation (M, C qdot, G, both tool poses, the
+12x14 J and Jdot qdot) by Drake (``DualArmModel.evaluate``, the reference) and by the compiled
+kernel the simulation runs (``kernels.model_eval``); the damped pseudo-inverse of both arms in
+numpy (``damped_pinv``) and compiled (``kernels.damped_pinv_arm``), at a regular and at a
+near-singular configuration where the damping is active; the sensing path in numpy
+(``grasp``) and compiled; and the compiled impedance references and MSMIC law. Each figure is
+the median over ``--repeats`` repetitions of ``--calls`` calls; the 1 ms control period is the
+budget.
 
     .venv/bin/python scripts/bench_model.py [--calls 2000] [--repeats 7]
 """
@@ -19,7 +22,8 @@ from collections.abc import Callable
 import numpy as np
 
 from dualarm_drake import grasp
-from dualarm_drake.dynamics import DualArmModel
+from dualarm_drake import kernels as K
+from dualarm_drake.dynamics import DualArmModel, FastDualArmModel
 from dualarm_drake.kinematics import damped_pinv
 from dualarm_drake.scenario import StationConfig
 
@@ -57,11 +61,39 @@ def cases() -> dict[str, Callable[[], object]]:
         _, _, F_e = grasp.sensed_wrenches(reaction, ev.R, ev.p, p_o, TOOL_MASS, g)
         return grasp.split_wrench(F_e)
 
+    K.warm_up()
+    fast = FastDualArmModel(model)
+    x, flat = np.concatenate([q, v]), np.empty(K.MODEL_SIZE)
+    fast.evaluate_into(x, fast.index, False, flat)
+    blocks = [ev.blocks[k].copy() for k in range(2)]
+    blocks_near = [model.evaluate(0.3 * q0, v).blocks[k].copy() for k in range(2)]
+    sens_params = np.r_[np.zeros(6), TOOL_MASS, g]
+    out27, out56, torque, held = (np.empty(n) for n in (27, 56, 14, K.HELD_SIZE))
+    targets = np.concatenate([np.r_[ev.p[k], ev.R[k].ravel()] for k in range(2)]
+                             + [np.zeros(24)])
+    imp = np.r_[np.ones(12), np.full(12, 40.0), np.full(12, 400.0), np.zeros(24), q0,
+                [1.0, 0.05, 0.05, 1.0, 1.0]]
+    xi = np.zeros(24)
+    law = np.r_[np.full(14, 60.0), np.full(14, 5.0), np.full(14, 0.5), np.full(14, 300.0),
+                [2.0, 1.0]]
+    refs = np.r_[q, v, np.zeros(28)]
     return {
-        "DualArmModel.evaluate (both arms)": lambda: model.evaluate(q, v),
+        "DualArmModel.evaluate (Drake, both arms)": lambda: model.evaluate(q, v),
+        "kernels.model_eval (both arms)": lambda: fast.evaluate_into(x, fast.index, False,
+                                                                      flat),
         "damped_pinv(J 12x14), regular": lambda: damped_pinv(J),
         "damped_pinv(J 12x14), damped": lambda: damped_pinv(J_near),
+        "kernels.damped_pinv_arm x2, regular": lambda: [K.damped_pinv_arm(b, 0.05, 0.05)
+                                                        for b in blocks],
+        "kernels.damped_pinv_arm x2, damped": lambda: [K.damped_pinv_arm(b, 0.05, 0.05)
+                                                       for b in blocks_near],
         "sensed_wrenches + split_wrench": sensing,
+        "kernels.sensing_eval": lambda: K.sensing_eval(reaction.ravel(), flat, sens_params,
+                                                       out27),
+        "kernels.impedance_refs": lambda: K.impedance_refs(flat, targets, xi, np.zeros(12),
+                                                           np.zeros(12), imp, out56),
+        "kernels.sliding_mode_law (MSMIC)": lambda: K.sliding_mode_law(flat, refs, law,
+                                                                       torque, held),
     }
 
 

@@ -1,0 +1,8 @@
+"""What a worker server imports once before forking workers (parallel.py): Drake, the whole
+package, and the compiled kernels loaded (kernels.warm_up), so no forked run pays for them."""
+
+import dualarm_drake.parallel  # noqa: F401
+import dualarm_drake.run  # noqa: F401
+from dualarm_drake import kernels
+
+kernels.warm_up()
