@@ -1,8 +1,9 @@
 """simulate(scenario) -> Logs. No file I/O here.
 
-A run that goes wrong is not lost: a tripped guard (guards.py) or a solver error from
-``AdvanceTo`` ends it early with ``Logs.complete = False``, ``Logs.stop_reason`` (``"<guard>:
-<what> at t = <time> s"``) and the logs up to that moment.
+A run that goes wrong is not lost: a tripped guard (guards.py), a solver error from
+``AdvanceTo`` or a stop request (``should_stop``: a signal, a cancelled sweep) ends it early
+with ``Logs.complete = False``, ``Logs.stop_reason`` (``"<guard>: <what> at t = <time> s"``)
+and the logs up to that moment.
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ from collections.abc import Callable
 
 import numpy as np
 from pydrake.systems.analysis import Simulator, SimulatorStatus
+from pydrake.systems.framework import Context, EventStatus
 
 from dualarm_drake.diagram import DualArmDiagram, make_diagram
-from dualarm_drake.guards import GuardMonitor
+from dualarm_drake.guards import GuardMonitor, Trip
 from dualarm_drake.scenario import Scenario
 from dualarm_drake.validate import validate_scenario
 
@@ -39,7 +41,8 @@ class Logs:
     wall_time_s: float = 0.0
     stopped_by: str = ""
     """The guard that stopped the run (``non_finite``, ``joint_limit``, ``object_error``,
-    ``internal_force``, ``grasp_lost``) or ``solver``; empty for a complete run."""
+    ``internal_force``, ``grasp_lost``), ``solver`` or ``interrupted`` (``should_stop``); empty
+    for a complete run."""
     stop_time_s: float | None = None
 
     def __getitem__(self, key: str) -> np.ndarray:
@@ -64,23 +67,58 @@ def collect_logs(built: DualArmDiagram, context) -> dict[str, np.ndarray]:
     return arrays
 
 
+StopRequest = Callable[[], "bool | str | None"]
+"""``should_stop()``: falsy to go on; True, or a short reason such as ``"SIGINT"``, to stop."""
+
+
+class StopWatch:
+    """The Simulator monitor: the guards, then the caller's stop request, after every step.
+
+    ``trip`` is the guard trip or the ``interrupted`` stop, whichever came first.
+    """
+
+    def __init__(self, guards: GuardMonitor, should_stop: StopRequest | None, diagram) -> None:
+        self.guards = guards
+        self.should_stop = should_stop
+        self._diagram = diagram
+        self.trip: Trip | None = None
+
+    def __call__(self, root_context: Context) -> EventStatus:
+        """Succeeded, or ReachedTermination with the trip's reason."""
+        status = self.guards(root_context)
+        if self.trip is None:
+            self.trip = self.guards.trip
+        if self.trip is None and self.should_stop is not None:
+            why = self.should_stop()
+            if why:
+                what = why if isinstance(why, str) else "stop requested"
+                self.trip = Trip("interrupted", what, root_context.get_time())
+        if self.trip is None:
+            return status
+        return EventStatus.ReachedTermination(self._diagram, self.trip.reason)
+
+
 def simulate(
     scenario: Scenario,
     progress: Callable[[float, float], None] | None = None,
     validate: bool = True,
+    should_stop: StopRequest | None = None,
 ) -> Logs:
     """Run ``scenario`` for its duration (or until a guard trips) and return its logs.
 
     The scenario is validated first (``validate.validate_scenario``; ``validate=False`` for a
     caller that just did). ``progress(t, duration)`` is called about every 0.5 s of
-    simulated time.
+    simulated time. ``should_stop()`` is polled after every plant step (keep it cheap: a flag
+    read, or throttled by the caller); when it returns True or a reason string the run ends
+    early with ``stopped_by = "interrupted"`` and
+    ``stop_reason = "interrupted: <reason> at t = <time> s"``.
     """
     if validate:
         validate_scenario(scenario, "scenario")
     built = make_diagram(scenario)
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
-    monitor = GuardMonitor(built, scenario, context)
+    monitor = StopWatch(GuardMonitor(built, scenario, context), should_stop, built.diagram)
     simulator.set_monitor(monitor)
     start = time.perf_counter()
     step = 0.5

@@ -173,3 +173,24 @@ def test_reproduce_refuses_to_report_on_stopped_runs(monkeypatch, tmp_path):
     with pytest.raises(IncompleteRunError, match="circle_ifc: joint_limit: x"):
         reproduce.reproduce(tmp_path / "rep", workers=0, duration=0.01)
     assert not (tmp_path / "rep").exists() and (tmp_path / "rep.partial").exists()
+
+
+def test_stop_request_ends_the_run_with_a_prefix_of_the_full_log():
+    """``should_stop`` stops at the step it first answers, keeping an unchanged log prefix."""
+    scenario = circle("{duration: 0.05}")
+    full = simulate(scenario)
+    calls = []
+
+    def should_stop():
+        calls.append(1)
+        return "SIGINT" if len(calls) >= 20 else None
+
+    logs = simulate(scenario, should_stop=should_stop)
+    assert not logs.complete and logs.stopped_by == "interrupted"
+    assert logs.stop_reason.startswith("interrupted: SIGINT at t = ")
+    assert 0 < logs.stop_time_s < 0.05
+    n = len(logs.t)
+    assert 3 <= n < len(full.t)
+    for key in ("q", "v", "tau", "F_eI"):
+        np.testing.assert_array_equal(logs[key], full[key][:n])
+    assert simulate(scenario, should_stop=lambda: False).complete
