@@ -141,7 +141,7 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     # Drake steps the discrete plant before the controllers' updates at the same time, so a
     # controller tick at t sees the plant state of t + time_step (tests/test_timing.py):
     # the targets it tracks are those of that time, and its torque has no delay.
-    lookahead = scenario.station.time_step
+    lookahead = scenario.station.plant_config.time_step
     # Ticks at k P + (P - h) see the state of (k + 1) P, which is when the loggers (period P,
     # offset 0) sample: every logged state is paired with the values computed from it, for
     # any control period P that is a multiple of the plant step h.

@@ -6,17 +6,31 @@ is an error that names it instead of a silently ignored setting.
 """
 
 
+import copyreg
 import dataclasses as dc
 import typing
 from pathlib import Path
 
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
 
 from dualarm_drake import iiwa_params as P
 
 CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
 """The controller names a scenario may ask for (diagram.py builds each)."""
+
+
+def _plant_config(fields: dict) -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(**fields)
+
+
+def _reduce_plant_config(config: MultibodyPlantConfig):
+    return _plant_config, ({f.name: getattr(config, f.name) for f in config.__fields__},)
+
+
+# pydrake's MultibodyPlantConfig does not pickle; scenarios go to worker processes.
+copyreg.pickle(MultibodyPlantConfig, _reduce_plant_config)
 
 
 class ScenarioError(ValueError):
@@ -31,9 +45,14 @@ def _list(values) -> typing.Callable[[], list[float]]:
 class StationConfig:
     """The paper's station (section 5): two iiwa14 arms, the cube, the welds, the sensors."""
 
-    time_step: float = 1e-3
-    """Plant step [s]; the weld constraints need a discrete SAP plant."""
-    discrete_contact_approximation: str = "sap"
+    plant_config: MultibodyPlantConfig = dc.field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=1e-3, discrete_contact_approximation="sap"
+        )
+    )
+    """Drake's own plant settings (time_step, contact_model, discrete_contact_approximation,
+    ...), applied with ``AddMultibodyPlant``; the weld constraints need a discrete SAP plant
+    (``sap`` or ``lagged``)."""
     gravity: list[float] = dc.field(default_factory=_list(P.GRAVITY))
     base_a: list[float] = dc.field(default_factory=_list(P.BASE_A))
     base_b: list[float] = dc.field(default_factory=_list(P.BASE_B))
@@ -181,6 +200,13 @@ class Scenario:
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
     disturbance: DisturbanceConfig = dc.field(default_factory=DisturbanceConfig)
     guards: GuardConfig = dc.field(default_factory=GuardConfig)
+
+
+RENAMED_KEYS = {
+    "station.time_step": "station.plant_config.time_step",
+    "station.discrete_contact_approximation": "station.plant_config.discrete_contact_approximation",
+}
+"""Keys that moved into Drake's MultibodyPlantConfig: the error names the new key."""
 
 
 def _yaml_error(label: str, err: yaml.YAMLError) -> ScenarioError:

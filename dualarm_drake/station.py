@@ -13,11 +13,7 @@ import dataclasses as dc
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (
-    ApplyMultibodyPlantConfig,
-    MultibodyPlant,
-    MultibodyPlantConfig,
-)
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import (
     ModelInstanceIndex,
     RigidBody,
@@ -101,15 +97,7 @@ def add_iiwa_arms(plant: MultibodyPlant, config: StationConfig) -> dict[str, Mod
 
 def add_station(builder: DiagramBuilder, config: StationConfig) -> Station:
     """Add the finalized station plant to ``builder`` and set its default state to q_start."""
-    plant = MultibodyPlant(config.time_step)
-    ApplyMultibodyPlantConfig(
-        MultibodyPlantConfig(
-            time_step=config.time_step,
-            discrete_contact_approximation=config.discrete_contact_approximation,
-        ),
-        plant,
-    )
-    builder.AddNamedSystem("plant", plant)
+    plant, _scene_graph = AddMultibodyPlant(config.plant_config, builder)
     plant.mutable_gravity_field().set_gravity_vector(np.asarray(config.gravity, float))
     arms = add_iiwa_arms(plant, config)
     tools = {arm: plant.GetBodyByName(TOOL_BODY, arms[arm]) for arm in ARMS}

@@ -17,9 +17,12 @@ values. The checks, in order:
   switching_gain: joints A1..A7 then B1..B7);
 - signs: every number finite; durations, time steps, masses, sizes, eta, epsilon, Lambda and
   the impedance mass M_m positive; the other gains non-negative (see ``_check_values``);
-- names: controller, trajectory kind and offset, contact approximation, disturbance arm;
-- timing: control_period a positive integer multiple of station.time_step (the controller's
-  periodic events must land on plant steps);
+- names: controller, trajectory kind and offset, the plant's contact model and approximation,
+  disturbance arm; the old ``station.time_step`` / ``station.discrete_contact_approximation``
+  are refused with their new names under ``station.plant_config`` (Drake's
+  MultibodyPlantConfig);
+- timing: control_period a positive integer multiple of station.plant_config.time_step (the
+  controller's periodic events must land on plant steps);
 - reach: q_start inside the joint limits; a joint_sine reference inside its joint's limits;
   a circle followed by inverse kinematics of each arm's tool pose every 0.1 s (at most 0.1 rad
   of circle angle per sample), damped least squares warm-started from the previous sample,
@@ -40,13 +43,16 @@ import numpy as np
 from dualarm_drake import iiwa_params as P
 from dualarm_drake.iiwa_params import ARMS, JOINT_NAMES
 from dualarm_drake.kinematics import rotation_log
-from dualarm_drake.scenario import CONTROLLERS, Scenario, ScenarioError
+from dualarm_drake.scenario import CONTROLLERS, RENAMED_KEYS, Scenario, ScenarioError
 
 TRAJECTORY_KINDS = ("circle", "hold", "joint_sine")
 JOINT_SINE_OFFSETS = ("q_start", "zero")
 WELD_APPROXIMATIONS = ("sap", "lagged")
 """Discrete contact approximations that support weld constraints (DESIGN.md section 5)."""
 ALL_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
+CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
+"""Drake's MultibodyPlantConfig.contact_model names."""
+TIME_STEP = "station.plant_config.time_step"
 AXIS_NAMES = tuple(f"{arm}.{ax}" for arm in "AB" for ax in ("x", "y", "z", "rx", "ry", "rz"))
 PERIOD_REL_TOL = 1e-9
 IK_SAMPLE_S = 0.1
@@ -101,12 +107,20 @@ class _Checker:
             else:
                 self.fail(path.rstrip(".") or "scenario",
                           f"must be a mapping of keys, got {_show(value)}")
-            hints = typing.get_type_hints(hint)
-            for key, item in items:
-                if key not in hints:
-                    known = ", ".join(sorted(hints))
-                    self.fail(f"{path}{key}", f"unknown key (known keys here: {known})")
-                self.types(item, hints[key], f"{path}{key}.")
+            self._fields(items, typing.get_type_hints(hint), path)
+            return
+        if _is_drake_struct(hint):
+            # Drake's bound config structs (MultibodyPlantConfig) list their fields in
+            # __fields__, which is also what yaml_load_typed reads.
+            fields = {f.name: f.type for f in hint.__fields__}
+            if isinstance(value, dict):
+                items = value.items()
+            elif isinstance(value, hint):
+                items = ((name, getattr(value, name)) for name in fields)
+            else:
+                self.fail(path.rstrip(".") or "scenario",
+                          f"must be a mapping of keys, got {_show(value)}")
+            self._fields(items, fields, path)
             return
         path = path.rstrip(".")
         origin = typing.get_origin(hint)
@@ -130,6 +144,17 @@ class _Checker:
         elif hint is str:
             if not isinstance(value, str):
                 self.fail(path, f"must be a string, got {_show(value)}")
+
+    def _fields(self, items, hints: dict, path: str) -> None:
+        for key, item in items:
+            if key not in hints:
+                moved = RENAMED_KEYS.get(f"{path}{key}")
+                if moved is not None:
+                    self.fail(f"{path}{key}", f"renamed: use {moved} (Drake's "
+                              "MultibodyPlantConfig, applied with AddMultibodyPlant)")
+                known = ", ".join(sorted(hints))
+                self.fail(f"{path}{key}", f"unknown key (known keys here: {known})")
+            self.types(item, hints[key], f"{path}{key}.")
 
     # ---------------------------------------------------------------- values
 
@@ -177,6 +202,11 @@ _YAML11_FLOAT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
 """Numbers such as ``1e-3`` that YAML 1.1 (PyYAML) leaves as strings: no dot before the e."""
 
 
+def _is_drake_struct(hint) -> bool:
+    """A pydrake-bound struct serialized field by field (e.g. MultibodyPlantConfig)."""
+    return isinstance(hint, type) and isinstance(getattr(hint, "__fields__", None), tuple)
+
+
 def _is_number(x) -> bool:
     """An int/float (not a bool), or a YAML 1.1 exponent string such as ``1e-3``."""
     if isinstance(x, (bool, np.bool_)):
@@ -207,20 +237,31 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     st = s.station
     c.one_of("controller", s.controller, CONTROLLERS, "controller")
     c.positive("duration", s.duration)
-    ts = c.positive("station.time_step", st.time_step)
+    pc = st.plant_config
+    ts = c.positive(TIME_STEP, pc.time_step,
+                    " (a discrete plant: the controllers tick on its steps)")
     cp = c.positive("control_period", s.control_period)
     ratio = cp / ts
     if round(ratio) < 1 or abs(ratio - round(ratio)) > PERIOD_REL_TOL * ratio:
         c.fail("control_period",
-               f"must be a positive integer multiple of station.time_step = {_num(ts)} s, "
-               f"got {_num(cp)} s ({ratio:.6g} steps)", blame=("station.time_step",))
-    approx = st.discrete_contact_approximation
+               f"must be a positive integer multiple of {TIME_STEP} = {_num(ts)} s, "
+               f"got {_num(cp)} s ({ratio:.6g} steps)", blame=(TIME_STEP,))
+    approx_path = "station.plant_config.discrete_contact_approximation"
+    approx = pc.discrete_contact_approximation
     if st.with_object and approx not in WELD_APPROXIMATIONS:
-        c.fail("station.discrete_contact_approximation",
+        c.fail(approx_path,
                f"the cube's weld constraints need one of {', '.join(WELD_APPROXIMATIONS)}, "
                f"got '{approx}'", blame=("station.with_object",))
-    c.one_of("station.discrete_contact_approximation", approx, ALL_APPROXIMATIONS,
-             "contact approximation")
+    c.one_of(approx_path, approx, ALL_APPROXIMATIONS, "contact approximation")
+    c.one_of("station.plant_config.contact_model", pc.contact_model, CONTACT_MODELS,
+             "contact model")
+    c.one_of("station.plant_config.contact_surface_representation",
+             pc.contact_surface_representation, ("polygon", "triangle"),
+             "contact surface representation")
+    c.positive("station.plant_config.penetration_allowance", pc.penetration_allowance)
+    c.positive("station.plant_config.stiction_tolerance", pc.stiction_tolerance)
+    c.non_negative("station.plant_config.sap_near_rigid_threshold",
+                   pc.sap_near_rigid_threshold)
     c.vector("station.gravity", st.gravity, 3, " [m/s^2]")
     c.vector("station.base_a", st.base_a, 3, " (x, y, z) [m]")
     c.vector("station.base_b", st.base_b, 3, " (x, y, z) [m]")

@@ -6,13 +6,15 @@ the message names the right source, field and problem.
 
 from __future__ import annotations
 
+import pickle
 import time
 
 import pytest
+from pydrake.multibody.plant import DiscreteContactApproximation
 
 from dualarm_drake import diagram, validate
 from dualarm_drake.cli import main
-from dualarm_drake.scenario import Scenario, ScenarioError, load_scenario
+from dualarm_drake.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
 from dualarm_drake.simulate import simulate
 from tests.conftest import ROOT
 
@@ -49,8 +51,20 @@ CASES = [
     ("mass_zero", "{station: {object_mass: 0}}", "station.object_mass: must be positive, got 0"),
     ("link_mass_zero", "{model_error: {link_mass_scale: 0}}",
      "model_error.link_mass_scale: must be positive"),
-    ("time_step_negative", "{station: {time_step: -1e-3}}",
-     "station.time_step: must be positive, got -0.001"),
+    ("time_step_negative", "{station: {plant_config: {time_step: -1e-3}}}",
+     "station.plant_config.time_step: must be positive (a discrete plant"),
+    ("old_time_step_key", "{station: {time_step: 1e-3}}",
+     "station.time_step: renamed: use station.plant_config.time_step (Drake's "
+     "MultibodyPlantConfig"),
+    ("old_approximation_key", "{station: {discrete_contact_approximation: sap}}",
+     "station.discrete_contact_approximation: renamed: use "
+     "station.plant_config.discrete_contact_approximation"),
+    ("plant_config_unknown_key", "{station: {plant_config: {timestep: 1e-3}}}",
+     "station.plant_config.timestep: unknown key (known keys here: "
+     "adjacent_bodies_collision_filters,"),
+    ("unknown_contact_model", "{station: {plant_config: {contact_model: soft}}}",
+     "station.plant_config.contact_model: unknown contact model 'soft' (known: point, "
+     "hydroelastic, hydroelastic_with_fallback)"),
     ("duration_zero", "{duration: 0}", "duration: must be positive, got 0"),
     ("duration_nan", "{duration: .nan}", "duration: must be finite, got nan"),
     ("lambda_zero", "{sliding_mode: {Lambda: [60, 60, 60, 0, 60, 60, 60, 60, 60, 60, 60, 60, 60, "
@@ -62,10 +76,11 @@ CASES = [
     ("B_m_not_psd", "{impedance: {B_m: [40, 100, 40, 40, 40, 40, 40, -100, 40, 40, 40, 40]}}",
      "impedance.B_m[7]: must be >= 0 (B.y;"),
     ("control_period_not_multiple", "{control_period: 0.0015}",
-     "control_period: must be a positive integer multiple of station.time_step = 0.001 s, "
+     "control_period: must be a positive integer multiple of station.plant_config.time_step "
+     "= 0.001 s, "
      "got 0.0015 s (1.5 steps)"),
     ("control_period_below_step", "{control_period: 0.0005}",
-     "control_period: must be a positive integer multiple of station.time_step"),
+     "control_period: must be a positive integer multiple of station.plant_config.time_step"),
     ("circle_leaves_workspace", "{trajectory: {radius: 1.5}}",
      "trajectory: the circle leaves arm iiwa_a's workspace at t = "),
     ("q_start_beyond_limit", "{station: {q_start_a: [1.61, -0.61, -0.56, -2.5, -2.28, -0.56, "
@@ -80,8 +95,9 @@ CASES = [
      "gravity_compensation)"),
     ("unknown_trajectory_kind", "{trajectory: {kind: square}}",
      "trajectory.kind: unknown trajectory kind 'square' (known: circle, hold, joint_sine)"),
-    ("weld_needs_sap", "{station: {discrete_contact_approximation: tamsi}}",
-     "station.discrete_contact_approximation: the cube's weld constraints need one of sap, "
+    ("weld_needs_sap", "{station: {plant_config: {discrete_contact_approximation: tamsi}}}",
+     "station.plant_config.discrete_contact_approximation: the cube's weld constraints need "
+     "one of sap, "
      "lagged, got 'tamsi'"),
     ("disturbance_zero_direction", "{disturbance: {enabled: true, direction: [0, 0, 0]}}",
      "disturbance.direction: must be a non-zero vector"),
@@ -153,8 +169,26 @@ def test_paper_scenarios_validate_and_reach_check_is_fast():
 def test_control_period_multiple_of_step_is_accepted():
     s = load_scenario(CIRCLE, "msmic_tanh", "{control_period: 0.002}")
     assert s.control_period == 0.002
-    s = load_scenario(CIRCLE, "msmic_tanh", "{control_period: 3e-3, station: {time_step: 1e-3}}")
+    s = load_scenario(CIRCLE, "msmic_tanh",
+                      "{control_period: 3e-3, station: {plant_config: {time_step: 1e-3}}}")
     assert s.control_period == 0.003
+
+
+def test_plant_config_reaches_the_plant_and_survives_workers_and_dumps():
+    """station.plant_config is Drake's MultibodyPlantConfig: it is what the plant is built
+    with, it pickles (the runner sends scenarios to worker processes) and it round-trips
+    through the resolved scenario.yaml."""
+    text = ("{control_period: 4e-3, station: {plant_config: {time_step: 2e-3, "
+            "discrete_contact_approximation: lagged}}}")
+    s = load_scenario(CIRCLE, "msmic_tanh", text)
+    back = pickle.loads(pickle.dumps(s))
+    again = load_scenario(scenario_text=dump_scenario(back))
+    for t in (back, again):
+        assert t.station.plant_config.time_step == 2e-3
+        assert t.station.plant_config.discrete_contact_approximation == "lagged"
+    plant = diagram.make_diagram(again).station.plant
+    assert plant.time_step() == 2e-3
+    assert plant.get_discrete_contact_approximation() == DiscreteContactApproximation.kLagged
 
 
 def test_simulate_refuses_a_bad_scenario_built_in_code():

@@ -202,7 +202,7 @@ def perturbed_run() -> dict:
                            [station.sensor_joint_index[a] for a in ARMS])
     )
     builder.Connect(plant.get_reaction_forces_output_port(), reactions.input)
-    h = config.time_step
+    h = config.plant_config.time_step
     ports = {
         "x": plant.get_state_output_port(),
         "F_A": sensing.F_A,
@@ -239,14 +239,15 @@ def test_perturbed_motion_is_informative(perturbed_run: dict) -> None:
     port is the backward difference of the logged velocity (the alignment used below)."""
     logs, config = perturbed_run["logs"], perturbed_run["config"]
     p_o, V_o, q = _cube_state(perturbed_run)
-    assert len(logs["t"]) == round(DURATION / config.time_step) + 1
+    assert len(logs["t"]) == round(DURATION / config.plant_config.time_step) + 1
     assert np.ptp(q, axis=0).max() < 0.3  # rad: far from every joint limit
     assert np.linalg.norm(np.ptp(p_o, axis=0)) > 0.02  # m
     assert np.abs(V_o[:, :3]).max() > 0.2  # rad/s
     # Sampled output ports of the discrete plant: the sample at t_n reports the step
     # x_{n-1} -> x_n, so A_n = (v_n - v_{n-1}) / h exactly.
     A = logs["A"][:, :6]
-    np.testing.assert_allclose(A[1:], np.diff(V_o, axis=0) / config.time_step, atol=1e-9)
+    h = config.plant_config.time_step
+    np.testing.assert_allclose(A[1:], np.diff(V_o, axis=0) / h, atol=1e-9)
     # The sensing's COM estimate (rigid grasp, eq. 17) follows the true cube.
     assert np.abs(logs["p_obj_est"] - p_o).max() < 1e-4
 
