@@ -23,7 +23,19 @@ def add_scenario_args(parser: argparse.ArgumentParser) -> None:
 def _load(args: argparse.Namespace):
     if args.scenario_file is not None and args.scenario_name is None:
         raise ScenarioError(f"{args.scenario_file}: --scenario_name is required")
-    return load_scenario(args.scenario_file, args.scenario_name, args.scenario_text)
+    return load_scenario(args.scenario_file, args.scenario_name, args.scenario_text,
+                         allow_unstable=getattr(args, "allow_unstable", False))
+
+
+def _print_squeeze_margins(scenario) -> None:
+    """The squeeze loop's discrete stability margin per force axis (validate.py)."""
+    from dualarm_drake.validate import SQUEEZE_RATIO_LIMIT, squeeze_loop_margins
+
+    for row in squeeze_loop_margins(scenario):
+        state = "stable" if row.ratio < SQUEEZE_RATIO_LIMIT else "UNSTABLE (--allow-unstable)"
+        print(f"squeeze loop {row.axis}: K_eId M_X / M_m = {row.K_eId:g} x {row.M_X:.3g} kg / "
+              f"{row.M_m:g} kg = {row.ratio:.3g} (limit {SQUEEZE_RATIO_LIMIT:g}, margin "
+              f"{row.margin:.2f}x): {state}")
 
 
 EXIT_BAD_INPUT = 2
@@ -37,7 +49,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     from dualarm_drake.run import run_to_folder
 
     scenario = _load(args)
-    out = run_to_folder(scenario, args.output, force=args.force)
+    _print_squeeze_margins(scenario)
+    out = run_to_folder(scenario, args.output, force=args.force,
+                        allow_unstable=args.allow_unstable)
     metrics = json.loads((out / "metrics.json").read_text())
     if not metrics.get("complete", True):
         print(f"dualarm: run stopped early: {metrics['stop_reason']}", file=sys.stderr)
@@ -112,6 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_scenario_args(run)
     run.add_argument("--output", required=True, type=Path)
     run.add_argument("--force", action="store_true", help="replace an existing output folder")
+    run.add_argument("--allow-unstable", action="store_true",
+                     help="run a scenario whose squeeze loop fails its stability check "
+                     "(the guards stop it)")
     run.set_defaults(func=cmd_run)
     graph = sub.add_parser("graph", help="export the diagram as Graphviz (.dot, .svg)")
     add_scenario_args(graph)

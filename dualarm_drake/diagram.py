@@ -1,4 +1,4 @@
-"""The whole diagram for a scenario (DESIGN.md section 3)."""
+"""The whole diagram for a scenario (docs/DESIGN.md, "Architecture")."""
 
 from __future__ import annotations
 
@@ -67,6 +67,11 @@ def orientation_error(quat_wxyz: np.ndarray, R_d: np.ndarray) -> np.ndarray:
     return rotation_log_batch(np.einsum("ij,nkj->nik", R_d, R))
 
 
+def diagram_input_connected(builder: DiagramBuilder, port) -> bool:
+    """Whether ``port`` (an input port of a system in ``builder``) is connected yet."""
+    return builder.IsConnectedOrExported(port)
+
+
 def make_diagram(scenario: Scenario) -> DualArmDiagram:
     """Build station, shared model evaluation, sensing, trajectory, impedance, torque law."""
     if scenario.controller not in CONTROLLERS:
@@ -107,11 +112,12 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
                                         "F_eI": np.arange(12, 24)})
 
     object_motion = None
+    impedance_F_d = None
     if scenario.controller == "gravity_compensation":
         controller = builder.AddNamedSystem("controller", GravityCompensation())
         builder.Connect(evaluator.model_port, controller.model)
     else:
-        controller, object_motion = _add_tracking_controller(
+        controller, object_motion, impedance_F_d = _add_tracking_controller(
             builder, scenario, station, model, evaluator, sensing, log
         )
     builder.Connect(controller.torque, plant.get_actuation_input_port())
@@ -121,10 +127,17 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         if cfg.arm not in ARMS:
             raise ValueError(f"disturbance.arm: '{cfg.arm}' is not one of {ARMS}")
         dist = builder.AddNamedSystem(
-            "disturbance", EndEffectorDisturbance(cfg, station.tools[cfg.arm])
+            "disturbance",
+            EndEffectorDisturbance(cfg, station.tools[cfg.arm], ARMS.index(cfg.arm)),
         )
         builder.Connect(dist.spatial_force, plant.get_applied_spatial_force_input_port())
         log("f_d", dist.f_d)
+        if cfg.known_to_impedance and impedance_F_d is not None:
+            builder.Connect(dist.F_d, impedance_F_d)  # the impedance knows f_d (eq. 21)
+    if impedance_F_d is not None and not diagram_input_connected(builder, impedance_F_d):
+        # The impedance has no model of the disturbance: F_d = 0 (docs/DESIGN.md, "F_d").
+        zero = builder.AddNamedSystem("F_d", ConstantVector(np.zeros(12)))
+        builder.Connect(zero.y, impedance_F_d)
     builder.ExportOutput(plant.get_state_output_port(), "plant.state")
     diagram = builder.Build()
     diagram.set_name("dualarm_" + scenario.controller)
@@ -165,7 +178,7 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
             "trajectory", JointSineTrajectory(scenario.trajectory, q_start, lookahead)
         )
         builder.Connect(refs.refs, smc.refs)
-        return smc, None
+        return smc, None, None
     ctx = plant.CreateDefaultContext()
     X_WT = [plant.EvalBodyPoseInWorld(ctx, station.tools[a]) for a in ARMS]
     traj = builder.AddNamedSystem(
@@ -185,8 +198,7 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     else:
         zero = builder.AddNamedSystem("no_force", ConstantVector(np.zeros(12)))
         builder.Connect(zero.y, impedance.F_eI)
-    f_d = builder.AddNamedSystem("F_d", ConstantVector(np.zeros(12)))
-    builder.Connect(f_d.y, impedance.F_d)
     builder.Connect(impedance.refs, smc.refs)
     log("F_eId", impedance.F_eId_port)
-    return smc, traj.object_motion
+    # F_d is connected by make_diagram: to the disturbance when the impedance knows it.
+    return smc, traj.object_motion, impedance.F_d

@@ -413,8 +413,9 @@ def disturbance_metrics(
     ``v_err_rms_rad_s`` (whole run); torque of that joint over ``t >= transient`` (default
     ``after``): ``dtau_rms_Nm``, ``dtau_max_Nm``, ``tau_hf_frac``, ``tau_hf_p2p_Nm``,
     ``tau_p2p_Nm`` (definitions as in ``torque_metrics``); ``tau_peak_Nm`` and ``sat_time_s``
-    over the whole run; ``V_max_after`` and ``V_final`` when ``V`` is logged (else None); and
-    the settings ``joint``, ``after_s``, ``transient_s``.
+    over the whole run; ``V_max_after`` and ``V_final`` when ``V`` is logged (else None);
+    the settings ``joint``, ``after_s``, ``transient_s``; and every joint's error
+    (``all_joint_errors``).
     """
     j = check_joint(joint)
     transient = after if transient is None else transient
@@ -446,4 +447,30 @@ def disturbance_metrics(
     if "V" in _as_arrays(arrays):
         V = get_array(arrays, "V")
         out["V_max_after"], out["V_final"] = np.max(V[m]), V[-1]
+    out.update(all_joint_errors(arrays, after))
     return {k: json_float(v) for k, v in out.items()}
+
+
+def all_joint_errors(arrays, after: float = 2.5) -> dict:
+    """Every joint's tracking error over ``t >= after`` (the disturbance test, Figs. 17-18).
+
+    Per joint j (suffix A1..B7), with e_q = q_d - q: ``q_err_rms_after_rad_j``,
+    ``q_err_max_after_rad_j`` (RMS and max |e_q|), ``v_err_rms_after_rad_s_j``; and the
+    worst over joints ``q_err_rms_after_rad_worst``, ``q_err_max_after_rad_worst`` and the
+    index (0-13) of the joint with the largest RMS error, ``q_err_worst_index``.
+    """
+    t = time_vector(arrays)
+    m = _after_mask(t, after)
+    e_q = get_array(arrays, "q_d", N_JOINTS)[m] - get_array(arrays, "q", N_JOINTS)[m]
+    e_v = get_array(arrays, "v_d", N_JOINTS)[m] - get_array(arrays, "v", N_JOINTS)[m]
+    rms, mx, v_rms = _rms(e_q, axis=0), np.max(np.abs(e_q), axis=0), _rms(e_v, axis=0)
+    out: dict = {}
+    for j, name in enumerate(JOINT_NAMES):
+        out[f"q_err_rms_after_rad_{name}"] = json_float(rms[j])
+        out[f"q_err_max_after_rad_{name}"] = json_float(mx[j])
+        out[f"v_err_rms_after_rad_s_{name}"] = json_float(v_rms[j])
+    worst = int(np.argmax(rms))
+    out["q_err_rms_after_rad_worst"] = json_float(rms[worst])
+    out["q_err_max_after_rad_worst"] = json_float(np.max(mx))
+    out["q_err_worst_index"] = worst
+    return out

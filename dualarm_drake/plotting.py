@@ -287,6 +287,71 @@ def disturbance_tracking(
     return _finish(fig, f"Figs. 17-19: disturbance test, {label}" if title is None else title)
 
 
+def cartesian_tracking(
+    t: np.ndarray, p_tool: np.ndarray, p_tool_d: np.ndarray, title: str = ""
+) -> Figure:
+    """Beside Figs. 11-12: each tool's Cartesian position error p_d - p [mm], arm A then B.
+
+    The law tracks the joint references q_d = q + J^+ (X_c - x(q)), which are re-made from
+    the measured q every tick, so the joint plots of Figs. 11-12 show q following a moving
+    target; the Cartesian error of the tools is what it actually keeps small. ``p_tool``,
+    ``p_tool_d``: (N, 2, 3) actual (forward kinematics of the logged q) and desired (eq. 17).
+    """
+    t = np.asarray(t, float)
+    err = 1e3 * (np.asarray(p_tool_d, float) - np.asarray(p_tool, float))
+    if err.shape != (t.size, 2, 3):
+        raise ValueError(f"p_tool and p_tool_d must be (N, 2, 3) with N = {t.size}, "
+                         f"got {np.shape(p_tool)} and {np.shape(p_tool_d)}")
+    fig, axs = plt.subplots(2, 1, figsize=(WIDTH_IN, 5.4), sharex=True)
+    for k, ax in enumerate(axs):
+        for i, (axis, color) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"),
+                                              strict=True)):
+            ax.plot(t, err[:, k, i], color=color, lw=1.0, label=f"{axis}")
+        norm = np.linalg.norm(err[:, k], axis=1)
+        ax.plot(t, norm, "k", lw=1.2, label=f"|e| (RMS {np.sqrt(np.mean(norm ** 2)):.2f} mm)")
+        ax.set_title(f"tool of arm {'AB'[k]}", fontsize=10)
+        _style(ax, "p_d - p [mm]", xlabel="time [s]" if k == 1 else "", outside=True)
+    return _finish(fig, title or "Cartesian tracking of the tools")
+
+
+def joint_errors_all(
+    arrays_by_controller: Mapping[str, Mapping[str, np.ndarray]],
+    after: float = 2.5,
+    title: str = "",
+) -> Figure:
+    """Disturbance test, every joint: |q_d - q| of arm A over time (log scale, one column per
+    controller) and the RMS error after ``after`` of all 14 joints as bars."""
+    if not arrays_by_controller:
+        raise ValueError("arrays_by_controller is empty: give at least one controller's arrays")
+    n = len(arrays_by_controller)
+    fig, axs = plt.subplots(2, n, figsize=(max(WIDTH_IN, 4.2 * n), 6.4), squeeze=False,
+                            sharey="row")
+    colors = plt.get_cmap("tab10").colors
+    for col, (controller, arrays) in enumerate(arrays_by_controller.items()):
+        t = metrics.time_vector(arrays)
+        e = (metrics.get_array(arrays, "q_d", metrics.N_JOINTS)
+             - metrics.get_array(arrays, "q", metrics.N_JOINTS))
+        ax = axs[0, col]
+        for j in range(7):
+            ax.semilogy(t, np.maximum(np.abs(e[:, j]), 1e-7), color=colors[j], lw=0.9,
+                        label=metrics.JOINT_NAMES[j])
+        ax.axvline(after, color="grey", ls=":", lw=1.0)
+        ax.set_title(f"({chr(ord('a') + col)}) {controller}: |q_d - q|, arm A", fontsize=10)
+        _style(ax, "error [rad]" if col == 0 else "", legend=col == n - 1, outside=True)
+        rms = np.sqrt(np.mean(e[t >= after] ** 2, axis=0))
+        bx = axs[1, col]
+        bx.bar(np.arange(14), np.maximum(rms, 1e-9),
+               color=[colors[j % 7] for j in range(14)])
+        bx.set_yscale("log")
+        bx.set_xticks(np.arange(14), metrics.JOINT_NAMES, fontsize=7)
+        for j in range(14):
+            bx.annotate(f"{rms[j]:.1e}", (j, max(rms[j], 1e-9)), ha="center", va="bottom",
+                        fontsize=5, rotation=90)
+        _style(bx, f"RMS error after {after:g} s [rad]" if col == 0 else "", xlabel="joint",
+               legend=False)
+    return _finish(fig, title or "Disturbance test: every joint's tracking error")
+
+
 def lyapunov(
     series: Mapping[str, np.ndarray], eta: float, epsilon: float, title: str = ""
 ) -> Figure:

@@ -72,6 +72,11 @@ def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None
             # Shortened runs (tests, --scenario_text) keep windows inside the log.
             out.update(metrics.circle_metrics(logs.arrays, after=min(0.5, 0.5 * end),
                                               transient=min(0.2, 0.25 * end)))
+            if "p_obj_d" in logs:  # the tools' Cartesian error, what the law tracks
+                _, p_tool, p_tool_d = tool_tracking(scenario, logs.arrays)
+                err = 1e3 * np.linalg.norm(p_tool_d - p_tool, axis=2)
+                out["tool_pos_err_rms_mm"] = float(np.sqrt(np.mean(err ** 2)))
+                out["tool_pos_err_max_mm"] = float(err.max())
         elif kind == "disturbance":
             after = min(2.5, 0.5 * end)
             out.update(metrics.disturbance_metrics(
@@ -113,6 +118,24 @@ def stability_analysis(scenario: Scenario, logs: Logs) -> tuple[dict, dict | Non
     return out, series
 
 
+def tool_tracking(scenario: Scenario, arrays: dict, every: int = 10
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, p_tool, p_tool_d) of a circle run, every ``every``-th sample: the tools' positions
+    by forward kinematics of the logged q, and the desired ones of eq. 17 (the object's
+    desired position plus each tool's fixed offset from it; the circle keeps R_o constant)."""
+    model = DualArmModel(scenario.station, with_payload=False)
+    q = np.asarray(arrays["q"])[::every]
+    p = np.empty((len(q), 2, 3))
+    for k, qk in enumerate(q):
+        model.set_state(qk, np.zeros(14))
+        p[k] = model.kinematics()[0]
+    model.set_state(np.concatenate([scenario.station.q_start_a, scenario.station.q_start_b]),
+                    np.zeros(14))
+    offset = model.kinematics()[0] - np.asarray(arrays["p_obj_d"])[0]
+    p_d = np.asarray(arrays["p_obj_d"])[::every, None, :] + offset[None]
+    return np.asarray(arrays["t"])[::every], p, p_d
+
+
 def write_figures(
     scenario: Scenario, arrays: dict, folder: Path, lyapunov: dict | None = None,
     failed: list[str] | None = None, note: str = "",
@@ -144,6 +167,10 @@ def write_figures(
             arrays, "B", f"Fig. 12: joint positions, arm B ({label})")
         figs["object_path"] = lambda: plotting.object_path(
             arrays, f"Fig. 15: desired vs actual object path ({label})")
+        if "p_obj_d" in arrays:
+            figs["cartesian_tracking"] = lambda: plotting.cartesian_tracking(
+                *tool_tracking(scenario, arrays),
+                f"Beside Figs. 11-12: tool position error, what the law tracks ({label})")
     elif kind == "disturbance":
         figs["disturbance"] = lambda: plotting.disturbance_tracking(
             {label: arrays}, joint=scenario.trajectory.joint,
@@ -173,6 +200,7 @@ def run_to_folder(
     force: bool = False,
     progress: bool = True,
     figures: bool = True,
+    allow_unstable: bool = False,
 ) -> Path:
     """Simulate ``scenario`` and write log.npz, metrics.json, scenario.yaml, figures, graph.
 
@@ -187,7 +215,8 @@ def run_to_folder(
     with io.output_folder(output, force=force) as tmp:
         io.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
         io.save_json(tmp / "versions.json", io.provenance())
-        logs = simulate(scenario, progress=progress_bar if progress else None)
+        logs = simulate(scenario, progress=progress_bar if progress else None,
+                        allow_unstable=allow_unstable)
         if progress and not logs.complete:
             sys.stderr.write("\n")
         io.save_logs(tmp / "log.npz", logs.arrays)

@@ -135,6 +135,11 @@ class DisturbanceConfig:
     amplitude: float = 10.0
     omega: float = 1.0
     direction: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 1.0])
+    known_to_impedance: bool = False
+    """Also feed the disturbance wrench to the impedance as its external force F_d (eq. 21),
+    so the compliant reference yields to it (steady state xi = F_d / K_m). False: the
+    impedance does not know it (F_d = 0) and the servo rejects it as it does in the paper's
+    Figs. 17-19. Needs the impedance in the loop (msmic_tanh or smic_sgn on a circle/hold)."""
 
 
 @dc.dataclass
@@ -206,13 +211,15 @@ def load_scenario(
     scenario_name: str | None = None,
     scenario_text: str = "{}",
     validate: bool = True,
+    allow_unstable: bool = False,
 ) -> Scenario:
     """Load ``scenario_name`` from ``scenario_file`` then apply the YAML ``scenario_text``.
 
     Every key is checked against the schema, every value's type before Drake parses it, and
     the resolved scenario with ``validate.validate_scenario`` (``validate=False`` skips the
-    last, for tools that want to inspect a bad scenario). Errors are ScenarioErrors that name
-    the source (``file[name]`` or ``--scenario_text``) and the dotted field.
+    last, for tools that want to inspect a bad scenario; ``allow_unstable`` keeps the rest
+    but skips the squeeze loop's stability check). Errors are ScenarioErrors that name the
+    source (``file[name]`` or ``--scenario_text``) and the dotted field.
     """
     from dualarm_drake.validate import check_yaml_types, validate_scenario
 
@@ -259,7 +266,7 @@ def load_scenario(
                       or path.startswith(p + "[") for p in overridden)
             return "--scenario_text" if hit else file_label
 
-        validate_scenario(scenario, where)
+        validate_scenario(scenario, where, allow_unstable=allow_unstable)
     return scenario
 
 

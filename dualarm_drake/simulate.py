@@ -103,6 +103,7 @@ def simulate(
     progress: Callable[[float, float], None] | None = None,
     validate: bool = True,
     should_stop: StopRequest | None = None,
+    allow_unstable: bool = False,
 ) -> Logs:
     """Run ``scenario`` for its duration (or until a guard trips) and return its logs.
 
@@ -114,7 +115,8 @@ def simulate(
     ``stop_reason = "interrupted: <reason> at t = <time> s"``.
     """
     if validate:
-        validate_scenario(scenario, "scenario")
+        # allow_unstable: run a squeeze loop that fails its stability check (guards stop it).
+        validate_scenario(scenario, "scenario", allow_unstable=allow_unstable)
     built = make_diagram(scenario)
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()

@@ -61,19 +61,113 @@ Where = Callable[[str], str]
 
 
 def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
-                      reach: bool = True) -> None:
+                      reach: bool = True, allow_unstable: bool = False) -> None:
     """Raise ScenarioError naming ``source``, the field and the problem; None if runnable.
 
     ``source`` is a label (``diagrams/x.yaml[name]``) or a function of the field path that
     returns one (``load_scenario`` uses that to blame ``--scenario_text`` for overrides).
-    ``reach=False`` skips the inverse-kinematics workspace check.
+    ``reach=False`` skips the inverse-kinematics workspace check. ``allow_unstable`` skips
+    the squeeze loop's discrete stability check (``check_squeeze_loop``; the run-time guards
+    then stop a diverging run).
     """
     where = source if callable(source) else (lambda _path, s=source: s)
     check = _Checker(where)
     check.types(scenario, Scenario, "")
     _check_values(scenario, check)
+    _check_disturbance_routing(scenario, check)
     if reach:
         _check_reach(scenario, check)
+    if not allow_unstable:
+        for row in squeeze_loop_margins(scenario):
+            if row.ratio >= SQUEEZE_RATIO_LIMIT:
+                label = where("impedance.M_m")
+                raise UnstableScenarioError(
+                    f"{label}: impedance.M_m[{row.index}]: the squeeze loop "
+                    f"on {row.axis} is unstable at the control period: K_eId M_X / M_m = "
+                    f"{row.K_eId:g} x {row.M_X:.3g} kg / {row.M_m:g} kg = {row.ratio:.3g} >= "
+                    f"{SQUEEZE_RATIO_LIMIT:g} (needs M_m > {row.M_m_min:.3g} kg; "
+                    "--allow-unstable runs it anyway and the guards stop it)")
+
+
+def _check_disturbance_routing(s: Scenario, c: _Checker) -> None:
+    """``disturbance.known_to_impedance`` needs an enabled disturbance and the impedance."""
+    d = s.disturbance
+    if not d.known_to_impedance:
+        return
+    if not d.enabled:
+        c.fail("disturbance.known_to_impedance", "is true but the disturbance is not enabled",
+               blame=("disturbance.enabled",))
+    if s.controller not in ("msmic_tanh", "smic_sgn") or s.trajectory.kind == "joint_sine":
+        c.fail("disturbance.known_to_impedance", "needs the impedance in the loop "
+               f"(msmic_tanh or smic_sgn on a circle or hold), got controller "
+               f"'{s.controller}' with trajectory '{s.trajectory.kind}'",
+               blame=("controller", "trajectory.kind"))
+
+
+class UnstableScenarioError(ScenarioError):
+    """A scenario whose squeeze loop violates its discrete stability condition."""
+
+
+SQUEEZE_RATIO_LIMIT = 2.0
+"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m (docs/DESIGN.md,
+"Discrete stability of the squeeze loop"). Measured on the circle (1 ms, Lambda = 60,
+B_m = 100): r = 2.17 (M_m = 22) settles, r = 2.27 (M_m = 21) diverges in 44 ms; the limit 2
+is the one-tick model e+ = (1 - r) e, a few per cent on the safe side of that."""
+
+
+@dc.dataclass
+class SqueezeMargin:
+    """One force-controlled impedance axis at q_start: r = K_eId M_X / M_m against the limit."""
+
+    index: int
+    axis: str
+    K_eId: float
+    M_m: float
+    M_X: float
+    """The controller model's task-space mass on this axis, (J^+T M J^+)_ii at q_start [kg]."""
+
+    @property
+    def ratio(self) -> float:
+        return self.K_eId * self.M_X / self.M_m
+
+    @property
+    def M_m_min(self) -> float:
+        """The M_m at which r reaches the limit."""
+        return self.K_eId * self.M_X / SQUEEZE_RATIO_LIMIT
+
+    @property
+    def margin(self) -> float:
+        """How many times r fits under the limit (> 1: stable)."""
+        return SQUEEZE_RATIO_LIMIT / self.ratio
+
+
+def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
+    """Every impedance axis with K_eId > 0 of a scenario that runs the force loop.
+
+    The admittance (eq. 21) feeds xi'' = K_eId (F_eId - F_eI) / M_m into the acceleration
+    reference; on a rigid grasp that acceleration becomes force through the arm's task-space
+    mass M_X within a tick, so the force error is multiplied by about (1 - r) per tick with
+    r = K_eId M_X / M_m: stable for r < 2. Empty when the loop is not run (no cube, IFC,
+    joint references, gravity compensation).
+    """
+    if (scenario.controller not in ("msmic_tanh", "smic_sgn") or not scenario.station.with_object
+            or scenario.trajectory.kind not in ("circle", "hold")):
+        return []
+    K_eId = np.asarray(scenario.impedance.K_eId, float)
+    M_m = np.asarray(scenario.impedance.M_m, float)
+    if not np.any(K_eId > 0):
+        return []
+    from dualarm_drake.dynamics import DualArmModel, task_space_dynamics
+    from dualarm_drake.kinematics import damped_pinv
+
+    st = scenario.station
+    model = DualArmModel(st, scenario.model_error)
+    ev = model.evaluate(np.concatenate([st.q_start_a, st.q_start_b]), np.zeros(14))
+    J_pinv = damped_pinv(ev.J, scenario.sliding_mode.pinv_sigma0,
+                         scenario.sliding_mode.pinv_lambda_max)
+    M_X = np.diag(task_space_dynamics(ev, J_pinv)[0])
+    return [SqueezeMargin(int(i), AXIS_NAMES[i], float(K_eId[i]), float(M_m[i]), float(M_X[i]))
+            for i in np.flatnonzero(K_eId > 0)]
 
 
 class _Checker:

@@ -13,12 +13,14 @@ from dualarm_drake.scenario import DisturbanceConfig
 
 
 class EndEffectorDisturbance(LeafSystem):
-    """Time -> ``spatial_force`` (for the plant's applied_spatial_force port) and ``f_d`` (3).
+    """Time -> ``spatial_force`` (for the plant's applied_spatial_force port), ``f_d`` (3) and
+    ``F_d`` (12: the same force as the impedance's external wrench of eq. 21, in the disturbed
+    arm's force slot [f; n] of [arm A; arm B], zero elsewhere).
 
     f_d(t) = amplitude sin(omega t) * direction [N], world frame, applied at the tool origin.
     """
 
-    def __init__(self, config: DisturbanceConfig, body: RigidBody) -> None:
+    def __init__(self, config: DisturbanceConfig, body: RigidBody, arm_index: int = 0) -> None:
         super().__init__()
         direction = np.asarray(config.direction, float)
         if direction.shape != (3,) or not np.linalg.norm(direction) > 0:
@@ -30,6 +32,8 @@ class EndEffectorDisturbance(LeafSystem):
             "spatial_force", lambda: Value([ExternallyAppliedSpatialForce()]), self._calc_force
         )
         self.f_d = self.DeclareVectorOutputPort("f_d", 3, self._calc_f)
+        self._slot = 6 * int(arm_index)
+        self.F_d = self.DeclareVectorOutputPort("F_d", 12, self._calc_F_d)
 
     def force(self, t: float) -> np.ndarray:
         """The disturbance force at time t [N]."""
@@ -44,3 +48,8 @@ class EndEffectorDisturbance(LeafSystem):
 
     def _calc_f(self, context: Context, out: BasicVector) -> None:
         out.SetFromVector(self.force(context.get_time()))
+
+    def _calc_F_d(self, context: Context, out: BasicVector) -> None:
+        wrench = np.zeros(12)
+        wrench[self._slot : self._slot + 3] = self.force(context.get_time())
+        out.SetFromVector(wrench)
