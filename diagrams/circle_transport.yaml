@@ -11,7 +11,7 @@
 # - switching gain k = 5 rad/s^2 per joint: SMIC applies K = diag(k) inside M (eq. 26); MSMIC
 #   applies K_i = k_i M_ii(q_start) N m outside (eq. 29), so both switch with the same torque
 #   size, and MSMIC's discrete loop (rate about k^2/epsilon = 2.5 1/s) is far from the
-#   1 ms stability limit (DESIGN.md section 7).
+#   1 ms stability limit (docs/DESIGN.md §8).
 # - Impedance (admittance reading of eq. 21): on the squeeze axis (y) M_m = 100 kg,
 #   B_m = 100 N s/m, K_m = 0. K_m = 0 gives zero steady-state force error; M_m must exceed
 #   the arm's task-space mass times K_eId (9.5 kg * 5) or the force loop, which feeds xi''
@@ -52,7 +52,7 @@ smic_sgn:
     F_eId: [0, 15, 0, 0, 0, 0, 0, -15, 0, 0, 0, 0]
 
 # Impedance-free baseline: the MSMIC(tanh) torque law tracking the nominal circle, with no
-# impedance model and no internal-force term (DESIGN.md section 6).
+# impedance model and no internal-force term (docs/DESIGN.md §2).
 ifc:
   controller: ifc
   duration: 10.0

@@ -32,8 +32,8 @@ msmic_tanh:
     Lambda: [200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200]
     switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
 
-# SMIC(sgn)'s switching gain is chosen by its reaching condition (docs/DESIGN.md, "A fair
-# SMIC"). With this law s' = -K sgn(s) + M^-1 tau*, so joint i reaches and stays on its
+# SMIC(sgn)'s switching gain is chosen by its reaching condition (docs/DESIGN.md §8,
+# "a fair SMIC"). With this law s' = -K sgn(s) + M^-1 tau*, so joint i reaches and stays on its
 # surface only if K_i > |M^-1 tau*|_i. Here the model is exact (no cube, no model_error), so
 # tau* is the disturbance torque J^T f_d; along the reference (A2 = sin t, the rest at
 # q_start) max |M^-1 J^T f_d| for A1..A7 is 1.5, 1.7, 5.2, 5.3, 46.5, 57.5, 34.8 rad/s^2

@@ -1,4 +1,4 @@
-"""The whole diagram for a scenario (docs/DESIGN.md, "Architecture")."""
+"""The whole diagram for a scenario (docs/DESIGN.md §1)."""
 
 from __future__ import annotations
 
@@ -135,7 +135,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         if cfg.known_to_impedance and impedance_F_d is not None:
             builder.Connect(dist.F_d, impedance_F_d)  # the impedance knows f_d (eq. 21)
     if impedance_F_d is not None and not diagram_input_connected(builder, impedance_F_d):
-        # The impedance has no model of the disturbance: F_d = 0 (docs/DESIGN.md, "F_d").
+        # The impedance has no model of the disturbance: F_d = 0 (docs/DESIGN.md §5).
         zero = builder.AddNamedSystem("F_d", ConstantVector(np.zeros(12)))
         builder.Connect(zero.y, impedance_F_d)
     builder.ExportOutput(plant.get_state_output_port(), "plant.state")

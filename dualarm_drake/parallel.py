@@ -1,6 +1,6 @@
 """Run many scenarios in worker processes (sweeps, the paper reproduction).
 
-Python LeafSystems are not freed when a diagram is discarded (DESIGN.md section 5), so each
+Python LeafSystems are not freed when a diagram is discarded (docs/DESIGN.md §1), so each
 run gets a fresh worker process (``max_tasks_per_child=1``): memory stays flat however many
 runs a sweep has.
 """

@@ -6,6 +6,14 @@ components of x = K M^-1 s gives -sum x_i tanh(x_i / eps) <= -||x||_1 + 14 rho e
 rigorous eq. 35-37 would carry 14 rho eps (limit 14 rho eps / (2 eta)); the paper's single
 rho eps is the stricter bound, and V staying under it where the assumption holds is the
 stronger statement.
+
+The derivation of eq. 32-37 writes s' = e'' + Lambda e' with e = q_d - q and qdd_d, qd_d the
+derivatives of q_d. In the circle transport they are not: q_d = q + J^+ dX is re-made from the
+measured q every tick while qd_d = J^+ Xd_c and qdd_d = J^+ (Xdd_c - Jdot qdot) come from the
+Cartesian reference (systems/impedance.py), so the s of the log is not the s of the proof and
+the law really tracks the tools' Cartesian pose (docs/DESIGN.md §7). This module's check is
+therefore applied to the disturbance test, whose joint references are the exact sin t, cos t,
+-sin t (there qdd_d is the second derivative of q_d).
 """
 
 from __future__ import annotations

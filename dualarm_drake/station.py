@@ -3,7 +3,7 @@
 Two iiwa14 arms (``iiwa_a`` at -y, ``iiwa_b`` at +y) start at the paper's q_start; the cube is
 placed at the midpoint of the two flanges and held by one weld constraint to each arm's tool
 body. Each tool hangs from link 7 through a weld joint, ``iiwa_ft_sensor``, whose reaction
-force is the wrist force/torque reading (DESIGN.md section 5).
+force is the wrist force/torque reading (docs/DESIGN.md §1).
 """
 
 from __future__ import annotations

@@ -45,7 +45,7 @@ from dualarm_drake.scenario import CONTROLLERS, Scenario, ScenarioError
 TRAJECTORY_KINDS = ("circle", "hold", "joint_sine")
 JOINT_SINE_OFFSETS = ("q_start", "zero")
 WELD_APPROXIMATIONS = ("sap", "lagged")
-"""Discrete contact approximations that support weld constraints (DESIGN.md section 5)."""
+"""Discrete contact approximations that support weld constraints (docs/DESIGN.md §1)."""
 ALL_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
 AXIS_NAMES = tuple(f"{arm}.{ax}" for arm in "AB" for ax in ("x", "y", "z", "rx", "ry", "rz"))
 PERIOD_REL_TOL = 1e-9
@@ -109,9 +109,8 @@ class UnstableScenarioError(ScenarioError):
 
 
 SQUEEZE_RATIO_LIMIT = 2.0
-"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m (docs/DESIGN.md,
-"Discrete stability of the squeeze loop"). Measured on the circle (1 ms, Lambda = 60,
-B_m = 100): r = 2.17 (M_m = 22) settles, r = 2.27 (M_m = 21) diverges in 44 ms; the limit 2
+"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m (docs/DESIGN.md §6).
+Measured on the circle (1 ms, Lambda = 60, B_m = 100): r = 2.17 (M_m = 22) settles, r = 2.27 (M_m = 21) diverges in 44 ms; the limit 2
 is the one-tick model e+ = (1 - r) e, a few per cent on the safe side of that."""
 
 

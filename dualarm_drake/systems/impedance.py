@@ -2,13 +2,23 @@
 
 The literal eq. 22 feeds the *measured* object error back through M_m^-1; on a rigid grasp the
 internal (squeeze) direction cannot move, so that loop integrates the force error with no
-damping and diverges (DESIGN.md section 6). Here the impedance model instead moves a
+damping and diverges (docs/DESIGN.md §3). Here the impedance model instead moves a
 compliant reference X_c = X_d + xi for the end-effectors:
 
     M_m xi'' + B_m xi' + K_m xi = K_eId (F_eId - F_eI) + F_d          (eq. 21, admittance)
 
-F_eI is the internal wrench the end-effectors apply *on* the object (sensing.py), so a squeeze
-that is too weak (F_eI,A,y < 15 N) pushes arm A's reference further into the object. With the
+Signs: both force terms are the OPPOSITE of the paper's printed eq. 22 (and eq. 23, 29 through
+qdd_d), which with X~ = X_d - X = -xi reads M_m xi'' + B_m xi' + K_m xi = -K_eId F~ - F_d.
+F_eI is the internal wrench the end-effectors apply *on* the object (sensing.py; arm A's
+15 N squeeze reads +15 N, the paper's F_eId). A squeeze that is too weak (F_eI,A,y < 15 N)
+must push arm A's reference further into the object (xi_A,y > 0): the + sign. On a rigid grasp
+F_eI ~ F_ff + k xi (k > 0), so the loop stiffness is K_m + K_eId k with this sign and
+K_m - K_eId k (divergent) with the printed one, which holds only for F_eI measured as the force
+on the end-effector (F_eId,A,y = -15 N). F_d here is the external wrench acting on the
+end-effector (the disturbance as known to the impedance, ``disturbance.known_to_impedance``;
+0 otherwise), and a compliant reference yields along it (steady state xi = F_d / K_m): the +
+sign; the paper's -F_d is the same for F_d as the force the end-effector exerts.
+Derivation: docs/DESIGN.md §4-5. With the
 joint servo's Cartesian stiffness k = eta Lambda M_X on a rigid grasp, the squeeze loop is
 (M_m + K_eId m) xi'' + (B_m + K_eId m (Lambda + eta)) xi' + (K_m + K_eId m eta Lambda) xi =
 K_eId F_eId: every coefficient is positive, so it is stable for any positive gains, and
@@ -20,6 +30,10 @@ damped pseudo-inverse at the measured configuration:
     e = J^+ (X_c - x(q)) + g_n (I - J^+ J)(q_rest - q),  q_d = q + e
     qd_d = J^+ Xd_c (+ the null-space term's rate, zero),
     qdd_d = J^+ (Xdd_c - Jdot qdot)                                  (eq. 7, 23)
+
+q_d is re-made from the measured q every tick, so qd_d and qdd_d are NOT the time derivatives
+of q_d (the derivation of eq. 32-37 assumes they are): the law tracks the Cartesian reference
+X_c, not a joint trajectory (docs/DESIGN.md §7).
 
 Eq. 19 puts F_eI in the unified arm-object dynamics, so the torque law's model term includes
 the desired internal wrench, tau_ff = J^T F_eId (``internal_force_feedforward``); the force

@@ -8,7 +8,7 @@
 K is per joint: SMIC's K = diag(k) [rad/s^2] sits inside M; MSMIC's K = diag(k_i M_ii(q_start))
 [N m] sits outside, so for the same k both laws switch with about the same torque. (With the
 same K in both, MSMIC's tanh argument K M^-1 s / epsilon is huge on the light wrist joints and
-the discrete loop at 1 ms chatters: DESIGN.md section 6-7.)
+the discrete loop at 1 ms chatters: docs/DESIGN.md §8.)
 
 The torque is computed at each control tick and held (zero-order hold) until the next.
 Drake steps the discrete plant before the controllers' updates at the same time, so the
