@@ -110,8 +110,9 @@ class UnstableScenarioError(ScenarioError):
 
 SQUEEZE_RATIO_LIMIT = 2.0
 """The squeeze loop's discrete stability limit on r = K_eId M_X / M_m (docs/DESIGN.md §6).
-Measured on the circle (1 ms, Lambda = 60, B_m = 100): r = 2.17 (M_m = 22) settles, r = 2.27 (M_m = 21) diverges in 44 ms; the limit 2
-is the one-tick model e+ = (1 - r) e, a few per cent on the safe side of that."""
+Measured on the circle (1 ms, Lambda = 60, B_m = 100): r = 2.17 (M_m = 22) settles, r = 2.27
+(M_m = 21) diverges in 44 ms; the limit 2 is the one-tick model e+ = (1 - r) e, a few per cent
+on the safe side of that."""
 
 
 @dc.dataclass
