@@ -8,7 +8,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder
 
 from dualarm_drake.dynamics import DualArmModel
-from dualarm_drake.kinematics import damped_pinv
+from dualarm_drake.iiwa_params import EFFORT_LIMITS_14
 from dualarm_drake.scenario import (
     ImpedanceConfig,
     SlidingModeConfig,
@@ -123,29 +123,69 @@ def test_impedance_force_error_moves_reference_into_the_object(model):
     np.testing.assert_allclose(ifc.tau_ff.Eval(ictx), 0)
 
 
+def _held_update(system, ctx) -> list[np.ndarray]:
+    """Every discrete-state group after one periodic update (the system's held outputs)."""
+    values = system.EvalUniquePeriodicDiscreteUpdate(ctx)
+    return [values.get_vector(i).value().copy() for i in range(values.num_groups())]
+
+
+def _plant_acceleration(plant, ctx, q, v, tau):
+    """q'' = M^-1 (tau - C v + tau_g) of the station plant (no cube): the true arms."""
+    plant.SetPositionsAndVelocities(ctx, np.concatenate([q, v]))
+    M = plant.CalcMassMatrix(ctx)
+    rhs = tau - plant.CalcBiasTerm(ctx) + plant.CalcGravityGeneralizedForces(ctx)
+    return np.linalg.solve(M, rhs)
+
+
 @pytest.mark.parametrize("law", ["smic_sgn", "msmic_tanh"])
-def test_sliding_mode_known_output(model, law):
-    ev = model.evaluate(Q0, 0.1 * np.ones(14))
+def test_sliding_mode_law_gives_the_sliding_dynamics(law, rng):
+    """Eq. 32: the torque the controller outputs, fed through the plant's q'' = M^-1 (tau - h),
+    makes s' = -K sgn(s) (SMIC) or s' = -eta s - M^-1 K tanh(K M^-1 s / eps) (MSMIC).
+
+    The plant here is the station's own MultibodyPlant without the cube (an exact model), not
+    the controller's; s' = e'' + Lambda e' with e'' = qdd_d - q''. Checked on the surface
+    (s = 0) and off it (|s| up to about 0.1 rad/s, where the wrist's tanh argument
+    K M^-1 s / eps is of order one).
+    """
+    station = add_station(DiagramBuilder(), StationConfig(with_object=False))
+    plant = station.plant
+    pctx = plant.CreateDefaultContext()
+    bare = DualArmModel(StationConfig(with_object=False))
     cfg = SlidingModeConfig()
-    smc = SlidingModeController(cfg, law, ev.M, 1e-3)
-    a_d = 0.3 * np.cos(np.arange(14))
-    # On the sliding surface (e = de = 0) both laws are the computed torque M a_d + C v + G.
-    tau, s = smc.torque_law(ev, ev.q, ev.v, a_d)
-    np.testing.assert_allclose(s, 0)
-    np.testing.assert_allclose(tau, ev.M @ a_d + ev.Cv + ev.G, atol=1e-9)
-    # Off the surface: the law's own formula.
-    e = 1e-3 * np.ones(14)
-    tau, s = smc.torque_law(ev, ev.q + e, ev.v, a_d)
     Lam = np.asarray(cfg.Lambda)
-    np.testing.assert_allclose(s, Lam * e)
-    k = np.asarray(cfg.switching_gain)
-    if law == "smic_sgn":
-        expected = ev.M @ (a_d + k) + ev.Cv + ev.G
-    else:
-        K = k * np.diag(ev.M)
-        expected = (ev.M @ (a_d + cfg.eta * s) + ev.Cv + ev.G
-                    + K * np.tanh(K * np.linalg.solve(ev.M, s) / cfg.epsilon))
-    np.testing.assert_allclose(tau, expected, atol=1e-9)
+    for scale in (0.0, 1e-3, 1e-2):
+        q = Q0 + 0.05 * rng.normal(size=14)
+        v = 0.2 * rng.normal(size=14)
+        ev = bare.evaluate(q, v)
+        smc = SlidingModeController(cfg, law, bare.evaluate(Q0, np.zeros(14)).M, 1e-3)
+        ctx = smc.CreateDefaultContext()
+        q_d = q + scale * rng.normal(size=14)
+        v_d = v + 10 * scale * rng.normal(size=14)
+        a_d = 0.3 * rng.normal(size=14)
+        smc.refs.FixValue(ctx, np.concatenate([q_d, v_d, a_d, np.zeros(14)]))
+        smc.model.FixValue(ctx, ev)
+        tau, s, tau_law, _, _ = _held_update(smc, ctx)
+        assert np.all(np.abs(tau) < EFFORT_LIMITS_14)  # unsaturated: the law as applied
+        np.testing.assert_array_equal(tau, tau_law)
+        qdd = _plant_acceleration(plant, pctx, q, v, tau)
+        s_dot = (a_d - qdd) + Lam * (v_d - v)
+        np.testing.assert_allclose(s, (v_d - v) + Lam * (q_d - q), atol=1e-12)
+        K = smc.K
+        if law == "smic_sgn":
+            expected = -K * np.sign(s)
+        else:
+            Minv_s = np.linalg.solve(ev.M, s)
+            switching = np.linalg.solve(ev.M, K * np.tanh(K * Minv_s / cfg.epsilon))
+            expected = -cfg.eta * s - switching
+        # Round-off of M^-1 on the light wrist (cond(M) ~ 1e4): 1e-7 of the largest term.
+        tol = 1e-7 * max(1.0, np.abs(expected).max())
+        np.testing.assert_allclose(s_dot, expected, atol=tol)
+        if scale > 0 and law == "smic_sgn":
+            assert np.all(s * s_dot < 0)  # every joint moves towards its surface
+        elif scale > 0:
+            # V = s^T s / 2 (eq. 33): V' = -eta s^T s - y^T K tanh(K y / eps), y = M^-1 s,
+            # and the second term is never negative, so V' <= -eta s^T s (eq. 34).
+            assert s @ s_dot <= -cfg.eta * (s @ s) * (1 - 1e-9)
 
 
 def test_sliding_mode_ports_and_hold(model):
@@ -159,9 +199,70 @@ def test_sliding_mode_ports_and_hold(model):
         SlidingModeController(SlidingModeConfig(), "pid", ev.M, 1e-3)
 
 
-def test_damped_pinv_used_by_impedance_is_exact_at_start(model):
-    ev = model.evaluate(Q0, np.zeros(14))
-    np.testing.assert_allclose(ev.J @ damped_pinv(ev.J), np.eye(12), atol=1e-9)
+def test_impedance_known_disturbance_moves_the_reference_along_it(model):
+    """F_d (eq. 21, the external wrench on the end-effector) with no force error: the
+    compliant reference yields along it to xi = F_d / K_m (10 N on arm A's z, K_m = 400 N/m:
+    25 mm); M_m = 1, B_m = 40 is critically damped at 20 rad/s, settled well within 1 s."""
+    imp, ctx, _ = _impedance_context(model, Q0)
+    imp.F_eI.FixValue(ctx, np.array(ImpedanceConfig().F_eId))
+    F_d = np.zeros(12)
+    F_d[2] = 10.0
+    imp.F_d.FixValue(ctx, F_d)
+    for _ in range(1500):
+        ctx.SetDiscreteState(imp.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().value())
+    xi = imp.xi_port.Eval(ctx)
+    assert xi[2] == pytest.approx(10.0 / 400.0, rel=1e-4)
+    np.testing.assert_allclose(np.delete(xi, 2), 0, atol=1e-15)
+
+
+def _non_collinear_state(model, rng):
+    """q near q_start with the tools moved so r_A = (p_A - p_B) / 2 is not along y."""
+    q = Q0.copy()
+    q[[0, 1, 3]] += [0.15, -0.1, 0.12]
+    ev = model.evaluate(q, np.zeros(14))
+    r = 0.5 * (ev.p[0] - ev.p[1])
+    assert np.linalg.norm(np.cross(r, [0, 1.0, 0])) > 0.02  # a real moment arm for r x f
+    return q, ev
+
+
+def test_internal_force_feedforward_with_offset_is_the_desired_internal_wrench(model, rng):
+    """tau_ff = J^T W: the tool wrenches W it makes, referred to the COM (eq. 13-14, the
+    midpoint of the tools), are F_eId (a pure squeeze, no moment at the COM) and sum to no
+    net wrench on the object, also when the tools are offset so that r x f != 0."""
+    q, ev = _non_collinear_state(model, rng)
+    imp, ctx, _ = _impedance_context(model, q)
+    imp.F_eI.FixValue(ctx, np.array(ImpedanceConfig().F_eId))
+    tau_ff = imp.tau_ff.Eval(ctx)
+    p_o = 0.5 * (ev.p[0] + ev.p[1])
+    F_eId = np.array(ImpedanceConfig().F_eId).reshape(2, 6)
+    net = np.zeros(6)
+    for k in range(2):
+        W, *_ = np.linalg.lstsq(ev.blocks[k].T, tau_ff[7 * k : 7 * k + 7], rcond=None)
+        np.testing.assert_allclose(ev.blocks[k].T @ W, tau_ff[7 * k : 7 * k + 7], atol=1e-9)
+        at_com = np.r_[W[:3], W[3:] + np.cross(ev.p[k] - p_o, W[:3])]
+        np.testing.assert_allclose(at_com, F_eId[k], atol=1e-9)
+        assert np.linalg.norm(W[3:]) > 0.1  # the tool moment r x f is really there
+        net += at_com
+    np.testing.assert_allclose(net, 0, atol=1e-9)
+
+
+def test_null_space_posture_term_moves_posture_not_tools(model, rng):
+    """null_space_gain = 1 with the tools on target: q_d moves towards q_rest = q_start (by
+    the null-space share of the gap) while J (q_d - q) stays zero: the tools do not move."""
+    q_target = Q0
+    q = Q0 + 0.05 * rng.normal(size=14)
+    ev = model.evaluate(q, np.zeros(14))
+    imp = ObjectImpedance(ImpedanceConfig(), SlidingModeConfig(null_space_gain=1.0), Q0, 1e-3)
+    ctx = imp.CreateDefaultContext()
+    pose = np.concatenate([np.r_[ev.p[k], ev.R[k].ravel()] for k in range(2)])  # on target
+    imp.ee_targets.FixValue(ctx, np.concatenate([pose, np.zeros(24)]))
+    imp.F_eI.FixValue(ctx, np.array(ImpedanceConfig().F_eId))
+    imp.F_d.FixValue(ctx, np.zeros(12))
+    imp.model.FixValue(ctx, ev)
+    q_d = imp.q_d.Eval(ctx)
+    np.testing.assert_allclose(ev.J @ (q_d - q), 0, atol=1e-9)
+    assert np.linalg.norm(q_d - q_target) < np.linalg.norm(q - q_target)
+    assert np.linalg.norm(q_d - q) > 1e-3  # the posture term is on
 
 
 def test_station_builds_without_object():
