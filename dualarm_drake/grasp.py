@@ -10,26 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualarm_drake.kinematics import cross_rows, skew
+from dualarm_drake.kinematics import cross_rows
 
 G_O = np.hstack([np.eye(6), np.eye(6)])
 """The paper's grasp matrix G_o = [I6, I6] acting on COM-referred wrenches (eq. 15)."""
-
-
-def wrench_to_com(F: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Eq. 13: a wrench [f; n] applied at r (relative to the COM) referred to the COM."""
-    f, n = F[:3], F[3:]
-    return np.concatenate([f, n + np.cross(r, f)])
-
-
-def full_grasp_matrix(r_A: np.ndarray, r_B: np.ndarray) -> np.ndarray:
-    """6x12 map from the end-effector wrenches [F_A; F_B] (at the tools) to F_o (eq. 13-15)."""
-    out = np.zeros((6, 12))
-    for k, r in enumerate((r_A, r_B)):
-        out[:3, 6 * k : 6 * k + 3] = np.eye(3)
-        out[3:, 6 * k : 6 * k + 3] = skew(r)
-        out[3:, 6 * k + 3 : 6 * k + 6] = np.eye(3)
-    return out
 
 
 def grasp_pinv(W: np.ndarray | None = None) -> np.ndarray:
@@ -49,20 +33,6 @@ def grasp_pinv(W: np.ndarray | None = None) -> np.ndarray:
 GO_PINV = grasp_pinv()
 INTERNAL_PROJECTOR = np.eye(12) - GO_PINV @ G_O
 """I12 - G_o^+ G_o: maps F_e to its internal part F_eI (eq. 16, W = I)."""
-
-
-def object_wrench(
-    mass: float,
-    inertia_W: np.ndarray,
-    a_o: np.ndarray,
-    w_o: np.ndarray,
-    wd_o: np.ndarray,
-    gravity: np.ndarray,
-) -> np.ndarray:
-    """Eq. 12: the net wrench F_o = [m (a - g); I wd + w x I w] the arms must apply."""
-    f = mass * (np.asarray(a_o) - np.asarray(gravity))
-    n = inertia_W @ wd_o + np.cross(w_o, inertia_W @ w_o)
-    return np.concatenate([f, n])
 
 
 def split_wrench(

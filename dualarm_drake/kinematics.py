@@ -54,17 +54,6 @@ def rotation_exp(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
 
 
-def pose_error(
-    p_d: np.ndarray, R_d: np.ndarray, p: np.ndarray, R: np.ndarray
-) -> np.ndarray:
-    """Stacked 12-vector [p_d - p; log(R_d R^T)] for both arms ((2,3) and (2,3,3) inputs)."""
-    out = np.empty(12)
-    for k in range(2):
-        out[6 * k : 6 * k + 3] = p_d[k] - p[k]
-        out[6 * k + 3 : 6 * k + 6] = rotation_log(R_d[k] @ R[k].T)
-    return out
-
-
 def damped_pinv(
     J: np.ndarray,
     sigma0: float = DEFAULT_SIGMA0,
@@ -150,40 +139,3 @@ def damped_pinv_blocks(
     )
     A += lam_sq[:, None, None] * _I6
     return np.linalg.solve(A, JB).transpose(0, 2, 1)
-
-
-def end_effector_targets(
-    p_o: np.ndarray, R_o: np.ndarray, r_O: np.ndarray, R_OE: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 17: end-effector poses from the object pose, for both arms.
-
-    ``r_O`` (2,3): each tool origin in the object frame; ``R_OE`` (2,3,3): each tool's
-    orientation in the object frame (constant for a rigid grasp).
-    """
-    p = p_o[None, :] + (R_o @ r_O.T).T
-    R = np.einsum("ij,kjl->kil", R_o, R_OE)
-    return p, R
-
-
-def end_effector_twists(
-    v_o: np.ndarray, w_o: np.ndarray, r_W: np.ndarray
-) -> np.ndarray:
-    """Eq. 18 for a rigid grasp: tool twists from the object twist; r_W (2,3) in world."""
-    out = np.empty(12)
-    for k in range(2):
-        out[6 * k : 6 * k + 3] = v_o + np.cross(w_o, r_W[k])
-        out[6 * k + 3 : 6 * k + 6] = w_o
-    return out
-
-
-def end_effector_accelerations(
-    a_o: np.ndarray, w_o: np.ndarray, wd_o: np.ndarray, r_W: np.ndarray
-) -> np.ndarray:
-    """Time derivative of ``end_effector_twists`` for a rigid grasp."""
-    out = np.empty(12)
-    for k in range(2):
-        out[6 * k : 6 * k + 3] = (
-            a_o + np.cross(wd_o, r_W[k]) + np.cross(w_o, np.cross(w_o, r_W[k]))
-        )
-        out[6 * k + 3 : 6 * k + 6] = wd_o
-    return out

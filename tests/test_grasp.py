@@ -16,7 +16,6 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from dualarm_drake import grasp
 from dualarm_drake.dynamics import DualArmModel, ModelEval
-from dualarm_drake.kinematics import rotation_exp, skew
 from dualarm_drake.scenario import StationConfig
 from dualarm_drake.station import ARMS, add_station
 from dualarm_drake.systems.model import ModelEvaluator
@@ -87,50 +86,58 @@ def test_split_wrench(rng: np.random.Generator) -> None:
     np.testing.assert_allclose(F_eE, np.zeros(12), atol=1e-14)
 
 
-def test_wrench_to_com_and_full_grasp_matrix_agree(rng: np.random.Generator) -> None:
-    """G_full [F_A; F_B] = G_o [F_oA; F_oB] with F_ok = [f_k; n_k + r_k x f_k] (eq. 13-15)."""
-    for _ in range(10):
-        r_A, r_B = rng.normal(scale=0.1, size=(2, 3))
-        F_A, F_B = rng.normal(scale=5.0, size=(2, 6))
-        F_e = np.concatenate([grasp.wrench_to_com(F_A, r_A), grasp.wrench_to_com(F_B, r_B)])
-        G_full = grasp.full_grasp_matrix(r_A, r_B)
-        np.testing.assert_allclose(G_full @ np.r_[F_A, F_B], grasp.G_O @ F_e, atol=1e-13)
-        np.testing.assert_allclose(G_full[3:, :3], skew(r_A), atol=0)
-    # By hand: 2 N along +z at r = (0.1, 0, 0) gives a moment r x f = (0, -0.2, 0).
-    F = grasp.wrench_to_com(np.r_[0, 0, 2.0, 0.1, 0, 0], np.r_[0.1, 0, 0])
-    np.testing.assert_allclose(F, [0, 0, 2.0, 0.1, -0.2, 0], atol=1e-15)
+class SqueezeController(LeafSystem):
+    """model -> tau = G(q) + J^T W - D qdot: gravity compensation (arms + half the cube each)
+    plus each tool pushing the cube with W_k = [f_k; 0], arm A +y, arm B -y (a squeeze)."""
+
+    def __init__(self, squeeze_N: float) -> None:
+        super().__init__()
+        self._W = np.array([[0.0, squeeze_N, 0, 0, 0, 0], [0.0, -squeeze_N, 0, 0, 0, 0]])
+        self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
+        self.torque = self.DeclareVectorOutputPort("torque", 14, self._calc)
+
+    def _calc(self, context: Context, out: BasicVector) -> None:
+        ev: ModelEval = self.model.Eval(context)
+        tau = ev.G - DAMPING * ev.v
+        for k in range(2):
+            tau[7 * k : 7 * k + 7] += ev.blocks[k].T @ self._W[k]
+        out.SetFromVector(tau)
 
 
-def test_object_wrench_by_hand() -> None:
-    """Eq. 12 with numbers worked on paper, including a non-zero gyroscopic term."""
-    g = np.array([0.0, 0.0, -9.8])
-    F = grasp.object_wrench(3.375, np.eye(3) * 0.01, np.zeros(3), np.zeros(3), np.zeros(3), g)
-    np.testing.assert_allclose(F, [0, 0, 3.375 * 9.8, 0, 0, 0], atol=1e-14)
-    # m = 2, a = (1, 0, 0): f = m (a - g) = (2, 0, 19.6). I = diag(1, 2, 3), w = (1, 1, 0):
-    # I w = (1, 2, 0), w x I w = (0, 0, 1); wd = (0, 0, 1): I wd = (0, 0, 3); n = (0, 0, 4).
-    F = grasp.object_wrench(2.0, np.diag([1.0, 2.0, 3.0]), np.r_[1.0, 0, 0], np.r_[1.0, 1.0, 0],
-                            np.r_[0, 0, 1.0], g)
-    np.testing.assert_allclose(F, [2.0, 0, 19.6, 0, 0, 4.0], atol=1e-14)
+def test_sensing_reads_a_squeeze_as_force_on_the_object() -> None:
+    """Simulated, not restated: the arms squeeze the welded cube with 15 N along y (arm A, at
+    -y, pushes +y) while gravity is compensated. The wrist sensing must report F_eI,A,y =
+    +15 N and F_eI,B,y = -15 N (the force each tool applies on the object, the convention the
+    impedance's sign rests on: docs/DESIGN.md §4), and F_A + F_B = the cube's weight.
 
-
-def test_sensed_wrenches_by_hand(rng: np.random.Generator) -> None:
-    """Reaction [n; f] on the tool, tool frame -> what the tool applies on the object (world)."""
-    g = np.array([0.0, 0.0, -9.8])
-    R_WT = np.array([rotation_exp(rng.normal(size=3)) for _ in range(2)])
-    p_T = np.array([[0.2, -0.075, 0.8], [0.2, 0.075, 0.8]])
-    p_o = np.array([0.2, 0.0, 0.8])
-    F_world = np.array([[1.0, 2.0, 3.0, 0.1, 0.2, 0.3], [-1.0, 0.5, 4.0, 0.0, -0.2, 0.1]])
-    reaction = np.array(
-        [np.r_[R_WT[k].T @ F_world[k, 3:], R_WT[k].T @ (F_world[k, :3] - TOOL_MASS * g)]
-         for k in range(2)]
-    )
-    F_A, F_B, F_e = grasp.sensed_wrenches(reaction, R_WT, p_T, p_o, TOOL_MASS, g)
-    np.testing.assert_allclose(F_A, F_world[0], atol=1e-13)
-    np.testing.assert_allclose(F_B, F_world[1], atol=1e-13)
-    r = p_T - p_o
-    for k in range(2):
-        expected = np.r_[F_world[k, :3], F_world[k, 3:] + np.cross(r[k], F_world[k, :3])]
-        np.testing.assert_allclose(F_e[6 * k : 6 * k + 6], expected, atol=1e-13)
+    The tools sit on a line through the COM along y at q_start, so the pushes carry almost no
+    moment about it, and the welds hold the cube still (it moves < 0.1 mm), so inertial forces
+    are nil. Tolerances: 1 % of 15 N and of the 33 N weight.
+    """
+    config = StationConfig()
+    builder = DiagramBuilder()
+    station = add_station(builder, config)
+    plant = station.plant
+    evaluator = builder.AddSystem(ModelEvaluator(station, DualArmModel(config), split=True))
+    builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
+    sensing = builder.AddSystem(WristSensing(station, TOOL_MASS))
+    builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)
+    builder.Connect(evaluator.model_port, sensing.model)
+    controller = builder.AddSystem(SqueezeController(15.0))
+    builder.Connect(evaluator.model_port, controller.model)
+    builder.Connect(controller.torque, plant.get_actuation_input_port())
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.3)
+    root = simulator.get_context()
+    sctx = sensing.GetMyContextFromRoot(root)
+    F_eI, F_A, F_B = (port.Eval(sctx) for port in (sensing.F_eI, sensing.F_A, sensing.F_B))
+    assert F_eI[1] == pytest.approx(15.0, abs=0.15)
+    assert F_eI[7] == pytest.approx(-15.0, abs=0.15)
+    weight = -config.object_mass * np.asarray(config.gravity)
+    np.testing.assert_allclose(F_A[:3] + F_B[:3], weight, atol=0.33)
+    pctx = plant.GetMyContextFromRoot(root)
+    p = plant.EvalBodyPoseInWorld(pctx, station.object_body).translation()
+    np.testing.assert_allclose(p, station.X_WO_start.translation(), atol=1e-4)
 
 
 # --- the simulated station: sensed wrenches vs the cube's Newton-Euler equation (eq. 12) -----

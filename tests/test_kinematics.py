@@ -16,12 +16,11 @@ from dualarm_drake.kinematics import (
     DEFAULT_LAMBDA_MAX,
     DEFAULT_SIGMA0,
     damped_pinv,
-    end_effector_accelerations,
-    end_effector_targets,
-    end_effector_twists,
-    pose_error,
+    damped_pinv_blocks,
+    pose_error_batch,
     rotation_exp,
     rotation_log,
+    rotation_log_batch,
     skew,
 )
 from dualarm_drake.scenario import StationConfig
@@ -259,73 +258,47 @@ def test_skew_is_the_cross_product(rng: np.random.Generator) -> None:
     np.testing.assert_allclose(skew(a) @ b, np.cross(a, b), atol=1e-15)
 
 
-def test_pose_error(rng: np.random.Generator) -> None:
-    """Zero for equal poses; [dp; xi] for p_d = p + dp, R_d = exp([xi]x) R (world frame)."""
+def test_pose_error_batch(rng: np.random.Generator) -> None:
+    """What the impedance runs: zero for equal poses; rows [dp; xi] for p_d = p + dp,
+    R_d = exp([xi]x) R (world frame), both arms at once."""
     p = rng.normal(size=(2, 3))
     R = np.array([rotation_exp(rng.normal(size=3)) for _ in range(2)])
-    np.testing.assert_allclose(pose_error(p, R, p, R), np.zeros(12), atol=1e-14)
+    np.testing.assert_allclose(pose_error_batch(p, R, p, R), np.zeros((2, 6)), atol=1e-14)
     dp, xi = rng.normal(scale=0.1, size=(2, 3)), rng.normal(scale=0.3, size=(2, 3))
     R_d = np.array([rotation_exp(xi[k]) @ R[k] for k in range(2)])
-    e = pose_error(p + dp, R_d, p, R)
-    np.testing.assert_allclose(e, np.concatenate([dp[0], xi[0], dp[1], xi[1]]), atol=1e-12)
+    np.testing.assert_allclose(pose_error_batch(p + dp, R_d, p, R), np.hstack([dp, xi]),
+                               atol=1e-12)
 
 
-# --- object motion -> end-effector targets (eq. 17-18) ---------------------------------------
+def test_rotation_log_batch_inverts_exp_up_to_pi(rng: np.random.Generator) -> None:
+    """The batched log (orientation errors in the impedance and in the logs) inverts exp for
+    every angle up to pi - 1e-9, including the near-pi branch, and at exactly pi returns a
+    rotation vector of length pi that exp maps back to R."""
+    axes = rng.normal(size=(20, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    for angle in ANGLES:
+        w = angle * axes
+        R = np.array([rotation_exp(x) for x in w])
+        np.testing.assert_allclose(rotation_log_batch(R), w, atol=1e-9)
+    R_pi = np.array([2.0 * np.outer(a, a) - np.eye(3) for a in axes])
+    w = rotation_log_batch(R_pi)
+    np.testing.assert_allclose(np.linalg.norm(w, axis=1), np.pi, atol=1e-12)
+    for k in range(len(axes)):
+        np.testing.assert_allclose(rotation_exp(w[k]), R_pi[k], atol=1e-12)
 
 
-def _object_motion(t: float) -> tuple[np.ndarray, ...]:
-    """A smooth object motion with a non-constant rotation axis, analytic derivatives.
-
-    R_o(t) = exp(th1 [a1]) exp(th2 [a2]) R0; w = th1' a1 + Ra th2' a2 (world frame), and
-    wd = th1'' a1 + th1' a1 x (Ra th2' a2) + Ra th2'' a2.
-    """
-    a1, a2 = np.array([0.0, 0.0, 1.0]), np.array([1.0, 2.0, -0.5]) / np.sqrt(5.25)
-    R0 = rotation_exp(np.array([0.2, -0.1, 0.3]))
-    th1, th1d, th1dd = 0.7 * np.sin(2 * t), 1.4 * np.cos(2 * t), -2.8 * np.sin(2 * t)
-    th2, th2d, th2dd = 0.5 * t**2 + 0.3 * t, t + 0.3, 1.0
-    Ra = rotation_exp(th1 * a1)
-    R = Ra @ rotation_exp(th2 * a2) @ R0
-    w = th1d * a1 + Ra @ (th2d * a2)
-    wd = th1dd * a1 + np.cross(th1d * a1, Ra @ (th2d * a2)) + Ra @ (th2dd * a2)
-    p = np.array([0.2 + 0.1 * np.sin(t), 0.05 * np.cos(3 * t), 0.8 + 0.02 * t**3])
-    v = np.array([0.1 * np.cos(t), -0.15 * np.sin(3 * t), 0.06 * t**2])
-    a = np.array([-0.1 * np.sin(t), -0.45 * np.cos(3 * t), 0.12 * t])
-    return p, v, a, R, w, wd
-
-
-def test_end_effector_targets_twists_accelerations_consistent() -> None:
-    """end_effector_twists = d/dt end_effector_targets and accelerations = d/dt twists."""
-    r_O = np.array([[0.0, -0.075, 0.0], [0.0, 0.075, 0.0]])
-    R_OE = np.array([rotation_exp(np.array([-np.pi / 2, 0, 0])),
-                     rotation_exp(np.array([np.pi / 2, 0, 0]))])
-    h = 1e-5  # truncation ~1e-10, round-off ~1e-11; tolerance 1e-7
-    for t in (0.0, 0.4, 1.3):
-        p_o, v_o, a_o, R_o, w_o, wd_o = _object_motion(t)
-        p, R = end_effector_targets(p_o, R_o, r_O, R_OE)
-        r_W = p - p_o[None, :]
-        np.testing.assert_allclose(r_W, (R_o @ r_O.T).T, atol=1e-15)
-        # The grasp is rigid: the tool orientation in the object frame is constant.
+def test_damped_pinv_blocks_regular_and_singular(model: DualArmModel,
+                                                 rng: np.random.Generator) -> None:
+    """The batched damped pseudo-inverse the impedance runs: the Moore-Penrose inverse when
+    both arms are regular, bounded by 1 / (2 lambda_max) at the singular q = 0."""
+    for q in random_regular_configs(model, rng, 3):
+        blocks = model.evaluate(q, np.zeros(14)).blocks
+        out = damped_pinv_blocks(blocks)
         for k in range(2):
-            np.testing.assert_allclose(R_o.T @ R[k], R_OE[k], atol=1e-14)
-        p_plus, _, _, R_plus, _, _ = _object_motion(t + h)
-        p_minus, _, _, R_minus, _, _ = _object_motion(t - h)
-        pp, Rp = end_effector_targets(p_plus, R_plus, r_O, R_OE)
-        pm, Rm = end_effector_targets(p_minus, R_minus, r_O, R_OE)
-        fd = np.concatenate(
-            [
-                np.concatenate([(pp[k] - pm[k]) / (2 * h), rotation_log(Rp[k] @ Rm[k].T) / (2 * h)])
-                for k in range(2)
-            ]
-        )
-        np.testing.assert_allclose(end_effector_twists(v_o, w_o, r_W), fd, atol=1e-7)
-
-        def twist_at(s: float) -> np.ndarray:
-            _, v_s, _, R_s, w_s, _ = _object_motion(s)
-            return end_effector_twists(v_s, w_s, (R_s @ r_O.T).T)
-
-        fd_acc = (twist_at(t + h) - twist_at(t - h)) / (2 * h)
-        acc = end_effector_accelerations(a_o, w_o, wd_o, r_W)
-        np.testing.assert_allclose(acc, fd_acc, atol=1e-7)
+            np.testing.assert_allclose(out[k], np.linalg.pinv(blocks[k]), atol=1e-9)
+    out = damped_pinv_blocks(model.evaluate(np.zeros(14), np.zeros(14)).blocks)
+    for k in range(2):
+        assert np.linalg.norm(out[k], 2) <= 1.0 / (2.0 * DEFAULT_LAMBDA_MAX) * (1 + 1e-9)
 
 
 def test_object_orientation_error_from_quaternions():
