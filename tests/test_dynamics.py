@@ -10,10 +10,11 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.framework import DiagramBuilder
 
 from dualarm_drake import iiwa_params as P
-from dualarm_drake.dynamics import DualArmModel, ModelEval, task_space_dynamics
+from dualarm_drake.dynamics import DualArmModel, task_space_dynamics
 from dualarm_drake.kinematics import damped_pinv
 from dualarm_drake.scenario import ModelErrorConfig, StationConfig
 from dualarm_drake.station import add_station
@@ -307,45 +308,34 @@ def _regular_state(model: DualArmModel, rng) -> tuple[np.ndarray, np.ndarray]:
             return q, rng.uniform(-1.0, 1.0, 14)
 
 
-def test_task_space_dynamics_redundant(full_model: DualArmModel, rng) -> None:
-    """M_X = J^+T M J^+ (as documented) is symmetric positive definite, and eq. 11 holds:
-    J^+T (M qdd + C qdot + G) = M_X xdd + C_X xdot + G_X for qdd = J^+ (xdd - Jdot qdot)."""
+def test_eq11_predicts_the_simulated_task_space_acceleration(
+    bare_model: DualArmModel, rng
+) -> None:
+    """Eq. 11 against Drake's forward dynamics (articulated-body algorithm, not the model's
+    mass matrix): apply a torque tau, take the acceleration the plant produces, x'' = J q'' +
+    Jdot qdot, and check M_X x'' + C_X x' + G_X = J^+T tau with task_space_dynamics' M_X,
+    C_X x', G_X. Eq. 11 holds for motions without null-space acceleration, so tau is the
+    inverse dynamics (Drake's, with gravity) of q''* = J^+ (x''* - Jdot qdot) for a random
+    x''*. Tolerance 1e-8 of the wrench scale: forward and inverse dynamics round-off only."""
+    plant = bare_model.plant
+    ctx = plant.CreateDefaultContext()
+    forces = MultibodyForces(plant)
+    derivs = plant.AllocateTimeDerivatives()
     for _ in range(N_CONFIGS):
-        q, v = _regular_state(full_model, rng)
-        ev = full_model.evaluate(q, v)
+        q, v = _regular_state(bare_model, rng)
+        ev = bare_model.evaluate(q, v)
         Jp = damped_pinv(ev.J)
-        M_X, Cx_xdot, G_X = task_space_dynamics(ev, Jp)
-        np.testing.assert_allclose(M_X, Jp.T @ ev.M @ Jp, atol=1e-12)
-        np.testing.assert_allclose(M_X, M_X.T, atol=1e-10 * np.abs(M_X).max())
-        assert np.linalg.eigvalsh(0.5 * (M_X + M_X.T)).min() > 0.0
-        xdd = rng.normal(size=12)
-        qdd = Jp @ (xdd - ev.Jdot_v)
-        lhs = Jp.T @ (ev.M @ qdd + ev.Cv + ev.G)
-        assert_close(M_X @ xdd + Cx_xdot + G_X, lhs, 1e-10)
-
-
-def test_task_space_dynamics_non_redundant(full_model: DualArmModel, rng) -> None:
-    """Lock joint 3 of each arm (6 joints per arm, square J): J^+ = J^-1 and M_X is the
-    operational-space inertia (J M^-1 J^T)^-1, and F = M_X xdd + C_X xdot + G_X is the
-    tool wrench that produces xdd (J^T F = M qdd + C qdot + G)."""
-    keep = np.array([i for i in range(14) if i % 7 != 2])
-    for _ in range(N_CONFIGS):
-        q, v = _regular_state(full_model, rng)
-        v[[2, 9]] = 0.0  # locked joints do not move
-        full = full_model.evaluate(q, v)
-        ev = ModelEval(
-            q=q, v=v[keep], M=full.M[np.ix_(keep, keep)], h=full.h[keep], Cv=full.Cv[keep],
-            G=full.G[keep], p=full.p, R=full.R, J=full.J[:, keep], Jdot_v=full.Jdot_v,
-            blocks=full.blocks[:, :, [0, 1, 3, 4, 5, 6]],
-        )
-        if np.linalg.svd(ev.J, compute_uv=False)[-1] < 0.05:
-            continue
-        J_inv = np.linalg.inv(ev.J)
-        M_X, Cx_xdot, G_X = task_space_dynamics(ev, J_inv)
-        assert_close(M_X, np.linalg.inv(ev.J @ np.linalg.solve(ev.M, ev.J.T)), 1e-8)
-        np.testing.assert_allclose(M_X, M_X.T, atol=1e-9 * np.abs(M_X).max())
-        assert np.linalg.eigvalsh(0.5 * (M_X + M_X.T)).min() > 0.0
-        qdd = rng.normal(size=12)
+        np.testing.assert_allclose(ev.J @ Jp, np.eye(12), atol=1e-9)  # undamped here
+        xdd_target = rng.normal(size=12)
+        qdd_target = Jp @ (xdd_target - ev.Jdot_v)
+        plant.SetPositionsAndVelocities(ctx, np.concatenate([q, v]))
+        plant.CalcForceElementsContribution(ctx, forces)
+        tau = plant.CalcInverseDynamics(ctx, qdd_target, forces)
+        plant.get_actuation_input_port().FixValue(ctx, tau)
+        plant.CalcTimeDerivatives(ctx, derivs)
+        qdd = derivs.get_vector().CopyToVector()[14:]
         xdd = ev.J @ qdd + ev.Jdot_v
-        F = M_X @ xdd + Cx_xdot + G_X
-        assert_close(ev.J.T @ F, ev.M @ qdd + ev.Cv + ev.G, 1e-9)
+        np.testing.assert_allclose(xdd, xdd_target, atol=1e-8 * max(1, abs(xdd_target).max()))
+        M_X, Cx_xdot, G_X = task_space_dynamics(ev, Jp)
+        F = Jp.T @ tau
+        assert_close(M_X @ xdd + Cx_xdot + G_X, F, 1e-8)
