@@ -7,8 +7,10 @@ import re
 
 import pytest
 
+from dualarm_drake import reproduce as R
 from dualarm_drake.cli import main
-from dualarm_drake.reproduce import HEADLINE, RUNS
+from dualarm_drake.iiwa_params import JOINT_NAMES
+from dualarm_drake.reproduce import HEADLINE, RUNS, VERDICTS
 from tests.conftest import ROOT
 
 RUN_FILES = ("log.npz", "metrics.json", "scenario.yaml", "versions.json", "diagram.dot",
@@ -25,11 +27,12 @@ def test_reproduce_short(tmp_path):
                 continue  # eq. 32-37 are derived for the tanh law only
             assert (out / name / f).exists(), (name, f)
     rows = json.loads((out / "claims.json").read_text())["claims"]
-    assert len(rows) == 12
+    assert len(rows) == 14
     for row in rows:
-        assert row["measured"].strip() and row["verdict"] in ("agree", "differ", "partly")
+        assert row["measured"].strip() and row["verdict"] in VERDICTS
+        assert row["rule"].count(";") >= 1 and "(" in row["rule"], row["rule"]
     text = (out / "RESULTS.md").read_text()
-    assert text.count("\n| §") == 12
+    assert text.count("\n| §") == 14
     for rel in ("circle_msmic_tanh/object_path.png", "fig17_19_disturbance.png"):
         assert f"]({rel})" in text and (out / rel).exists()
     assert "drake" in text and "dualarm reproduce" in text
@@ -55,3 +58,124 @@ def test_committed_docs_are_current(tmp_path):
         # Printed to 3 digits; round-off-level numbers (1e-9 N m) may differ across BLAS.
         for x, y in zip(map(float, a), map(float, b), strict=True):
             assert abs(x - y) <= max(0.02 * abs(y), 1e-6), (old["measured"], new["measured"])
+
+
+# --- every verdict rule on both sides of its threshold (synthetic numbers) -------------------
+
+
+def test_two_sided_time():
+    assert R.two_sided_time(1.74, 1.74) == "agree"
+    assert R.two_sided_time(0.59, 1.74) == "agree" and R.two_sided_time(5.2, 1.74) == "agree"
+    assert R.two_sided_time(0.57, 1.74) == "differs (better)"
+    assert R.two_sided_time(5.3, 1.74) == "differs (worse)"
+    assert R.two_sided_time(None, 1.74) == "differs (worse)"
+
+
+def test_rule_fig8():
+    assert R.claim_fig8(None, 2.7).verdict == "agree"
+    assert R.claim_fig8(None, 8.0).verdict == "differs"
+    assert R.claim_fig8(3.0, 2.7).verdict == "differs"
+    assert R.claim_fig8(None, 2.7).reason != R.claim_fig8(3.0, 2.7).reason
+
+
+def test_rule_fig9():
+    assert R.claim_fig9(50.0, 0.04, 0.9, 1e-8).verdict == "agree"
+    assert R.claim_fig9(3.0, 0.04, 0.9, 1e-8).verdict == "differs"  # < 100x
+    assert R.claim_fig9(0.5, 0.001, 0.9, 1e-8).verdict == "differs"  # below 1 N m
+
+
+def test_rule_figs11_12():
+    assert R.claim_figs11_12(0.06, 3.0).verdict == "agree"
+    assert R.claim_figs11_12(0.04, 3.0).verdict == "differs"
+    assert "Cartesian" in R.claim_figs11_12(0.06, 3.0).measured
+
+
+def test_rule_figs13_14():
+    assert R.claim_figs13_14(0.005, 0.03).verdict == "differs (better)"
+    assert R.claim_figs13_14(0.12, 0.03).verdict == "agree"
+    assert R.claim_figs13_14(0.6, 0.03).verdict == "differs (worse)"
+    assert R.claim_figs13_14(None, 0.03).verdict == "differs (worse)"
+    assert "no start transient" in R.claim_figs13_14(0.005, 0.03).reason
+    assert "no start transient" not in R.claim_figs13_14(0.12, 0.03).reason
+
+
+def test_rule_fig15():
+    assert R.claim_fig15(1.9e-3, 3e-3, 9e-3).verdict == "agree"
+    assert R.claim_fig15(2.1e-3, 3e-3, 9e-3).verdict == "differs"
+
+
+def test_rule_fig16():
+    better = R.claim_fig16(0.005, 0.04, 0.34)
+    assert better.verdict == "differs (better)" and "feed-forward" in better.reason
+    assert R.claim_fig16(1.0, 0.04, 0.34).verdict == "agree"
+    assert R.claim_fig16(6.0, 0.04, 0.34).verdict == "differs (worse)"
+    assert R.claim_fig16(None, None, None).verdict == "differs (worse)"
+
+
+def test_rule_fig17a():
+    assert R.claim_fig17a(0.5, 0.002, None, 10.0).verdict == "agree"
+    fair = R.claim_fig17a(7e-5, 2e-3, 0.49, 225.0)
+    assert fair.verdict == "differs" and "225 N·m" in fair.reason and "0.49" in fair.reason
+    assert R.claim_fig17a(3e-3, 2e-3, None, 10.0).verdict == "partly"
+
+
+def test_rule_fig17b():
+    assert R.claim_fig17b(0.009, 0.02).verdict == "agree"
+    assert R.claim_fig17b(0.011, 0.02).verdict == "differs"
+
+
+def _joints(rms: dict[str, float], j2: float) -> dict:
+    m = {f"q_err_rms_after_rad_{n}": 1e-4 for n in JOINT_NAMES}
+    m.update({f"q_err_max_after_rad_{n}": 2e-4 for n in JOINT_NAMES})
+    for name, value in rms.items():
+        m[f"q_err_rms_after_rad_{name}"] = value
+    worst = max(JOINT_NAMES, key=lambda n: m[f"q_err_rms_after_rad_{n}"])
+    m["q_err_worst_index"] = JOINT_NAMES.index(worst)
+    m["q_err_rms_after_rad"] = j2
+    return m
+
+
+def test_rule_all_joints():
+    smic = _joints({}, 1e-4)
+    assert R.claim_all_joints(_joints({"A2": 0.009}, 0.009), smic).verdict == "agree"
+    partly = R.claim_all_joints(_joints({"A6": 0.04}, 0.002), smic)
+    assert partly.verdict == "partly" and "A6" in partly.reason
+    assert R.claim_all_joints(_joints({"A2": 0.02}, 0.02), smic).verdict == "differs"
+
+
+def test_rule_fig18():
+    assert R.claim_fig18(0.03, 0.004).verdict == "agree"
+    assert R.claim_fig18(0.007, 0.004).verdict == "differs"
+
+
+def test_rule_fig19():
+    def d(p2p):
+        return {"tau_hf_p2p_Nm": p2p, "dtau_max_Nm": p2p, "tau_hf_frac": 0.5}
+
+    assert R.claim_fig19(d(250.0), d(0.05)).verdict == "agree"
+    assert R.claim_fig19(d(41.0), d(4.0)).verdict == "agree"  # > 40 N m, MSMIC < 10 %
+    assert R.claim_fig19(d(41.0), d(4.2)).verdict == "differs"  # MSMIC above 10 % of SMIC
+    assert R.claim_fig19(d(39.0), d(0.05)).verdict == "partly"  # below the paper's 40 N m
+    assert R.claim_fig19(d(11.0), d(2.0)).verdict == "differs"
+
+
+def test_rule_theorem1():
+    assert R.claim_theorem1(0.278465).verdict == "agree"
+    assert R.claim_theorem1(0.2780).verdict == "differs"
+
+
+def _lyap(frac=0.25, checked=0.25, viol=0, V=7.0, limit=0.7):
+    return {"lyapunov_assumption_holds_fraction": frac, "lyapunov_bound_checked_fraction": checked,
+            "lyapunov_bound_violations_where_assumption_holds": viol,
+            "lyapunov_bound_max_ratio_where_assumption_holds": 0.9,
+            "lyapunov_V_final": V, "lyapunov_V_limit_rho_eps_over_2eta": limit}
+
+
+def test_rule_eq37():
+    assert R.claim_eq37_bound(_lyap(frac=1.0, checked=1.0)).verdict == "agree"
+    assert R.claim_eq37_bound(_lyap()).verdict == "partly"
+    assert R.claim_eq37_bound(_lyap(checked=0.05)).verdict == "partly"
+    assert R.claim_eq37_bound(_lyap(viol=3)).verdict == "differs"
+    assert R.claim_eq37_limit(_lyap(V=0.5)).verdict == "agree"
+    above = R.claim_eq37_limit(_lyap(V=7.0))
+    assert above.verdict == "differs" and "10x" in above.reason
