@@ -22,19 +22,21 @@ from tests.conftest import ROOT
 
 CIRCLE = ROOT / "diagrams/circle_transport.yaml"
 STATION = ROOT / "diagrams/station.yaml"
-# M_m = 1 on the squeeze axis: the internal-force loop flips sign every tick (README).
+# M_m = 1 on the squeeze axis: the internal-force loop flips sign every tick (README). The
+# squeeze-loop check refuses it, so these runs ask for it anyway (--allow-unstable).
 DIVERGING = "impedance: {M_m: [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]}"
 NO_FORCE_GUARDS = "max_internal_force_N: 1.0e6, max_weld_force_N: 1.0e6"
 
 
 def circle(text: str):
-    return load_scenario(CIRCLE, "msmic_tanh", text)
+    return load_scenario(CIRCLE, "msmic_tanh", text, allow_unstable=True)
 
 
 def test_diverging_run_stops_with_reason_and_partial_folder(tmp_path, capsys):
     out = tmp_path / "diverged"
     rc = main(["run", "--scenario_file", str(CIRCLE), "--scenario_name", "msmic_tanh",
-               "--scenario_text", f"{{duration: 0.5, {DIVERGING}}}", "--output", str(out)])
+               "--scenario_text", f"{{duration: 0.5, {DIVERGING}}}", "--output", str(out),
+               "--allow-unstable"])
     captured = capsys.readouterr()
     assert rc == 3
     assert "dualarm: run stopped early: internal_force: arm A's internal force |F_eI| is" in \
@@ -52,7 +54,8 @@ def test_diverging_run_stops_with_reason_and_partial_folder(tmp_path, capsys):
 
 
 def test_object_error_guard_keeps_the_log_up_to_the_stop():
-    logs = simulate(circle(f"{{duration: 0.5, {DIVERGING}, guards: {{{NO_FORCE_GUARDS}}}}}"))
+    logs = simulate(circle(f"{{duration: 0.5, {DIVERGING}, guards: {{{NO_FORCE_GUARDS}}}}}"),
+                    allow_unstable=True)
     assert not logs.complete and logs.stopped_by == "object_error"
     assert logs.stop_reason.startswith("object_error: the cube is ")
     assert "(guards.max_object_error_m = 0.05) at t = " in logs.stop_reason
@@ -103,7 +106,8 @@ def test_non_finite_state_or_torque_stops_the_run():
 
 
 def test_guards_disabled_run_to_the_end():
-    logs = simulate(circle(f"{{duration: 0.03, {DIVERGING}, guards: {{enabled: false}}}}"))
+    logs = simulate(circle(f"{{duration: 0.03, {DIVERGING}, guards: {{enabled: false}}}}"),
+                    allow_unstable=True)
     assert logs.complete and logs.stop_reason == "" and len(logs.t) == 31
 
 

@@ -1,0 +1,58 @@
+"""The squeeze loop's discrete stability check (validate.squeeze_loop_margins, docs/DESIGN.md
+§6): scenarios on either side of the limit, the CLI's refusal and --allow-unstable."""
+
+from __future__ import annotations
+
+import pytest
+
+from dualarm_drake import validate
+from dualarm_drake.cli import main
+from dualarm_drake.scenario import load_scenario
+from dualarm_drake.simulate import simulate
+from tests.conftest import ROOT
+
+CIRCLE = ROOT / "diagrams/circle_transport.yaml"
+
+
+def _m_m(y: float) -> str:
+    return f"{{impedance: {{M_m: [1, {y:g}, 1, 1, 1, 1, 1, {y:g}, 1, 1, 1, 1]}}}}"
+
+
+def test_margins_of_the_paper_circle():
+    rows = validate.squeeze_loop_margins(load_scenario(CIRCLE, "msmic_tanh"))
+    assert [r.axis for r in rows] == ["A.y", "B.y"]
+    for r in rows:
+        assert 9.4 < r.M_X < 9.7  # the arm's task-space mass along y at q_start (with cube)
+        assert r.ratio == pytest.approx(5 * r.M_X / 100)
+        assert 4.0 < r.margin < 4.4 and 23 < r.M_m_min < 24.5
+    assert validate.squeeze_loop_margins(load_scenario(CIRCLE, "ifc")) == []
+
+
+def test_limit_separates_measured_stable_and_diverging_runs():
+    """M_m = 24 (r = 1.99) is accepted and settles; M_m = 20 (r = 2.39) is refused, and run
+    anyway it diverges (the guard stops it at 20 ms)."""
+    ok = load_scenario(CIRCLE, "msmic_tanh", _m_m(24).replace("}}", "}, duration: 0.3}"))
+    logs = simulate(ok)
+    assert logs.complete and abs(logs["F_eI"][-1, 1] - 15.0) < 0.1
+    with pytest.raises(validate.UnstableScenarioError, match=r"impedance.M_m\[1\]: the squeeze"):
+        load_scenario(CIRCLE, "msmic_tanh", _m_m(20))
+    bad = load_scenario(CIRCLE, "msmic_tanh", _m_m(20).replace("}}", "}, duration: 0.3}"),
+                        allow_unstable=True)
+    with pytest.raises(validate.UnstableScenarioError):
+        simulate(bad)
+    logs = simulate(bad, allow_unstable=True)
+    assert not logs.complete and logs.stopped_by == "internal_force"
+
+
+def test_cli_refuses_with_exit_2_and_runs_with_allow_unstable(tmp_path, capsys):
+    args = ["run", "--scenario_file", str(CIRCLE), "--scenario_name", "msmic_tanh",
+            "--scenario_text", "{duration: 0.1, impedance: {M_m: [1, 1, 1, 1, 1, 1, 1, 1, 1, "
+            "1, 1, 1]}}", "--output", str(tmp_path / "out")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "K_eId M_X / M_m = 5 x 9.54 kg / 1 kg = 47.7 >= 2 (needs M_m > 23.9 kg" in err
+    assert not (tmp_path / "out").exists()
+    assert main(args + ["--allow-unstable"]) == 3  # the guards stop it
+    out = capsys.readouterr().out
+    assert "squeeze loop A.y: K_eId M_X / M_m = 5 x 9.54 kg / 1 kg = 47.7" in out
+    assert "UNSTABLE" in out
