@@ -360,3 +360,20 @@ def test_bad_windows_and_indices():
         metrics.internal_force_metrics(log, component=12)
     with pytest.raises(ValueError, match="mapping"):
         metrics.circle_metrics([1, 2, 3])
+
+
+def test_disturbance_metrics_report_every_joint():
+    """A constant error 0.01 (j + 1) rad on joint j after 2.5 s (0.5 rad before): every joint's
+    RMS and max after 2.5 s is its own, and the worst is B7's (index 13)."""
+    log = make_log(5.0)
+    t = log["t"]
+    errors = 0.01 * (np.arange(14) + 1)
+    log["q_d"][:] = np.where(t[:, None] >= 2.5, errors, 0.5)
+    out = metrics.disturbance_metrics(log, joint=1, after=2.5)
+    for j, name in enumerate(metrics.JOINT_NAMES):
+        assert out[f"q_err_rms_after_rad_{name}"] == pytest.approx(errors[j])
+        assert out[f"q_err_max_after_rad_{name}"] == pytest.approx(errors[j])
+    assert out["q_err_rms_after_rad"] == pytest.approx(errors[1])
+    assert out["q_err_worst_index"] == 13
+    assert out["q_err_rms_after_rad_worst"] == pytest.approx(0.14)
+    json.dumps(out, allow_nan=False)

@@ -268,3 +268,27 @@ def test_null_space_posture_term_moves_posture_not_tools(model, rng):
 def test_station_builds_without_object():
     st = add_station(DiagramBuilder(), StationConfig(with_object=False))
     assert st.object_body is None and st.plant.num_constraints() == 0
+
+
+def test_known_disturbance_is_routed_to_the_impedance():
+    """disturbance.known_to_impedance: the impedance's F_d input is the disturbance force in
+    the disturbed arm's slot; by default it is zero; without the impedance it is refused."""
+    from dualarm_drake.diagram import make_diagram
+    from dualarm_drake.scenario import ScenarioError, load_scenario
+    from tests.conftest import ROOT
+
+    circle = ROOT / "diagrams/circle_transport.yaml"
+    text = ("{disturbance: {enabled: true, arm: iiwa_b, amplitude: 4.0, omega: 2.0, "
+            "direction: [0, 0, 1], known_to_impedance: %s}}")
+    for known in ("true", "false"):
+        built = make_diagram(load_scenario(circle, "msmic_tanh", text % known))
+        ctx = built.diagram.CreateDefaultContext()
+        ctx.SetTime(0.3)
+        imp = built.diagram.GetSubsystemByName("impedance")
+        F_d = imp.F_d.Eval(imp.GetMyContextFromRoot(ctx))
+        expected = np.zeros(12)
+        if known == "true":
+            expected[8] = 4.0 * np.sin(2.0 * 0.3)  # arm B's z force
+        np.testing.assert_allclose(F_d, expected, atol=1e-12)
+    with pytest.raises(ScenarioError, match="known_to_impedance: needs the impedance"):
+        load_scenario(circle, "ifc", text % "true")
