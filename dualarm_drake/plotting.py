@@ -298,10 +298,10 @@ def cartesian_tracking(
     ``p_tool_d``: (N, 2, 3) actual (forward kinematics of the logged q) and desired (eq. 17).
     """
     t = np.asarray(t, float)
-    err = 1e3 * (np.asarray(p_tool_d, float) - np.asarray(p_tool, float))
-    if err.shape != (t.size, 2, 3):
+    if np.shape(p_tool) != (t.size, 2, 3) or np.shape(p_tool_d) != (t.size, 2, 3):
         raise ValueError(f"p_tool and p_tool_d must be (N, 2, 3) with N = {t.size}, "
                          f"got {np.shape(p_tool)} and {np.shape(p_tool_d)}")
+    err = 1e3 * (np.asarray(p_tool_d, float) - np.asarray(p_tool, float))
     fig, axs = plt.subplots(2, 1, figsize=(WIDTH_IN, 5.4), sharex=True)
     for k, ax in enumerate(axs):
         for i, (axis, color) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"),

@@ -169,3 +169,21 @@ def test_wrist_forces_kept(log, tmp_path):
     path = tmp_path / "wrist.png"
     plotting.save(plotting.wrist_forces(log, "wrist forces"), path)
     assert path.stat().st_size > 10_000
+
+
+def test_cartesian_tracking_and_all_joint_errors(tmp_path):
+    """The figures beside Figs. 11-12 and of every joint in the disturbance test render, and
+    a bad shape is an error that names the arrays."""
+    log = synthetic_log()
+    t = log["t"]
+    p_d = np.stack([log["p_obj_d"] - [0, 0.0765, 0], log["p_obj_d"] + [0, 0.0765, 0]], axis=1)
+    fig = plotting.cartesian_tracking(t, p_d + 1e-3, p_d)
+    assert len(fig.axes) == 2
+    plotting.save(fig, tmp_path / "cartesian.png")
+    assert (tmp_path / "cartesian.png").stat().st_size > 10_000
+    with pytest.raises(ValueError, match="p_tool and p_tool_d must be"):
+        plotting.cartesian_tracking(t, p_d[:, 0], p_d)
+    fig = plotting.joint_errors_all({"a": log, "b": log}, after=1.0)
+    assert len(fig.axes) == 4
+    plotting.save(fig, tmp_path / "joints.png")
+    assert (tmp_path / "joints.png").stat().st_size > 10_000
