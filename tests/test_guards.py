@@ -50,7 +50,8 @@ def test_diverging_run_stops_with_reason_and_partial_folder(tmp_path, capsys):
     assert np.linalg.norm(logs["F_eI"][-1, :3]) > 200  # the log holds the tripping sample
     for name in ("scenario.yaml", "versions.json", "internal_force.png", "diagram.dot"):
         assert (out / name).exists(), name
-    assert load_scenario(scenario_text=(out / "scenario.yaml").read_text()).impedance.M_m[1] == 1
+    again = load_scenario(scenario_text=(out / "scenario.yaml").read_text(), allow_unstable=True)
+    assert again.impedance.M_m[1] == 1
 
 
 def test_object_error_guard_keeps_the_log_up_to_the_stop():
