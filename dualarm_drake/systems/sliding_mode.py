@@ -20,16 +20,17 @@ plant, which clips actuation) would; the logged torque is therefore the applied 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import Value
 from pydrake.systems.framework import Context, LeafSystem
 
+from dualarm_drake import kernels as K
 from dualarm_drake.dynamics import ModelEval
 from dualarm_drake.iiwa_params import EFFORT_LIMITS_14
 from dualarm_drake.scenario import SlidingModeConfig
+from dualarm_drake.systems.model import model_value
 
 LAWS = ("smic_sgn", "msmic_tanh")
-HELD = ("torque", "s", "tau_law", "q_d_used", "v_d_used")
-"""The held outputs, one discrete-state group each (so Drake serves them without Python)."""
+HELD = ("s", "tau_law", "q_d_used", "v_d_used")
+"""The held values besides the torque, 14 each, in the ``held`` state group and port."""
 
 
 def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) -> np.ndarray:
@@ -42,7 +43,10 @@ def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) ->
 class SlidingModeController(LeafSystem):
     """Inputs ``refs`` (56: q_d, v_d, a_d, tau_ff, 14 each) and ``model``; held outputs
     ``torque`` (14, applied: law + tau_ff, saturated), ``s`` (14), ``tau_law`` (14, eq. 26/29
-    alone) and ``q_d_used`` / ``v_d_used`` (the references of the last tick)."""
+    alone) and ``q_d_used`` / ``v_d_used`` (the references of the last tick), and ``held``
+    (56: those four stacked). ``torque`` and ``held`` are discrete-state groups that Drake
+    serves without Python (the plant and the logger read them). The law is
+    ``kernels.sliding_mode_law``."""
 
     def __init__(
         self,
@@ -58,22 +62,32 @@ class SlidingModeController(LeafSystem):
         if law not in LAWS:
             raise ValueError(f"controller: unknown sliding-mode law '{law}' (known: {LAWS})")
         self._law = law
-        self._Lambda = np.asarray(config.Lambda, float)
-        self._eta = float(config.eta)
-        self._eps = float(config.epsilon)
         self._K = switching_gains(config, law, M_start)
-        self._K_over_eps = self._K / self._eps
+        self._params = np.concatenate([
+            np.asarray(config.Lambda, float), self._K, self._K / float(config.epsilon),
+            EFFORT_LIMITS_14, [float(config.eta), float(law == "msmic_tanh")],
+        ])
+        assert self._params.size == K.LAW_SIZE
         self.refs = self.DeclareVectorInputPort("refs", 56)
-        self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
+        self.model = self.DeclareAbstractInputPort("model", model_value())
         # Start from tau_start (gravity of the model at q_start) so the first tick is not a drop.
         tau0 = np.zeros(14) if tau_start is None else np.asarray(tau_start, float)
         q0 = np.zeros(14) if q_start is None else np.asarray(q_start, float)
-        initial = {"torque": tau0, "s": np.zeros(14), "tau_law": tau0, "q_d_used": q0,
-                   "v_d_used": np.zeros(14)}
-        self._groups = [self.DeclareDiscreteState(initial[name]) for name in HELD]
+        self._torque = self.DeclareDiscreteState(tau0)
+        self._held = self.DeclareDiscreteState(np.concatenate([np.zeros(14), tau0, q0,
+                                                               np.zeros(14)]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
-        for name, group in zip(HELD, self._groups, strict=True):
-            setattr(self, name, self.DeclareStateOutputPort(name, group))
+        self.torque = self.DeclareStateOutputPort("torque", self._torque)
+        self.held = self.DeclareStateOutputPort("held", self._held)
+        for k, name in enumerate(HELD):
+            setattr(self, name, self.DeclareVectorOutputPort(
+                name, 14, self._slicer(14 * k), {self.xd_ticket()}))
+
+    def _slicer(self, lo: int):
+        def calc(context: Context, out) -> None:
+            out.SetFromVector(context.get_discrete_state(self._held).value()[lo:lo + 14])
+
+        return calc
 
     @property
     def K(self) -> np.ndarray:
@@ -81,25 +95,16 @@ class SlidingModeController(LeafSystem):
         return self._K.copy()
 
     def torque_law(
-        self, ev: ModelEval, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray
+        self, ev: ModelEval | np.ndarray, q_d: np.ndarray, v_d: np.ndarray, a_d: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(tau, s) of eq. 26 or eq. 29 at the model state ``ev``."""
-        e = q_d - ev.q
-        de = v_d - ev.v
-        s = de + self._Lambda * e
-        if self._law == "smic_sgn":
-            tau = ev.M @ (a_d + self._Lambda * de + self._K * np.sign(s)) + ev.h
-        else:
-            Minv_s = np.linalg.solve(ev.M, s)
-            tau = (ev.M @ (a_d + self._Lambda * de + self._eta * s) + ev.h
-                   + self._K * np.tanh(self._K_over_eps * Minv_s))
-        return tau, s
+        """(tau, s) of eq. 26 or eq. 29 at the model state ``ev`` (ModelEval or flat)."""
+        flat = ev.pack() if isinstance(ev, ModelEval) else np.asarray(ev, float)
+        torque, held = np.empty(14), np.empty(K.HELD_SIZE)
+        refs = np.concatenate([q_d, v_d, a_d, np.zeros(14)]).astype(float)
+        K.sliding_mode_law(flat, refs, self._params, torque, held)
+        return held[14:28].copy(), held[0:14].copy()
 
     def _update(self, context: Context, state) -> None:
-        ev: ModelEval = self.model.Eval(context)
-        refs = self.refs.Eval(context)
-        q_d, v_d = refs[0:14], refs[14:28]
-        tau, s = self.torque_law(ev, q_d, v_d, refs[28:42])
-        applied = np.clip(tau + refs[42:56], -EFFORT_LIMITS_14, EFFORT_LIMITS_14)
-        for group, value in zip(self._groups, (applied, s, tau, q_d, v_d), strict=True):
-            state.get_mutable_vector(group).SetFromVector(value)
+        K.sliding_mode_law(self.model.Eval(context), self.refs.Eval(context), self._params,
+                           state.get_mutable_value(self._torque),
+                           state.get_mutable_value(self._held))
