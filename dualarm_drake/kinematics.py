@@ -118,14 +118,6 @@ def rotation_log_batch(R: np.ndarray) -> np.ndarray:
     return out
 
 
-def pose_error_batch(
-    p_d: np.ndarray, R_d: np.ndarray, p: np.ndarray, R: np.ndarray
-) -> np.ndarray:
-    """``pose_error`` for both arms in a few vectorised operations: (2,6) rows [dp; dw]."""
-    R_err = np.einsum("kij,klj->kil", R_d, R)  # R_d R^T per arm
-    return np.concatenate([p_d - p, rotation_log_batch(R_err)], axis=1)
-
-
 def damped_pinv_blocks(
     JB: np.ndarray,
     sigma0: float = DEFAULT_SIGMA0,

@@ -17,7 +17,6 @@ from dualarm_drake.kinematics import (
     DEFAULT_SIGMA0,
     damped_pinv,
     damped_pinv_blocks,
-    pose_error_batch,
     rotation_exp,
     rotation_log,
     rotation_log_batch,
@@ -256,18 +255,6 @@ def test_rotation_log_at_pi(rng: np.random.Generator) -> None:
 def test_skew_is_the_cross_product(rng: np.random.Generator) -> None:
     a, b = rng.normal(size=(2, 3))
     np.testing.assert_allclose(skew(a) @ b, np.cross(a, b), atol=1e-15)
-
-
-def test_pose_error_batch(rng: np.random.Generator) -> None:
-    """What the impedance runs: zero for equal poses; rows [dp; xi] for p_d = p + dp,
-    R_d = exp([xi]x) R (world frame), both arms at once."""
-    p = rng.normal(size=(2, 3))
-    R = np.array([rotation_exp(rng.normal(size=3)) for _ in range(2)])
-    np.testing.assert_allclose(pose_error_batch(p, R, p, R), np.zeros((2, 6)), atol=1e-14)
-    dp, xi = rng.normal(scale=0.1, size=(2, 3)), rng.normal(scale=0.3, size=(2, 3))
-    R_d = np.array([rotation_exp(xi[k]) @ R[k] for k in range(2)])
-    np.testing.assert_allclose(pose_error_batch(p + dp, R_d, p, R), np.hstack([dp, xi]),
-                               atol=1e-12)
 
 
 def test_rotation_log_batch_inverts_exp_up_to_pi(rng: np.random.Generator) -> None:

@@ -123,10 +123,12 @@ def test_impedance_force_error_moves_reference_into_the_object(model):
     np.testing.assert_allclose(ifc.tau_ff.Eval(ictx), 0)
 
 
-def _held_update(system, ctx) -> list[np.ndarray]:
-    """Every discrete-state group after one periodic update (the system's held outputs)."""
-    values = system.EvalUniquePeriodicDiscreteUpdate(ctx)
-    return [values.get_vector(i).value().copy() for i in range(values.num_groups())]
+def _tick(smc, ctx) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One periodic update of the controller, then its public outputs (torque, s, tau_law)."""
+    values = smc.EvalUniquePeriodicDiscreteUpdate(ctx)
+    for i in range(values.num_groups()):
+        ctx.SetDiscreteState(i, values.get_vector(i).value())
+    return smc.torque.Eval(ctx), smc.s.Eval(ctx), smc.tau_law.Eval(ctx)
 
 
 def _plant_acceleration(plant, ctx, q, v, tau):
@@ -163,8 +165,8 @@ def test_sliding_mode_law_gives_the_sliding_dynamics(law, rng):
         v_d = v + 10 * scale * rng.normal(size=14)
         a_d = 0.3 * rng.normal(size=14)
         smc.refs.FixValue(ctx, np.concatenate([q_d, v_d, a_d, np.zeros(14)]))
-        smc.model.FixValue(ctx, ev)
-        tau, s, tau_law, _, _ = _held_update(smc, ctx)
+        smc.model.FixValue(ctx, ev.pack())
+        tau, s, tau_law = _tick(smc, ctx)
         assert np.all(np.abs(tau) < EFFORT_LIMITS_14)  # unsaturated: the law as applied
         np.testing.assert_array_equal(tau, tau_law)
         qdd = _plant_acceleration(plant, pctx, q, v, tau)
@@ -258,7 +260,7 @@ def test_null_space_posture_term_moves_posture_not_tools(model, rng):
     imp.ee_targets.FixValue(ctx, np.concatenate([pose, np.zeros(24)]))
     imp.F_eI.FixValue(ctx, np.array(ImpedanceConfig().F_eId))
     imp.F_d.FixValue(ctx, np.zeros(12))
-    imp.model.FixValue(ctx, ev)
+    imp.model.FixValue(ctx, ev.pack())
     q_d = imp.q_d.Eval(ctx)
     np.testing.assert_allclose(ev.J @ (q_d - q), 0, atol=1e-9)
     assert np.linalg.norm(q_d - q_target) < np.linalg.norm(q - q_target)
