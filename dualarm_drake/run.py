@@ -13,7 +13,7 @@ from dualarm_drake.diagram import make_diagram
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.graph import write_graph
 from dualarm_drake.scenario import Scenario, dump_scenario
-from dualarm_drake.simulate import Logs, simulate
+from dualarm_drake.simulate import Logs, StopRequest, simulate
 from dualarm_drake.systems.sliding_mode import switching_gains
 
 LABELS = {"msmic_tanh": "MSMIC(tanh)", "smic_sgn": "SMIC(sgn)", "ifc": "IFC",
@@ -173,6 +173,7 @@ def run_to_folder(
     force: bool = False,
     progress: bool = True,
     figures: bool = True,
+    should_stop: StopRequest | None = None,
 ) -> Path:
     """Simulate ``scenario`` and write log.npz, metrics.json, scenario.yaml, figures, graph.
 
@@ -182,12 +183,14 @@ def run_to_folder(
     ``metrics.json`` says ``complete: false`` with ``stop_reason``, the log holds every sample
     up to the stop, and the figures the partial log can draw are drawn. ``figures=False``
     (sweeps) skips the PNGs and the diagram export, which cost more than a short run.
+    ``should_stop`` is passed to ``simulate`` (a stopped run is written marked interrupted).
     """
     output = Path(output)
     with io.output_folder(output, force=force) as tmp:
         io.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
         io.save_json(tmp / "versions.json", io.provenance())
-        logs = simulate(scenario, progress=progress_bar if progress else None)
+        logs = simulate(scenario, progress=progress_bar if progress else None,
+                        should_stop=should_stop)
         if progress and not logs.complete:
             sys.stderr.write("\n")
         io.save_logs(tmp / "log.npz", logs.arrays)

@@ -1,0 +1,551 @@
+"""Run many scenarios on dask.distributed: a laptop, a workstation or a cluster, one API.
+
+    rows = run_many(jobs, Path("results/sweep"))                    # LocalCluster, 1 per core
+    rows = run_many(jobs, out, scheduler="tcp://10.0.0.5:8786")     # an existing cluster
+
+Every run goes through ``run.run_to_folder`` (the code path of ``dualarm run``) and writes
+``<output>/<name>/``; ``<output>/summary.csv`` (and ``summary.json``, the same rows typed) get
+one row per finished run, rewritten atomically after each run, so an interrupted sweep loses
+nothing that finished and the same call later runs only what is missing.
+
+Memory: Python LeafSystems are never freed (each built diagram keeps about 2.7 MB alive), so a
+Dask worker that ran the simulations itself would grow without bound. Instead each worker keeps
+one small helper process that has imported pydrake once (``python -m dualarm_drake.runner
+--serve``) and forks a fresh child per run: the child's leak dies with it, a fork costs
+milliseconds, and the Dask worker never builds a diagram. (Restarting workers after N runs with
+Dask's own lifetime machinery costs a worker restart, seconds of import and reconnection, every
+N runs and lets memory grow N x 2.7 MB in between; ``make bench`` measures both.)
+
+Stopping: a ``distributed.Event`` set by the client is polled by each running task a few times
+per wall second; the task then signals its child, whose ``should_stop`` hook ends the
+simulation, and the partial result is written marked ``interrupted``. Queued tasks see the
+event before they start and return without running.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses as dc
+import hashlib
+import io as _io
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import threading
+import time
+import traceback
+import uuid
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from dualarm_drake.scenario import ScenarioError
+
+HEADLINE_KEYS = (
+    "complete", "stop_reason", "pos_err_rms_m", "pos_err_max_m", "fI_settling_time_s",
+    "fI_err_rms_after_settling_N", "dtau_max_Nm_max", "tau_hf_frac_max", "tau_peak_Nm_max",
+    "q_err_rms_after_rad", "v_err_rms_after_rad_s", "dtau_max_Nm", "simulated_s",
+    "wall_time_s",
+)
+"""metrics.json keys copied into each summary row."""
+
+FINISHED = ("complete", "stopped", "failed")
+"""Row statuses a rerun skips (runs are deterministic: they would end the same way).
+``interrupted`` rows are run again."""
+
+POLL_S = 0.25
+"""How often a running task asks the scheduler whether to stop (a few times per second)."""
+
+
+class RunnerError(ScenarioError):
+    """Bad input to ``run_many`` (duplicate names, an output holding another sweep)."""
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM stopped ``run_many``; ``rows`` are the rows kept so far."""
+
+    def __init__(self, signum: int, rows: list[dict]) -> None:
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+        self.signum = signum
+        self.rows = rows
+
+
+@dc.dataclass
+class Job:
+    """One run: its subfolder ``name`` (unique), the full resolved scenario YAML and the
+    parameter columns of its summary row."""
+
+    name: str
+    scenario_text: str
+    params: dict = dc.field(default_factory=dict)
+    figures: bool = False
+    """Also draw the run's PNGs and export its diagram (``dualarm reproduce``)."""
+
+    @property
+    def sha(self) -> str:
+        """Identity of what runs: a finished row is reused only for the same scenario."""
+        text = self.scenario_text + ("\nfigures" if self.figures else "")
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------- the child
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _child(request: dict) -> None:
+    """One run in a freshly forked process: run_to_folder, then a result file."""
+    from dualarm_drake.run import run_to_folder
+    from dualarm_drake.scenario import load_scenario
+
+    stop: list[str] = []
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the client decides; see module docstring
+    signal.signal(signal.SIGUSR1, lambda *_: stop.append("sweep cancelled"))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append("SIGTERM"))
+    watch, last = request["watch_pid"], [time.monotonic()]
+
+    def should_stop() -> str | None:
+        if stop:
+            return stop[0]
+        now = time.monotonic()
+        if now - last[0] > POLL_S:  # a worker killed outright must not leave us running
+            last[0] = now
+            if not _pid_alive(watch):
+                stop.append("the Dask worker is gone")
+                return stop[0]
+        return None
+
+    start = time.perf_counter()
+    result: dict = {}
+    try:
+        scenario = load_scenario(None, None, request["scenario_text"])
+        folder = Path(request["folder"])
+        run_to_folder(scenario, folder, force=True, progress=False,
+                      figures=request["figures"], should_stop=should_stop)
+        metrics = json.loads((folder / "metrics.json").read_text())
+        result = {"metrics": metrics, "message": metrics.get("stop_reason") or ""}
+        if metrics.get("complete", True):
+            result["status"] = "complete"
+        elif metrics.get("stopped_by") == "interrupted":
+            result["status"] = "interrupted"
+        else:
+            result["status"] = "stopped"
+    except Exception as err:  # recorded in the row; one failed run must not stop the others
+        message = " ".join(str(err).split())[:300]
+        result = {"status": "failed", "message": f"{type(err).__name__}: {message}",
+                  "traceback": traceback.format_exc(limit=4), "metrics": {}}
+    import resource
+
+    result["run_wall_s"] = time.perf_counter() - start
+    result["child_peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    tmp = request["result"] + ".tmp"
+    Path(tmp).write_text(json.dumps(result, default=str))
+    os.replace(tmp, request["result"])
+
+
+def serve() -> int:
+    """The per-worker helper: import pydrake once, then fork one child per request.
+
+    Protocol on stdin/stdout, one JSON object per line: a request
+    ``{folder, scenario_text, figures, result, watch_pid}`` is answered ``{"pid": child}`` at
+    once and ``{"exit": status}`` when the child ends. End of stdin ends the helper.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import dualarm_drake.run  # noqa: F401  (the preload every child inherits)
+
+    out = sys.stdout.buffer
+    for line in sys.stdin.buffer:
+        request = json.loads(line)
+        pid = os.fork()
+        if pid == 0:  # pragma: no cover (the child; coverage cannot see it)
+            code = 0
+            try:
+                os.dup2(2, 1)  # the child must not write into the protocol pipe
+                _child(request)
+            except BaseException:
+                traceback.print_exc()
+                code = 1
+            finally:
+                os._exit(code)
+        out.write(json.dumps({"pid": pid}).encode() + b"\n")
+        out.flush()
+        _, status = os.waitpid(pid, 0)
+        out.write(json.dumps({"exit": os.waitstatus_to_exitcode(status)}).encode() + b"\n")
+        out.flush()
+    return 0
+
+
+class _Helper:
+    """The Dask worker's side of ``serve``: one helper process per worker process."""
+
+    def __init__(self) -> None:
+        env = dict(os.environ)
+        # The package must import in the helper even when the worker found it via sys.path.
+        root = str(Path(__file__).resolve().parents[1])
+        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [env.get("PYTHONPATH")] if p])
+        # Own session: a terminal's Ctrl-C reaches the client, which stops runs cleanly.
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "dualarm_drake.runner", "--serve"], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, bufsize=0, start_new_session=True, env=env)
+        self.lock = threading.Lock()
+
+    def _line(self) -> dict:
+        line = self.proc.stdout.readline()  # raw pipe: reads to the newline, never past it
+        if not line:
+            raise RuntimeError(f"run helper process ended (exit {self.proc.wait()})")
+        return json.loads(line)
+
+    def run(self, request: dict, should_stop: Callable[[], bool]) -> int:
+        """Run one request; signal the child to stop when ``should_stop()``. Exit code."""
+        with self.lock:
+            self.proc.stdin.write(json.dumps(request).encode() + b"\n")
+            pid = self._line()["pid"]
+            signalled = False
+            while True:
+                ready, _, _ = select.select([self.proc.stdout], [], [], POLL_S)
+                if ready:
+                    return self._line()["exit"]
+                if not signalled and should_stop():
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(pid, signal.SIGUSR1)
+                    signalled = True
+
+
+_helper: _Helper | None = None
+_helper_lock = threading.Lock()
+
+
+def _get_helper() -> _Helper:
+    global _helper
+    with _helper_lock:
+        if _helper is None or _helper.proc.poll() is not None:
+            _helper = _Helper()
+        return _helper
+
+
+def _worker_rss_mb() -> float:
+    import psutil
+
+    return psutil.Process().memory_info().rss / 2**20
+
+
+def run_task(spec: dict, stop_event: str, isolate: bool = True) -> dict:
+    """What a Dask worker runs for one job (``isolate=False``: in the worker itself, which
+    leaks; kept for measuring the leak). Returns the result dict for the summary row."""
+    from distributed import Event
+
+    event = Event(stop_event)
+    if event.is_set():
+        return {"status": "cancelled"}
+    last = [0.0, False]
+
+    def should_stop() -> bool:  # throttled: each check is a round trip to the scheduler
+        now = time.monotonic()
+        if not last[1] and now - last[0] > POLL_S:
+            last[0] = now
+            last[1] = event.is_set()
+        return last[1]
+
+    request = dict(spec, watch_pid=os.getpid())
+    result_path = Path(spec["folder"]).with_name(f".{Path(spec['folder']).name}.result.json")
+    request["result"] = str(result_path)
+    result_path.unlink(missing_ok=True)
+    start = time.perf_counter()
+    if isolate:
+        code = _get_helper().run(request, should_stop)
+    else:
+        _child_inline(request, should_stop)
+        code = 0
+    if result_path.exists():
+        result = json.loads(result_path.read_text())
+        result_path.unlink()
+    else:
+        why = f"signal {-code}" if code < 0 else f"exit code {code}"
+        result = {"status": "failed", "message": f"run process ended with {why}", "metrics": {}}
+    result["task_wall_s"] = time.perf_counter() - start
+    result["worker_pid"] = os.getpid()
+    result["worker_rss_mb"] = _worker_rss_mb()
+    return result
+
+
+def _child_inline(request: dict, should_stop: Callable[[], bool]) -> None:
+    """``_child`` in the calling process (no fork, no signal handlers)."""
+    from dualarm_drake.run import run_to_folder
+    from dualarm_drake.scenario import load_scenario
+
+    try:
+        folder = Path(request["folder"])
+        run_to_folder(load_scenario(None, None, request["scenario_text"]), folder, force=True,
+                      progress=False, figures=request["figures"], should_stop=should_stop)
+        metrics = json.loads((folder / "metrics.json").read_text())
+        status = ("complete" if metrics.get("complete", True) else
+                  "interrupted" if metrics.get("stopped_by") == "interrupted" else "stopped")
+        result = {"status": status, "message": metrics.get("stop_reason") or "",
+                  "metrics": metrics}
+    except Exception as err:
+        result = {"status": "failed", "message": f"{type(err).__name__}: {err}", "metrics": {}}
+    Path(request["result"]).write_text(json.dumps(result, default=str))
+
+
+# --------------------------------------------------------------------------- the client
+
+
+def read_rows(output: Path) -> list[dict]:
+    """The rows of ``<output>/summary.json`` (empty if there is none)."""
+    path = Path(output) / "summary.json"
+    if not path.exists():
+        return []
+    try:
+        return json.loads(path.read_text())["rows"]
+    except (json.JSONDecodeError, KeyError, TypeError) as err:
+        raise RunnerError(f"{path}: not a summary written by dualarm ({err})") from err
+
+
+def write_rows(output: Path, rows: list[dict]) -> None:
+    """summary.json (typed) and summary.csv, each replaced atomically."""
+    from dualarm_drake import io
+
+    io.save_json(output / "summary.json", {"rows": rows})
+    fields: list[str] = []
+    for row in rows:
+        fields += [k for k in row if k not in fields]
+    buf = _io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(rows)
+    io.write_text_atomic(output / "summary.csv", buf.getvalue())
+
+
+def make_row(job: Job, result: dict) -> dict:
+    """One summary row: name, parameters, status, message, headline metrics."""
+    metrics = result.get("metrics") or {}
+    row = {"name": job.name, **job.params, "status": result["status"],
+           "message": result.get("message", "")}
+    row.update({key: metrics.get(key) for key in HEADLINE_KEYS})
+    row["sha"] = job.sha
+    return row
+
+
+class Progress:
+    """Finished / failed / stopped counts with an estimate of the time left, on stderr:
+    one line redrawn in place on a terminal, plain lines in a log."""
+
+    def __init__(self, total: int, skipped: int, enabled: bool = True) -> None:
+        self.total, self.skipped, self.enabled = total, skipped, enabled
+        self.counts = {"complete": 0, "stopped": 0, "failed": 0, "interrupted": 0}
+        self.start = time.perf_counter()
+        self.tty = sys.stderr.isatty()
+        if enabled and skipped:
+            sys.stderr.write(f"  {skipped} of {total + skipped} runs already finished: "
+                             "skipped\n")
+
+    def update(self, name: str, status: str) -> None:
+        """Count one finished run and show the state."""
+        self.counts[status] = self.counts.get(status, 0) + 1
+        if not self.enabled:
+            return
+        done = sum(self.counts.values())
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / done * (self.total - done)
+        c = self.counts
+        text = (f"[{done}/{self.total}] {c['complete']} complete, {c['stopped']} stopped, "
+                f"{c['failed']} failed, {c['interrupted']} interrupted; elapsed {elapsed:.0f} s,"
+                f" about {eta:.0f} s left")
+        if self.tty:
+            end = "\n" if done == self.total else ""
+            sys.stderr.write(f"\r\x1b[K  {text}{end}")
+        else:
+            sys.stderr.write(f"  {text} ({name}: {status})\n")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        """End a redrawn line that did not reach the total."""
+        if self.enabled and self.tty and sum(self.counts.values()) < self.total:
+            sys.stderr.write("\n")
+
+
+class _Signals:
+    """SIGINT / SIGTERM set ``received`` (first signal) instead of raising."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self.count = 0
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator[_Signals]:
+        if threading.current_thread() is not threading.main_thread():
+            yield self
+            return
+
+        def handler(signum, _frame):
+            self.count += 1
+            if self.received is None:
+                self.received = signum
+                sys.stderr.write(f"\n  {signal.Signals(signum).name}: stopping the runs "
+                                 "(again to abandon them)\n")
+
+        old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield self
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+
+@contextlib.contextmanager
+def open_client(scheduler: str | None = None, workers: int | None = None):
+    """A Client on ``scheduler``, or on a LocalCluster of ``workers`` single-threaded worker
+    processes (default: one per core)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=20)
+        except (OSError, TimeoutError, ValueError) as err:
+            raise RunnerError(f"--scheduler {scheduler}: cannot connect ({err})") from err
+        with client:
+            yield client
+        return
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if n < 1:
+        raise RunnerError(f"--workers: must be 1 or more, got {n}")
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                      dashboard_address=":0", silence_logs=logging.ERROR) as cluster, \
+            Client(cluster) as client:
+        yield client
+
+
+def _check_jobs(jobs: list[Job]) -> None:
+    names = [j.name for j in jobs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise RunnerError(f"job names must be unique; repeated: {', '.join(dup)}")
+    for name in names:
+        if not name or name.startswith(".") or "/" in name or name in ("summary.csv",
+                                                                         "summary.json"):
+            raise RunnerError(f"job name {name!r}: must be a plain folder name")
+
+
+def run_many(jobs: list[Job], output: Path, *, scheduler: str | None = None,
+             workers: int | None = None, force: bool = False,
+             progress: bool = True) -> list[dict]:
+    """Run ``jobs`` on dask.distributed into ``output``; the summary rows, in job order.
+
+    ``scheduler``: address of an existing cluster (``tcp://host:8786``); otherwise a
+    LocalCluster of ``workers`` single-threaded processes (default one per core). Finished
+    runs (complete, stopped by a guard, failed) already in ``output`` are skipped unless
+    ``force``; interrupted ones run again. A run that raises is recorded (status ``failed``)
+    and the others go on. SIGINT/SIGTERM stop the runs cleanly and raise ``Interrupted``.
+    """
+    return _run_many(jobs, Path(output), scheduler=scheduler, workers=workers, force=force,
+                     progress=progress)
+
+
+def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: int | None,
+              force: bool, progress: bool, isolate: bool = True,
+              on_result: Callable[[dict], None] | None = None) -> list[dict]:
+    """``run_many`` with the measuring hooks of scripts/bench.py and the tests:
+    ``isolate=False`` runs in the worker (leaks); ``on_result`` sees every raw result."""
+    _check_jobs(jobs)
+    by_name = {j.name: j for j in jobs}
+    old = [] if force else read_rows(output)
+    for row in old:
+        job = by_name.get(row.get("name"))
+        if job is None or row.get("sha") != job.sha:
+            raise RunnerError(
+                f"{output}: holds results of other runs ({row.get('name')!r} differs from "
+                "this sweep); pass --force to replace them, or choose another --output")
+    if force is False and output.exists() and not old and any(output.iterdir()):
+        raise RunnerError(f"{output}: exists and is not a sweep's folder (no summary.json); "
+                          "pass --force to replace it, or choose another --output")
+    rows = {r["name"]: r for r in old if r["status"] in FINISHED}
+    todo = [j for j in jobs if j.name not in rows]
+    output.mkdir(parents=True, exist_ok=True)
+    ordered = lambda: [rows[j.name] for j in jobs if j.name in rows]  # noqa: E731
+    bar = Progress(len(todo), len(jobs) - len(todo), enabled=progress)
+    if not todo:
+        return ordered()
+    write_rows(output, ordered())  # drop stale interrupted rows now: they are rerun
+    from distributed import Event, wait
+
+    signals = _Signals()
+    with signals.installed(), open_client(scheduler, workers) as client:
+        stop = Event(f"dualarm-stop-{uuid.uuid4().hex}", client=client)
+        futures = {}
+        for job in todo:
+            spec = {"folder": str((output / job.name).resolve()),
+                    "scenario_text": job.scenario_text, "figures": job.figures}
+            future = client.submit(run_task, spec, stop.name, isolate, pure=False,
+                                   key=f"dualarm-{job.name}-{uuid.uuid4().hex[:8]}")
+            futures[future] = job
+        pending = set(futures)
+        stopping_since = None
+        while pending:
+            if signals.received is not None and stopping_since is None:
+                stopping_since = time.monotonic()
+                stop.set()
+                _cancel_queued(client, pending)
+            if signals.count >= 2 or (stopping_since is not None
+                                      and time.monotonic() - stopping_since > 60):
+                client.cancel(list(pending), force=True)
+                break
+            if not any(f.done() for f in pending):
+                with contextlib.suppress(TimeoutError):
+                    wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
+            for future in [f for f in pending if f.done()]:
+                pending.discard(future)
+                job = futures[future]
+                if future.cancelled():
+                    continue
+                try:
+                    result = future.result()
+                except Exception as err:  # worker lost, task error outside the run
+                    result = {"status": "failed", "message": f"{type(err).__name__}: {err}"}
+                if on_result is not None:
+                    on_result(result)
+                if result["status"] == "cancelled":
+                    continue
+                rows[job.name] = make_row(job, result)
+                write_rows(output, ordered())
+                bar.update(job.name, result["status"])
+        bar.close()
+    if signals.received is not None:
+        raise Interrupted(signals.received, ordered())
+    return ordered()
+
+
+def _cancel_queued(client, pending: set) -> None:
+    """Cancel the futures no worker has started (running ones stop through the event)."""
+    try:
+        processing = {k for keys in client.processing().values() for k in keys}
+    except Exception:  # the scheduler is unreachable: the event and the timeout remain
+        return
+    queued = [f for f in pending if f.key not in processing]
+    if queued:
+        client.cancel(queued)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m dualarm_drake.runner --serve``: the per-worker run helper."""
+    args = sys.argv[1:] if argv is None else argv
+    if args != ["--serve"]:
+        print("usage: python -m dualarm_drake.runner --serve", file=sys.stderr)
+        return 2
+    return serve()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
