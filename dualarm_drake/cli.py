@@ -62,37 +62,76 @@ def cmd_graph(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_dask_args(parser: argparse.ArgumentParser) -> None:
+    """Where the runs go: a LocalCluster here (``--workers``) or a cluster (``--scheduler``)."""
+    parser.add_argument("--workers", type=int,
+                        help="local single-threaded Dask worker processes (default: one per core)")
+    parser.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                        help="run on this existing Dask scheduler instead of a local cluster")
+    parser.add_argument("--no-progress", dest="progress", action="store_false",
+                        help="no progress lines on stderr")
+
+
+def _check_dask_args(args: argparse.Namespace) -> None:
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers: must be 1 or more, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise ScenarioError("--workers and --scheduler: give one (the cluster has its workers)")
+
+
+def _interrupted(err) -> int:
+    """The exit code of a stopped ``run_many`` (130 SIGINT, 143 SIGTERM), with a note."""
+    import signal
+
+    kept = sum(1 for r in err.rows if r["status"] != "interrupted")
+    print(f"dualarm: {err}; kept {kept} finished runs (rerun the same command to resume)",
+          file=sys.stderr)
+    return 130 if err.signum == signal.SIGINT else 143
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    """Every paper experiment in worker processes, figures and RESULTS.md."""
+    """Every paper experiment on Dask workers, figures and RESULTS.md."""
     from dualarm_drake.reproduce import reproduce
+    from dualarm_drake.runner import Interrupted
 
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError(f"--duration: must be positive, got {args.duration}")
-    if args.workers < 0:
-        raise ScenarioError(f"--workers: must be 0 or more, got {args.workers}")
-    out = reproduce(args.output, force=args.force, workers=args.workers,
-                    duration=args.duration, docs=args.docs)
+    _check_dask_args(args)
+    try:
+        out = reproduce(args.output, force=args.force, workers=args.workers,
+                        duration=args.duration, docs=args.docs, scheduler=args.scheduler,
+                        progress=args.progress)
+    except Interrupted as err:
+        return _interrupted(err)
     print(f"wrote {out / 'RESULTS.md'}")
     return 0
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """A grid of overrides of one scenario, in worker processes."""
-    from dualarm_drake.sweep import parse_axis, parse_shard, run_sweep
+    """A grid of overrides of one scenario, on Dask workers; exit 3 if any run did not
+    complete (the count is printed), 130/143 when interrupted (finished rows kept)."""
+    from dualarm_drake.runner import Interrupted
+    from dualarm_drake.sweep import parse_axis, run_sweep
 
     if args.scenario_file is None or args.scenario_name is None:
         raise ScenarioError("sweep: --scenario_file and --scenario_name are required")
     if not args.set:
         raise ScenarioError("sweep: give at least one --set key=v1,v2,...")
-    if args.workers < 0:
-        raise ScenarioError(f"--workers: must be 0 or more, got {args.workers}")
+    _check_dask_args(args)
     axes = [parse_axis(text) for text in args.set]
-    results = run_sweep(args.scenario_file, args.scenario_name, axes, args.output,
-                        base_text=args.scenario_text, workers=args.workers,
-                        shard=parse_shard(args.shard), force=args.force, figures=args.figures)
-    failed = [r.name for r in results if r.error]
-    print(f"wrote {args.output / 'summary.csv'} ({len(results)} runs, {len(failed)} failed)")
-    return 0 if not failed else 3
+    try:
+        rows = run_sweep(args.scenario_file, args.scenario_name, axes, args.output,
+                         base_text=args.scenario_text, workers=args.workers,
+                         scheduler=args.scheduler, force=args.force, figures=args.figures,
+                         progress=args.progress)
+    except Interrupted as err:
+        return _interrupted(err)
+    bad = [r for r in rows if r["status"] != "complete"]
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("stopped", "failed")}
+    print(f"wrote {args.output / 'summary.csv'} ({len(rows)} runs: "
+          f"{len(rows) - len(bad)} complete, {counts['stopped']} stopped early, "
+          f"{counts['failed']} failed)")
+    return 0 if not bad else EXIT_INCOMPLETE
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -120,20 +159,21 @@ def build_parser() -> argparse.ArgumentParser:
     graph.set_defaults(func=cmd_graph)
     rep = sub.add_parser("reproduce", help="run every paper experiment, write RESULTS.md")
     rep.add_argument("--output", required=True, type=Path)
-    rep.add_argument("--force", action="store_true", help="replace an existing output folder")
-    rep.add_argument("--workers", type=int, default=2, help="worker processes (0: in-process)")
+    rep.add_argument("--force", action="store_true",
+                     help="rerun every experiment (default: skip the runs that finished)")
+    add_dask_args(rep)
     rep.add_argument("--duration", type=float, help="shorten every run [s] (for tests)")
     rep.add_argument("--docs", type=Path, help="also copy the headline figures here")
     rep.set_defaults(func=cmd_reproduce)
-    sw = sub.add_parser("sweep", help="run a grid of scenario overrides in worker processes")
+    sw = sub.add_parser("sweep", help="run a grid of scenario overrides on Dask workers")
     add_scenario_args(sw)
     sw.add_argument("--set", action="append", default=[],
                     help="key=v1,v2,... one swept field (repeatable: the grid is the product)")
     sw.add_argument("--output", required=True, type=Path)
-    sw.add_argument("--workers", type=int, default=2)
-    sw.add_argument("--shard", help="i/n: run every n-th point from i (split across machines)")
+    add_dask_args(sw)
     sw.add_argument("--figures", action="store_true", help="also draw every run's figures")
-    sw.add_argument("--force", action="store_true", help="replace an existing output folder")
+    sw.add_argument("--force", action="store_true",
+                    help="rerun every point (default: skip the points that finished)")
     sw.set_defaults(func=cmd_sweep)
     bench = sub.add_parser("bench", help="benchmarks (scripts/bench.py), writes bench.json")
     bench.add_argument("bench_args", nargs=argparse.REMAINDER,

@@ -1,8 +1,9 @@
 """``dualarm reproduce``: every experiment of the paper, figures, and RESULTS.md.
 
 Runs the circle transport (IFC, SMIC(sgn), MSMIC(tanh)) and the disturbance test (SMIC(sgn),
-MSMIC(tanh)) in parallel worker processes, then writes the paper's figures, one metrics.json
-per run and ``RESULTS.md`` with a claim-by-claim table.
+MSMIC(tanh)) on Dask workers (``runner.run_many``: resumable, a rerun skips finished runs),
+then writes the paper's figures, one metrics.json per run and ``RESULTS.md`` with a
+claim-by-claim table.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_drake import io, plotting, stability
-from dualarm_drake.parallel import Job, run_jobs
+from dualarm_drake.runner import Job, run_many
 from dualarm_drake.scenario import dump_scenario, load_scenario
 from dualarm_drake.simulate import IncompleteRunError
 
@@ -65,13 +66,15 @@ class Claim:
     reason: str
 
 
-def make_jobs(output: Path, duration: float | None = None) -> list[Job]:
-    """The five runs; ``duration`` shortens every run (for tests)."""
+def make_jobs(duration: float | None = None) -> list[Job]:
+    """The five runs (with figures); ``duration`` shortens every run (for tests)."""
     jobs = []
     for name, file, scenario_name in RUNS:
         text = "{}" if duration is None else f"{{duration: {duration}}}"
         scenario = load_scenario(DIAGRAMS / file, scenario_name, text)
-        jobs.append(Job(name, scenario, output / name))
+        jobs.append(Job(name, dump_scenario(scenario),
+                        {"scenario_file": file, "scenario_name": scenario_name},
+                        figures=True))
     return jobs
 
 
@@ -214,38 +217,39 @@ def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, comm
         lines += [f"**{caption}**", "", f"![{caption}]({copy if docs else rel})", ""]
     lines += ["## Scenarios", ""]
     for job in jobs:
-        lines += [f"### {job.name}", "", "```yaml", dump_scenario(job.scenario).rstrip(), "```",
+        lines += [f"### {job.name}", "", "```yaml", job.scenario_text.rstrip(), "```",
                   ""]
     lines += ["## Versions", "", "```json", json.dumps(io.package_versions(), indent=2),
               "```", "", f"Machine: {platform.machine()}, {platform.system()}.", ""]
     return "\n".join(lines)
 
 
-def reproduce(output: Path, force: bool = False, workers: int = 2,
-              duration: float | None = None, docs: Path | None = None) -> Path:
-    """Run everything into ``output``; copy the headline figures to ``docs`` if given."""
+def reproduce(output: Path, force: bool = False, workers: int | None = None,
+              duration: float | None = None, docs: Path | None = None,
+              scheduler: str | None = None, progress: bool = True) -> Path:
+    """Run everything into ``output``; copy the headline figures to ``docs`` if given.
+
+    The runs go through ``runner.run_many`` (``workers`` local processes, or the cluster at
+    ``scheduler``); finished runs already in ``output`` are reused unless ``force``.
+    """
     output = Path(output)
     command = "make figures" if docs is not None else "dualarm reproduce --output " + str(output)
     start = time.perf_counter()
-    with io.output_folder(output, force=force) as tmp:
-        jobs = make_jobs(tmp, duration)
-        results = run_jobs(jobs, workers=workers)
-        failed = [r for r in results if r.error]
-        if failed:
-            raise RuntimeError("runs failed: " + "; ".join(f"{r.name}: {r.error}"
-                                                            for r in failed))
-        stopped = [r for r in results if not r.metrics.get("complete", True)]
-        if stopped:  # the claims need whole runs; the partial folder is kept as .partial
-            raise IncompleteRunError("runs stopped early: " + "; ".join(
-                f"{r.name}: {r.metrics['stop_reason']}" for r in stopped))
-        m = {r.name: r.metrics for r in results}
-        logs = {r.name: io.load_logs(r.output / "log.npz") for r in results}
-        disturbance_figure(logs, tmp / "fig17_19_disturbance.png")
-        rows = claims(m, logs)
-        io.save_json(tmp / "claims.json", {"claims": [dc.asdict(c) for c in rows]})
-        wall = time.perf_counter() - start
-        io.write_text_atomic(tmp / "RESULTS.md", write_results_md(rows, jobs, wall, command))
-        docs_text = write_results_md(rows, jobs, wall, command, docs=True)
+    jobs = make_jobs(duration)
+    rows = run_many(jobs, output, scheduler=scheduler, workers=workers, force=force,
+                    progress=progress)
+    bad = [r for r in rows if r["status"] != "complete"]
+    if bad:  # the claims need whole runs; each run's folder says what happened
+        raise IncompleteRunError(f"{len(bad)} runs did not complete: " + "; ".join(
+            f"{r['name']}: {r['status']}: {r['message']}" for r in bad))
+    m = {j.name: json.loads((output / j.name / "metrics.json").read_text()) for j in jobs}
+    logs = {j.name: io.load_logs(output / j.name / "log.npz") for j in jobs}
+    disturbance_figure(logs, output / "fig17_19_disturbance.png")
+    rows = claims(m, logs)
+    io.save_json(output / "claims.json", {"claims": [dc.asdict(c) for c in rows]})
+    wall = time.perf_counter() - start
+    io.write_text_atomic(output / "RESULTS.md", write_results_md(rows, jobs, wall, command))
+    docs_text = write_results_md(rows, jobs, wall, command, docs=True)
     if docs is not None:
         docs = Path(docs)
         docs.mkdir(parents=True, exist_ok=True)

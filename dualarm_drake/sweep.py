@@ -1,38 +1,29 @@
-"""Gain sweeps: a grid of scenario overrides run through the worker pool, one folder each.
+"""Gain sweeps: a grid of scenario overrides run on dask.distributed, one folder each.
 
     dualarm sweep --scenario_file diagrams/circle_transport.yaml --scenario_name msmic_tanh \\
         --set sliding_mode.eta=1,2,4 --set sliding_mode.epsilon=5,10 --output results/sweep
 
 Each ``--set key=v1,v2,...`` is one axis (a dotted scenario field; values are YAML, and a
 list value is written ``[1, 2]``, so separate axis values with ``;`` when they contain
-commas). The grid is the product of the axes. ``--shard i/n`` runs every n-th grid point
-starting at i, so n machines each run a disjoint share and ``summary.csv`` files from the
-shards concatenate. Every point is validated before any simulation starts.
+commas). The grid is the product of the axes. Every point is validated before any simulation
+starts. The runs go through ``runner.run_many``: a LocalCluster on this machine, or an
+existing Dask cluster with ``--scheduler tcp://host:8786``; rerunning the same command skips
+the points that finished.
 """
 
 from __future__ import annotations
 
-import csv
-import dataclasses as dc
-import io as _io
 import itertools
-import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
-from dualarm_drake import io
-from dualarm_drake.parallel import Job, JobResult, run_jobs
+from dualarm_drake.runner import Job, run_many
 from dualarm_drake.scenario import ScenarioError, dump_scenario, load_scenario
 
-SUMMARY_KEYS = (
-    "complete", "stop_reason", "pos_err_rms_m", "pos_err_max_m", "fI_settling_time_s",
-    "fI_err_rms_after_settling_N", "dtau_max_Nm_max", "tau_hf_frac_max", "tau_peak_Nm_max",
-    "q_err_rms_after_rad", "v_err_rms_after_rad_s", "dtau_max_Nm", "wall_time_s",
-)
 
-
-@dc.dataclass
+@dataclass
 class Axis:
     """One swept field and its values."""
 
@@ -76,17 +67,22 @@ def grid(axes: list[Axis]) -> list[dict[str, object]]:
             for combo in itertools.product(*[a.values for a in axes])]
 
 
-def parse_shard(text: str | None) -> tuple[int, int]:
-    """``i/n`` -> (i, n) with 0 <= i < n."""
-    if text is None:
-        return 0, 1
-    try:
-        i, n = (int(x) for x in text.split("/"))
-    except ValueError as err:
-        raise ScenarioError(f"--shard {text!r}: expected i/n, e.g. 0/4") from err
-    if not (n >= 1 and 0 <= i < n):
-        raise ScenarioError(f"--shard {text!r}: need 0 <= i < n")
-    return i, n
+def make_jobs(
+    scenario_file: Path, scenario_name: str, axes: list[Axis], base_text: str = "{}",
+    figures: bool = False,
+) -> list[Job]:
+    """One Job per grid point (``point0000``, ...), each validated; raises ScenarioError
+    naming the point and the field before anything runs or is written."""
+    base = dump_scenario(load_scenario(scenario_file, scenario_name, base_text))
+    jobs = []
+    for k, point in enumerate(grid(axes)):
+        try:
+            scenario = load_scenario(None, None, _merge(base, override_text(point)))
+        except ScenarioError as err:
+            raise ScenarioError(f"sweep point {k} {point}: {err}") from err
+        jobs.append(Job(f"point{k:04d}", dump_scenario(scenario), {"point": k, **point},
+                        figures=figures))
+    return jobs
 
 
 def run_sweep(
@@ -95,47 +91,16 @@ def run_sweep(
     axes: list[Axis],
     output: Path,
     base_text: str = "{}",
-    workers: int = 2,
-    shard: tuple[int, int] = (0, 1),
+    workers: int | None = None,
+    scheduler: str | None = None,
     force: bool = False,
     figures: bool = False,
-) -> list[JobResult]:
-    """Run the grid (this shard of it) into ``output``; write summary.csv and summary.json."""
-    points = grid(axes)
-    i, n = shard
-    mine = [(k, p) for k, p in enumerate(points) if k % n == i]
-    if not mine:
-        raise ScenarioError(f"--shard {i}/{n}: no grid points for this shard")
-    output = Path(output)
-    # Every point is validated before the output folder exists: bad input writes nothing.
-    base = dump_scenario(load_scenario(scenario_file, scenario_name, base_text))
-    scenarios = []
-    for k, point in mine:
-        try:
-            scenarios.append(load_scenario(None, None, _merge(base, override_text(point))))
-        except ScenarioError as err:
-            raise ScenarioError(f"sweep point {k} {point}: {err}") from err
-    with io.output_folder(output, force=force) as tmp:
-        jobs = [Job(f"point{k:04d}", scenario, tmp / f"point{k:04d}", figures=figures)
-                for (k, _), scenario in zip(mine, scenarios, strict=True)]
-        results = run_jobs(jobs, workers=workers)
-        rows = []
-        for (k, point), result in zip(mine, results, strict=True):
-            row = {"point": k, **point}
-            m = result.metrics or {}
-            row.update({key: m.get(key) for key in SUMMARY_KEYS})
-            row["error"] = (result.error or "").splitlines()[0] if result.error else ""
-            rows.append(row)
-        buf = _io.StringIO()
-        writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-        io.write_text_atomic(tmp / "summary.csv", buf.getvalue())
-        io.write_text_atomic(tmp / "summary.json", json.dumps(
-            {"scenario_file": str(scenario_file), "scenario_name": scenario_name,
-             "axes": [dc.asdict(a) for a in axes], "shard": f"{i}/{n}", "points": rows},
-            indent=2, default=str) + "\n")
-    return results
+    progress: bool = True,
+) -> list[dict]:
+    """Run the grid into ``output`` (``point<k>/`` folders, summary.csv/json); the rows."""
+    jobs = make_jobs(scenario_file, scenario_name, axes, base_text, figures)
+    return run_many(jobs, Path(output), scheduler=scheduler, workers=workers, force=force,
+                    progress=progress)
 
 
 def _merge(base_yaml: str, override: str) -> str:

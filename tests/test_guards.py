@@ -14,7 +14,6 @@ from dualarm_drake.cli import main
 from dualarm_drake.diagram import make_diagram
 from dualarm_drake.guards import GuardMonitor
 from dualarm_drake.io import load_logs
-from dualarm_drake.parallel import JobResult
 from dualarm_drake.run import compute_metrics, json_safe
 from dualarm_drake.scenario import load_scenario
 from dualarm_drake.simulate import IncompleteRunError, Logs, simulate
@@ -165,14 +164,14 @@ def test_metrics_of_a_few_samples_do_not_crash(n):
 
 
 def test_reproduce_refuses_to_report_on_stopped_runs(monkeypatch, tmp_path):
-    def fake_run_jobs(jobs, workers=2):
-        return [JobResult(j.name, j.output, {"complete": False, "stop_reason": "joint_limit: x"},
-                          None, 0.0, 0.0) for j in jobs]
+    def fake_run_many(jobs, output, **_):
+        return [{"name": j.name, "status": "stopped", "message": "joint_limit: x"}
+                for j in jobs]
 
-    monkeypatch.setattr(reproduce, "run_jobs", fake_run_jobs)
-    with pytest.raises(IncompleteRunError, match="circle_ifc: joint_limit: x"):
-        reproduce.reproduce(tmp_path / "rep", workers=0, duration=0.01)
-    assert not (tmp_path / "rep").exists() and (tmp_path / "rep.partial").exists()
+    monkeypatch.setattr(reproduce, "run_many", fake_run_many)
+    with pytest.raises(IncompleteRunError, match="circle_ifc: stopped: joint_limit: x"):
+        reproduce.reproduce(tmp_path / "rep", duration=0.01)
+    assert not (tmp_path / "rep" / "RESULTS.md").exists()
 
 
 def test_stop_request_ends_the_run_with_a_prefix_of_the_full_log():

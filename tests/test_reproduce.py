@@ -36,8 +36,11 @@ def test_reproduce_short(tmp_path):
     for name in HEADLINE:  # what `make figures` puts under docs/ for the README
         assert (docs / name).stat().st_size > 10_000, name
         assert f"]({name})" in (docs / "RESULTS.md").read_text()
-    # An existing folder is refused without --force.
-    assert main(["reproduce", "--output", str(out), "--duration", "0.6"]) == 2
+    # A rerun reuses the finished runs; other runs into the same folder are refused.
+    stamp = (out / "circle_ifc" / "log.npz").stat().st_mtime_ns
+    assert main(["reproduce", "--output", str(out), "--duration", "0.6"]) == 0
+    assert (out / "circle_ifc" / "log.npz").stat().st_mtime_ns == stamp
+    assert main(["reproduce", "--output", str(out), "--duration", "0.5"]) == 2
 
 
 @pytest.mark.experiment
