@@ -456,9 +456,10 @@ def run_many(jobs: list[Job], output: Path, *, scheduler: str | None = None,
 
 def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: int | None,
               force: bool, progress: bool, isolate: bool = True,
-              on_result: Callable[[dict], None] | None = None) -> list[dict]:
+              on_result: Callable[[dict], None] | None = None, client=None) -> list[dict]:
     """``run_many`` with the measuring hooks of scripts/bench.py and the tests:
-    ``isolate=False`` runs in the worker (leaks); ``on_result`` sees every raw result."""
+    ``isolate=False`` runs in the worker (leaks); ``on_result`` sees every raw result;
+    ``client`` reuses a connected Client (no cluster start)."""
     _check_jobs(jobs)
     by_name = {j.name: j for j in jobs}
     old = [] if force else read_rows(output)
@@ -482,7 +483,8 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
     from distributed import Event, wait
 
     signals = _Signals()
-    with signals.installed(), open_client(scheduler, workers) as client:
+    given = contextlib.nullcontext(client) if client is not None else None
+    with signals.installed(), given or open_client(scheduler, workers) as client:
         stop = Event(f"dualarm-stop-{uuid.uuid4().hex}", client=client)
         futures = {}
         for job in todo:
