@@ -35,6 +35,7 @@ import select
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -257,20 +258,17 @@ def run_task(spec: dict, stop_event: str, isolate: bool = True) -> dict:
             last[1] = event.is_set()
         return last[1]
 
-    request = dict(spec, watch_pid=os.getpid())
-    result_path = Path(spec["folder"]).with_name(f".{Path(spec['folder']).name}.result.json")
-    request["result"] = str(result_path)
-    result_path.unlink(missing_ok=True)
     start = time.perf_counter()
-    if isolate:
-        code = _get_helper().run(request, should_stop)
-    else:
-        _child_inline(request, should_stop)
-        code = 0
-    if result_path.exists():
-        result = json.loads(result_path.read_text())
-        result_path.unlink()
-    else:
+    with tempfile.TemporaryDirectory(prefix="dualarm-run-") as tmp:
+        result_path = Path(tmp) / "result.json"
+        request = dict(spec, watch_pid=os.getpid(), result=str(result_path))
+        if isolate:
+            code = _get_helper().run(request, should_stop)
+        else:
+            _child_inline(request, should_stop)
+            code = 0
+        result = json.loads(result_path.read_text()) if result_path.exists() else None
+    if result is None:
         why = f"signal {-code}" if code < 0 else f"exit code {code}"
         result = {"status": "failed", "message": f"run process ended with {why}", "metrics": {}}
     result["task_wall_s"] = time.perf_counter() - start
@@ -344,7 +342,7 @@ class Progress:
     def __init__(self, total: int, skipped: int, enabled: bool = True) -> None:
         self.total, self.skipped, self.enabled = total, skipped, enabled
         self.counts = {"complete": 0, "stopped": 0, "failed": 0, "interrupted": 0}
-        self.start = time.perf_counter()
+        self.start = self.first = time.perf_counter()
         self.tty = sys.stderr.isatty()
         if enabled and skipped:
             sys.stderr.write(f"  {skipped} of {total + skipped} runs already finished: "
@@ -356,8 +354,13 @@ class Progress:
         if not self.enabled:
             return
         done = sum(self.counts.values())
-        elapsed = time.perf_counter() - self.start
-        eta = elapsed / done * (self.total - done)
+        now = time.perf_counter()
+        elapsed = now - self.start
+        if done == 1:
+            self.first = now
+        # The first result also paid for the cluster's start: rate from the ones after it.
+        rate = (now - self.first) / (done - 1) if done > 2 else elapsed / done
+        eta = rate * (self.total - done)
         c = self.counts
         text = (f"[{done}/{self.total}] {c['complete']} complete, {c['stopped']} stopped, "
                 f"{c['failed']} failed, {c['interrupted']} interrupted; elapsed {elapsed:.0f} s,"
@@ -422,9 +425,17 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise RunnerError(f"--workers: must be 1 or more, got {n}")
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                      dashboard_address=":0", silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as client:
+    main = threading.current_thread() is threading.main_thread()
+    # Worker processes start with SIGINT ignored (it survives their exec): a terminal's Ctrl-C
+    # goes to the whole process group, and only the client must see it, to stop runs cleanly.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.ERROR)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
+    with cluster, Client(cluster) as client:
         yield client
 
 
@@ -510,12 +521,9 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
             for future in [f for f in pending if f.done()]:
                 pending.discard(future)
                 job = futures[future]
-                if future.cancelled():
+                result = _outcome(future, stopping=stopping_since is not None)
+                if result is None:
                     continue
-                try:
-                    result = future.result()
-                except Exception as err:  # worker lost, task error outside the run
-                    result = {"status": "failed", "message": f"{type(err).__name__}: {err}"}
                 if on_result is not None:
                     on_result(result)
                 if result["status"] == "cancelled":
@@ -527,6 +535,21 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
     if signals.received is not None:
         raise Interrupted(signals.received, ordered())
     return ordered()
+
+
+def _outcome(future, stopping: bool) -> dict | None:
+    """The result of a done future; None for one cancelled (or lost while stopping)."""
+    try:
+        if future.status == "finished":
+            return future.result(timeout=30)
+        if future.status == "error":  # a task error outside the run, a worker lost
+            err = future.exception(timeout=30)
+            return {"status": "failed", "message": f"{type(err).__name__}: {err}"}
+    except Exception as err:  # the scheduler no longer has it
+        if stopping:
+            return None
+        return {"status": "failed", "message": f"result lost: {type(err).__name__}: {err}"}
+    return None
 
 
 def _cancel_queued(client, pending: set) -> None:
