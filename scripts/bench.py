@@ -93,24 +93,80 @@ def peak_rss_of_one_run(duration: float) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def sweep(n: int, duration: float, workers: int) -> tuple[float, list[float]]:
-    """Wall time of ``n`` circle runs through the runner, and each worker's peak RSS."""
-    from dualarm_drake.parallel import Job, run_jobs
+def _sweep_jobs(n: int, duration: float) -> list:
+    from dualarm_drake.runner import Job
+    from dualarm_drake.scenario import dump_scenario, load_scenario
+
+    text = dump_scenario(load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}"))
+    return [Job(f"run{k:03d}", text, {"k": k}) for k in range(n)]
+
+
+def sweep_sequential(n: int, duration: float) -> float:
+    """Wall time of ``n`` circle runs one after another in this process (no Dask)."""
+    from dualarm_drake.run import run_to_folder
     from dualarm_drake.scenario import load_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
-        jobs = [
-            Job(f"run{k:02d}", load_scenario(CIRCLE, "msmic_tanh",
-                                             f"{{duration: {duration}}}"), Path(tmp) / f"r{k}")
-            for k in range(n)
-        ]
         start = time.perf_counter()
-        results = run_jobs(jobs, workers=workers, progress=None)
+        for job in _sweep_jobs(n, duration):
+            run_to_folder(load_scenario(None, None, job.scenario_text), Path(tmp) / job.name,
+                          progress=False, figures=False)
+        return time.perf_counter() - start
+
+
+def sweep_dask(n: int, duration: float, workers: int) -> float:
+    """Wall time of ``n`` circle runs through ``run_many`` on a fresh LocalCluster of
+    ``workers`` processes, the cluster's start included (what ``dualarm sweep`` costs)."""
+    from dualarm_drake.runner import run_many
+
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        rows = run_many(_sweep_jobs(n, duration), Path(tmp) / "out", workers=workers,
+                        progress=False)
         wall = time.perf_counter() - start
-    failed = [r.name for r in results if r.error]
+    failed = [r["name"] for r in rows if r["status"] != "complete"]
     if failed:
         raise RuntimeError(f"sweep runs failed: {failed}")
-    return wall, [r.peak_rss_mb for r in results]
+    return wall
+
+
+def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
+    """On one warm local worker: the Dask overhead per run, worker RSS over ``memory_runs``
+    runs with a forked child per run (the runner) and without (runs in the worker: leaks), and
+    what restarting a worker costs (the alternative mitigation)."""
+    from dualarm_drake.runner import _run_many, open_client
+
+    out: dict = {}
+    with tempfile.TemporaryDirectory() as tmp, open_client(None, 1) as client:
+        def batch(tag: str, jobs: list, isolate: bool) -> tuple[float, list[dict]]:
+            results: list[dict] = []
+            start = time.perf_counter()
+            _run_many(jobs, Path(tmp) / tag, scheduler=None, workers=None, force=True,
+                      progress=False, isolate=isolate, on_result=results.append,
+                      client=client)
+            return time.perf_counter() - start, results
+
+        batch("warm", _sweep_jobs(1, duration), True)  # start the worker's run helper
+        wall, results = batch("fork", _sweep_jobs(n, duration), True)
+        out["dask_n_runs"] = n
+        out["dask_warm_1worker_s"] = wall
+        out["fork_ipc_per_run_s"] = stats([r["task_wall_s"] - r["run_wall_s"]
+                                           for r in results])
+        for tag, isolate in (("fork", True), ("inline", False)):
+            _, results = batch(f"mem_{tag}", _sweep_jobs(memory_runs, duration), isolate)
+            rss = [r["worker_rss_mb"] for r in results]
+            out[f"worker_rss_mb_{tag}"] = {"first": rss[0], "last": rss[-1],
+                                           "max": max(rss), "runs": len(rss),
+                                           "growth_per_run_mb": (rss[-1] - rss[0])
+                                           / (len(rss) - 1)}
+        # The alternative: a worker restarted (Dask's Nanny) every N runs, here measured as
+        # the wall time of a restart plus its first run minus a warm run in the worker.
+        warm, _ = batch("warm_inline", _sweep_jobs(1, duration), False)
+        start = time.perf_counter()
+        client.restart_workers(list(client.scheduler_info()["workers"]))
+        cold, _ = batch("cold_inline", _sweep_jobs(1, duration), False)
+        out["worker_restart_s"] = time.perf_counter() - start - warm
+    return out
 
 
 def stats(values: list[float]) -> dict:
@@ -145,11 +201,13 @@ def main(argv: list[str] | None = None) -> int:
     rss_one = peak_rss_of_one_run(args.duration)
     seq, par = [], []
     for k in range(r):
-        say(f"[{k + 1}/{r}] sweep: 8 runs sequential in one process vs 2 workers")
-        seq.append(sweep(8, args.sweep_duration, workers=0)[0])
-        par.append(sweep(8, args.sweep_duration, workers=2)[0])
-    say(f"memory: {args.memory_runs} runs through the runner")
-    _, rss_workers = sweep(args.memory_runs, args.sweep_duration, workers=2)
+        say(f"[{k + 1}/{r}] sweep: 8 runs sequential in one process vs dask, 2 workers")
+        seq.append(sweep_sequential(8, args.sweep_duration))
+        par.append(sweep_dask(8, args.sweep_duration, workers=2))
+    say(f"dask: overhead per run, worker memory over {args.memory_runs} runs, restart cost")
+    costs = dask_costs(8, args.sweep_duration, args.memory_runs)
+    one = sweep_sequential(8, args.sweep_duration)  # beside the warm 1-worker figure
+    costs["dask_overhead_per_run_s"] = (costs["dask_warm_1worker_s"] - one) / 8
     parent_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     result = {
         "plant_only_s": stats(plant),
@@ -164,8 +222,7 @@ def main(argv: list[str] | None = None) -> int:
         "sweep_parallel_s": stats(par),
         "sweep_speedup": stats([s / p for s, p in zip(seq, par, strict=True)]),
         "memory_runs": args.memory_runs,
-        "worker_peak_rss_mb": stats(rss_workers),
-        "worker_rss_spread": (max(rss_workers) - min(rss_workers)) / min(rss_workers),
+        **costs,
         "bench_process_peak_rss_mb": parent_rss,
         "simulated_s": args.duration,
         "targets": TARGETS,
@@ -174,12 +231,18 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
     for key in ("plant_only_s", "msmic_circle_s", "ratio", "controller_us_per_tick",
                 "closed_loop_overhead_us_per_tick", "sweep_sequential_s", "sweep_parallel_s",
-                "sweep_speedup", "worker_peak_rss_mb"):
+                "sweep_speedup", "fork_ipc_per_run_s"):
         v = result[key]
         target = TARGETS.get(key, "")
         print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")
     print(f"peak_rss_mb (one run, fresh process): {rss_one:.0f}")
-    print(f"worker RSS spread over {args.memory_runs} runs: {result['worker_rss_spread']:.1%}")
+    print(f"dask overhead per run (warm 1 worker vs in-process): "
+          f"{costs['dask_overhead_per_run_s'] * 1e3:.0f} ms; worker restart "
+          f"{costs['worker_restart_s']:.2f} s")
+    for tag in ("fork", "inline"):
+        m = costs[f"worker_rss_mb_{tag}"]
+        print(f"worker RSS, {m['runs']} runs, {tag:6s}: {m['first']:.0f} -> {m['last']:.0f} MB"
+              f" ({m['growth_per_run_mb']:+.2f} MB per run)")
     print(f"wrote {args.output}")
     return 0
 

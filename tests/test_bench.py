@@ -1,7 +1,7 @@
 """`make bench` keeps working: a quick smoke run writes every documented figure.
 
 Timing targets are not asserted here (they live in bench.json and the README); this checks
-the benchmark measures what it says and that memory stays flat across recycled workers.
+the benchmark measures what it says and that a Dask worker's memory stays flat.
 """
 
 from __future__ import annotations
@@ -27,4 +27,7 @@ def test_bench_quick_writes_every_figure(tmp_path):
         assert bench[key]["median"] > 0, key
     assert bench["msmic_circle_s"]["median"] > bench["plant_only_s"]["median"]
     assert bench["peak_rss_mb"] > 50
-    assert bench["worker_rss_spread"] < 0.1  # fresh worker per run: no growth
+    # A forked child per run keeps the Dask worker flat; runs inside the worker leak.
+    assert bench["worker_rss_mb_fork"]["growth_per_run_mb"] < 0.5
+    assert bench["worker_rss_mb_inline"]["growth_per_run_mb"] > 1.0
+    assert bench["dask_overhead_per_run_s"] < 1.0 and bench["worker_restart_s"] > 0
