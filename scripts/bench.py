@@ -93,35 +93,35 @@ def peak_rss_of_one_run(duration: float) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def _sweep_jobs(n: int, duration: float) -> list:
+def _sweep_jobs(n: int, duration: float, figures: bool = False) -> list:
     from dualarm_drake.runner import Job
     from dualarm_drake.scenario import dump_scenario, load_scenario
 
     text = dump_scenario(load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}"))
-    return [Job(f"run{k:03d}", text, {"k": k}) for k in range(n)]
+    return [Job(f"run{k:03d}", text, {"k": k}, figures=figures) for k in range(n)]
 
 
-def sweep_sequential(n: int, duration: float) -> float:
+def sweep_sequential(n: int, duration: float, figures: bool = False) -> float:
     """Wall time of ``n`` circle runs one after another in this process (no Dask)."""
     from dualarm_drake.run import run_to_folder
     from dualarm_drake.scenario import load_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        for job in _sweep_jobs(n, duration):
+        for job in _sweep_jobs(n, duration, figures):
             run_to_folder(load_scenario(None, None, job.scenario_text), Path(tmp) / job.name,
-                          progress=False, figures=False)
+                          progress=False, figures=figures)
         return time.perf_counter() - start
 
 
-def sweep_dask(n: int, duration: float, workers: int) -> float:
+def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> float:
     """Wall time of ``n`` circle runs through ``run_many`` on a fresh LocalCluster of
     ``workers`` processes, the cluster's start included (what ``dualarm sweep`` costs)."""
     from dualarm_drake.runner import run_many
 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        rows = run_many(_sweep_jobs(n, duration), Path(tmp) / "out", workers=workers,
+        rows = run_many(_sweep_jobs(n, duration, figures), Path(tmp) / "out", workers=workers,
                         progress=False)
         wall = time.perf_counter() - start
     failed = [r["name"] for r in rows if r["status"] != "complete"]
@@ -163,9 +163,14 @@ def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
         # the wall time of a restart plus its first run minus a warm run in the worker.
         warm, _ = batch("warm_inline", _sweep_jobs(1, duration), False)
         start = time.perf_counter()
-        client.restart_workers(list(client.scheduler_info()["workers"]))
-        cold, _ = batch("cold_inline", _sweep_jobs(1, duration), False)
-        out["worker_restart_s"] = time.perf_counter() - start - warm
+        status = client.restart_workers(list(client.scheduler_info()["workers"]),
+                                        timeout=120, raise_for_error=False)
+        out["worker_restart_status"] = sorted(set(status.values()))
+        if out["worker_restart_status"] == ["OK"]:
+            batch("cold_inline", _sweep_jobs(1, duration), False)
+            out["worker_restart_s"] = time.perf_counter() - start - warm
+        else:  # a worker that has imported Drake may not close in time: Nanny kills it
+            out["worker_restart_s"] = None
     return out
 
 
@@ -201,9 +206,9 @@ def main(argv: list[str] | None = None) -> int:
     rss_one = peak_rss_of_one_run(args.duration)
     seq, par = [], []
     for k in range(r):
-        say(f"[{k + 1}/{r}] sweep: 8 runs sequential in one process vs dask, 2 workers")
-        seq.append(sweep_sequential(8, args.sweep_duration))
-        par.append(sweep_dask(8, args.sweep_duration, workers=2))
+        say(f"[{k + 1}/{r}] sweep: 8 runs with figures, in one process vs dask, 2 workers")
+        seq.append(sweep_sequential(8, args.sweep_duration, figures=True))
+        par.append(sweep_dask(8, args.sweep_duration, workers=2, figures=True))
     say(f"dask: overhead per run, worker memory over {args.memory_runs} runs, restart cost")
     costs = dask_costs(8, args.sweep_duration, args.memory_runs)
     one = sweep_sequential(8, args.sweep_duration)  # beside the warm 1-worker figure
@@ -238,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"peak_rss_mb (one run, fresh process): {rss_one:.0f}")
     print(f"dask overhead per run (warm 1 worker vs in-process): "
           f"{costs['dask_overhead_per_run_s'] * 1e3:.0f} ms; worker restart "
-          f"{costs['worker_restart_s']:.2f} s")
+          f"{costs['worker_restart_s']} s ({costs['worker_restart_status']})")
     for tag in ("fork", "inline"):
         m = costs[f"worker_rss_mb_{tag}"]
         print(f"worker RSS, {m['runs']} runs, {tag:6s}: {m['first']:.0f} -> {m['last']:.0f} MB"

@@ -30,4 +30,4 @@ def test_bench_quick_writes_every_figure(tmp_path):
     # A forked child per run keeps the Dask worker flat; runs inside the worker leak.
     assert bench["worker_rss_mb_fork"]["growth_per_run_mb"] < 0.5
     assert bench["worker_rss_mb_inline"]["growth_per_run_mb"] > 1.0
-    assert bench["dask_overhead_per_run_s"] < 1.0 and bench["worker_restart_s"] > 0
+    assert bench["dask_overhead_per_run_s"] < 1.0
