@@ -179,11 +179,14 @@ def serve() -> int:
                 code = 1
             finally:
                 os._exit(code)
-        out.write(json.dumps({"pid": pid}).encode() + b"\n")
-        out.flush()
-        _, status = os.waitpid(pid, 0)
-        out.write(json.dumps({"exit": os.waitstatus_to_exitcode(status)}).encode() + b"\n")
-        out.flush()
+        try:
+            out.write(json.dumps({"pid": pid}).encode() + b"\n")
+            out.flush()
+            _, status = os.waitpid(pid, 0)
+            out.write(json.dumps({"exit": os.waitstatus_to_exitcode(status)}).encode() + b"\n")
+            out.flush()
+        except BrokenPipeError:  # the worker is gone; its child has stopped (watch_pid)
+            return 0
     return 0
 
 
@@ -416,7 +419,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
 
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout=20)
+            client = Client(scheduler, timeout=10)
         except (OSError, TimeoutError, ValueError) as err:
             raise RunnerError(f"--scheduler {scheduler}: cannot connect ({err})") from err
         with client:
@@ -480,7 +483,8 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
             raise RunnerError(
                 f"{output}: holds results of other runs ({row.get('name')!r} differs from "
                 "this sweep); pass --force to replace them, or choose another --output")
-    if force is False and output.exists() and not old and any(output.iterdir()):
+    if (not force and output.exists() and not (output / "summary.json").exists()
+            and any(output.iterdir())):
         raise RunnerError(f"{output}: exists and is not a sweep's folder (no summary.json); "
                           "pass --force to replace it, or choose another --output")
     rows = {r["name"]: r for r in old if r["status"] in FINISHED}

@@ -192,7 +192,10 @@ def _descendants(pid: int) -> list[psutil.Process]:
     return []
 
 
-@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130)])
+@pytest.mark.parametrize("sig, code", [
+    (signal.SIGINT, 130),
+    pytest.param(signal.SIGTERM, 143, marks=pytest.mark.experiment),  # the same path, slower
+])
 def test_an_interrupted_sweep_keeps_finished_rows_and_resumes(tmp_path, sig, code):
     out = tmp_path / "sweep"
     cmd = [str(BIN / "dualarm"), "sweep", "--scenario_file", CIRCLE, "--scenario_name",
