@@ -18,7 +18,7 @@ import psutil
 import pytest
 
 from dualarm_drake.cli import main
-from dualarm_drake.runner import Job, _run_many, read_rows, run_many
+from dualarm_drake.runner import Job, _run_many, read_rows, run_many, write_rows
 from dualarm_drake.scenario import ScenarioError, dump_scenario, load_scenario
 from dualarm_drake.sweep import grid, override_text, parse_axis
 from tests.conftest import ROOT
@@ -161,6 +161,8 @@ def _jobs(n: int, duration: float = 0.05) -> list[Job]:
 def test_a_run_that_raises_is_recorded_and_the_others_finish(tmp_path):
     jobs = _jobs(3)
     jobs[1].scenario_text = jobs[1].scenario_text.replace("duration: 0.05", "duration: -1.0")
+    (tmp_path / "out").mkdir()
+    write_rows(tmp_path / "out", [])  # as a sweep interrupted before its first row leaves it
     rows = run_many(jobs, tmp_path / "out", workers=2, progress=False)
     assert [r["status"] for r in rows] == ["complete", "failed", "complete"]
     assert rows[1]["message"].startswith("ScenarioError: ") and "duration" in rows[1]["message"]
