@@ -79,6 +79,11 @@ def _check_dask_args(args: argparse.Namespace) -> None:
         raise ScenarioError("--workers and --scheduler: give one (the cluster has its workers)")
 
 
+def _runner_error(err) -> int:
+    print(f"dualarm: error: {err}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
 def _interrupted(err) -> int:
     """The exit code of a stopped ``run_many`` (130 SIGINT, 143 SIGTERM), with a note."""
     import signal
@@ -92,7 +97,7 @@ def _interrupted(err) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Every paper experiment on Dask workers, figures and RESULTS.md."""
     from dualarm_drake.reproduce import reproduce
-    from dualarm_drake.runner import Interrupted
+    from dualarm_drake.runner import Interrupted, RunnerError
 
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError(f"--duration: must be positive, got {args.duration}")
@@ -103,6 +108,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                         progress=args.progress)
     except Interrupted as err:
         return _interrupted(err)
+    except RunnerError as err:
+        return _runner_error(err)
     print(f"wrote {out / 'RESULTS.md'}")
     return 0
 
@@ -110,7 +117,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """A grid of overrides of one scenario, on Dask workers; exit 3 if any run did not
     complete (the count is printed), 130/143 when interrupted (finished rows kept)."""
-    from dualarm_drake.runner import Interrupted
+    from dualarm_drake.runner import Interrupted, RunnerError
     from dualarm_drake.sweep import parse_axis, run_sweep
 
     if args.scenario_file is None or args.scenario_name is None:
@@ -126,6 +133,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                          progress=args.progress)
     except Interrupted as err:
         return _interrupted(err)
+    except RunnerError as err:
+        return _runner_error(err)
     bad = [r for r in rows if r["status"] != "complete"]
     counts = {s: sum(r["status"] == s for r in rows) for s in ("stopped", "failed")}
     print(f"wrote {args.output / 'summary.csv'} ({len(rows)} runs: "

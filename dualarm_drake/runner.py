@@ -43,8 +43,6 @@ import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from dualarm_drake.scenario import ScenarioError
-
 HEADLINE_KEYS = (
     "complete", "stop_reason", "pos_err_rms_m", "pos_err_max_m", "fI_settling_time_s",
     "fI_err_rms_after_settling_N", "dtau_max_Nm_max", "tau_hf_frac_max", "tau_peak_Nm_max",
@@ -61,8 +59,10 @@ POLL_S = 0.25
 """How often a running task asks the scheduler whether to stop (a few times per second)."""
 
 
-class RunnerError(ScenarioError):
-    """Bad input to ``run_many`` (duplicate names, an output holding another sweep)."""
+class RunnerError(ValueError):
+    """Bad input to ``run_many`` (duplicate names, an output holding another sweep, a
+    scheduler that does not answer): the CLI's exit 2. (Not a ScenarioError, whose module
+    imports pydrake: a Dask worker imports this module and should stay small.)"""
 
 
 class Interrupted(Exception):
