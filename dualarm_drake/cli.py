@@ -136,10 +136,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except RunnerError as err:
         return _runner_error(err)
     bad = [r for r in rows if r["status"] != "complete"]
-    counts = {s: sum(r["status"] == s for r in rows) for s in ("stopped", "failed")}
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("stopped", "failed", "lost")}
     print(f"wrote {args.output / 'summary.csv'} ({len(rows)} runs: "
           f"{len(rows) - len(bad)} complete, {counts['stopped']} stopped early, "
-          f"{counts['failed']} failed)")
+          f"{counts['failed'] + counts['lost']} failed)")
     return 0 if not bad else EXIT_INCOMPLETE
 
 

@@ -53,7 +53,8 @@ HEADLINE_KEYS = (
 
 FINISHED = ("complete", "stopped", "failed")
 """Row statuses a rerun skips (runs are deterministic: they would end the same way).
-``interrupted`` rows are run again."""
+``interrupted`` rows, and ``lost`` ones (the worker died, the result never came back), are
+run again."""
 
 POLL_S = 0.25
 """How often a running task asks the scheduler whether to stop (a few times per second)."""
@@ -353,6 +354,7 @@ class Progress:
 
     def update(self, name: str, status: str) -> None:
         """Count one finished run and show the state."""
+        status = "failed" if status == "lost" else status
         self.counts[status] = self.counts.get(status, 0) + 1
         if not self.enabled:
             return
@@ -536,6 +538,9 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
                 write_rows(output, ordered())
                 bar.update(job.name, result["status"])
         bar.close()
+        if not pending:  # clearing lets the scheduler forget the event (no task waits on it)
+            with contextlib.suppress(Exception):
+                stop.clear()
     if signals.received is not None:
         raise Interrupted(signals.received, ordered())
     return ordered()
@@ -546,13 +551,13 @@ def _outcome(future, stopping: bool) -> dict | None:
     try:
         if future.status == "finished":
             return future.result(timeout=30)
-        if future.status == "error":  # a task error outside the run, a worker lost
+        if future.status == "error":  # outside the run: a worker lost, a helper killed
             err = future.exception(timeout=30)
-            return {"status": "failed", "message": f"{type(err).__name__}: {err}"}
+            return {"status": "lost", "message": f"{type(err).__name__}: {err}"}
     except Exception as err:  # the scheduler no longer has it
         if stopping:
             return None
-        return {"status": "failed", "message": f"result lost: {type(err).__name__}: {err}"}
+        return {"status": "lost", "message": f"result lost: {type(err).__name__}: {err}"}
     return None
 
 
