@@ -323,9 +323,10 @@ def write_rows(output: Path, rows: list[dict]) -> None:
     for row in rows:
         fields += [k for k in row if k not in fields]
     buf = _io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=fields)
-    writer.writeheader()
-    writer.writerows(rows)
+    if rows:
+        writer = csv.DictWriter(buf, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
     io.write_text_atomic(output / "summary.csv", buf.getvalue())
 
 
