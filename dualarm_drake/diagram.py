@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
+from dualarm_drake import kernels
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.kinematics import rotation_log_batch
 from dualarm_drake.scenario import CONTROLLERS, Scenario
@@ -73,12 +74,14 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         raise ValueError(
             f"controller: unknown controller '{scenario.controller}' (known: {CONTROLLERS})"
         )
+    kernels.warm_up()  # compile or load the per-tick kernels before any tick runs
     builder = DiagramBuilder()
     station = add_station(builder, scenario.station)
     plant = station.plant
     model = DualArmModel(scenario.station, scenario.model_error)
     evaluator = builder.AddNamedSystem(
-        "model", ModelEvaluator(station, model, split=scenario.controller == "gravity_compensation")
+        "model", ModelEvaluator(station, model, split=scenario.controller == "gravity_compensation",
+                                backend=scenario.model_backend)
     )
     builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
     period = scenario.control_period
@@ -156,10 +159,10 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
                               q_start=q_start, offset=offset),
     )
     builder.Connect(evaluator.model_port, smc.model)
-    log("s", smc.s)
-    log("tau_law", smc.tau_law)
-    log("q_d", smc.q_d_used)  # what the law used, so no second evaluation of the references
-    log("v_d", smc.v_d_used)
+    # s, tau_law and the references the law used (so no second evaluation of them), from
+    # one state port that Drake serves without Python.
+    log("held", smc.held, {name: np.arange(14 * k, 14 * k + 14)
+                           for k, name in enumerate(("s", "tau_law", "q_d", "v_d"))})
     if scenario.trajectory.kind == "joint_sine":
         refs = builder.AddNamedSystem(
             "trajectory", JointSineTrajectory(scenario.trajectory, q_start, lookahead)
