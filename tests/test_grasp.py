@@ -93,11 +93,11 @@ class SqueezeController(LeafSystem):
     def __init__(self, squeeze_N: float) -> None:
         super().__init__()
         self._W = np.array([[0.0, squeeze_N, 0, 0, 0, 0], [0.0, -squeeze_N, 0, 0, 0, 0]])
-        self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
+        self.model = self.DeclareAbstractInputPort("model", model_value())
         self.torque = self.DeclareVectorOutputPort("torque", 14, self._calc)
 
     def _calc(self, context: Context, out: BasicVector) -> None:
-        ev: ModelEval = self.model.Eval(context)
+        ev = ModelEval.from_flat(self.model.Eval(context))
         tau = ev.G - DAMPING * ev.v
         for k in range(2):
             tau[7 * k : 7 * k + 7] += ev.blocks[k].T @ self._W[k]
