@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
+from dualarm_drake import friction
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.kinematics import rotation_log_batch
 from dualarm_drake.scenario import CONTROLLERS, Scenario
@@ -46,6 +47,9 @@ class DualArmDiagram:
         arrays = {"t": np.array(first.sample_times())}
         for name, (stream, cols) in self.columns.items():
             arrays[name] = np.array(data[stream].data()[cols].T)
+        if self.station.pads is not None and "quat_obj" in arrays:
+            x_obj = np.hstack([arrays["quat_obj"], arrays["p_obj"]])
+            arrays.update(friction.slip_arrays(self.station, arrays["q"], x_obj))
         if "quat_obj" in arrays:
             arrays["rot_err"] = orientation_error(arrays.pop("quat_obj"),
                                                   self.station.X_WO_start.rotation().matrix())
@@ -74,7 +78,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
             f"controller: unknown controller '{scenario.controller}' (known: {CONTROLLERS})"
         )
     builder = DiagramBuilder()
-    station = add_station(builder, scenario.station)
+    station = add_station(builder, scenario.station, friction.desired_squeeze(scenario))
     plant = station.plant
     model = DualArmModel(scenario.station, scenario.model_error)
     evaluator = builder.AddNamedSystem(
@@ -105,6 +109,13 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         builder.Connect(evaluator.model_port, sensing.model)
         log("sensing", sensing.bundle, {"F_A": np.arange(0, 6), "F_B": np.arange(6, 12),
                                         "F_eI": np.arange(12, 24)})
+
+    if station.pads is not None:
+        pads = builder.AddNamedSystem("pad_contact", friction.PadContactSensing(station.pads,
+                                                                                 ARMS))
+        builder.Connect(plant.get_contact_results_output_port(), pads.contact_results)
+        log("pad_contact", pads.pad_contact, {"pad_force": np.r_[0:3, 6:9],
+                                              "pad_normal": np.r_[3:6, 9:12]})
 
     object_motion = None
     if scenario.controller == "gravity_compensation":

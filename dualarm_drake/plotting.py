@@ -319,3 +319,58 @@ def save(fig: Figure, path) -> None:
     """Save a figure as PNG (120 dpi) and close it."""
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def grasp_slip(arrays: Mapping[str, np.ndarray], mu: float, title: str = "") -> Figure:
+    """Friction grasp: (a) slip of the cube relative to each pad, tangential [mm] and
+    rotational [mrad]; (b) the squeeze F_eI (arm A, y) against F_eId; (c) the friction use
+    |f_t| / (mu f_n) of each pad (1: Coulomb's limit)."""
+    from dualarm_drake import grasp_metrics as gm
+
+    t = metrics.time_vector(arrays)
+    fig, axes = plt.subplots(3, 1, figsize=(WIDTH_IN, 7.5), sharex=True)
+    for arm, color in (("A", "tab:blue"), ("B", "tab:orange")):
+        axes[0].plot(t, 1e3 * gm.tangential_slip(arrays, arm), color=color,
+                     label=f"tangential, pad {arm} [mm]")
+        axes[0].plot(t, 1e3 * gm.rotational_slip(arrays, arm), color=color, ls=":",
+                     label=f"rotation, pad {arm} [mrad]")
+        axes[2].plot(t, gm.friction_ratio(arrays, arm, mu), color=color, label=f"pad {arm}")
+    _style(axes[0], "slip", loc="upper left")
+    y = metrics.get_array(arrays, "F_eI", 12)[:, 1]
+    axes[1].plot(t, y, color="tab:blue", label="measured F_eI (A, f_y)")
+    if "F_eId" in arrays:
+        y_d = metrics.get_array(arrays, "F_eId", 12)[:, 1]
+        band = metrics.SETTLING_TOLERANCE * np.abs(y_d)
+        axes[1].fill_between(t, y_d - band, y_d + band, color="tab:green", alpha=0.2, lw=0,
+                             label="±5 % band")
+        axes[1].plot(t, y_d, "k--", label="desired F_eId")
+    _style(axes[1], "squeeze [N]", loc="lower right")
+    axes[2].axhline(1.0, color="tab:red", ls="--", lw=1, label="Coulomb limit")
+    axes[2].set_ylim(0, 1.5)
+    _style(axes[2], f"|f_t| / (μ f_n), μ = {mu:g}", loc="upper right")
+    axes[2].set_xlabel("t [s]")
+    return _finish(fig, title)
+
+
+def grasp_comparison(runs: Mapping[str, Mapping[str, np.ndarray]], mu: float,
+                     title: str = "") -> Figure:
+    """The friction grasp under several controllers: the larger tangential slip of the two
+    pads [mm], the squeeze F_eI (arm A, y) [N] and the larger friction use of the two."""
+    from dualarm_drake import grasp_metrics as gm
+
+    fig, axes = plt.subplots(3, 1, figsize=(WIDTH_IN, 7.5), sharex=True)
+    for (label, arrays), color in zip(runs.items(), JOINT_COLORS, strict=False):
+        t = metrics.time_vector(arrays)
+        slip = np.maximum(gm.tangential_slip(arrays, "A"), gm.tangential_slip(arrays, "B"))
+        axes[0].plot(t, 1e3 * slip, color=color, label=label)
+        axes[1].plot(t, metrics.get_array(arrays, "F_eI", 12)[:, 1], color=color, label=label)
+        ratio = np.fmax(gm.friction_ratio(arrays, "A", mu), gm.friction_ratio(arrays, "B", mu))
+        axes[2].plot(t, ratio, color=color, label=label)
+    axes[0].set_yscale("symlog", linthresh=0.01)
+    _style(axes[0], "tangential slip [mm]", loc="upper left")
+    _style(axes[1], "squeeze F_eI (A, f_y) [N]", loc="lower right")
+    axes[2].axhline(1.0, color="tab:red", ls="--", lw=1)
+    axes[2].set_ylim(0, 1.5)
+    _style(axes[2], f"max |f_t| / (μ f_n), μ = {mu:g}", loc="upper right")
+    axes[2].set_xlabel("t [s]")
+    return _finish(fig, title)

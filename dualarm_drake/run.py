@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_drake import io, metrics, plotting, stability
+from dualarm_drake import friction, grasp_metrics, io, metrics, plotting, stability
 from dualarm_drake.diagram import make_diagram
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.graph import write_graph
@@ -76,6 +76,11 @@ def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None
             after = min(2.5, 0.5 * end)
             out.update(metrics.disturbance_metrics(
                 logs.arrays, joint=scenario.trajectory.joint, after=after))
+        if "pad_force" in logs:  # station.grasp: friction
+            out.update(friction.squeeze_threshold(scenario))
+            out.update(grasp_metrics.friction_grasp_metrics(
+                logs.arrays, scenario.station.friction.mu_dynamic,
+                scenario.guards.max_grasp_slip_m, after=min(1.0, 0.5 * end)))
     except (ValueError, ArithmeticError, IndexError) as err:
         if logs.complete:
             raise  # a complete log must score; anything else is a bug to see
@@ -149,6 +154,10 @@ def write_figures(
             {label: arrays}, joint=scenario.trajectory.joint,
             title=f"Figs. 17-19: disturbance test, joint {scenario.trajectory.joint % 7 + 1}"
             f" of arm {'AB'[scenario.trajectory.joint // 7]} ({label})")
+    if "slip_A" in arrays:
+        figs["grasp_slip"] = lambda: plotting.grasp_slip(
+            arrays, scenario.station.friction.mu_dynamic, f"Friction grasp: slip, squeeze "
+            f"and friction use ({label})")
     if lyapunov is not None:
         figs["lyapunov"] = lambda: plotting.lyapunov(
             lyapunov, scenario.sliding_mode.eta, scenario.sliding_mode.epsilon,

@@ -41,6 +41,36 @@ def _list(values) -> typing.Callable[[], list[float]]:
     return lambda: [float(v) for v in values]
 
 
+GRASPS = ("weld", "friction")
+"""``station.grasp``: the cube welded to both tools, or held by the squeeze on two pads."""
+
+
+@dc.dataclass
+class FrictionGraspConfig:
+    """The friction grasp's contact (``station.grasp: friction``): a compliant hydroelastic
+    pad on each tool against the rigid hydroelastic cube; Drake's proximity properties.
+
+    The cube starts between the pads squeezed at the desired internal force (the impedance's
+    ``F_eId``, arm A's y force): the pads are placed on the tools so that their penetration
+    gives that normal force (``dualarm_drake.friction.pad_penetration``)."""
+
+    mu_static: float = 1.5
+    mu_dynamic: float = 1.5
+    """Coulomb friction, the same on the pads and the cube (Drake combines equal values to
+    themselves); SAP uses the dynamic coefficient only. Rubber on a dry hard face: 1 to 2."""
+    pad_hydroelastic_modulus: float = 5e6
+    """[Pa]: the pads' pressure field p = E e (e: depth over the pad's half-thickness);
+    about a rubber's Young's modulus."""
+    pad_resolution_hint: float = 0.01
+    """[m] Mesh refinement hint of the compliant pads (Drake ignores it for boxes)."""
+    pad_size: list[float] = dc.field(default_factory=lambda: [0.06, 0.01, 0.06])
+    """[m] Pad box: width, thickness (along the squeeze), height."""
+    relaxation_time: float = 0.001
+    """[s] SAP's linear (Kelvin-Voigt) dissipation of the pads and the cube."""
+    hunt_crossley_dissipation: float = 10.0
+    """[s/m] Dissipation of the TAMSI / similar / lagged approximations (unused by SAP)."""
+
+
 @dc.dataclass
 class StationConfig:
     """The paper's station (section 5): two iiwa14 arms, the cube, the welds, the sensors."""
@@ -62,6 +92,9 @@ class StationConfig:
     object_side: float = P.OBJECT_SIDE
     with_object: bool = True
     """False drops the cube and both welds (the arms are then independent)."""
+    grasp: str = "weld"
+    """``weld`` (the paper: two weld constraints) or ``friction`` (pads and contact)."""
+    friction: FrictionGraspConfig = dc.field(default_factory=FrictionGraspConfig)
 
 
 @dc.dataclass

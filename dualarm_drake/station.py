@@ -2,8 +2,9 @@
 
 Two iiwa14 arms (``iiwa_a`` at -y, ``iiwa_b`` at +y) start at the paper's q_start; the cube is
 placed at the midpoint of the two flanges and held by one weld constraint to each arm's tool
-body. Each tool hangs from link 7 through a weld joint, ``iiwa_ft_sensor``, whose reaction
-force is the wrist force/torque reading (DESIGN.md section 5).
+body (``grasp: weld``), or only by the squeeze of a pad on each tool (``grasp: friction``,
+dualarm_drake/friction.py). Each tool hangs from link 7 through a weld joint,
+``iiwa_ft_sensor``, whose reaction force is the wrist force/torque reading.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
+from pydrake.geometry import Box
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
@@ -22,8 +24,10 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import DiagramBuilder
 
+from dualarm_drake import friction
 from dualarm_drake import iiwa_params as P
-from dualarm_drake.scenario import StationConfig
+from dualarm_drake.friction import PadGeometry
+from dualarm_drake.scenario import ImpedanceConfig, StationConfig
 
 ARMS = P.ARMS
 SENSOR_JOINT = "iiwa_ft_sensor"
@@ -47,6 +51,8 @@ class Station:
     """Indices of the 14 arm velocities in the plant's v."""
     X_WO_start: RigidTransform
     """Initial pose of the object frame (COM, world-aligned)."""
+    pads: PadGeometry | None = None
+    """The friction grasp's pad and cube geometries (None for the weld grasp)."""
 
 
 def arm_bases(config: StationConfig) -> dict[str, np.ndarray]:
@@ -95,8 +101,14 @@ def add_iiwa_arms(plant: MultibodyPlant, config: StationConfig) -> dict[str, Mod
     return arms
 
 
-def add_station(builder: DiagramBuilder, config: StationConfig) -> Station:
-    """Add the finalized station plant to ``builder`` and set its default state to q_start."""
+def add_station(builder: DiagramBuilder, config: StationConfig,
+                squeeze_N: float | None = None) -> Station:
+    """Add the finalized station plant to ``builder`` and set its default state to q_start.
+
+    ``config.grasp``: ``weld`` holds the cube with two weld constraints; ``friction`` puts a
+    pad on each tool, pressed into the cube so that the contact's normal force is
+    ``squeeze_N`` (default: the impedance's default desired internal force) at the start.
+    """
     plant, _scene_graph = AddMultibodyPlant(config.plant_config, builder)
     plant.mutable_gravity_field().set_gravity_vector(np.asarray(config.gravity, float))
     arms = add_iiwa_arms(plant, config)
@@ -104,6 +116,7 @@ def add_station(builder: DiagramBuilder, config: StationConfig) -> Station:
     X_WO = object_pose_at_start(config)
     object_body = None
     weld_ids = []
+    pads = None
     if config.with_object:
         instance = plant.AddModelInstance("object")
         side, mass = config.object_side, config.object_mass
@@ -113,12 +126,17 @@ def add_station(builder: DiagramBuilder, config: StationConfig) -> Station:
             SpatialInertia(mass, np.zeros(3), UnitInertia.SolidBox(side, side, side)),
         )
         X_WF = flange_poses_at_start(config)
-        for arm in ARMS:
-            weld_ids.append(
-                plant.AddWeldConstraint(
-                    tools[arm], RigidTransform(), object_body, X_WO.inverse() @ X_WF[arm]
+        if config.grasp == "friction":
+            if squeeze_N is None:
+                squeeze_N = ImpedanceConfig().F_eId[friction.SQUEEZE_AXIS]
+            pads = add_pads(plant, config, tools, object_body, X_WO, X_WF, squeeze_N)
+        else:
+            for arm in ARMS:
+                weld_ids.append(
+                    plant.AddWeldConstraint(
+                        tools[arm], RigidTransform(), object_body, X_WO.inverse() @ X_WF[arm]
+                    )
                 )
-            )
     plant.Finalize()
     q0 = arm_q_start(config)
     for arm in ARMS:
@@ -145,4 +163,27 @@ def add_station(builder: DiagramBuilder, config: StationConfig) -> Station:
         q_index=np.asarray(q_index),
         v_index=np.asarray(v_index),
         X_WO_start=X_WO,
+        pads=pads,
     )
+
+
+def add_pads(plant: MultibodyPlant, config: StationConfig, tools: dict[str, RigidBody],
+             cube: RigidBody, X_WO: RigidTransform, X_WF: dict[str, RigidTransform],
+             squeeze_N: float) -> PadGeometry:
+    """The friction grasp's collision geometry: the cube's box (rigid hydroelastic) and a
+    pad box on each tool (compliant hydroelastic), each pad pressed into its face of the
+    cube by the depth whose hydroelastic force is ``squeeze_N``."""
+    cfg, side = config.friction, config.object_side
+    cube_id = plant.RegisterCollisionGeometry(cube, RigidTransform(), Box(side, side, side),
+                                              "cube", friction.cube_properties(cfg))
+    depth = friction.pad_penetration(cfg, side, squeeze_N)
+    offset = friction.pad_center_offset(side, cfg, depth)
+    pad_ids = {}
+    for arm, sign in zip(ARMS, (-1.0, 1.0), strict=True):
+        # Arm A (at -y) presses the cube's -y face, arm B its +y face; the pads are
+        # aligned with the cube, which starts world-aligned.
+        p_WP = X_WO.translation() + sign * offset * np.eye(3)[friction.SQUEEZE_AXIS]
+        X_TP = X_WF[arm].inverse() @ RigidTransform(X_WO.rotation(), p_WP)
+        pad_ids[arm] = plant.RegisterCollisionGeometry(
+            tools[arm], X_TP, Box(*cfg.pad_size), f"pad_{arm}", friction.pad_properties(cfg))
+    return PadGeometry(pads=pad_ids, cube=cube_id, depth_m=depth, squeeze_N=float(squeeze_N))

@@ -43,7 +43,13 @@ import numpy as np
 from dualarm_drake import iiwa_params as P
 from dualarm_drake.iiwa_params import ARMS, JOINT_NAMES
 from dualarm_drake.kinematics import rotation_log
-from dualarm_drake.scenario import CONTROLLERS, RENAMED_KEYS, Scenario, ScenarioError
+from dualarm_drake.scenario import (
+    CONTROLLERS,
+    GRASPS,
+    RENAMED_KEYS,
+    Scenario,
+    ScenarioError,
+)
 
 TRAJECTORY_KINDS = ("circle", "hold", "joint_sine")
 JOINT_SINE_OFFSETS = ("q_start", "zero")
@@ -248,7 +254,8 @@ def _check_values(s: Scenario, c: _Checker) -> None:
                f"got {_num(cp)} s ({ratio:.6g} steps)", blame=(TIME_STEP,))
     approx_path = "station.plant_config.discrete_contact_approximation"
     approx = pc.discrete_contact_approximation
-    if st.with_object and approx not in WELD_APPROXIMATIONS:
+    c.one_of("station.grasp", st.grasp, GRASPS, "grasp")
+    if st.with_object and st.grasp == "weld" and approx not in WELD_APPROXIMATIONS:
         c.fail(approx_path,
                f"the cube's weld constraints need one of {', '.join(WELD_APPROXIMATIONS)}, "
                f"got '{approx}'", blame=("station.with_object",))
@@ -281,6 +288,8 @@ def _check_values(s: Scenario, c: _Checker) -> None:
                        blame=("guards.joint_limit_margin_rad",))
     c.positive("station.object_mass", st.object_mass)
     c.positive("station.object_side", st.object_side)
+    if st.grasp == "friction":
+        _check_friction_grasp(s, c)
 
     c.non_negative("model_error.payload_scale", s.model_error.payload_scale)
     c.positive("model_error.link_mass_scale", s.model_error.link_mass_scale,
@@ -348,6 +357,32 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     c.non_negative("guards.joint_limit_margin_rad", g.joint_limit_margin_rad)
     c.positive("guards.max_weld_force_N", g.max_weld_force_N)
     c.positive("guards.max_grasp_slip_m", g.max_grasp_slip_m)
+
+
+def _check_friction_grasp(s: Scenario, c: _Checker) -> None:
+    """The pads' contact properties and a squeeze the pads can be placed for."""
+    st, f = s.station, s.station.friction
+    if not st.with_object:
+        c.fail("station.grasp", "a friction grasp needs the cube (station.with_object: true)",
+               blame=("station.with_object",))
+    for name in ("mu_static", "mu_dynamic", "pad_hydroelastic_modulus", "pad_resolution_hint"):
+        c.positive(f"station.friction.{name}", getattr(f, name))
+    c.non_negative("station.friction.relaxation_time", f.relaxation_time)
+    c.non_negative("station.friction.hunt_crossley_dissipation", f.hunt_crossley_dissipation)
+    size = c.vector("station.friction.pad_size", f.pad_size, 3,
+                    " (width, thickness, height) [m]")
+    c.entries("station.friction.pad_size", size, ("width", "thickness", "height"), True, "")
+    if size[0] > st.object_side or size[2] > st.object_side:
+        c.fail("station.friction.pad_size", f"a pad wider than the cube's face "
+               f"({_num(st.object_side)} m) is not a face contact, got {list(size)}")
+    if f.mu_dynamic > f.mu_static:
+        c.fail("station.friction.mu_dynamic", f"must not exceed mu_static = "
+               f"{_num(f.mu_static)} (Drake's CoulombFriction), got {_num(f.mu_dynamic)}")
+    squeeze, other = s.impedance.F_eId[1], s.impedance.F_eId[7]
+    if not squeeze > 0 or abs(squeeze + other) > 1e-9 * abs(squeeze):
+        c.fail("impedance.F_eId", "a friction grasp starts squeezed at the desired internal "
+               f"force: A.y must be positive and B.y = -A.y, got A.y = {_num(squeeze)}, "
+               f"B.y = {_num(other)}", blame=("station.grasp",))
 
 
 # ------------------------------------------------------------------------------- reach

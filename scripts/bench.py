@@ -80,6 +80,42 @@ def msmic_circle(duration: float) -> tuple[float, float]:
     return logs.wall_time_s, spent[0] / ticks * 1e6
 
 
+def friction_circle_s(duration: float) -> float:
+    """Wall time of the msmic_tanh circle on the friction grasp (diagrams/friction_grasp.yaml:
+    hydroelastic pads, contact sensing and slip logs), logging and guards on."""
+    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.simulate import simulate
+
+    scenario = load_scenario(ROOT / "diagrams" / "friction_grasp.yaml", "msmic_tanh",
+                             f"{{duration: {duration}}}")
+    logs = simulate(scenario)
+    if not logs.complete:
+        raise RuntimeError(f"friction circle stopped: {logs.stop_reason}")
+    return logs.wall_time_s
+
+
+def friction_only(args: argparse.Namespace) -> int:
+    """``--friction-only``: the friction circle and the weld circle, alternated, one run."""
+    if args.quick:
+        args.repeats, args.duration = 1, 1.0
+    weld, friction = [], []
+    for k in range(args.repeats):
+        print(f"[{k + 1}/{args.repeats}] weld and friction circles, {args.duration:g} s",
+              file=sys.stderr, flush=True)
+        weld.append(msmic_circle(args.duration)[0])
+        friction.append(friction_circle_s(args.duration))
+    result = {"msmic_circle_s": stats(weld), "friction_circle_s": stats(friction),
+              "friction_over_weld": stats([f / w for f, w in zip(friction, weld,
+                                                                 strict=True)]),
+              "simulated_s": args.duration}
+    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    for key in ("msmic_circle_s", "friction_circle_s", "friction_over_weld"):
+        v = result[key]
+        print(f"{key:20s} {v['min']:8.3f} {v['median']:8.3f} {v['max']:8.3f}")
+    print(f"wrote {args.output}")
+    return 0
+
+
 def peak_rss_of_one_run(duration: float) -> float:
     """Peak RSS [MB] of a fresh process that runs the msmic_tanh circle once."""
     code = (
@@ -128,7 +164,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sweep-duration", type=float, default=2.0)
     parser.add_argument("--memory-runs", type=int, default=50)
     parser.add_argument("--quick", action="store_true", help="1 repeat, short runs (smoke)")
+    parser.add_argument("--friction-only", action="store_true",
+                        help="only friction_circle_s against msmic_circle_s (the weld grasp)")
     args = parser.parse_args(argv)
+    if args.friction_only:
+        return friction_only(args)
     if args.quick:
         args.repeats, args.duration, args.sweep_duration, args.memory_runs = 1, 1.0, 0.3, 4
     r = args.repeats
@@ -141,6 +181,10 @@ def main(argv: list[str] | None = None) -> int:
         circle.append(wall)
         ctrl.append(us)
     ratios = [c / p for c, p in zip(circle, plant, strict=True)]
+    friction = []
+    for k in range(r):
+        say(f"[{k + 1}/{r}] msmic_tanh circle on the friction grasp")
+        friction.append(friction_circle_s(args.duration))
     say("peak RSS of one run")
     rss_one = peak_rss_of_one_run(args.duration)
     seq, par = [], []
@@ -155,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
         "plant_only_s": stats(plant),
         "msmic_circle_s": stats(circle),
         "ratio": stats(ratios),
+        "friction_circle_s": stats(friction),
+        "friction_over_weld": stats([f / c for f, c in zip(friction, circle, strict=True)]),
         "controller_us_per_tick": stats(ctrl),
         "closed_loop_overhead_us_per_tick": stats(
             [(c - p) / (args.duration / 1e-3) * 1e6 for c, p in zip(circle, plant, strict=True)]
@@ -172,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     args.output.write_text(json.dumps(result, indent=2) + "\n")
     print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
-    for key in ("plant_only_s", "msmic_circle_s", "ratio", "controller_us_per_tick",
+    for key in ("plant_only_s", "msmic_circle_s", "friction_circle_s", "friction_over_weld",
+                "ratio", "controller_us_per_tick",
                 "closed_loop_overhead_us_per_tick", "sweep_sequential_s", "sweep_parallel_s",
                 "sweep_speedup", "worker_peak_rss_mb"):
         v = result[key]

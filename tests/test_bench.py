@@ -22,7 +22,7 @@ def test_bench_quick_writes_every_figure(tmp_path):
                     "--output", str(out)], check=True, capture_output=True, text=True)
     bench = json.loads(out.read_text())
     for key in ("plant_only_s", "msmic_circle_s", "ratio", "controller_us_per_tick",
-                "sweep_speedup"):
+                "sweep_speedup", "friction_circle_s", "friction_over_weld"):
         assert {"min", "median", "max"} <= set(bench[key]), key
         assert bench[key]["median"] > 0, key
     assert bench["msmic_circle_s"]["median"] > bench["plant_only_s"]["median"]

@@ -1,0 +1,157 @@
+"""The friction grasp (``station.grasp: friction``): the cube held only by the squeeze.
+
+Checked: the pads start the cube at the desired squeeze (from the station's own geometry,
+not the placement probe); a 2 s static hold keeps the slip under 1 mm; a squeeze below
+Coulomb's threshold m g / (2 mu) loses the cube (how and when); the MSMIC(tanh) circle holds
+it with the squeeze inside +-5 %; the scenarios' desired internal moment is the one a face
+contact can carry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dualarm_drake import friction
+from dualarm_drake import grasp_metrics as gm
+from dualarm_drake.diagram import make_diagram
+from dualarm_drake.run import compute_metrics
+from dualarm_drake.scenario import ScenarioError, StationConfig, load_scenario
+from dualarm_drake.simulate import simulate
+from tests.conftest import ROOT
+
+FRICTION = ROOT / "diagrams/friction_grasp.yaml"
+G = 9.8
+
+
+def scenario(name: str, text: str = "{}"):
+    return load_scenario(FRICTION, name, text)
+
+
+@pytest.fixture(scope="module")
+def hold():
+    s = scenario("hold")
+    return s, simulate(s)
+
+
+@pytest.fixture(scope="module")
+def below():
+    s = scenario("below_threshold")
+    return s, simulate(s)
+
+
+def test_pads_start_the_cube_at_the_desired_squeeze():
+    """The station's own contact surfaces at the initial state integrate to the squeeze."""
+    from pydrake.geometry import HydroelasticContactRepresentation
+
+    for name, squeeze in (("hold", 15.0), ("below_threshold", 8.0)):
+        built = make_diagram(scenario(name))
+        assert built.station.pads.squeeze_N == squeeze
+        context = built.diagram.CreateDefaultContext()
+        sg = built.diagram.GetSubsystemByName("scene_graph")
+        query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(context))
+        surfaces = query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon)
+        assert len(surfaces) == 2
+        for s in surfaces:
+            mesh, e = s.poly_mesh_W(), s.poly_e_MN()
+            force = sum(mesh.area(f) * e.EvaluateCartesian(f, mesh.element_centroid(f))
+                        for f in range(mesh.num_elements()))
+            # Both pads press the face over their whole area (60 x 60 mm).
+            assert force == pytest.approx(squeeze, rel=1e-5)
+            assert s.total_area() == pytest.approx(0.06 * 0.06, rel=1e-6)
+
+
+def test_static_hold_keeps_the_cube(hold):
+    """2 s at the 15 N squeeze: slip under 1 mm, the squeeze regulated, the weight carried
+    by friction with margin (|f_t| / (mu f_n) = m g / (2 mu N) = 0.74)."""
+    s, logs = hold
+    assert logs.complete, logs.stop_reason
+    a = logs.arrays
+    mu = s.station.friction.mu_dynamic
+    for arm in "AB":
+        assert gm.tangential_slip(a, arm).max() < 1e-3
+        assert gm.rotational_slip(a, arm).max() < 1e-3  # rad
+        f_n, f_t = gm.pad_forces(a, arm)
+        late = a["t"] > 0.5
+        np.testing.assert_allclose(f_n[late], 15.0, rtol=0.02)
+        # Each pad carries half the weight (the tool's weight is not on the pad).
+        np.testing.assert_allclose(f_t[late], 0.5 * s.station.object_mass * G, rtol=0.02)
+        ratio = gm.friction_ratio(a, arm, mu)[late]
+        np.testing.assert_allclose(ratio, s.station.object_mass * G / (2 * mu * 15.0),
+                                   rtol=0.03)
+    assert np.abs(a["F_eI"][a["t"] > 0.1, 1] - 15.0).max() < 0.05 * 15.0
+    m = compute_metrics(s, logs)
+    assert m["cube_lost_s"] is None and m["slip_tangential_max_mm"] < 1.0
+
+
+def test_squeeze_below_threshold_drops_the_cube(below):
+    """8 N < m g / (2 mu) = 11.0 N: the cube slides down out of the pads at Coulomb's limit
+    and the grasp-lost guard stops the run, the partial log kept."""
+    s, logs = below
+    th = friction.squeeze_threshold(s)
+    assert th["desired_squeeze_N"] == 8.0
+    assert th["min_squeeze_N"] == pytest.approx(s.station.object_mass * G / 3.0)
+    assert th["squeeze_over_min"] < 1
+    assert not logs.complete and logs.stopped_by == "grasp_lost", logs.stop_reason
+    a = logs.arrays
+    mu = s.station.friction.mu_dynamic
+    t_lost = gm.lost_time(a, s.guards.max_grasp_slip_m)
+    assert t_lost is not None and t_lost == pytest.approx(logs.stop_time_s, abs=2e-3)
+    # It drops: the slip is downward, by about free fall slowed by kinetic friction,
+    # z = 1/2 (g - 2 mu N / m) t^2 (to within the transient of the first steps).
+    for arm in "AB":
+        dz = a[f"slip_{arm}"][-1, 2]
+        assert dz < -0.009 and abs(a[f"slip_{arm}"][-1, 0]) < 0.3 * abs(dz)
+        ratio = gm.friction_ratio(a, arm, mu)
+        assert np.nanmax(ratio[a["t"] > 0.01]) > 0.97  # at the limit: sliding
+    a_net = G - 2 * mu * 8.0 / s.station.object_mass
+    t_fall = np.sqrt(2 * 0.01 / a_net)
+    assert 0.7 * t_fall < logs.stop_time_s < 1.5 * t_fall
+    print(f"below threshold: the cube drops, lost at t = {t_lost:.3f} s "
+          f"({logs.stop_reason})")
+
+
+def test_desired_internal_moment_is_the_face_contacts():
+    """The scenarios' F_eId carry the moment a force-only face contact has (see
+    ``face_grasp_internal_wrench``), so the feed-forward does not twist the pads."""
+    for name in ("msmic_tanh", "hold", "below_threshold"):
+        s = scenario(name)
+        expected = friction.face_grasp_internal_wrench(s.station, friction.desired_squeeze(s))
+        np.testing.assert_allclose(s.impedance.F_eId, expected, atol=1e-4)
+    w = friction.face_grasp_internal_wrench(StationConfig(), 15.0)
+    # (m / 2) g d with d the tool-to-COM distance, 0.0765 m.
+    assert abs(w[3]) == pytest.approx(0.5 * 3.375 * G * 0.0765, rel=1e-2)
+
+
+def test_msmic_circle_start_on_the_friction_grasp():
+    """The first 1.5 s of the MSMIC(tanh) circle: slip under 2 mm, the squeeze inside
+    +-5 % after 1 s (the full circle: test_msmic_full_circle_on_the_friction_grasp)."""
+    s = scenario("msmic_tanh", "{duration: 1.5}")
+    logs = simulate(s)
+    assert logs.complete, logs.stop_reason
+    m = compute_metrics(s, logs)
+    assert m["slip_tangential_max_mm"] < 2.0
+    assert m["squeeze_deviation_after_1s"] < 0.05
+    assert np.linalg.norm(logs["p_obj"][-1] - logs["p_obj"][0]) > 0.005  # it moved
+
+
+@pytest.mark.experiment
+def test_msmic_full_circle_on_the_friction_grasp():
+    s = scenario("msmic_tanh")
+    logs = simulate(s)
+    assert logs.complete, logs.stop_reason
+    m = compute_metrics(s, logs)
+    assert m["slip_tangential_max_mm"] < 2.0
+    assert m["squeeze_deviation_after_1s"] < 0.05
+
+
+def test_friction_grasp_bad_input():
+    with pytest.raises(ScenarioError, match="station.grasp: unknown grasp 'glue'"):
+        scenario("hold", "{station: {grasp: glue}}")
+    with pytest.raises(ScenarioError, match=r"impedance.F_eId: a friction grasp starts "
+                       r"squeezed at the desired internal force"):
+        scenario("hold", "{impedance: {F_eId: [0, 15, 0, 0, 0, 0, 0, -10, 0, 0, 0, 0]}}")
+    with pytest.raises(ScenarioError, match="station.friction.mu_dynamic: must be positive"):
+        scenario("hold", "{station: {friction: {mu_dynamic: 0}}}")
+    with pytest.raises(ScenarioError, match="station.friction.pad_size: a pad wider"):
+        scenario("hold", "{station: {friction: {pad_size: [0.2, 0.01, 0.06]}}}")
