@@ -9,8 +9,8 @@ the two faces carries its weight. The physics the scenarios and tests check:
   give at most mu N of friction, so the cube stays only while 2 mu N >= m |a - g|_t, the part
   of the inertial-plus-weight load in the pads' plane. The smallest squeeze that holds it
   along a path is N_min = m (g + a_max) / (2 mu) (``min_squeeze``, a_max the path's worst
-  acceleration): 11.0 N for the 3.375 kg cube at mu = 1.5 at rest, 11.3 N on the paper's
-  circle; the paper's 15 N then has a 33 % margin.
+  acceleration): 8.27 N for the 3.375 kg cube at mu = 2 at rest, 8.50 N on the paper's
+  circle; the paper's 15 N is then 1.76 times that.
 - The pads are placed so that the cube starts squeezed at the desired force (no settling):
   ``pad_penetration`` measures Drake's hydroelastic force of the pad on the rigid face at a
   trial depth, with SceneGraph's own contact surface, and scales the depth (the pressure is

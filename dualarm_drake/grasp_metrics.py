@@ -55,14 +55,19 @@ def friction_ratio(arrays, arm: str, mu: float) -> np.ndarray:
 
 def lost_time(arrays, lost_slip_m: float) -> float | None:
     """The first time [s] the cube is lost: its tangential slip on either pad beyond
-    ``lost_slip_m``, or neither pad touching it; None if it never is."""
+    ``lost_slip_m`` (the grasp-lost guard's bound); None if it never is."""
     t = time_vector(arrays)
-    lost = np.zeros(len(t), bool)
-    for arm in "AB":
-        lost |= tangential_slip(arrays, arm) > lost_slip_m
-    touching = [pad_forces(arrays, arm)[0] > 0 for arm in "AB"]
-    lost[1:] |= ~(touching[0] | touching[1])[1:]
+    lost = (tangential_slip(arrays, "A") > lost_slip_m) | (tangential_slip(arrays, "B")
+                                                            > lost_slip_m)
     return float(t[np.argmax(lost)]) if lost.any() else None
+
+
+def first_without_contact(arrays) -> float | None:
+    """The first time [s] neither pad touches the cube (None if never)."""
+    t = time_vector(arrays)
+    free = ~((pad_forces(arrays, "A")[0] > 0) | (pad_forces(arrays, "B")[0] > 0))
+    free[0] = False  # no contact results before the first step
+    return float(t[np.argmax(free)]) if free.any() else None
 
 
 def squeeze_deviation(arrays, after: float, component: int = 1) -> float | None:
@@ -77,32 +82,43 @@ def squeeze_deviation(arrays, after: float, component: int = 1) -> float | None:
     return json_float(np.max(np.abs(y - y_d) / np.abs(y_d)))
 
 
-def friction_grasp_metrics(arrays, mu: float, lost_slip_m: float, after: float = 1.0) -> dict:
+START_TRANSIENT_S = 0.02
+"""The plant's first steps: the cube starts at rest and SAP's friction engages over a few
+steps (the pad force dips to about 10 N whatever the squeeze and recovers by 4 ms at 15 N)."""
+
+
+def friction_grasp_metrics(arrays, mu: float, lost_slip_m: float, after: float = 1.0,
+                           transient: float = START_TRANSIENT_S) -> dict:
     """Slip, friction use and loss of the cube for ``metrics.json``.
 
     Per pad (A, B): ``slip_tangential_max_mm_*``, ``slip_normal_max_mm_*`` (the COM along
     the pad normal: pad compression and tipping), ``slip_rot_max_mrad_*``,
     ``friction_ratio_max_*`` and ``friction_ratio_median_*`` (|f_t| / (mu f_n) over the
-    samples in contact), ``pad_normal_min_N_*``; then ``cube_lost_s`` (``lost_time``) and,
-    with the impedance's F_eId logged, ``squeeze_deviation_after_1s``.
+    samples in contact after ``transient``), ``pad_normal_min_N_*`` (after ``transient``);
+    then ``cube_lost_s`` (``lost_time``), ``no_contact_first_s`` (``first_without_contact``)
+    and, with the impedance's F_eId logged, ``squeeze_deviation_after_1s``.
     """
-    out: dict[str, float | None] = {"friction_mu": float(mu), "lost_slip_m": lost_slip_m}
+    out: dict[str, float | None] = {"friction_mu": float(mu), "lost_slip_m": lost_slip_m,
+                                    "friction_transient_s": transient}
+    late = time_vector(arrays) >= transient
     for arm in "AB":
         slip = get_array(arrays, f"slip_{arm}", 3)
         out[f"slip_tangential_max_mm_{arm}"] = json_float(1e3 * tangential_slip(arrays, arm)
                                                           .max())
         out[f"slip_normal_max_mm_{arm}"] = json_float(1e3 * np.abs(slip[:, NORMAL]).max())
         out[f"slip_rot_max_mrad_{arm}"] = json_float(1e3 * rotational_slip(arrays, arm).max())
-        ratio = friction_ratio(arrays, arm, mu)[1:]
+        ratio = friction_ratio(arrays, arm, mu)[late]
         touching = np.isfinite(ratio)
         out[f"friction_ratio_max_{arm}"] = json_float(ratio[touching].max()
                                                       if touching.any() else np.inf)
         out[f"friction_ratio_median_{arm}"] = json_float(np.median(ratio[touching])
                                                          if touching.any() else np.inf)
-        out[f"pad_normal_min_N_{arm}"] = json_float(pad_forces(arrays, arm)[0][1:].min())
+        f_n = pad_forces(arrays, arm)[0][late]
+        out[f"pad_normal_min_N_{arm}"] = json_float(f_n.min()) if f_n.size else None
     out["slip_tangential_max_mm"] = max(out["slip_tangential_max_mm_A"] or 0.0,
                                         out["slip_tangential_max_mm_B"] or 0.0)
     out["cube_lost_s"] = lost_time(arrays, lost_slip_m)
+    out["no_contact_first_s"] = first_without_contact(arrays)
     if "F_eId" in arrays:
         out["squeeze_deviation_after_1s"] = squeeze_deviation(arrays, after)
     return out

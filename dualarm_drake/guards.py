@@ -20,7 +20,9 @@ Guards (bounds from ``Scenario.guards``, ``GuardConfig``):
     ``max_internal_force_N``;
   - ``grasp_lost``: a sensed wrist force (the weld constraint's force on the cube) above
     ``max_weld_force_N``, or the cube moved more than ``max_grasp_slip_m`` relative to a tool
-    since the start (a weld that does not hold; in a contact grasp, slip).
+    since the start (a weld that does not hold; on the friction grasp, ``station.grasp:
+    friction``, the cube sliding or falling out of the pads: free fall covers the 1 cm
+    default in 45 ms).
 
 A trip's reason reads ``"<guard>: <what> at t = <time> s"``.
 """

@@ -348,7 +348,6 @@ def grasp_slip(arrays: Mapping[str, np.ndarray], mu: float, title: str = "") -> 
     axes[2].axhline(1.0, color="tab:red", ls="--", lw=1, label="Coulomb limit")
     axes[2].set_ylim(0, 1.5)
     _style(axes[2], f"|f_t| / (μ f_n), μ = {mu:g}", loc="upper right")
-    axes[2].set_xlabel("t [s]")
     return _finish(fig, title)
 
 
@@ -372,5 +371,4 @@ def grasp_comparison(runs: Mapping[str, Mapping[str, np.ndarray]], mu: float,
     axes[2].axhline(1.0, color="tab:red", ls="--", lw=1)
     axes[2].set_ylim(0, 1.5)
     _style(axes[2], f"max |f_t| / (μ f_n), μ = {mu:g}", loc="upper right")
-    axes[2].set_xlabel("t [s]")
     return _finish(fig, title)

@@ -54,10 +54,10 @@ class FrictionGraspConfig:
     ``F_eId``, arm A's y force): the pads are placed on the tools so that their penetration
     gives that normal force (``dualarm_drake.friction.pad_penetration``)."""
 
-    mu_static: float = 1.5
-    mu_dynamic: float = 1.5
+    mu_static: float = 2.0
+    mu_dynamic: float = 2.0
     """Coulomb friction, the same on the pads and the cube (Drake combines equal values to
-    themselves); SAP uses the dynamic coefficient only. Rubber on a dry hard face: 1 to 2."""
+    themselves); SAP uses the dynamic coefficient only. Soft rubber on a dry hard face."""
     pad_hydroelastic_modulus: float = 5e6
     """[Pa]: the pads' pressure field p = E e (e: depth over the pad's half-thickness);
     about a rubber's Young's modulus."""

@@ -44,7 +44,7 @@ def test_pads_start_the_cube_at_the_desired_squeeze():
     """The station's own contact surfaces at the initial state integrate to the squeeze."""
     from pydrake.geometry import HydroelasticContactRepresentation
 
-    for name, squeeze in (("hold", 15.0), ("below_threshold", 8.0)):
+    for name, squeeze in (("hold", 15.0), ("below_threshold", 6.0)):
         built = make_diagram(scenario(name))
         assert built.station.pads.squeeze_N == squeeze
         context = built.diagram.CreateDefaultContext()
@@ -63,7 +63,7 @@ def test_pads_start_the_cube_at_the_desired_squeeze():
 
 def test_static_hold_keeps_the_cube(hold):
     """2 s at the 15 N squeeze: slip under 1 mm, the squeeze regulated, the weight carried
-    by friction with margin (|f_t| / (mu f_n) = m g / (2 mu N) = 0.74)."""
+    by friction with margin (|f_t| / (mu f_n) = m g / (2 mu N) = 0.55)."""
     s, logs = hold
     assert logs.complete, logs.stop_reason
     a = logs.arrays
@@ -85,12 +85,12 @@ def test_static_hold_keeps_the_cube(hold):
 
 
 def test_squeeze_below_threshold_drops_the_cube(below):
-    """8 N < m g / (2 mu) = 11.0 N: the cube slides down out of the pads at Coulomb's limit
+    """6 N < m g / (2 mu) = 8.27 N: the cube slides down out of the pads at Coulomb's limit
     and the grasp-lost guard stops the run, the partial log kept."""
     s, logs = below
     th = friction.squeeze_threshold(s)
-    assert th["desired_squeeze_N"] == 8.0
-    assert th["min_squeeze_N"] == pytest.approx(s.station.object_mass * G / 3.0)
+    assert th["desired_squeeze_N"] == 6.0
+    assert th["min_squeeze_N"] == pytest.approx(s.station.object_mass * G / 4.0)
     assert th["squeeze_over_min"] < 1
     assert not logs.complete and logs.stopped_by == "grasp_lost", logs.stop_reason
     a = logs.arrays
@@ -104,9 +104,12 @@ def test_squeeze_below_threshold_drops_the_cube(below):
         assert dz < -0.009 and abs(a[f"slip_{arm}"][-1, 0]) < 0.3 * abs(dz)
         ratio = gm.friction_ratio(a, arm, mu)
         assert np.nanmax(ratio[a["t"] > 0.01]) > 0.97  # at the limit: sliding
-    a_net = G - 2 * mu * 8.0 / s.station.object_mass
-    t_fall = np.sqrt(2 * 0.01 / a_net)
-    assert 0.7 * t_fall < logs.stop_time_s < 1.5 * t_fall
+    # Between free fall and a slide braked by kinetic friction at the desired squeeze
+    # (the pads chatter while the cube slides, so the squeeze is not held at 6 N).
+    slip = s.guards.max_grasp_slip_m
+    t_free = np.sqrt(2 * slip / G)
+    t_braked = np.sqrt(2 * slip / (G - 2 * mu * 6.0 / s.station.object_mass))
+    assert t_free <= logs.stop_time_s <= 1.2 * t_braked
     print(f"below threshold: the cube drops, lost at t = {t_lost:.3f} s "
           f"({logs.stop_reason})")
 
