@@ -114,6 +114,30 @@ def test_squeeze_below_threshold_drops_the_cube(below):
           f"({logs.stop_reason})")
 
 
+@pytest.mark.parametrize("factor", [1.15, 0.9])
+def test_coulomb_threshold_brackets_hold_and_drop(factor):
+    """A squeeze 15 % above N_min = m g / (2 mu) holds the cube (friction use m g / (2 mu N)
+    = 0.87), 10 % below drops it: the full station reproduces Coulomb's threshold."""
+    base = scenario("hold")
+    n_min = friction.squeeze_threshold(base)["min_squeeze_N"]
+    n = factor * n_min
+    w = friction.face_grasp_internal_wrench(base.station, n)
+    s = scenario("hold", f"{{duration: 0.5, impedance: {{F_eId: {list(map(float, w))}}}}}")
+    logs = simulate(s)
+    mu = s.station.friction.mu_dynamic
+    if factor > 1:
+        assert logs.complete, logs.stop_reason
+        late = logs.t > 0.2
+        for arm in "AB":
+            assert gm.tangential_slip(logs.arrays, arm).max() < 1e-4
+            ratio = gm.friction_ratio(logs.arrays, arm, mu)[late]
+            np.testing.assert_allclose(ratio, 1 / factor, rtol=0.02)
+    else:
+        assert not logs.complete and logs.stopped_by == "grasp_lost", logs.stop_reason
+        assert logs.stop_time_s < 0.2
+        assert logs["slip_A"][-1, 2] < -0.009  # downward
+
+
 def test_desired_internal_moment_is_the_face_contacts():
     """The scenarios' F_eId carry the moment a force-only face contact has (see
     ``face_grasp_internal_wrench``), so the feed-forward does not twist the pads."""
@@ -158,3 +182,16 @@ def test_friction_grasp_bad_input():
         scenario("hold", "{station: {friction: {mu_dynamic: 0}}}")
     with pytest.raises(ScenarioError, match="station.friction.pad_size: a pad wider"):
         scenario("hold", "{station: {friction: {pad_size: [0.2, 0.01, 0.06]}}}")
+
+
+@pytest.mark.experiment
+def test_zero_internal_moment_tips_the_pads(hold):
+    """With the weld scenarios' zero internal moment the feed-forward twists each pad with
+    (m/2) g d = 1.27 N m, more than a 60 mm pad carries at 15 N: the tools turn on the
+    cube (the docs' 14 mrad in 0.5 s), against 0.07 mrad over the 2 s hold with it."""
+    s = scenario("hold", "{duration: 0.5, impedance: {F_eId: [0, 15, 0, 0, 0, 0, 0, -15, 0, "
+                 "0, 0, 0]}}")
+    logs = simulate(s)
+    for arm in "AB":
+        assert gm.rotational_slip(logs.arrays, arm).max() > 5e-3
+        assert gm.rotational_slip(hold[1].arrays, arm).max() < 5e-4
