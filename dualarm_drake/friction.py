@@ -13,8 +13,8 @@ the two faces carries its weight. The physics the scenarios and tests check:
   circle; the paper's 15 N is then 1.76 times that.
 - The pads are placed so that the cube starts squeezed at the desired force (no settling):
   ``pad_penetration`` measures Drake's hydroelastic force of the pad on the rigid face at a
-  trial depth, with SceneGraph's own contact surface, and scales the depth (the pressure is
-  linear in depth, the contact area constant).
+  trial depth, with SceneGraph's own contact surface, and corrects the depth by secant
+  steps (the force is linear in depth but for the pad's rim) to 1e-9 relative.
 """
 
 from __future__ import annotations
