@@ -46,6 +46,7 @@ from dualarm_drake.kinematics import rotation_log
 from dualarm_drake.scenario import (
     CONTROLLERS,
     GRASPS,
+    MODEL_BACKENDS,
     RENAMED_KEYS,
     Scenario,
     ScenarioError,
@@ -242,6 +243,7 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     """Dimensions, signs, names and timing of every field (module docstring)."""
     st = s.station
     c.one_of("controller", s.controller, CONTROLLERS, "controller")
+    c.one_of("model_backend", s.model_backend, MODEL_BACKENDS, "model backend")
     c.positive("duration", s.duration)
     pc = st.plant_config
     ts = c.positive(TIME_STEP, pc.time_step,
