@@ -4,7 +4,8 @@ Two iiwa14 arms (``iiwa_a`` at -y, ``iiwa_b`` at +y) start at the paper's q_star
 placed at the midpoint of the two flanges and held by one weld constraint to each arm's tool
 body (``grasp: weld``), or only by the squeeze of a pad on each tool (``grasp: friction``,
 dualarm_drake/friction.py). Each tool hangs from link 7 through a weld joint,
-``iiwa_ft_sensor``, whose reaction force is the wrist force/torque reading.
+``iiwa_ft_sensor``, whose reaction force is the wrist force/torque reading
+(docs/DESIGN.md §1).
 """
 
 from __future__ import annotations

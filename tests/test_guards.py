@@ -14,7 +14,6 @@ from dualarm_drake.cli import main
 from dualarm_drake.diagram import make_diagram
 from dualarm_drake.guards import GuardMonitor
 from dualarm_drake.io import load_logs
-from dualarm_drake.parallel import JobResult
 from dualarm_drake.run import compute_metrics, json_safe
 from dualarm_drake.scenario import load_scenario
 from dualarm_drake.simulate import IncompleteRunError, Logs, simulate
@@ -22,19 +21,21 @@ from tests.conftest import ROOT
 
 CIRCLE = ROOT / "diagrams/circle_transport.yaml"
 STATION = ROOT / "diagrams/station.yaml"
-# M_m = 1 on the squeeze axis: the internal-force loop flips sign every tick (README).
+# M_m = 1 on the squeeze axis: the internal-force loop flips sign every tick (README). The
+# squeeze-loop check refuses it, so these runs ask for it anyway (--allow-unstable).
 DIVERGING = "impedance: {M_m: [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]}"
 NO_FORCE_GUARDS = "max_internal_force_N: 1.0e6, max_weld_force_N: 1.0e6"
 
 
 def circle(text: str):
-    return load_scenario(CIRCLE, "msmic_tanh", text)
+    return load_scenario(CIRCLE, "msmic_tanh", text, allow_unstable=True)
 
 
 def test_diverging_run_stops_with_reason_and_partial_folder(tmp_path, capsys):
     out = tmp_path / "diverged"
     rc = main(["run", "--scenario_file", str(CIRCLE), "--scenario_name", "msmic_tanh",
-               "--scenario_text", f"{{duration: 0.5, {DIVERGING}}}", "--output", str(out)])
+               "--scenario_text", f"{{duration: 0.5, {DIVERGING}}}", "--output", str(out),
+               "--allow-unstable"])
     captured = capsys.readouterr()
     assert rc == 3
     assert "dualarm: run stopped early: internal_force: arm A's internal force |F_eI| is" in \
@@ -48,11 +49,13 @@ def test_diverging_run_stops_with_reason_and_partial_folder(tmp_path, capsys):
     assert np.linalg.norm(logs["F_eI"][-1, :3]) > 200  # the log holds the tripping sample
     for name in ("scenario.yaml", "versions.json", "internal_force.png", "diagram.dot"):
         assert (out / name).exists(), name
-    assert load_scenario(scenario_text=(out / "scenario.yaml").read_text()).impedance.M_m[1] == 1
+    again = load_scenario(scenario_text=(out / "scenario.yaml").read_text(), allow_unstable=True)
+    assert again.impedance.M_m[1] == 1
 
 
 def test_object_error_guard_keeps_the_log_up_to_the_stop():
-    logs = simulate(circle(f"{{duration: 0.5, {DIVERGING}, guards: {{{NO_FORCE_GUARDS}}}}}"))
+    logs = simulate(circle(f"{{duration: 0.5, {DIVERGING}, guards: {{{NO_FORCE_GUARDS}}}}}"),
+                    allow_unstable=True)
     assert not logs.complete and logs.stopped_by == "object_error"
     assert logs.stop_reason.startswith("object_error: the cube is ")
     assert "(guards.max_object_error_m = 0.05) at t = " in logs.stop_reason
@@ -103,7 +106,8 @@ def test_non_finite_state_or_torque_stops_the_run():
 
 
 def test_guards_disabled_run_to_the_end():
-    logs = simulate(circle(f"{{duration: 0.03, {DIVERGING}, guards: {{enabled: false}}}}"))
+    logs = simulate(circle(f"{{duration: 0.03, {DIVERGING}, guards: {{enabled: false}}}}"),
+                    allow_unstable=True)
     assert logs.complete and logs.stop_reason == "" and len(logs.t) == 31
 
 
@@ -165,14 +169,14 @@ def test_metrics_of_a_few_samples_do_not_crash(n):
 
 
 def test_reproduce_refuses_to_report_on_stopped_runs(monkeypatch, tmp_path):
-    def fake_run_jobs(jobs, workers=2):
-        return [JobResult(j.name, j.output, {"complete": False, "stop_reason": "joint_limit: x"},
-                          None, 0.0, 0.0) for j in jobs]
+    def fake_run_many(jobs, output, **_):
+        return [{"name": j.name, "status": "stopped", "message": "joint_limit: x"}
+                for j in jobs]
 
-    monkeypatch.setattr(reproduce, "run_jobs", fake_run_jobs)
-    with pytest.raises(IncompleteRunError, match="circle_ifc: joint_limit: x"):
-        reproduce.reproduce(tmp_path / "rep", workers=0, duration=0.01)
-    assert not (tmp_path / "rep").exists() and (tmp_path / "rep.partial").exists()
+    monkeypatch.setattr(reproduce, "run_many", fake_run_many)
+    with pytest.raises(IncompleteRunError, match="circle_ifc: stopped: joint_limit: x"):
+        reproduce.reproduce(tmp_path / "rep", duration=0.01)
+    assert not (tmp_path / "rep" / "RESULTS.md").exists()
 
 
 def test_stop_request_ends_the_run_with_a_prefix_of_the_full_log():
