@@ -1,7 +1,8 @@
 """The friction grasp under the three controllers (issue 14): runs the circle with
 MSMIC(tanh), SMIC(sgn) and IFC on ``diagrams/friction_grasp.yaml`` (plus the static hold
 and the squeeze below the threshold), writes each run's folder (with its ``grasp_slip.png``)
-and the comparison figure ``comparison.png`` and ``summary.json``.
+and the comparison figure ``comparison.png`` and ``friction_summary.json`` (beside the
+runner's ``summary.csv``).
 
     python scripts/friction_grasp.py --output results/friction [--duration 10] [--force]
 
@@ -23,36 +24,40 @@ OTHERS = ("hold", "below_threshold")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the scenarios in worker processes, then draw the comparison."""
+    """Run the scenarios on Dask workers (``runner.run_many``), then draw the comparison."""
     from dualarm_drake import io, plotting
-    from dualarm_drake.parallel import Job, run_jobs
     from dualarm_drake.run import LABELS
-    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.runner import Job, run_many
+    from dualarm_drake.scenario import dump_scenario, load_scenario
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", type=Path, default=ROOT / "results" / "friction")
     parser.add_argument("--duration", type=float, default=None,
                         help="shorten the circles (simulated seconds)")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local Dask workers (default: one per core)")
+    parser.add_argument("--scheduler", default=None, help="an existing Dask cluster")
     parser.add_argument("--force", action="store_true")
     args = parser.parse_args(argv)
     text = "{}" if args.duration is None else f"{{duration: {args.duration}}}"
     scenarios = {n: load_scenario(FILE, n, text if n in CIRCLES else "{}")
                  for n in CIRCLES + OTHERS}
-    with io.output_folder(args.output, force=args.force) as tmp:
-        jobs = [Job(n, s, tmp / n) for n, s in scenarios.items()]
-        results = run_jobs(jobs, workers=args.workers)
-        failed = [r.name for r in results if r.error]
-        if failed:
-            print(f"failed: {failed}", file=sys.stderr)
-            return 3
-        summary = {r.name: r.metrics for r in results}
-        io.save_json(tmp / "summary.json", summary)
-        runs = {LABELS[n]: io.load_logs(tmp / n / "log.npz") for n in CIRCLES}
-        mu = scenarios["msmic_tanh"].station.friction.mu_dynamic
-        plotting.save(plotting.grasp_comparison(
-            runs, mu, "Friction grasp, circle: MSMIC(tanh) vs SMIC(sgn) vs IFC"),
-            tmp / "comparison.png")
+    jobs = [Job(n, dump_scenario(s), {"scenario": n}, figures=True)
+            for n, s in scenarios.items()]
+    rows = run_many(jobs, args.output, scheduler=args.scheduler, workers=args.workers,
+                    force=args.force)
+    failed = [r["name"] for r in rows if r["status"] == "failed"]
+    if failed:
+        print(f"failed: {failed}", file=sys.stderr)
+        return 3
+    out = args.output
+    summary = {n: json.loads((out / n / "metrics.json").read_text()) for n in scenarios}
+    io.save_json(out / "friction_summary.json", summary)
+    runs = {LABELS[n]: io.load_logs(out / n / "log.npz") for n in CIRCLES}
+    mu = scenarios["msmic_tanh"].station.friction.mu_dynamic
+    plotting.save(plotting.grasp_comparison(
+        runs, mu, "Friction grasp, circle: MSMIC(tanh) vs SMIC(sgn) vs IFC"),
+        out / "comparison.png")
     keys = ("complete", "stop_reason", "slip_tangential_max_mm", "slip_rot_max_mrad_A",
             "friction_ratio_max_A", "friction_ratio_max_B", "squeeze_deviation_after_1s",
             "cube_lost_s", "wall_time_s")
