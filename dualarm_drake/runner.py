@@ -156,6 +156,24 @@ def _child(request: dict) -> None:
     os.replace(tmp, request["result"])
 
 
+def _warm_up() -> None:
+    """Import the run path and load every compiled kernel once, so each forked child starts
+    warm: a fresh process spends seconds loading numba's cached machine code on its first
+    simulation (measured: 5 s, then 0.1-0.3 s a run). Costs one leaked diagram per
+    controller here, once per worker."""
+    from dualarm_drake.run import run_to_folder  # the preload every child inherits
+    from dualarm_drake.scenario import load_scenario
+
+    with tempfile.TemporaryDirectory(prefix="dualarm-warm-") as tmp:
+        for controller in ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation"):
+            text = f"{{controller: {controller}, duration: 0.01}}"
+            try:  # the whole run path: simulation, metrics, stability analysis
+                run_to_folder(load_scenario(None, None, text), Path(tmp) / controller,
+                              progress=False, figures=False)
+            except Exception as err:  # a warm-up problem only makes the children slower
+                print(f"run helper: warm-up with {controller} failed: {err}", file=sys.stderr)
+
+
 def serve() -> int:
     """The per-worker helper: import pydrake once, then fork one child per request.
 
@@ -164,7 +182,7 @@ def serve() -> int:
     once and ``{"exit": status}`` when the child ends. End of stdin ends the helper.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    import dualarm_drake.run  # noqa: F401  (the preload every child inherits)
+    _warm_up()
 
     out = sys.stdout.buffer
     for line in sys.stdin.buffer:
