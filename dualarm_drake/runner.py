@@ -85,11 +85,15 @@ class Job:
     params: dict = dc.field(default_factory=dict)
     figures: bool = False
     """Also draw the run's PNGs and export its diagram (``dualarm reproduce``)."""
+    allow_unstable: bool = False
+    """Run a squeeze loop that fails its stability check (``--allow-unstable``; the guards
+    stop it): the sensitivity study maps the stability boundary this way."""
 
     @property
     def sha(self) -> str:
         """Identity of what runs: a finished row is reused only for the same scenario."""
-        text = self.scenario_text + ("\nfigures" if self.figures else "")
+        text = (self.scenario_text + ("\nfigures" if self.figures else "")
+                + ("\nallow_unstable" if self.allow_unstable else ""))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -131,10 +135,11 @@ def _child(request: dict) -> None:
     start = time.perf_counter()
     result: dict = {}
     try:
-        scenario = load_scenario(None, None, request["scenario_text"])
+        unstable = request.get("allow_unstable", False)
+        scenario = load_scenario(None, None, request["scenario_text"], allow_unstable=unstable)
         folder = Path(request["folder"])
-        run_to_folder(scenario, folder, force=True, progress=False,
-                      figures=request["figures"], should_stop=should_stop)
+        run_to_folder(scenario, folder, force=True, progress=False, figures=request["figures"],
+                      allow_unstable=unstable, should_stop=should_stop)
         metrics = json.loads((folder / "metrics.json").read_text())
         result = {"metrics": metrics, "message": metrics.get("stop_reason") or ""}
         if metrics.get("complete", True):
@@ -156,6 +161,24 @@ def _child(request: dict) -> None:
     os.replace(tmp, request["result"])
 
 
+def _warm_up() -> None:
+    """Import the run path and load every compiled kernel once, so each forked child starts
+    warm: a fresh process spends seconds loading numba's cached machine code on its first
+    simulation (measured: 5 s, then 0.1-0.3 s a run). Costs one leaked diagram per
+    controller here, once per worker."""
+    from dualarm_drake.run import run_to_folder  # the preload every child inherits
+    from dualarm_drake.scenario import load_scenario
+
+    with tempfile.TemporaryDirectory(prefix="dualarm-warm-") as tmp:
+        for controller in ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation"):
+            text = f"{{controller: {controller}, duration: 0.01}}"
+            try:  # the whole run path: simulation, metrics, stability analysis
+                run_to_folder(load_scenario(None, None, text), Path(tmp) / controller,
+                              progress=False, figures=False)
+            except Exception as err:  # a warm-up problem only makes the children slower
+                print(f"run helper: warm-up with {controller} failed: {err}", file=sys.stderr)
+
+
 def serve() -> int:
     """The per-worker helper: import pydrake once, then fork one child per request.
 
@@ -164,7 +187,7 @@ def serve() -> int:
     once and ``{"exit": status}`` when the child ends. End of stdin ends the helper.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    import dualarm_drake.preload  # noqa: F401  (Drake and the kernels every child inherits)
+    _warm_up()
 
     out = sys.stdout.buffer
     for line in sys.stdin.buffer:
@@ -288,8 +311,11 @@ def _child_inline(request: dict, should_stop: Callable[[], bool]) -> None:
 
     try:
         folder = Path(request["folder"])
-        run_to_folder(load_scenario(None, None, request["scenario_text"]), folder, force=True,
-                      progress=False, figures=request["figures"], should_stop=should_stop)
+        unstable = request.get("allow_unstable", False)
+        run_to_folder(load_scenario(None, None, request["scenario_text"],
+                                    allow_unstable=unstable), folder, force=True,
+                      progress=False, figures=request["figures"], allow_unstable=unstable,
+                      should_stop=should_stop)
         metrics = json.loads((folder / "metrics.json").read_text())
         status = ("complete" if metrics.get("complete", True) else
                   "interrupted" if metrics.get("stopped_by") == "interrupted" else "stopped")
@@ -507,7 +533,8 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
         futures = {}
         for job in todo:
             spec = {"folder": str((output / job.name).resolve()),
-                    "scenario_text": job.scenario_text, "figures": job.figures}
+                    "scenario_text": job.scenario_text, "figures": job.figures,
+                    "allow_unstable": job.allow_unstable}
             future = client.submit(run_task, spec, stop.name, isolate, pure=False,
                                    key=f"dualarm-{job.name}-{uuid.uuid4().hex[:8]}")
             futures[future] = job
