@@ -7,7 +7,7 @@ import typing
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, VectorLogSink
 
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.kinematics import rotation_log_batch
@@ -20,6 +20,7 @@ from dualarm_drake.systems.sensing import WristSensing
 from dualarm_drake.systems.sliding_mode import SlidingModeController
 from dualarm_drake.systems.sources import ConstantVector
 from dualarm_drake.systems.trajectory import JointSineTrajectory, ObjectTrajectory
+from dualarm_drake.uncertainty import add_sensor_noise, noise_active, resolve
 
 
 @dc.dataclass
@@ -38,6 +39,16 @@ class DualArmDiagram:
     columns: dict[str, tuple[str, np.ndarray]]
     object_motion: typing.Callable | None = None
     """t -> desired object (p, v, a): ``p_obj_d`` is computed from it, not logged."""
+    scenario: Scenario | None = None
+    """The resolved scenario it was built from (every distribution drawn)."""
+
+    def prepare_context(self, root_context) -> None:
+        """Seeded random state and offset start (uncertainty.py); no-op without them."""
+        from dualarm_drake.uncertainty import set_initial_offset, set_random_state
+
+        if self.scenario is not None:
+            set_random_state(self.diagram, self.scenario, root_context)
+            set_initial_offset(self.station, self.scenario, root_context)
 
     def read_logs(self, context) -> dict[str, np.ndarray]:
         """Every log array, N x k (``t`` is N), from the loggers in ``context``."""
@@ -68,7 +79,10 @@ def orientation_error(quat_wxyz: np.ndarray, R_d: np.ndarray) -> np.ndarray:
 
 
 def make_diagram(scenario: Scenario) -> DualArmDiagram:
-    """Build station, shared model evaluation, sensing, trajectory, impedance, torque law."""
+    """Build station, shared model evaluation, sensing, trajectory, impedance, torque law.
+
+    Distributions in ``scenario`` are drawn first (``uncertainty.resolve``)."""
+    scenario = resolve(scenario)
     if scenario.controller not in CONTROLLERS:
         raise ValueError(
             f"controller: unknown controller '{scenario.controller}' (known: {CONTROLLERS})"
@@ -100,7 +114,10 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     log("plant_state", plant.get_state_output_port(), state_split)
     sensing = None
     if station.object_body is not None:
-        sensing = builder.AddNamedSystem("sensing", WristSensing(station))
+        noisy = noise_active(scenario)
+        sensing = builder.AddNamedSystem("sensing", WristSensing(station, noise_input=noisy))
+        if noisy:
+            add_sensor_noise(builder, scenario, sensing)
         builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)
         builder.Connect(evaluator.model_port, sensing.model)
         log("sensing", sensing.bundle, {"F_A": np.arange(0, 6), "F_B": np.arange(6, 12),
@@ -114,7 +131,23 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         controller, object_motion = _add_tracking_controller(
             builder, scenario, station, model, evaluator, sensing, log
         )
-    builder.Connect(controller.torque, plant.get_actuation_input_port())
+    torque = controller.torque
+    if scenario.control_delay_ticks > 0:
+        # The law's torque reaches the plant whole control periods late (tau is logged as
+        # the law computed it, tau_applied as the plant applies it: its net actuation).
+        # The delay samples at multiples of the period. With P > h the law updates h
+        # before that (its offset P - h), so the sample is fresh and n buffered samples
+        # delay by n ticks; with P = h both update together, the sample is the previous
+        # tick's torque, already one tick late, so n - 1 more (measured in
+        # tests/test_uncertainty.py).
+        ticks = int(scenario.control_delay_ticks)
+        fresh = abs(period - scenario.station.time_step) > 1e-12 * period
+        delay = builder.AddNamedSystem("control_delay", DiscreteTimeDelay(
+            period, ticks if fresh else ticks - 1, plant.num_actuated_dofs()))
+        builder.Connect(torque, delay.get_input_port())
+        torque = delay.get_output_port()
+        log("tau_applied", plant.get_net_actuation_output_port())
+    builder.Connect(torque, plant.get_actuation_input_port())
     log("tau", controller.torque)
     if scenario.disturbance.enabled:
         cfg = scenario.disturbance
@@ -129,7 +162,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     diagram = builder.Build()
     diagram.set_name("dualarm_" + scenario.controller)
     return DualArmDiagram(diagram=diagram, station=station, model=model, loggers=loggers,
-                          columns=columns, object_motion=object_motion)
+                          columns=columns, object_motion=object_motion, scenario=scenario)
 
 
 def _add_tracking_controller(builder, scenario, station, model, evaluator, sensing, log):

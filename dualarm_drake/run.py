@@ -15,6 +15,7 @@ from dualarm_drake.graph import write_graph
 from dualarm_drake.scenario import Scenario, dump_scenario
 from dualarm_drake.simulate import Logs, simulate
 from dualarm_drake.systems.sliding_mode import switching_gains
+from dualarm_drake.uncertainty import resolve
 
 LABELS = {"msmic_tanh": "MSMIC(tanh)", "smic_sgn": "SMIC(sgn)", "ifc": "IFC",
           "gravity_compensation": "gravity compensation"}
@@ -184,6 +185,8 @@ def run_to_folder(
     (sweeps) skips the PNGs and the diagram export, which cost more than a short run.
     """
     output = Path(output)
+    # Distributions drawn here, so scenario.yaml holds the numbers that ran (a replay).
+    scenario = resolve(scenario)
     with io.output_folder(output, force=force) as tmp:
         io.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
         io.save_json(tmp / "versions.json", io.provenance())

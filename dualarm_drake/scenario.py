@@ -11,6 +11,7 @@ import typing
 from pathlib import Path
 
 import yaml
+from pydrake.common import schema as _schema
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from dualarm_drake import iiwa_params as P
@@ -21,6 +22,20 @@ CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
 
 class ScenarioError(ValueError):
     """A scenario that cannot be run; the message names the file and the field."""
+
+
+Scalar = typing.Union[  # noqa: UP007 (Drake's yaml_load_typed reads typing.Union)
+    float, _schema.Deterministic, _schema.Gaussian, _schema.Uniform, _schema.UniformDiscrete
+]
+"""A number or one of Drake's scalar distributions (``!Uniform {min, max}``, ``!Gaussian
+{mean, stddev}``, ``!UniformDiscrete {values}``, ``!Deterministic {value}``), drawn with the
+scenario's ``random_seed`` (uncertainty.py) before anything is built."""
+
+Vector = typing.Union[  # noqa: UP007
+    list[float], _schema.DeterministicVectorX, _schema.GaussianVectorX, _schema.UniformVectorX
+]
+"""A list of numbers or one of Drake's vector distributions (``!UniformVector {min, max}``,
+``!GaussianVector {mean, stddev}``, ``!DeterministicVector {value}``)."""
 
 
 def _list(values) -> typing.Callable[[], list[float]]:
@@ -49,9 +64,9 @@ class StationConfig:
 class ModelErrorConfig:
     """How the controller's model differs from the plant (the paper's Phi, eq. 10)."""
 
-    payload_scale: float = 1.0
+    payload_scale: Scalar = 1.0
     """Scale on the object mass/inertia the controller's model carries (0: unknown load)."""
-    link_mass_scale: float = 1.0
+    link_mass_scale: Scalar = 1.0
     """Scale on every link's mass and rotational inertia in the controller's model."""
 
 
@@ -132,9 +147,42 @@ class DisturbanceConfig:
 
     enabled: bool = False
     arm: str = "iiwa_a"
-    amplitude: float = 10.0
-    omega: float = 1.0
-    direction: list[float] = dc.field(default_factory=lambda: [0.0, 0.0, 1.0])
+    amplitude: Scalar = 10.0
+    """[N]; may be a distribution (drawn once per run)."""
+    omega: Scalar = 1.0
+    """[rad/s] (frequency omega / 2 pi); may be a distribution."""
+    direction: Vector = dc.field(default_factory=lambda: [0.0, 0.0, 1.0])
+    """World direction (normalised); may be a vector distribution."""
+
+
+@dc.dataclass
+class SensorNoiseConfig:
+    """Wrist force/torque sensor errors, added to each sensor's reading in its own frame.
+
+    Order per arm [fx, fy, fz, mx, my, mz] [N, N m], arm A then arm B. All zero (the
+    default) adds nothing to the diagram.
+    """
+
+    stddev: Vector = dc.field(default_factory=_rep(0.0, 12))
+    """White noise: a fresh Gaussian sample per axis every control period, held for that
+    period (Drake's RandomSource, seeded from ``random_seed``)."""
+    bias: Vector = dc.field(default_factory=_rep(0.0, 12))
+    """Constant offset per axis (a distribution draws one per run)."""
+
+
+@dc.dataclass
+class InitialOffsetConfig:
+    """The arms start away from q_start (the references still start at q_start).
+
+    ``q_a`` is added to arm A's start; arm B starts at ``q_start_b + q_b`` moved by inverse
+    kinematics so both tools keep their grasp of the cube (the welds hold at t = 0), and the
+    cube starts where arm A's tool carries it.
+    """
+
+    q_a: Vector = dc.field(default_factory=_rep(0.0, 7))
+    """Arm A joint offsets [rad] (joints 1..7)."""
+    q_b: Vector = dc.field(default_factory=_rep(0.0, 7))
+    """Arm B joint offsets [rad] before the grasp is restored."""
 
 
 @dc.dataclass
@@ -164,9 +212,9 @@ class GuardConfig:
 class Scenario:
     """Everything one simulation needs.
 
-    Runs are deterministic: nothing here or in the simulation draws random numbers, so the
-    same scenario (and the same versions.json) gives a bit-identical log.npz; there is no
-    seed to set.
+    Runs are deterministic: the same scenario (and the same versions.json) gives a
+    bit-identical log.npz. Random quantities (distributions in the fields typed ``Scalar`` /
+    ``Vector``, the sensor noise) are drawn from ``random_seed`` only (uncertainty.py).
     """
 
     station: StationConfig = dc.field(default_factory=StationConfig)
@@ -181,6 +229,52 @@ class Scenario:
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
     disturbance: DisturbanceConfig = dc.field(default_factory=DisturbanceConfig)
     guards: GuardConfig = dc.field(default_factory=GuardConfig)
+    random_seed: int = 0
+    """Seed of every random draw (distributions, sensor noise), as in Drake's hardware_sim."""
+    sensor_noise: SensorNoiseConfig = dc.field(default_factory=SensorNoiseConfig)
+    control_delay_ticks: int = 0
+    """Whole control periods between the torque law and the plant (Drake DiscreteTimeDelay
+    on the torque; 0: none)."""
+    initial_offset: InitialOffsetConfig = dc.field(default_factory=InitialOffsetConfig)
+
+
+class Tagged(dict):
+    """A YAML mapping with a type tag (``!Uniform {min: 0, max: 1}``), for the key checks that
+    run before Drake parses the text."""
+
+    def __init__(self, tag: str, value: dict) -> None:
+        super().__init__(value)
+        self.tag = tag
+
+
+class _TagLoader(yaml.SafeLoader):
+    pass
+
+
+class _TagDumper(yaml.SafeDumper):
+    pass
+
+
+def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> Tagged:
+    if not isinstance(node, yaml.MappingNode):
+        raise yaml.constructor.ConstructorError(
+            None, None, f"!{suffix} must be a mapping", node.start_mark)
+    return Tagged(suffix, loader.construct_mapping(node, deep=True))
+
+
+_TagLoader.add_multi_constructor("!", _construct_tagged)
+_TagDumper.add_representer(
+    Tagged, lambda dumper, data: dumper.represent_mapping("!" + data.tag, dict(data)))
+
+
+def yaml_load_tagged(text: str):
+    """``yaml.safe_load`` that keeps ``!Tag {...}`` mappings as ``Tagged`` dicts."""
+    return yaml.load(text, Loader=_TagLoader)  # noqa: S506 (a SafeLoader subclass)
+
+
+def yaml_dump_tagged(data) -> str:
+    """``yaml.safe_dump`` that writes ``Tagged`` dicts back with their tag."""
+    return yaml.dump(data, Dumper=_TagDumper)
 
 
 def _yaml_error(label: str, err: yaml.YAMLError) -> ScenarioError:
@@ -229,7 +323,7 @@ def load_scenario(
     file_label = "--scenario_text"
     for label, text, child in sources:
         try:
-            root = yaml.safe_load(text)
+            root = yaml_load_tagged(text)
         except yaml.YAMLError as err:
             raise _yaml_error(label, err) from err
         if root is None:
@@ -239,7 +333,7 @@ def load_scenario(
                 names = ", ".join(sorted(root)) if isinstance(root, dict) else "none"
                 raise ScenarioError(f"{label}: no scenario named '{child}' (has: {names})")
             root = root[child]
-            text = yaml.safe_dump({child: root})
+            text = yaml_dump_tagged({child: root})
             label = file_label = f"{label}[{child}]"
         if not isinstance(root, dict):
             raise ScenarioError(f"{label}: a scenario must be a mapping of keys, got {root!r}")

@@ -116,8 +116,10 @@ def simulate(
     if validate:
         validate_scenario(scenario, "scenario")
     built = make_diagram(scenario)
+    scenario = built.scenario  # every distribution drawn (uncertainty.resolve)
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
+    built.prepare_context(context)  # seeded noise, offset start (uncertainty.py)
     monitor = StopWatch(GuardMonitor(built, scenario, context), should_stop, built.diagram)
     simulator.set_monitor(monitor)
     start = time.perf_counter()

@@ -68,9 +68,16 @@ def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
     returns one (``load_scenario`` uses that to blame ``--scenario_text`` for overrides).
     ``reach=False`` skips the inverse-kinematics workspace check.
     """
+    from dualarm_drake.uncertainty import resolve
+
     where = source if callable(source) else (lambda _path, s=source: s)
     check = _Checker(where)
     check.types(scenario, Scenario, "")
+    # The numbers that will run: distributions drawn with the scenario's random_seed.
+    try:
+        scenario = resolve(scenario)
+    except ScenarioError as err:
+        raise ScenarioError(f"{where(str(err).split(':')[0])}: {err}") from err
     _check_values(scenario, check)
     if reach:
         _check_reach(scenario, check)
@@ -110,7 +117,9 @@ class _Checker:
             return
         path = path.rstrip(".")
         origin = typing.get_origin(hint)
-        if origin is list:
+        if origin is typing.Union:
+            self.union(value, hint, path)
+        elif origin is list:
             if isinstance(value, (str, bytes, dict)) or not isinstance(
                 value, (Sequence, np.ndarray)
             ):
@@ -130,6 +139,22 @@ class _Checker:
         elif hint is str:
             if not isinstance(value, str):
                 self.fail(path, f"must be a string, got {_show(value)}")
+
+    def union(self, value, hint, path: str) -> None:
+        """A number/list (the Union's first member) or a Drake distribution (scenario.Scalar,
+        scenario.Vector): a tagged YAML mapping ``!Uniform {...}`` or a parsed schema object."""
+        from dualarm_drake.scenario import Tagged
+
+        plain, *distributions = typing.get_args(hint)
+        if isinstance(value, tuple(distributions)):
+            return
+        names = [d.__name__.split("\U0001d4e3")[0] for d in distributions]  # drop 𝓣..𝓤
+        if isinstance(value, Tagged):
+            if value.tag not in names:
+                self.fail(path, f"unknown distribution !{value.tag} (known here: "
+                          f"{', '.join('!' + n for n in names)})")
+            return
+        self.types(value, plain, path)
 
     # ---------------------------------------------------------------- values
 
@@ -300,6 +325,20 @@ def _check_values(s: Scenario, c: _Checker) -> None:
                "enabled, got [0, 0, 0]", blame=("disturbance.enabled",))
     c.finite("disturbance.amplitude", d.amplitude)
     c.finite("disturbance.omega", d.omega)
+
+    noise = s.sensor_noise
+    sensor_axes = tuple(f"{arm}.{ax}" for arm in "AB"
+                        for ax in ("fx", "fy", "fz", "mx", "my", "mz"))
+    std = c.vector("sensor_noise.stddev", noise.stddev, 12,
+                   " (arm A fx fy fz mx my mz, then arm B)")
+    c.entries("sensor_noise.stddev", std, sensor_axes, False, "")
+    c.vector("sensor_noise.bias", noise.bias, 12, " (arm A fx fy fz mx my mz, then arm B)")
+    if s.control_delay_ticks < 0:
+        c.fail("control_delay_ticks", f"must be >= 0, got {s.control_delay_ticks}")
+    if not 0 <= s.random_seed < 2**32:
+        c.fail("random_seed", f"must be in 0..{2**32 - 1}, got {s.random_seed}")
+    c.vector("initial_offset.q_a", s.initial_offset.q_a, 7, " (joints 1..7) [rad]")
+    c.vector("initial_offset.q_b", s.initial_offset.q_b, 7, " (joints 1..7) [rad]")
 
     g = s.guards
     c.positive("guards.max_object_error_m", g.max_object_error_m)

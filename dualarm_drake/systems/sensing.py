@@ -23,7 +23,8 @@ class WristSensing(LeafSystem):
     computation per tick.
     """
 
-    def __init__(self, station: Station, tool_mass: float | None = None) -> None:
+    def __init__(self, station: Station, tool_mass: float | None = None,
+                 noise_input: bool = False) -> None:
         super().__init__()
         self._joints = [station.sensor_joint_index[a] for a in ARMS]
         # The tool body's mass from the model (the sensor reads its weight too).
@@ -43,13 +44,21 @@ class WristSensing(LeafSystem):
             "reaction_forces", Value([SpatialForce()] * plant.num_joints())
         )
         self.model = self.DeclareAbstractInputPort("model", Value(ModelEval.__new__(ModelEval)))
+        tickets = {
+            self.input_port_ticket(self.reaction_forces.get_index()),
+            self.input_port_ticket(self.model.get_index()),
+        }
+        # Optional sensor error (uncertainty.py): 12 = per arm [f; n] in the sensor (tool)
+        # frame, added to the reading before anything is computed from it. Declared only
+        # when asked for, so the noiseless diagram is exactly the one without the feature.
+        self.wrench_noise = None
+        if noise_input:
+            self.wrench_noise = self.DeclareVectorInputPort("wrench_noise", 12)
+            tickets.add(self.input_port_ticket(self.wrench_noise.get_index()))
         self._bundle = self.DeclareCacheEntry(
             "sensed wrenches",
             ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(27)), calc=self._calc),
-            {
-                self.input_port_ticket(self.reaction_forces.get_index()),
-                self.input_port_ticket(self.model.get_index()),
-            },
+            tickets,
         )
         self.bundle = self.DeclareVectorOutputPort(
             "bundle", 27, self._slicer(0, 27), {self._bundle.ticket()}
@@ -73,6 +82,10 @@ class WristSensing(LeafSystem):
         forces = self.reaction_forces.Eval(context)
         ja, jb = self._joints
         reaction = np.concatenate([forces[ja].get_coeffs(), forces[jb].get_coeffs()])
+        if self.wrench_noise is not None:
+            # Drake's coefficients are [n; f] per arm; the noise port is [f; n].
+            noise = self.wrench_noise.Eval(context).reshape(2, 2, 3)[:, ::-1].ravel()
+            reaction = reaction + noise
         p_o = (ev.p + (ev.R @ self._p_TO[:, :, None])[:, :, 0]).mean(axis=0)
         _, _, F_e = grasp.sensed_wrenches(
             reaction, ev.R, ev.p, p_o, self._tool_mass, self._gravity
