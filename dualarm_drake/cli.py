@@ -1,4 +1,4 @@
-"""The ``dualarm`` command: run | graph | reproduce | sweep | bench."""
+"""The ``dualarm`` command: run | graph | reproduce | sweep | study | bench."""
 
 from __future__ import annotations
 
@@ -95,6 +95,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0 if not failed else 3
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    """One study of diagrams/studies.yaml (studies.py): runs, table.csv, figures."""
+    from dualarm_drake.studies import run_study
+
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers: must be 1 or more, got {args.workers}")
+    output = args.output or Path("results") / "studies" / args.name
+    summary = run_study(args.name, output, studies_file=args.file, samples=args.samples,
+                        seed=args.seed, scenario_text=args.scenario_text,
+                        workers=args.workers, scheduler=args.scheduler, force=args.force)
+    print(f"wrote {output / 'table.csv'}, {output / 'summary.md'} "
+          f"({summary['runs']} runs, {summary['complete']} complete, "
+          f"{summary['wall_time_s']:.0f} s)")
+    # A study's runs may stop early by design (unstable gains): that is its result, not a
+    # failure of the command; runs that raised are.
+    return 0 if summary.get("failed", 0) == 0 else 3
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """The benchmark suite (scripts/bench.py)."""
     import runpy
@@ -135,6 +153,18 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--figures", action="store_true", help="also draw every run's figures")
     sw.add_argument("--force", action="store_true", help="replace an existing output folder")
     sw.set_defaults(func=cmd_sweep)
+    st = sub.add_parser("study", help="a study beyond the paper (diagrams/studies.yaml)")
+    st.add_argument("name", help="pareto, robustness, sensitivity, ... (a key of --file)")
+    st.add_argument("--file", type=Path, default=DIAGRAMS_DIR / "studies.yaml")
+    st.add_argument("--samples", type=int, help="Monte Carlo draws per controller")
+    st.add_argument("--seed", type=int, help="Monte Carlo seed (sample i uses seed + i)")
+    st.add_argument("--scenario_text", default="{}",
+                    help="YAML overrides for every run, e.g. '{duration: 1.0}'")
+    st.add_argument("--workers", type=int, help="local worker processes (default: cores)")
+    st.add_argument("--scheduler", help="address of a running Dask scheduler")
+    st.add_argument("--output", type=Path, help="default results/studies/NAME")
+    st.add_argument("--force", action="store_true", help="rerun runs already finished")
+    st.set_defaults(func=cmd_study)
     bench = sub.add_parser("bench", help="benchmarks (scripts/bench.py), writes bench.json")
     bench.add_argument("bench_args", nargs=argparse.REMAINDER,
                        help="arguments for scripts/bench.py (--quick, --output, ...)")

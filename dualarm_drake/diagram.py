@@ -118,6 +118,12 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         sensing = builder.AddNamedSystem("sensing", WristSensing(station, noise_input=noisy))
         if noisy:
             add_sensor_noise(builder, scenario, sensing)
+            # The squeeze the welds really carry (what the controller would read from a
+            # perfect sensor), logged as F_eI_true so the metrics judge the force, not noise.
+            truth = builder.AddNamedSystem("sensing_true", WristSensing(station))
+            builder.Connect(plant.get_reaction_forces_output_port(), truth.reaction_forces)
+            builder.Connect(evaluator.model_port, truth.model)
+            log("sensing_true", truth.F_eI, {"F_eI_true": np.arange(12)})
         builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)
         builder.Connect(evaluator.model_port, sensing.model)
         log("sensing", sensing.bundle, {"F_A": np.arange(0, 6), "F_B": np.arange(6, 12),

@@ -73,6 +73,10 @@ def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None
             # Shortened runs (tests, --scenario_text) keep windows inside the log.
             out.update(metrics.circle_metrics(logs.arrays, after=min(0.5, 0.5 * end),
                                               transient=min(0.2, 0.25 * end)))
+            if "F_eI_true" in logs:  # a noisy sensor: score the true squeeze too
+                true = dict(logs.arrays, F_eI=logs["F_eI_true"])
+                out.update({f"true_{k}": v
+                            for k, v in metrics.internal_force_metrics(true).items()})
         elif kind == "disturbance":
             after = min(2.5, 0.5 * end)
             out.update(metrics.disturbance_metrics(
