@@ -62,7 +62,7 @@ sensitivity:
     (5, 100 kg, 100 N s/m), and a K_eId x M_m map. Base: MSMIC(tanh) without the J^T F_eId
     feed-forward, so the squeeze comes from the impedance loop alone (with the feed-forward
     the force is at its target from the first ticks whatever these gains are). Stable: the
-    run completes and the squeeze settles inside +-5 %.
+    run completes (no guard trips) and ends with the squeeze within 50 % of 15 N; the settling time is the first time after which it stays inside +-5 %.
   scenario_file: circle_transport.yaml
   scenario_name: msmic_tanh_no_ff
   scenario_text: "{duration: 3.0}"

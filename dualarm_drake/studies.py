@@ -541,9 +541,16 @@ def analyze_monte_carlo(study: StudyConfig, rows: list[dict], folder: Path) -> d
     return {"headline": headline, "figures": ["robustness_cdf.png"]}
 
 
+STABLE_FORCE_ERROR = 0.5
+"""A sensitivity run is stable when it completes (no guard: an unstable squeeze loop trips
+the 200 N internal-force guard within tens of ms) and ends with its squeeze within this
+fraction of the target (a slow loop that has not settled yet is still stable)."""
+
+
 def _stable(row: dict) -> bool:
-    """A sensitivity run is stable when it completes and its squeeze settles."""
-    return completed(row) and math.isfinite(force_settling(row["metrics"]))
+    m = row["metrics"]
+    final, target = _num(m.get("fI_final_N")), _num(m.get("fI_target_N"))
+    return completed(row) and abs(final - target) <= STABLE_FORCE_ERROR * abs(target)
 
 
 def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,

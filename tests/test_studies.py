@@ -1,0 +1,162 @@
+"""Studies (studies.py, ``dualarm study``): the study file, each kind end to end on two short
+runs, and the replay of a drawn Monte Carlo row with ``dualarm run``."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualarm_drake import cli
+from dualarm_drake.scenario import ScenarioError, load_scenario
+from dualarm_drake.studies import STUDIES_FILE, load_study, pareto_front, plan
+
+ROOT = Path(__file__).resolve().parents[1]
+CIRCLE = ROOT / "diagrams" / "circle_transport.yaml"
+
+MINI = f"""
+pareto2:
+  kind: pareto
+  scenario_file: {CIRCLE}
+  scenario_text: "{{duration: 0.3}}"
+  controllers: [smic_sgn, msmic_tanh]
+  switching_gain: [5]
+  epsilon: [10]
+  smic_switching_gain: [5]
+mc2:
+  kind: monte_carlo
+  scenario_file: {CIRCLE}
+  controllers: [msmic_tanh]
+  samples: 2
+  seed: 11
+  success: {{force_after_s: 0.1}}
+  scenario_text: |
+    duration: 0.25
+    model_error: {{payload_scale: !Uniform {{min: 0.7, max: 1.3}}}}
+    sensor_noise:
+      stddev: [0.3, 0.3, 0.3, 0.015, 0.015, 0.015, 0.3, 0.3, 0.3, 0.015, 0.015, 0.015]
+    control_delay_ticks: 1
+sens2:
+  kind: sensitivity
+  scenario_file: {CIRCLE}
+  scenario_name: msmic_tanh_no_ff
+  scenario_text: "{{duration: 0.3}}"
+  map_K_eId: [5]
+  map_M_m: [20, 100]
+"""
+
+
+@pytest.fixture(scope="module")
+def mini(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("studies") / "studies.yaml"
+    path.write_text(MINI)
+    return path
+
+
+def test_the_shipped_studies_load_and_have_the_issue_sizes():
+    pareto = load_study("pareto")
+    assert len(pareto.switching_gain) >= 5 and len(pareto.epsilon) >= 4
+    assert len(pareto.smic_switching_gain) >= 20
+    robust = load_study("robustness")
+    assert robust.samples >= 200 and set(robust.controllers) == {"msmic_tanh", "smic_sgn", "ifc"}
+    runs = plan(robust, samples=2)  # every draw validated; 2 per controller here
+    assert len(runs) == 6
+    s = load_scenario(None, None, runs[0].scenario_text)
+    assert s.control_delay_ticks == 1 and 0.7 <= s.model_error.payload_scale <= 1.3
+    assert 0.8 <= s.model_error.link_mass_scale <= 1.2
+    sens = plan(load_study("sensitivity"))
+    assert {r.params["group"] for r in sens} == {"K_eId", "M_m", "B_m", "map"}
+    # Only the squeeze axis (y of both arms) is varied.
+    r = next(r for r in sens if r.params["group"] == "M_m" and r.params["M_m"] == 20)
+    M_m = load_scenario(None, None, r.scenario_text).impedance.M_m
+    assert M_m[1] == M_m[7] == 20 and M_m[0] == 1
+
+
+def test_bad_study_input_names_the_field(tmp_path):
+    bad = tmp_path / "s.yaml"
+    bad.write_text("x: {kind: pareto, swiching_gain: [1]}\ny: {kind: lottery}\n")
+    with pytest.raises(ScenarioError, match=r"\[x\]: swiching_gain: unknown key"):
+        load_study("x", bad)
+    with pytest.raises(ScenarioError, match=r"\[y\]: kind: unknown kind 'lottery'"):
+        load_study("y", bad)
+    with pytest.raises(ScenarioError, match="no study named 'z'"):
+        load_study("z", bad)
+    assert cli.main(["study", "pareto", "--samples", "3", "--output",
+                     str(tmp_path / "out")]) == 2  # --samples is for Monte Carlo only
+    assert not (tmp_path / "out").exists()
+
+
+def test_pareto_front_is_the_non_dominated_set():
+    pts = np.array([[1.0, 5.0], [2.0, 2.0], [3.0, 3.0], [4.0, 1.0], [np.nan, 0.0]])
+    assert list(pareto_front(pts)) == [0, 1, 3]
+
+
+def _rows(folder: Path) -> list[dict]:
+    with open(folder / "table.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_pareto_study_end_to_end(mini, tmp_path):
+    out = tmp_path / "pareto"
+    assert cli.main(["study", "pareto2", "--file", str(mini), "--output", str(out),
+                     "--workers", "1"]) == 0
+    rows = _rows(out)
+    assert [r["controller"] for r in rows] == ["smic_sgn", "msmic_tanh"]
+    assert (out / "pareto.png").stat().st_size > 10_000
+    by = {r["controller"]: r for r in rows}
+    # The paper's claim at its own gains: sgn chatters, tanh does not.
+    assert float(by["smic_sgn"]["m.dtau_max_Nm_max"]) > 100 * float(
+        by["msmic_tanh"]["m.dtau_max_Nm_max"])
+    assert "| SMIC(sgn) |" in (out / "summary.md").read_text()
+
+
+def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
+    out = tmp_path / "mc"
+    assert cli.main(["study", "mc2", "--file", str(mini), "--output", str(out),
+                     "--workers", "1"]) == 0
+    rows = _rows(out)
+    assert [int(r["random_seed"]) for r in rows] == [11, 12]
+    drawn = [float(r["drawn.model_error.payload_scale"]) for r in rows]
+    assert all(0.7 <= x <= 1.3 for x in drawn) and drawn[0] != drawn[1]
+    assert (out / "robustness_cdf.png").stat().st_size > 10_000
+    study = json.loads((out / "study.json").read_text())
+    assert study["headline"][0]["runs"] == 2
+    # The run folder's scenario.yaml is the drawn scenario, numbers only: `dualarm run` on it
+    # reproduces the row's metrics (the noise too: it is a function of random_seed).
+    folder = out / "runs" / rows[1]["name"]
+    text = (folder / "scenario.yaml").read_text()
+    assert "!" not in text and "random_seed: 12" in text
+    replay = tmp_path / "replay"
+    assert cli.main(["run", "--scenario_text", text, "--output", str(replay)]) == 0
+    a = json.loads((folder / "metrics.json").read_text())
+    b = json.loads((replay / "metrics.json").read_text())
+    for m in (a, b):
+        m.pop("wall_time_s")
+    assert a == b
+    assert float(rows[1]["m.pos_err_rms_m"]) == pytest.approx(b["pos_err_rms_m"], rel=1e-12)
+    assert "true_fI_settling_time_s" in b  # scored on the true squeeze under sensor noise
+    # Same seed, same draws: planning again gives the same resolved scenarios, which run
+    # bit for bit the same (the replay above), so the same rows.
+    again = plan(load_study("mc2", mini))
+    assert [r.scenario_text for r in again] == [
+        (out / "runs" / r["name"] / "scenario.yaml").read_text() for r in rows]
+
+
+def test_sensitivity_study_end_to_end_finds_the_boundary(mini, tmp_path):
+    out = tmp_path / "sens"
+    assert cli.main(["study", "sens2", "--file", str(mini), "--output", str(out),
+                     "--workers", "1"]) == 0
+    study = json.loads((out / "study.json").read_text())
+    (row,) = study["headline"]
+    # M_m = 20 < K_eId m = 5 x 9.5 kg diverges; M_m = 100 above it is stable.
+    assert 9.0 < study["task_space_mass_kg"]["held"] < 10.0
+    assert row["largest unstable M_m"] == "20" and row["smallest stable M_m above it"] == "100"
+    assert row["agrees"] == "yes"
+    assert (out / "sensitivity_map.png").stat().st_size > 10_000
+
+
+def test_studies_file_is_the_default():
+    assert STUDIES_FILE == ROOT / "diagrams" / "studies.yaml"
