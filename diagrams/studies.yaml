@@ -4,10 +4,12 @@
 #   dualarm study sensitivity
 # `make studies` runs all three into results/studies/.
 #
-# Duration: every study runs the first 3 s of the paper's 10 s circle (trajectory period
-# unchanged, so the motion is the paper's, only shorter), not the whole circle: 3 s covers the
-# squeeze settling, the switching behaviour and a third of the path at up to 70 % of its peak
-# speed, and makes the ~780 runs of the three studies affordable on a 2-core machine. Give
+# Duration: every study runs the first 2 s of the paper's 10 s circle (trajectory period
+# unchanged: the paper's motion, cut short), not the whole circle, so that the ~720 runs of
+# the three studies fit on a shared 2-core machine. 2 s holds the squeeze transient and its
+# settling, the switching behaviour from the first ticks, and the static effect of a wrong
+# model (a wrong payload sags the cube at once); it is the circle's slow start (speed up to
+# 40 % of its peak), so path errors are smaller than over the whole circle. Give
 # `--scenario_text '{duration: 10.0}'` for whole circles.
 
 pareto:
@@ -19,7 +21,7 @@ pareto:
     of k over the same range.
   scenario_file: circle_transport.yaml
   scenario_name: msmic_tanh
-  scenario_text: "{duration: 3.0}"
+  scenario_text: "{duration: 2.0}"
   controllers: [smic_sgn, msmic_tanh]
   switching_gain: [1, 2, 5, 10, 20]
   epsilon: [2, 5, 10, 30]
@@ -41,7 +43,7 @@ robustness:
   samples: 200
   seed: 1
   scenario_text: |
-    duration: 3.0
+    duration: 2.0
     model_error:
       payload_scale: !Uniform {min: 0.7, max: 1.3}
       link_mass_scale: !Uniform {min: 0.8, max: 1.2}
@@ -65,7 +67,7 @@ sensitivity:
     run completes (no guard trips) and ends with the squeeze within 50 % of 15 N; the settling time is the first time after which it stays inside +-5 %.
   scenario_file: circle_transport.yaml
   scenario_name: msmic_tanh_no_ff
-  scenario_text: "{duration: 3.0}"
+  scenario_text: "{duration: 2.0}"
   nominal: [5.0, 100.0, 100.0]
   K_eId: [1, 2, 5, 8, 10, 12, 15]
   M_m: [20, 30, 40, 45, 50, 60, 100, 200, 400]

@@ -105,6 +105,11 @@ def cmd_study(args: argparse.Namespace) -> int:
     summary = run_study(args.name, output, studies_file=args.file, samples=args.samples,
                         seed=args.seed, scenario_text=args.scenario_text,
                         workers=args.workers, scheduler=args.scheduler, force=args.force)
+    if args.docs is not None:
+        from dualarm_drake.studies import copy_to_docs
+
+        for path in copy_to_docs(output, args.docs):
+            print(f"wrote {path}")
     print(f"wrote {output / 'table.csv'}, {output / 'summary.md'} "
           f"({summary['runs']} runs, {summary['complete']} complete, "
           f"{summary['wall_time_s']:.0f} s)")
@@ -164,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--scheduler", help="address of a running Dask scheduler")
     st.add_argument("--output", type=Path, help="default results/studies/NAME")
     st.add_argument("--force", action="store_true", help="rerun runs already finished")
+    st.add_argument("--docs", type=Path, help="also copy the summary and figures here")
     st.set_defaults(func=cmd_study)
     bench = sub.add_parser("bench", help="benchmarks (scripts/bench.py), writes bench.json")
     bench.add_argument("bench_args", nargs=argparse.REMAINDER,

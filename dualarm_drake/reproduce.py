@@ -193,6 +193,16 @@ def disturbance_figure(logs: dict[str, dict], path: Path) -> None:
     plotting.save(fig, path)
 
 
+def beyond_the_paper(docs: bool) -> str:
+    """The studies' section (studies.py), from what `make studies` left under docs/."""
+    from dualarm_drake.studies import beyond_the_paper_section
+
+    text = beyond_the_paper_section(DIAGRAMS.parent / "docs")
+    if not docs:  # RESULTS.md in the output folder: point at the docs/ copies
+        text = text.replace("](study_", "](../../docs/study_")
+    return text
+
+
 def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, command: str,
                      docs: bool = False) -> str:
     """RESULTS.md text: claims, figures, parameters, command and versions.
@@ -212,6 +222,7 @@ def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, comm
     lines += ["", "## Figures", ""]
     for caption, rel, copy in FIGURES:
         lines += [f"**{caption}**", "", f"![{caption}]({copy if docs else rel})", ""]
+    lines += [beyond_the_paper(docs)]
     lines += ["## Scenarios", ""]
     for job in jobs:
         lines += [f"### {job.name}", "", "```yaml", dump_scenario(job.scenario).rstrip(), "```",

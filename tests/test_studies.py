@@ -160,3 +160,28 @@ def test_sensitivity_study_end_to_end_finds_the_boundary(mini, tmp_path):
 
 def test_studies_file_is_the_default():
     assert STUDIES_FILE == ROOT / "diagrams" / "studies.yaml"
+
+
+def test_committed_study_docs_are_complete():
+    """docs/study_*: what `make studies` copies there (the README's plots), consistent."""
+    from dualarm_drake.studies import DOC_STUDIES, beyond_the_paper_section
+
+    docs = ROOT / "docs"
+    for name in DOC_STUDIES:
+        summary = json.loads((docs / f"study_{name}.json").read_text())
+        assert summary["study"] == name and summary["headline"]
+        for fig in summary["figures"]:
+            assert (docs / fig).stat().st_size > 10_000, fig
+    section = beyond_the_paper_section(docs)
+    assert section.startswith("## Beyond the paper")
+    assert all(f"### {name}" in section for name in DOC_STUDIES)
+
+
+@pytest.mark.experiment
+def test_committed_pareto_study_is_current(tmp_path):
+    """docs/study_pareto.json equals a fresh `dualarm study pareto` (runs are deterministic)."""
+    committed = json.loads((ROOT / "docs" / "study_pareto.json").read_text())
+    out = tmp_path / "pareto"
+    assert cli.main(["study", "pareto", "--output", str(out)]) == 0
+    fresh = json.loads((out / "study.json").read_text())
+    assert fresh["headline"] == committed["headline"], "docs/ is stale: run make studies"
