@@ -147,7 +147,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         # tick's torque, already one tick late, so n - 1 more (measured in
         # tests/test_uncertainty.py).
         ticks = int(scenario.control_delay_ticks)
-        fresh = abs(period - scenario.station.time_step) > 1e-12 * period
+        fresh = abs(period - scenario.station.plant_config.time_step) > 1e-12 * period
         delay = builder.AddNamedSystem("control_delay", DiscreteTimeDelay(
             period, ticks if fresh else ticks - 1, plant.num_actuated_dofs()))
         builder.Connect(torque, delay.get_input_port())
@@ -180,7 +180,7 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     # Drake steps the discrete plant before the controllers' updates at the same time, so a
     # controller tick at t sees the plant state of t + time_step (tests/test_timing.py):
     # the targets it tracks are those of that time, and its torque has no delay.
-    lookahead = scenario.station.time_step
+    lookahead = scenario.station.plant_config.time_step
     # Ticks at k P + (P - h) see the state of (k + 1) P, which is when the loggers (period P,
     # offset 0) sample: every logged state is paired with the values computed from it, for
     # any control period P that is a multiple of the plant step h.
