@@ -21,6 +21,8 @@ def graph_targets() -> list[tuple[Path, str, Path]]:
     """(scenario file, scenario name, output stem) of every committed diagram."""
     out = []
     for path in sorted(DIAGRAMS.glob("*.yaml")):
+        if path.name == "studies.yaml":
+            continue  # study definitions (dualarm study), not scenarios
         names = list(yaml.safe_load(path.read_text()))
         out.append((path, names[0], DIAGRAMS / path.stem))
     return out
