@@ -326,15 +326,29 @@ def _shim_run_many(jobs, output, *, scheduler=None, workers=None, force=False, p
 
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
+
+    def done(j) -> bool:  # resumable like the runner: the same scenario already finished
+        folder = output / j.name
+        return not force and (folder / "metrics.json").exists() and (
+            folder / "scenario.yaml").read_text() == j.scenario_text
+
+    todo = [j for j in jobs if not done(j)]
     pj = [PJob(j.name, load_scenario(None, None, j.scenario_text), output / j.name,
-               figures=False) for j in jobs]
-    results = run_jobs(pj, workers=2 if workers is None else workers,
-                       progress=None if not progress else __import__(
-                           "dualarm_drake.parallel").parallel.default_progress)
-    return [{"name": r.name, **j.params,
-             "status": "failed" if r.error else (
-                 "complete" if (r.metrics or {}).get("complete") else "stopped"),
-             "message": r.error or ""} for j, r in zip(jobs, results, strict=True)]
+               figures=False) for j in todo]
+    results = {r.name: r for r in run_jobs(
+        pj, workers=2 if workers is None else workers,
+        progress=None if not progress else __import__(
+            "dualarm_drake.parallel").parallel.default_progress)}
+    rows = []
+    for j in jobs:
+        r = results.get(j.name)
+        m = r.metrics if r is not None else json.loads(
+            (output / j.name / "metrics.json").read_text())
+        error = r.error if r is not None else None
+        rows.append({"name": j.name, **j.params, "message": error or "",
+                     "status": "failed" if error else (
+                         "complete" if (m or {}).get("complete") else "stopped")})
+    return rows
 
 
 # --------------------------------------------------------------------------- analysis
@@ -441,6 +455,7 @@ def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path) -> dict:
             ax.set_ylabel(label)
             ax.set_xscale("log")
             ax.set_yscale("log")
+            ax.xaxis.set_minor_formatter(plotting.matplotlib.ticker.NullFormatter())
             ax.grid(alpha=0.3, which="both")
         for r in mine:
             m = r["metrics"]
