@@ -185,3 +185,12 @@ def test_committed_pareto_study_is_current(tmp_path):
     assert cli.main(["study", "pareto", "--output", str(out)]) == 0
     fresh = json.loads((out / "study.json").read_text())
     assert fresh["headline"] == committed["headline"], "docs/ is stale: run make studies"
+
+
+def test_results_md_gets_the_beyond_the_paper_section():
+    from dualarm_drake.reproduce import write_results_md
+
+    text = write_results_md([], [], 0.0, "make figures", docs=True)
+    assert "## Beyond the paper" in text and "](study_pareto_pareto.png)" in text
+    # The output folder's RESULTS.md points at the docs/ copies.
+    assert "](../../docs/study_pareto_pareto.png)" in write_results_md([], [], 0.0, "x")
