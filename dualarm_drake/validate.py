@@ -43,7 +43,13 @@ import numpy as np
 from dualarm_drake import iiwa_params as P
 from dualarm_drake.iiwa_params import ARMS, JOINT_NAMES
 from dualarm_drake.kinematics import rotation_log
-from dualarm_drake.scenario import CONTROLLERS, RENAMED_KEYS, Scenario, ScenarioError
+from dualarm_drake.scenario import (
+    CONTROLLERS,
+    MODEL_BACKENDS,
+    RENAMED_KEYS,
+    Scenario,
+    ScenarioError,
+)
 
 TRAJECTORY_KINDS = ("circle", "hold", "joint_sine")
 JOINT_SINE_OFFSETS = ("q_start", "zero")
@@ -261,6 +267,7 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     """Dimensions, signs, names and timing of every field (module docstring)."""
     st = s.station
     c.one_of("controller", s.controller, CONTROLLERS, "controller")
+    c.one_of("model_backend", s.model_backend, MODEL_BACKENDS, "model backend")
     c.positive("duration", s.duration)
     pc = st.plant_config
     ts = c.positive(TIME_STEP, pc.time_step,
