@@ -13,7 +13,7 @@ from dualarm_drake.diagram import make_diagram
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.graph import write_graph
 from dualarm_drake.scenario import Scenario, dump_scenario
-from dualarm_drake.simulate import Logs, simulate
+from dualarm_drake.simulate import Logs, StopRequest, simulate
 from dualarm_drake.systems.sliding_mode import switching_gains
 from dualarm_drake.uncertainty import resolve
 
@@ -77,6 +77,11 @@ def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None
                 true = dict(logs.arrays, F_eI=logs["F_eI_true"])
                 out.update({f"true_{k}": v
                             for k, v in metrics.internal_force_metrics(true).items()})
+            if "p_obj_d" in logs:  # the tools' Cartesian error, what the law tracks
+                _, p_tool, p_tool_d = tool_tracking(scenario, logs.arrays)
+                err = 1e3 * np.linalg.norm(p_tool_d - p_tool, axis=2)
+                out["tool_pos_err_rms_mm"] = float(np.sqrt(np.mean(err ** 2)))
+                out["tool_pos_err_max_mm"] = float(err.max())
         elif kind == "disturbance":
             after = min(2.5, 0.5 * end)
             out.update(metrics.disturbance_metrics(
@@ -118,6 +123,24 @@ def stability_analysis(scenario: Scenario, logs: Logs) -> tuple[dict, dict | Non
     return out, series
 
 
+def tool_tracking(scenario: Scenario, arrays: dict, every: int = 10
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, p_tool, p_tool_d) of a circle run, every ``every``-th sample: the tools' positions
+    by forward kinematics of the logged q, and the desired ones of eq. 17 (the object's
+    desired position plus each tool's fixed offset from it; the circle keeps R_o constant)."""
+    model = DualArmModel(scenario.station, with_payload=False)
+    q = np.asarray(arrays["q"])[::every]
+    p = np.empty((len(q), 2, 3))
+    for k, qk in enumerate(q):
+        model.set_state(qk, np.zeros(14))
+        p[k] = model.kinematics()[0]
+    model.set_state(np.concatenate([scenario.station.q_start_a, scenario.station.q_start_b]),
+                    np.zeros(14))
+    offset = model.kinematics()[0] - np.asarray(arrays["p_obj_d"])[0]
+    p_d = np.asarray(arrays["p_obj_d"])[::every, None, :] + offset[None]
+    return np.asarray(arrays["t"])[::every], p, p_d
+
+
 def write_figures(
     scenario: Scenario, arrays: dict, folder: Path, lyapunov: dict | None = None,
     failed: list[str] | None = None, note: str = "",
@@ -149,6 +172,10 @@ def write_figures(
             arrays, "B", f"Fig. 12: joint positions, arm B ({label})")
         figs["object_path"] = lambda: plotting.object_path(
             arrays, f"Fig. 15: desired vs actual object path ({label})")
+        if "p_obj_d" in arrays:
+            figs["cartesian_tracking"] = lambda: plotting.cartesian_tracking(
+                *tool_tracking(scenario, arrays),
+                f"Beside Figs. 11-12: tool position error, what the law tracks ({label})")
     elif kind == "disturbance":
         figs["disturbance"] = lambda: plotting.disturbance_tracking(
             {label: arrays}, joint=scenario.trajectory.joint,
@@ -178,6 +205,8 @@ def run_to_folder(
     force: bool = False,
     progress: bool = True,
     figures: bool = True,
+    allow_unstable: bool = False,
+    should_stop: StopRequest | None = None,
 ) -> Path:
     """Simulate ``scenario`` and write log.npz, metrics.json, scenario.yaml, figures, graph.
 
@@ -187,6 +216,7 @@ def run_to_folder(
     ``metrics.json`` says ``complete: false`` with ``stop_reason``, the log holds every sample
     up to the stop, and the figures the partial log can draw are drawn. ``figures=False``
     (sweeps) skips the PNGs and the diagram export, which cost more than a short run.
+    ``should_stop`` is passed to ``simulate`` (a stopped run is written marked interrupted).
     """
     output = Path(output)
     # Distributions drawn here, so scenario.yaml holds the numbers that ran (a replay).
@@ -194,7 +224,8 @@ def run_to_folder(
     with io.output_folder(output, force=force) as tmp:
         io.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
         io.save_json(tmp / "versions.json", io.provenance())
-        logs = simulate(scenario, progress=progress_bar if progress else None)
+        logs = simulate(scenario, progress=progress_bar if progress else None,
+                        allow_unstable=allow_unstable, should_stop=should_stop)
         if progress and not logs.complete:
             sys.stderr.write("\n")
         io.save_logs(tmp / "log.npz", logs.arrays)

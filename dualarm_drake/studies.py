@@ -293,10 +293,7 @@ def _compact(value):
 def run_planned(runs: list[PlannedRun], output: Path, *, workers: int | None,
                 scheduler: str | None, force: bool, progress: bool) -> list[dict]:
     """Hand the runs to the runner; each row gets the run's full metrics.json."""
-    try:
-        from dualarm_drake.runner import Job, run_many
-    except ImportError:  # TEMPORARY until runner.py (issue 12) is on main
-        Job, run_many = _ShimJob, _shim_run_many
+    from dualarm_drake.runner import Job, run_many
 
     jobs = [Job(r.name, r.scenario_text, r.params) for r in runs]
     rows = run_many(jobs, output, scheduler=scheduler, workers=workers, force=force,
@@ -310,45 +307,6 @@ def run_planned(runs: list[PlannedRun], output: Path, *, workers: int | None,
         row["metrics"] = json.loads(path.read_text()) if path.exists() else {}
         out.append(row)
     return out
-
-
-@dc.dataclass
-class _ShimJob:
-    name: str
-    scenario_text: str
-    params: dict
-
-
-def _shim_run_many(jobs, output, *, scheduler=None, workers=None, force=False, progress=True):
-    """TEMPORARY stand-in for runner.run_many over parallel.run_jobs (no resume)."""
-    from dualarm_drake.parallel import Job as PJob
-    from dualarm_drake.parallel import run_jobs
-
-    output = Path(output)
-    output.mkdir(parents=True, exist_ok=True)
-
-    def done(j) -> bool:  # resumable like the runner: the same scenario already finished
-        folder = output / j.name
-        return not force and (folder / "metrics.json").exists() and (
-            folder / "scenario.yaml").read_text() == j.scenario_text
-
-    todo = [j for j in jobs if not done(j)]
-    pj = [PJob(j.name, load_scenario(None, None, j.scenario_text), output / j.name,
-               figures=False) for j in todo]
-    results = {r.name: r for r in run_jobs(
-        pj, workers=2 if workers is None else workers,
-        progress=None if not progress else __import__(
-            "dualarm_drake.parallel").parallel.default_progress)}
-    rows = []
-    for j in jobs:
-        r = results.get(j.name)
-        m = r.metrics if r is not None else json.loads(
-            (output / j.name / "metrics.json").read_text())
-        error = r.error if r is not None else None
-        rows.append({"name": j.name, **j.params, "message": error or "",
-                     "status": "failed" if error else (
-                         "complete" if (m or {}).get("complete") else "stopped")})
-    return rows
 
 
 # --------------------------------------------------------------------------- analysis
