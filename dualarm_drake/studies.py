@@ -230,7 +230,9 @@ def plan(study: StudyConfig, samples: int | None = None, seed: int | None = None
     def scenario(label: str, *texts: str | dict):
         text = override(study.scenario_text, *texts, scenario_text)
         try:
-            return load_scenario(study.scenario_file, study.scenario_name, text)
+            # A sensitivity study crosses the squeeze loop's stability boundary on purpose.
+            return load_scenario(study.scenario_file, study.scenario_name, text,
+                                 allow_unstable=study.kind == "sensitivity")
         except ScenarioError as err:
             raise ScenarioError(f"study run {label}: {err}") from err
 
