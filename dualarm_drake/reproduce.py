@@ -419,6 +419,16 @@ def disturbance_figure(logs: dict[str, dict], path: Path) -> None:
     plotting.save(fig, path)
 
 
+def beyond_the_paper(docs: bool) -> str:
+    """The studies' section (studies.py), from what `make studies` left under docs/."""
+    from dualarm_drake.studies import beyond_the_paper_section
+
+    text = beyond_the_paper_section(DIAGRAMS.parent / "docs")
+    if not docs:  # RESULTS.md in the output folder: point at the docs/ copies
+        text = text.replace("](study_", "](../../docs/study_")
+    return text
+
+
 def all_joints_figure(logs: dict[str, dict], path: Path, after: float) -> None:
     """Every joint's error in the disturbance test, the three controllers side by side."""
     runs = {"SMIC(sgn)": "disturbance_smic_sgn", "SMIC(sgn), k = 5": "disturbance_smic_sgn_k5",
@@ -452,6 +462,7 @@ def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, comm
     lines += ["", "## Figures", ""]
     for caption, rel, copy in FIGURES:
         lines += [f"**{caption}**", "", f"![{caption}]({copy if docs else rel})", ""]
+    lines += [beyond_the_paper(docs)]
     lines += ["## Scenarios", ""]
     for job in jobs:
         lines += [f"### {job.name}", "", "```yaml", job.scenario_text.rstrip(), "```",

@@ -15,6 +15,7 @@ from dualarm_drake.graph import write_graph
 from dualarm_drake.scenario import Scenario, dump_scenario
 from dualarm_drake.simulate import Logs, StopRequest, simulate
 from dualarm_drake.systems.sliding_mode import switching_gains
+from dualarm_drake.uncertainty import resolve
 
 LABELS = {"msmic_tanh": "MSMIC(tanh)", "smic_sgn": "SMIC(sgn)", "ifc": "IFC",
           "gravity_compensation": "gravity compensation"}
@@ -72,6 +73,10 @@ def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None
             # Shortened runs (tests, --scenario_text) keep windows inside the log.
             out.update(metrics.circle_metrics(logs.arrays, after=min(0.5, 0.5 * end),
                                               transient=min(0.2, 0.25 * end)))
+            if "F_eI_true" in logs:  # a noisy sensor: score the true squeeze too
+                true = dict(logs.arrays, F_eI=logs["F_eI_true"])
+                out.update({f"true_{k}": v
+                            for k, v in metrics.internal_force_metrics(true).items()})
             if "p_obj_d" in logs:  # the tools' Cartesian error, what the law tracks
                 _, p_tool, p_tool_d = tool_tracking(scenario, logs.arrays)
                 err = 1e3 * np.linalg.norm(p_tool_d - p_tool, axis=2)
@@ -223,6 +228,8 @@ def run_to_folder(
     ``should_stop`` is passed to ``simulate`` (a stopped run is written marked interrupted).
     """
     output = Path(output)
+    # Distributions drawn here, so scenario.yaml holds the numbers that ran (a replay).
+    scenario = resolve(scenario)
     with io.output_folder(output, force=force) as tmp:
         io.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
         io.save_json(tmp / "versions.json", io.provenance())

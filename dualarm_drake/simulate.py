@@ -118,8 +118,10 @@ def simulate(
         # allow_unstable: run a squeeze loop that fails its stability check (guards stop it).
         validate_scenario(scenario, "scenario", allow_unstable=allow_unstable)
     built = make_diagram(scenario)
+    scenario = built.scenario  # every distribution drawn (uncertainty.resolve)
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
+    built.prepare_context(context)  # seeded noise, offset start (uncertainty.py)
     monitor = StopWatch(GuardMonitor(built, scenario, context), should_stop, built.diagram)
     simulator.set_monitor(monitor)
     start = time.perf_counter()

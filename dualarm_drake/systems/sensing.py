@@ -23,7 +23,8 @@ class WristSensing(LeafSystem):
     tick by ``kernels.sensing_eval``; the other outputs are slices of it.
     """
 
-    def __init__(self, station: Station, tool_mass: float | None = None) -> None:
+    def __init__(self, station: Station, tool_mass: float | None = None,
+                 noise_input: bool = False) -> None:
         super().__init__()
         self._joints = [station.sensor_joint_index[a] for a in ARMS]
         # The tool body's mass from the model (the sensor reads its weight too).
@@ -42,11 +43,17 @@ class WristSensing(LeafSystem):
             "reaction_forces", Value([SpatialForce()] * plant.num_joints())
         )
         self.model = self.DeclareAbstractInputPort("model", model_value())
+        tickets = {self.input_port_ticket(self.reaction_forces.get_index()),
+                   self.input_port_ticket(self.model.get_index())}
+        # Optional sensor error (uncertainty.py): 12 = per arm [f; n] in the sensor (tool)
+        # frame, added to the reading before anything is computed from it. Declared only
+        # when asked for, so the noiseless diagram is exactly the one without the feature.
+        self.wrench_noise = None
+        if noise_input:
+            self.wrench_noise = self.DeclareVectorInputPort("wrench_noise", 12)
+            tickets.add(self.input_port_ticket(self.wrench_noise.get_index()))
         self.bundle = self.DeclareVectorOutputPort(
-            "bundle", K.SENSING_SIZE, self._calc,
-            {self.input_port_ticket(self.reaction_forces.get_index()),
-             self.input_port_ticket(self.model.get_index())},
-        )
+            "bundle", K.SENSING_SIZE, self._calc, tickets)
         for name, lo, hi in (
             ("F_A", 0, 6), ("F_B", 6, 12), ("F_e", 0, 12), ("F_eI", 12, 24), ("p_obj_est", 24, 27)
         ):
@@ -67,4 +74,6 @@ class WristSensing(LeafSystem):
         r = self._reaction  # [n; f] on each tool, tool frame: add sensor-frame terms here
         r[0:6] = forces[ja].get_coeffs()
         r[6:12] = forces[jb].get_coeffs()
+        if self.wrench_noise is not None:  # the port is [f; n] per arm, Drake's [n; f]
+            r += self.wrench_noise.Eval(context).reshape(2, 2, 3)[:, ::-1].ravel()
         K.sensing_eval(r, self.model.Eval(context), self._params, out.get_mutable_value())
