@@ -216,6 +216,8 @@ class PlannedRun:
     name: str
     params: dict
     scenario_text: str
+    allow_unstable: bool = False
+    """A sensitivity run may fail the squeeze-loop stability check on purpose."""
 
 
 def plan(study: StudyConfig, samples: int | None = None, seed: int | None = None,
@@ -271,7 +273,7 @@ def plan(study: StudyConfig, samples: int | None = None, seed: int | None = None
             name = f"{group}_{i:03d}"
             s = scenario(name, {"impedance": imp_over})
             runs.append(PlannedRun(name, {"group": group, "K_eId": K, "M_m": M, "B_m": B},
-                                   dump_scenario(s)))
+                                   dump_scenario(s), allow_unstable=True))
 
         for i, K in enumerate(study.K_eId):
             point("K_eId", i, K, M0, B0)
@@ -297,7 +299,8 @@ def run_planned(runs: list[PlannedRun], output: Path, *, workers: int | None,
     """Hand the runs to the runner; each row gets the run's full metrics.json."""
     from dualarm_drake.runner import Job, run_many
 
-    jobs = [Job(r.name, r.scenario_text, r.params) for r in runs]
+    jobs = [Job(r.name, r.scenario_text, r.params, allow_unstable=r.allow_unstable)
+            for r in runs]
     rows = run_many(jobs, output, scheduler=scheduler, workers=workers, force=force,
                     progress=progress)
     out = []
