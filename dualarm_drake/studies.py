@@ -367,7 +367,7 @@ def task_space_mass(scenario_text: str) -> dict[str, float]:
     J^T)_yy (the other directions free)."""
     from dualarm_drake.dynamics import DualArmModel
 
-    s = load_scenario(None, None, scenario_text)
+    s = load_scenario(None, None, scenario_text, allow_unstable=True)  # any M_m: only M_X
     model = DualArmModel(s.station, s.model_error)
     q0 = np.concatenate([s.station.q_start_a, s.station.q_start_b])
     ev = model.evaluate(q0, np.zeros(14))
@@ -681,7 +681,7 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
         "failed": sum(r.get("status") in ("failed", "missing") for r in rows),
         "wall_time_s": time.perf_counter() - start, "workers": workers,
         "scheduler": scheduler, "duration_s": load_scenario(
-            None, None, runs[0].scenario_text).duration, **result,
+            None, None, runs[0].scenario_text, validate=False).duration, **result,
     }
     if study.kind == "monte_carlo":
         summary["samples"] = samples or study.samples

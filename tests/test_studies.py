@@ -147,9 +147,8 @@ def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
 
 def test_sensitivity_study_end_to_end_finds_the_boundary(mini, tmp_path):
     out = tmp_path / "sens"
-    # KNOWN GAP: since main's validator refuses predicted-unstable squeeze gains, the
-    # runner's child refuses the M_m = 20 run (recorded as failed, exit 3) instead of
-    # simulating it; the study still classifies it unstable.
+    # The M_m = 20 run fails the squeeze-loop check on purpose (allow_unstable): it is
+    # simulated and stopped by a guard, so the study exits 3 (some runs stopped).
     assert cli.main(["study", "sens2", "--file", str(mini), "--output", str(out),
                      "--workers", "1"]) == 3
     study = json.loads((out / "study.json").read_text())
