@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
-from dualarm_drake.scenario import ScenarioError, load_scenario
+from dualarm_drake import exitcodes
+from dualarm_drake.interrupt import Interrupted, StopOnSignal
 
+# Heavy imports (pydrake) happen inside the commands, after the signal handlers are in
+# place, so a Ctrl-C while Drake loads still ends with one line and no traceback.
 DIAGRAMS_DIR = Path(__file__).resolve().parents[1] / "diagrams"
 
 
@@ -21,31 +25,57 @@ def add_scenario_args(parser: argparse.ArgumentParser) -> None:
 
 
 def _load(args: argparse.Namespace):
+    from dualarm_drake.scenario import ScenarioError, load_scenario
+
     if args.scenario_file is not None and args.scenario_name is None:
         raise ScenarioError(f"{args.scenario_file}: --scenario_name is required")
+    if args.scenario_name is not None and args.scenario_file is None:
+        raise ScenarioError(f"--scenario_name {args.scenario_name}: needs --scenario_file "
+                            "(the file that holds the named scenario)")
     return load_scenario(args.scenario_file, args.scenario_name, args.scenario_text)
 
 
-EXIT_BAD_INPUT = 2
-EXIT_INCOMPLETE = 3
+EXIT_BAD_INPUT = exitcodes.BAD_INPUT
+EXIT_INCOMPLETE = exitcodes.INCOMPLETE
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    """Simulate one scenario into an output folder; exit 3 if a guard stopped the run."""
-    import json
+    """Simulate one scenario into an output folder (exit codes: ``exitcodes``).
 
+    SIGINT / SIGTERM stop the simulator at the current step; the partial result is written
+    to ``--output`` like a guard's stop, and the command exits 130 / 143.
+    """
     from dualarm_drake.run import run_to_folder
 
     scenario = _load(args)
-    out = run_to_folder(scenario, args.output, force=args.force)
+    with StopOnSignal("flag") as stop:
+        out = run_to_folder(scenario, args.output, force=args.force, should_stop=stop)
+    return report_run(out, stop.signum)
+
+
+def report_run(out: Path, signum: int | None = None) -> int:
+    """Print what ``run_to_folder`` wrote to ``out`` and return the exit code."""
+    import json
+
     metrics = json.loads((out / "metrics.json").read_text())
-    if not metrics.get("complete", True):
+    complete = metrics.get("complete", True)
+    code = exitcodes.outcome(1, 0 if complete else 1, signum)
+    if signum is not None:
+        name = exitcodes.signal_name(signum)
+        if complete:
+            print(f"dualarm: {name} after the run completed; wrote {out}", file=sys.stderr)
+        else:
+            print(f"dualarm: {name}: stopped at t = {metrics['stop_time_s']:.4g} s; partial "
+                  f"result in {out} ({metrics['samples']} samples, metrics.json has "
+                  "complete: false)", file=sys.stderr)
+        return code
+    if not complete:
         print(f"dualarm: run stopped early: {metrics['stop_reason']}", file=sys.stderr)
         print(f"wrote partial result {out} ({metrics['samples']} samples; metrics.json "
               "has complete: false)")
-        return EXIT_INCOMPLETE
+        return code
     print(f"wrote {out}")
-    return 0
+    return code
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
@@ -64,10 +94,18 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Every paper experiment in worker processes, figures and RESULTS.md."""
-    from dualarm_drake.reproduce import reproduce
+    from dualarm_drake.reproduce import make_jobs, reproduce
+    from dualarm_drake.scenario import ScenarioError
 
-    if args.duration is not None and not args.duration > 0:
-        raise ScenarioError(f"--duration: must be positive, got {args.duration}")
+    if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise ScenarioError(f"--duration: must be a positive finite number of seconds, "
+                                f"got {args.duration}")
+        try:  # every run's scenario with this duration, before anything is written
+            make_jobs(args.output, args.duration)
+        except ScenarioError as err:
+            why = str(err).split(": ", 1)[-1].removeprefix("duration: ")
+            raise ScenarioError(f"--duration: {why}") from err
     if args.workers < 0:
         raise ScenarioError(f"--workers: must be 0 or more, got {args.workers}")
     out = reproduce(args.output, force=args.force, workers=args.workers,
@@ -78,6 +116,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """A grid of overrides of one scenario, in worker processes."""
+    from dualarm_drake.scenario import ScenarioError
     from dualarm_drake.sweep import parse_axis, parse_shard, run_sweep
 
     if args.scenario_file is None or args.scenario_name is None:
@@ -91,8 +130,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                         base_text=args.scenario_text, workers=args.workers,
                         shard=parse_shard(args.shard), force=args.force, figures=args.figures)
     failed = [r.name for r in results if r.error]
-    print(f"wrote {args.output / 'summary.csv'} ({len(results)} runs, {len(failed)} failed)")
-    return 0 if not failed else 3
+    stopped = [r.name for r in results
+               if r.error is None and not (r.metrics or {}).get("complete", True)]
+    print(f"wrote {args.output / 'summary.csv'} ({len(results)} runs, {len(failed)} failed, "
+          f"{len(stopped)} stopped early)")
+    return exitcodes.outcome(len(results), len(failed) + len(stopped))
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -151,26 +193,59 @@ def run_script(default_file: Path, argv: list[str] | None = None) -> int:
     return main(["run"] + args)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point. Exit codes: 0 done; 2 bad input (one-line message, ``--debug`` for the
-    traceback); 3 a run stopped early by a guard or solver error (its partial result is
-    written, marked ``complete: false``)."""
-    from dualarm_drake.simulate import IncompleteRunError
+def error_message(err: BaseException) -> str:
+    """One line for the user: an OSError as ``<path>: <problem>``, plus the notes added on
+    the way up (where a partial result was kept)."""
+    if isinstance(err, OSError) and err.strerror is not None:
+        where = err.filename if err.filename is not None else ""
+        if err.filename2 is not None:
+            where = f"{where} -> {err.filename2}"
+        text = f"{where}: {err.strerror}" if where else err.strerror
+    else:
+        text = str(err) or type(err).__name__
+    notes = getattr(err, "__notes__", None) or []
+    return " ".join("; ".join([text, *notes]).split())
 
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; the exit codes are ``exitcodes``' rule (README, "Exit codes"): 0 done and
+    complete; 2 bad input or an OS error (one line, ``--debug`` for the traceback); 3 a run
+    stopped early or failed (its partial result written, marked ``complete: false``); 130 /
+    143 interrupted by SIGINT / SIGTERM (partial results kept and marked)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
-    except (ScenarioError, FileExistsError, FileNotFoundError) as err:
+        # Outside a command's own handling a signal stops the command at once (Interrupted);
+        # ``run`` turns the first one into a stop request instead (cmd_run).
+        with StopOnSignal("raise"):
+            return _dispatch(args)
+    except (Interrupted, KeyboardInterrupt) as err:
         if args.debug:
             raise
-        print(f"dualarm: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        # KeyboardInterrupt: a Ctrl-C that came before the handlers were in place.
+        signum = err.signum if isinstance(err, Interrupted) else 2
+        notes = getattr(err, "__notes__", [])
+        text = "; ".join([f"interrupted by {exitcodes.signal_name(signum)}", *notes])
+        print(f"dualarm: {text}", file=sys.stderr)
+        return exitcodes.for_signal(signum)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    from dualarm_drake.scenario import ScenarioError
+    from dualarm_drake.simulate import IncompleteRunError
+
+    try:
+        return args.func(args)
+    except (ScenarioError, OSError) as err:
+        if args.debug:
+            raise
+        print(f"dualarm: error: {error_message(err)}", file=sys.stderr)
+        return exitcodes.BAD_INPUT
     except IncompleteRunError as err:
         if args.debug:
             raise
-        print(f"dualarm: error: {err}", file=sys.stderr)
-        return EXIT_INCOMPLETE
+        print(f"dualarm: error: {error_message(err)}", file=sys.stderr)
+        return exitcodes.INCOMPLETE
 
 
 if __name__ == "__main__":

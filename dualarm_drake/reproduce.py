@@ -232,7 +232,7 @@ def reproduce(output: Path, force: bool = False, workers: int = 2,
         results = run_jobs(jobs, workers=workers)
         failed = [r for r in results if r.error]
         if failed:
-            raise RuntimeError("runs failed: " + "; ".join(f"{r.name}: {r.error}"
+            raise IncompleteRunError("runs failed: " + "; ".join(f"{r.name}: {r.error}"
                                                             for r in failed))
         stopped = [r for r in results if not r.metrics.get("complete", True)]
         if stopped:  # the claims need whole runs; the partial folder is kept as .partial

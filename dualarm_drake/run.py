@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +15,7 @@ from dualarm_drake.diagram import make_diagram
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.graph import write_graph
 from dualarm_drake.scenario import Scenario, dump_scenario
-from dualarm_drake.simulate import Logs, simulate
+from dualarm_drake.simulate import Logs, StopRequest, simulate
 from dualarm_drake.systems.sliding_mode import switching_gains
 
 LABELS = {"msmic_tanh": "MSMIC(tanh)", "smic_sgn": "SMIC(sgn)", "ifc": "IFC",
@@ -173,6 +175,7 @@ def run_to_folder(
     force: bool = False,
     progress: bool = True,
     figures: bool = True,
+    should_stop: StopRequest | None = None,
 ) -> Path:
     """Simulate ``scenario`` and write log.npz, metrics.json, scenario.yaml, figures, graph.
 
@@ -182,37 +185,60 @@ def run_to_folder(
     ``metrics.json`` says ``complete: false`` with ``stop_reason``, the log holds every sample
     up to the stop, and the figures the partial log can draw are drawn. ``figures=False``
     (sweeps) skips the PNGs and the diagram export, which cost more than a short run.
+
+    ``should_stop`` (``simulate``'s stop request, e.g. an ``interrupt.StopOnSignal``) ends
+    the run at the current step; the result is then written the same way, with
+    ``stopped_by: interrupted``. Its ``versions.json`` is the marker of ``io.output_folder``.
     """
     output = Path(output)
     with io.output_folder(output, force=force) as tmp:
         io.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
-        io.save_json(tmp / "versions.json", io.provenance())
-        logs = simulate(scenario, progress=progress_bar if progress else None)
+        logs = simulate(scenario, progress=progress_bar if progress else None,
+                        should_stop=should_stop)
         if progress and not logs.complete:
             sys.stderr.write("\n")
-        io.save_logs(tmp / "log.npz", logs.arrays)
-        summary, series = {}, None
-        problems: list[str] = []
-        if "s" in logs and len(logs.t) >= 3:
-            try:
-                summary, series = stability_analysis(scenario, logs)
-            except (ValueError, ArithmeticError, IndexError) as err:
-                if logs.complete:
-                    raise
-                problems.append(f"stability: {type(err).__name__}: {err}")
-        result = compute_metrics(scenario, logs, summary)
-        figures_failed: list[str] = []
-        note = "" if logs.complete else f"stopped at {logs.stop_time_s:.4g} s"
-        if figures:
-            write_figures(scenario, logs.arrays, tmp, series,
-                          failed=None if logs.complete else figures_failed, note=note)
-        if figures_failed:
-            result["figures_not_drawn"] = figures_failed
-        if "metrics_error" in result:
-            problems.append(result["metrics_error"])
-        if problems:
-            result["metrics_error"] = "; ".join(problems)
-        io.save_json(tmp / "metrics.json", json_safe(result))
-        if figures:
-            write_graph(make_diagram(scenario).diagram, tmp / "diagram")
+        with quiet_if(not logs.complete):
+            write_result(scenario, logs, tmp, figures)
     return output
+
+
+@contextmanager
+def quiet_if(partial: bool) -> Iterator[None]:
+    """Silence numpy's and matplotlib's warnings while scoring and drawing a partial log: a
+    diverged run's infinities warn in every mean and axis, and the stop reason already says
+    what happened (what cannot be computed is listed in metrics.json)."""
+    if not partial:
+        yield
+        return
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        yield
+
+
+def write_result(scenario: Scenario, logs: Logs, tmp: Path, figures: bool = True) -> None:
+    """log.npz, metrics.json, the figures and the diagram of a (possibly partial) run."""
+    io.save_logs(tmp / "log.npz", logs.arrays)
+    summary, series = {}, None
+    problems: list[str] = []
+    if "s" in logs and len(logs.t) >= 3:
+        try:
+            summary, series = stability_analysis(scenario, logs)
+        except (ValueError, ArithmeticError, IndexError) as err:
+            if logs.complete:
+                raise
+            problems.append(f"stability: {type(err).__name__}: {err}")
+    result = compute_metrics(scenario, logs, summary)
+    figures_failed: list[str] = []
+    note = "" if logs.complete else f"stopped at {logs.stop_time_s:.4g} s"
+    if figures:
+        write_figures(scenario, logs.arrays, tmp, series,
+                      failed=None if logs.complete else figures_failed, note=note)
+    if figures_failed:
+        result["figures_not_drawn"] = figures_failed
+    if "metrics_error" in result:
+        problems.append(result["metrics_error"])
+    if problems:
+        result["metrics_error"] = "; ".join(problems)
+    io.save_json(tmp / "metrics.json", json_safe(result))
+    if figures:
+        write_graph(make_diagram(scenario).diagram, tmp / "diagram")

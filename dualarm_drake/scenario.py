@@ -187,8 +187,70 @@ def _yaml_error(label: str, err: yaml.YAMLError) -> ScenarioError:
     """One line: where the YAML broke and why."""
     mark = getattr(err, "problem_mark", None)
     problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    if problem.startswith("duplicate key"):
+        return ScenarioError(f"{label}: {problem}")
     at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
     return ScenarioError(f"{label}: malformed YAML{at}: {problem}")
+
+
+MAX_SCENARIO_BYTES = 1_000_000
+"""A scenario file is a few kB; a bigger one is the wrong file (and is not read whole)."""
+
+
+def read_scenario_file(path: str | Path) -> str:
+    """The UTF-8 text of a scenario file; ScenarioError (one line naming the path) for a
+    missing or unreadable file, a folder, a device or FIFO (which could block or never
+    end), a file over ``MAX_SCENARIO_BYTES`` or one that is not UTF-8 text."""
+    import os
+    import stat
+
+    try:
+        st = os.stat(path)
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
+    if stat.S_ISDIR(st.st_mode):
+        raise ScenarioError(f"{path}: is a folder, not a scenario file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else (
+            "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else
+            "a special file")
+        raise ScenarioError(f"{path}: is {kind}, not a regular file: give a scenario file")
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_SCENARIO_BYTES + 1)
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
+    if len(data) > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"{path}: is over {MAX_SCENARIO_BYTES // 1000} kB, not a scenario "
+                            "file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data[: err.start].count(b"\n") + 1
+        raise ScenarioError(f"{path}: is not UTF-8 text (byte 0x{data[err.start]:02x} at "
+                            f"line {line}, offset {err.start})") from err
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """yaml.SafeLoader that refuses a mapping with the same key twice (PyYAML keeps the
+    last silently, so a duplicated block would override the first without a word)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.setdefault(key, key_node)
+            except TypeError:
+                continue  # an unhashable key: SafeLoader reports it
+            if first is not key_node:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key '{key}' (first at line "
+                    f"{first.start_mark.line + 1}, again at line {key_node.start_mark.line + 1})",
+                    key_node.start_mark)
+        return super().construct_mapping(node, deep=deep)
 
 
 def _key_paths(data, prefix: str = "") -> set[str]:
@@ -219,24 +281,25 @@ def load_scenario(
     scenario = Scenario()
     sources: list[tuple[str, str, str | None]] = []
     if scenario_file is not None:
-        try:
-            text = Path(scenario_file).read_text()
-        except OSError as err:
-            raise ScenarioError(f"{scenario_file}: cannot read: {err.strerror}") from err
-        sources.append((str(scenario_file), text, scenario_name))
+        sources.append((str(scenario_file), read_scenario_file(scenario_file), scenario_name))
     sources.append(("--scenario_text", scenario_text, None))
     overridden: set[str] = set()
     file_label = "--scenario_text"
     for label, text, child in sources:
         try:
-            root = yaml.safe_load(text)
+            root = yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader
         except yaml.YAMLError as err:
             raise _yaml_error(label, err) from err
         if root is None:
+            if child is not None:
+                raise ScenarioError(f"{label}: the file holds no scenarios (it is empty)")
             root = {}
         if child is not None:
-            if not isinstance(root, dict) or child not in root:
-                names = ", ".join(sorted(root)) if isinstance(root, dict) else "none"
+            if not isinstance(root, dict):
+                raise ScenarioError(f"{label}: must be a mapping of scenario names to "
+                                    f"scenarios, got a {type(root).__name__}")
+            if child not in root:
+                names = ", ".join(sorted(map(str, root))) or "none"
                 raise ScenarioError(f"{label}: no scenario named '{child}' (has: {names})")
             root = root[child]
             text = yaml.safe_dump({child: root})

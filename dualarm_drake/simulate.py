@@ -124,15 +124,19 @@ def simulate(
     step = 0.5
     t = 0.0
     error = None
+    # A diverging run overflows in the controllers before the non_finite guard stops it on
+    # the inf/NaN that results: the guard's stop reason, not numpy's warnings, is what the
+    # user sees.
     try:
-        simulator.Initialize()
-        while monitor.trip is None and t < scenario.duration - 1e-12:
-            t = min(scenario.duration, t + step)
-            status = simulator.AdvanceTo(t)
-            if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
-                break
-            if progress is not None:
-                progress(t, scenario.duration)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            simulator.Initialize()
+            while monitor.trip is None and t < scenario.duration - 1e-12:
+                t = min(scenario.duration, t + step)
+                status = simulator.AdvanceTo(t)
+                if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+                    break
+                if progress is not None:
+                    progress(t, scenario.duration)
     except RUN_ERRORS as err:
         message = " ".join(str(err).split()) or type(err).__name__
         error = (f"{type(err).__name__}: {message[:300]}", context.get_time())

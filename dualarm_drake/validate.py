@@ -19,7 +19,8 @@ values. The checks, in order:
   the impedance mass M_m positive; the other gains non-negative (see ``_check_values``);
 - names: controller, trajectory kind and offset, contact approximation, disturbance arm;
 - timing: control_period a positive integer multiple of station.time_step (the controller's
-  periodic events must land on plant steps);
+  periodic events must land on plant steps); duration at least two control periods (three
+  samples: what the metrics and figures need);
 - reach: q_start inside the joint limits; a joint_sine reference inside its joint's limits;
   a circle followed by inverse kinematics of each arm's tool pose every 0.1 s (at most 0.1 rad
   of circle angle per sample), damped least squares warm-started from the previous sample,
@@ -49,6 +50,7 @@ WELD_APPROXIMATIONS = ("sap", "lagged")
 ALL_APPROXIMATIONS = ("tamsi", "sap", "similar", "lagged")
 AXIS_NAMES = tuple(f"{arm}.{ax}" for arm in "AB" for ax in ("x", "y", "z", "rx", "ry", "rz"))
 PERIOD_REL_TOL = 1e-9
+MIN_DURATION_PERIODS = 2
 IK_SAMPLE_S = 0.1
 IK_MAX_ANGLE_STEP = 0.1
 IK_TOL_POS = 1e-4
@@ -214,6 +216,12 @@ def _check_values(s: Scenario, c: _Checker) -> None:
         c.fail("control_period",
                f"must be a positive integer multiple of station.time_step = {_num(ts)} s, "
                f"got {_num(cp)} s ({ratio:.6g} steps)", blame=("station.time_step",))
+    # Fewer than three samples (t = 0, one and two periods) cannot be scored or drawn.
+    if s.duration < MIN_DURATION_PERIODS * cp * (1 - PERIOD_REL_TOL):
+        c.fail("duration", f"must be at least {MIN_DURATION_PERIODS} control periods "
+               f"({MIN_DURATION_PERIODS} x control_period = {_num(MIN_DURATION_PERIODS * cp)} s) "
+               f"so the log has the 3 samples its metrics and figures need, got "
+               f"{_num(s.duration)} s", blame=("control_period",))
     approx = st.discrete_contact_approximation
     if st.with_object and approx not in WELD_APPROXIMATIONS:
         c.fail("station.discrete_contact_approximation",

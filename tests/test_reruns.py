@@ -6,6 +6,7 @@ import json
 import shlex
 import subprocess
 import sys
+from importlib import metadata
 
 import numpy as np
 import pytest
@@ -53,7 +54,9 @@ def test_rerun_from_the_written_scenario_yaml_is_bit_identical(tmp_path):
                    "--scenario_text", "{duration: 0.2}", "--output", str(first))
     assert done.returncode == 0, done.stderr
     versions = json.loads((first / "versions.json").read_text())
-    assert versions["drake"] == "1.51.1" and {"numpy", "python", "dualarm_drake"} <= set(versions)
+    # The Drake this test runs on (pyproject allows a range of versions).
+    assert versions["drake"] == metadata.version("drake")
+    assert {"numpy", "python", "dualarm_drake"} <= set(versions)
     # Exactly the README's command, through a shell: only the folder's scenario.yaml.
     again = tmp_path / "again"
     cmd = (f"{shlex.quote(sys.executable)} -m dualarm_drake.cli run --scenario_text "
@@ -86,14 +89,21 @@ def test_failed_write_leaves_no_output_folder(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.partial"]
 
 
-def test_existing_output_refused_and_force_replaces(tmp_path):
+def test_existing_output_refused_and_force_replaces_only_a_result(tmp_path):
     s = load_scenario(ROOT / "diagrams/station.yaml", "hold", "{duration: 0.01}")
     out = tmp_path / "r"
     out.mkdir()
     (out / "old.txt").write_text("keep me")
     with pytest.raises(io.OutputExistsError, match="pass --force"):
         run_to_folder(s, out, progress=False)
+    # A folder of the user's is never replaced, even with force.
+    with pytest.raises(io.OutputExistsError, match="will not replace it"):
+        run_to_folder(s, out, force=True, progress=False)
     assert (out / "old.txt").read_text() == "keep me"
-    run_to_folder(s, out, force=True, progress=False)
-    assert not (out / "old.txt").exists() and (out / "metrics.json").exists()
+    (out / "old.txt").unlink()
+    out.rmdir()
+    run_to_folder(s, out, progress=False)
+    first = (out / "log.npz").stat().st_ino
+    run_to_folder(s, out, force=True, progress=False)  # a result this tool wrote: replaced
+    assert (out / "log.npz").stat().st_ino != first and (out / "metrics.json").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # no temporaries left
