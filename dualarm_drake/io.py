@@ -327,6 +327,8 @@ def output_folder(path: str | Path, force: bool = False, kind: str = "run") -> I
                 os.rename(work, partial)
             except OSError:
                 partial = work
+            if isinstance(err, OSError) and str(err.filename or "").startswith(f"{work}/"):
+                err.filename = str(partial) + str(err.filename)[len(str(work)):]
             err.add_note(f"what was written is kept in {partial}")
             raise
         _finish(work, path, shown, force)

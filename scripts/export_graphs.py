@@ -1,12 +1,15 @@
 """Regenerate the committed diagrams/*.dot (and .svg) for every named scenario.
 
 Run ``make graphs`` (or ``python scripts/export_graphs.py``); ``tests/test_graphs.py`` fails
-when a committed .dot is stale.
+when a committed .dot is stale. The plant's ports differ between Drake versions, so
+``diagrams/graphs.json`` records the Drake that wrote them and the test compares only on it.
 """
 
 from __future__ import annotations
 
+import json
 import sys
+from importlib import metadata
 from pathlib import Path
 
 import yaml
@@ -16,6 +19,10 @@ from dualarm_drake.graph import graphviz_string, write_graph
 from dualarm_drake.scenario import load_scenario
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+SIDECAR = DIAGRAMS / "graphs.json"
+"""Which Drake wrote the committed diagrams/*.dot (``{"drake": "1.51.1", ...}``)."""
+
+
 # One exported diagram per scenario file: the first named scenario in it.
 def graph_targets() -> list[tuple[Path, str, Path]]:
     """(scenario file, scenario name, output stem) of every committed diagram."""
@@ -36,6 +43,9 @@ def main() -> int:
     for path, name, stem in graph_targets():
         for written in write_graph(make_diagram(load_scenario(path, name)).diagram, stem):
             print(f"wrote {written}")
+    SIDECAR.write_text(json.dumps({"drake": metadata.version("drake"),
+                                   "regenerate": "make graphs"}, indent=2) + "\n")
+    print(f"wrote {SIDECAR}")
     return 0
 
 
