@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -22,6 +23,15 @@ def add_scenario_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scenario_text", default="{}", help="YAML overrides, e.g. '{duration: 1.0}'"
     )
+
+
+def say(text: str) -> None:
+    """Print to stdout; a closed stdout (``dualarm run ... | head -0``) is not an error: the
+    result is written and the exit code still tells how the run went."""
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def _load(args: argparse.Namespace):
@@ -71,10 +81,10 @@ def report_run(out: Path, signum: int | None = None) -> int:
         return code
     if not complete:
         print(f"dualarm: run stopped early: {metrics['stop_reason']}", file=sys.stderr)
-        print(f"wrote partial result {out} ({metrics['samples']} samples; metrics.json "
+        say(f"wrote partial result {out} ({metrics['samples']} samples; metrics.json "
               "has complete: false)")
         return code
-    print(f"wrote {out}")
+    say(f"wrote {out}")
     return code
 
 
@@ -88,7 +98,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
     name = Path(args.scenario_file).stem if args.scenario_file else "default"
     stem = Path(args.output) / (args.stem or name)
     for path in write_graph(make_diagram(scenario).diagram, stem):
-        print(f"wrote {path}")
+        say(f"wrote {path}")
     return 0
 
 
@@ -110,7 +120,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise ScenarioError(f"--workers: must be 0 or more, got {args.workers}")
     out = reproduce(args.output, force=args.force, workers=args.workers,
                     duration=args.duration, docs=args.docs)
-    print(f"wrote {out / 'RESULTS.md'}")
+    say(f"wrote {out / 'RESULTS.md'}")
     return 0
 
 
@@ -132,7 +142,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     failed = [r.name for r in results if r.error]
     stopped = [r.name for r in results
                if r.error is None and not (r.metrics or {}).get("complete", True)]
-    print(f"wrote {args.output / 'summary.csv'} ({len(results)} runs, {len(failed)} failed, "
+    say(f"wrote {args.output / 'summary.csv'} ({len(results)} runs, {len(failed)} failed, "
           f"{len(stopped)} stopped early)")
     return exitcodes.outcome(len(results), len(failed) + len(stopped))
 
@@ -236,6 +246,11 @@ def _dispatch(args: argparse.Namespace) -> int:
 
     try:
         return args.func(args)
+    except BrokenPipeError:
+        # stdout closed early (``dualarm run ... | head -1``): what was written stands; no
+        # traceback at exit either.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return exitcodes.OK
     except (ScenarioError, OSError) as err:
         if args.debug:
             raise

@@ -153,7 +153,11 @@ def replace_refusal(path: str | Path) -> str | None:
     cwd = Path.cwd().resolve()
     if real == cwd or real in cwd.parents:
         return "it is the working directory" if real == cwd else "it holds the working directory"
-    if real == Path.home().resolve():
+    try:
+        home = Path.home().resolve()
+    except (RuntimeError, KeyError):  # no HOME and no passwd entry
+        home = None
+    if real == home:
         return "it is the home directory"
     if os.path.ismount(real):
         return "it is a mount point"

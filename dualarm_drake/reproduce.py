@@ -227,7 +227,7 @@ def reproduce(output: Path, force: bool = False, workers: int = 2,
     output = Path(output)
     command = "make figures" if docs is not None else "dualarm reproduce --output " + str(output)
     start = time.perf_counter()
-    with io.output_folder(output, force=force) as tmp:
+    with io.output_folder(output, force=force, kind="reproduce") as tmp:
         jobs = make_jobs(tmp, duration)
         results = run_jobs(jobs, workers=workers)
         failed = [r for r in results if r.error]

@@ -300,7 +300,12 @@ def load_scenario(
                                     f"scenarios, got a {type(root).__name__}")
             if child not in root:
                 names = ", ".join(sorted(map(str, root))) or "none"
-                raise ScenarioError(f"{label}: no scenario named '{child}' (has: {names})")
+                fields = {f.name for f in dc.fields(Scenario)}
+                one = (" (it looks like one resolved scenario, e.g. a result's scenario.yaml: "
+                       "pass it as --scenario_text \"$(cat FILE)\")"
+                       if root and set(map(str, root)) <= fields else "")
+                raise ScenarioError(f"{label}: no scenario named '{child}' (has: {names})"
+                                    f"{one}")
             root = root[child]
             text = yaml.safe_dump({child: root})
             label = file_label = f"{label}[{child}]"

@@ -115,7 +115,7 @@ def run_sweep(
             scenarios.append(load_scenario(None, None, _merge(base, override_text(point))))
         except ScenarioError as err:
             raise ScenarioError(f"sweep point {k} {point}: {err}") from err
-    with io.output_folder(output, force=force) as tmp:
+    with io.output_folder(output, force=force, kind="sweep") as tmp:
         jobs = [Job(f"point{k:04d}", scenario, tmp / f"point{k:04d}", figures=figures)
                 for (k, _), scenario in zip(mine, scenarios, strict=True)]
         results = run_jobs(jobs, workers=workers)

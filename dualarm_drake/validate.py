@@ -107,7 +107,12 @@ class _Checker:
             for key, item in items:
                 if key not in hints:
                     known = ", ".join(sorted(hints))
-                    self.fail(f"{path}{key}", f"unknown key (known keys here: {known})")
+                    head = str(key).split(":", 1)[0]
+                    # '{duration:1}' is the key "duration:1" in YAML: say so.
+                    hint_text = (f"; YAML needs a space after ':' (write '{head}: ...')"
+                                 if ":" in str(key) and head in hints else "")
+                    self.fail(f"{path}{key}", f"unknown key (known keys here: {known})"
+                              f"{hint_text}")
                 self.types(item, hints[key], f"{path}{key}.")
             return
         path = path.rstrip(".")
