@@ -53,6 +53,19 @@ CASES = [
      "station.time_step: must be positive, got -0.001"),
     ("duration_zero", "{duration: 0}", "duration: must be positive, got 0"),
     ("duration_nan", "{duration: .nan}", "duration: must be finite, got nan"),
+    ("duration_below_two_periods", "{duration: 0.0015}",
+     "duration: must be at least 2 control periods (2 x control_period = 0.002 s) so the log "
+     "has the 3 samples its metrics and figures need, got 0.0015 s"),
+    ("duration_below_two_slow_periods", "{duration: 0.005, control_period: 0.005}",
+     "duration: must be at least 2 control periods (2 x control_period = 0.01 s)"),
+    ("duplicate_key", "{duration: 1.0, sliding_mode: {eta: 2}, duration: 2.0}",
+     "duplicate key 'duration' (first at line 1, again at line 1)"),
+    ("duplicate_nested_key", "sliding_mode:\n  eta: 2\n  epsilon: 5\n  eta: 3\n",
+     "duplicate key 'eta' (first at line 2, again at line 4)"),
+    ("missing_space_after_colon", "{duration:1.0}",
+     "duration:1.0: unknown key (known keys here: control_period, controller, disturbance, "
+     "duration, guards, impedance, model_error, sliding_mode, station, trajectory); YAML needs "
+     "a space after ':' (write 'duration: ...')"),
     ("lambda_zero", "{sliding_mode: {Lambda: [60, 60, 60, 0, 60, 60, 60, 60, 60, 60, 60, 60, 60, "
      "60]}}", "sliding_mode.Lambda[3]: must be positive (A4;"),
     ("M_m_not_pd", "{impedance: {M_m: [1, 100, 0, 1, 1, 1, 1, 100, 1, 1, 1, 1]}}",
