@@ -441,7 +441,7 @@ def test_scenario_name_without_file_is_refused(tmp_path):
 def test_duplicate_key_names_the_key_and_both_lines(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text("hold:\n  controller: gravity_compensation\n  duration: 0.05\n"
-                    "  station: {time_step: 0.001}\n  duration: 5.0\n")
+                    "  station: {with_object: true}\n  duration: 5.0\n")
     done = dualarm("run", "--scenario_file", str(path), "--scenario_name", "hold",
                    "--output", str(tmp_path / "r"))
     assert_one_line_error(done, 2, f"{path}: duplicate key 'duration' (first at line 3, "
