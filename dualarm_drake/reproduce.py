@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_drake import io, plotting, stability
+from dualarm_drake import exitcodes, io, plotting, stability
 from dualarm_drake.parallel import Job, run_jobs
 from dualarm_drake.scenario import dump_scenario, load_scenario
 from dualarm_drake.simulate import IncompleteRunError
@@ -231,13 +231,12 @@ def reproduce(output: Path, force: bool = False, workers: int = 2,
         jobs = make_jobs(tmp, duration)
         results = run_jobs(jobs, workers=workers)
         failed = [r for r in results if r.error]
-        if failed:
-            raise IncompleteRunError("runs failed: " + "; ".join(f"{r.name}: {r.error}"
-                                                            for r in failed))
-        stopped = [r for r in results if not r.metrics.get("complete", True)]
-        if stopped:  # the claims need whole runs; the partial folder is kept as .partial
-            raise IncompleteRunError("runs stopped early: " + "; ".join(
-                f"{r.name}: {r.metrics['stop_reason']}" for r in stopped))
+        stopped = [r for r in results if not r.error and not r.metrics.get("complete", True)]
+        if failed or stopped:  # the claims need whole runs; the folder is kept as .partial
+            raise IncompleteRunError(
+                exitcodes.summary(len(results), len(failed) + len(stopped)) + ": " + "; ".join(
+                    [f"{r.name}: {r.error.splitlines()[0]}" for r in failed]
+                    + [f"{r.name}: {r.metrics['stop_reason']}" for r in stopped]))
         m = {r.name: r.metrics for r in results}
         logs = {r.name: io.load_logs(r.output / "log.npz") for r in results}
         disturbance_figure(logs, tmp / "fig17_19_disturbance.png")

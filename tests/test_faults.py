@@ -175,16 +175,16 @@ def test_force_refuses_links_devices_and_fifos(result, tmp_path, inproc):
     assert tree(tmp_path) == before
 
 
-def test_output_inside_a_file_path_is_refused(tmp_path):
+def test_output_inside_a_file_path_is_refused(tmp_path, inproc):
     (tmp_path / "a.txt").write_text("x")
-    done = dualarm("run", *hold(), "--output", str(tmp_path / "a.txt" / "r"))
+    done = inproc("run", *hold(), "--output", str(tmp_path / "a.txt" / "r"))
     assert_one_line_error(done, 2, "a.txt is not a folder")
     assert sorted(os.listdir(tmp_path)) == ["a.txt"]
 
 
-def test_output_with_unicode_and_spaces_works(tmp_path):
+def test_output_with_unicode_and_spaces_works(tmp_path, inproc):
     out = tmp_path / "résultats été" / "run ✓"
-    done = dualarm("run", *hold(), "--output", str(out))
+    done = inproc("run", *hold(), "--output", str(out))
     assert done.returncode == 0, done.stderr
     assert (out / "metrics.json").exists() and not hidden(tmp_path)
 
@@ -367,7 +367,7 @@ def read_only(tmp_path):
 
 
 @pytest.mark.parametrize("command", ["run", "graph", "sweep", "reproduce"])
-def test_unwritable_output_is_one_line_naming_the_path(command, read_only):
+def test_unwritable_output_is_one_line_naming_the_path(command, read_only, inproc):
     folder, problem = read_only
     out = str(folder / "out")
     args = {"run": ["run", *hold(), "--output", out],
@@ -377,7 +377,7 @@ def test_unwritable_output_is_one_line_naming_the_path(command, read_only):
                       "--set", "duration=0.05,0.06", "--workers", "0", "--output", out],
             "reproduce": ["reproduce", "--duration", "0.05", "--workers", "0",
                           "--output", out]}[command]
-    done = dualarm(*args)
+    done = (dualarm if command in ("run", "reproduce") else inproc)(*args)
     assert_one_line_error(done, 2, str(folder), problem)
     assert os.listdir(folder) == []
 
