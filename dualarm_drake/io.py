@@ -138,9 +138,10 @@ def replace_refusal(path: str | Path) -> str | None:
     holding nothing else, and may be replaced).
 
     Refused: anything that is not a folder (a file, a device, a FIFO, a symbolic link), the
-    working directory or a folder holding it, the home directory, a mount point, a folder
-    without the marker ``versions.json`` (``MARKER_KEY``), and a marked folder holding any
-    file or folder the marker does not list (a user's own file put into a result).
+    working directory or a folder holding it, the home directory, a mount point, a non-empty
+    folder without the marker ``versions.json`` (``MARKER_KEY``), and a marked folder holding
+    any file or folder the marker does not list (a user's own file put into a result). An
+    empty folder may be replaced.
     """
     path = Path(path)
     try:
@@ -161,6 +162,12 @@ def replace_refusal(path: str | Path) -> str | None:
         return "it is the home directory"
     if os.path.ismount(real):
         return "it is a mount point"
+    try:
+        empty = not any(os.scandir(path))
+    except OSError as err:
+        return f"it cannot be listed ({err.strerror})"
+    if empty:
+        return None  # nothing in it to lose (a folder made beforehand for the result)
     marker = read_marker(path)
     if marker is None:
         return (f"it has no {MARKER_FILE} with the '{MARKER_KEY}' key that dualarm writes into "

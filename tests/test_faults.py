@@ -163,6 +163,13 @@ def test_force_refuses_what_this_tool_did_not_write(case, result, tmp_path, inpr
     assert "t = " not in done.stderr and wall < 60, "refused before any simulation"
 
 
+def test_force_replaces_an_empty_folder(tmp_path, inproc):
+    (tmp_path / "r").mkdir()
+    assert inproc("run", *hold(), "--output", str(tmp_path / "r")).returncode == 2
+    assert inproc("run", *hold(), "--output", str(tmp_path / "r"), "--force").returncode == 0
+    assert (tmp_path / "r" / "log.npz").exists() and not hidden(tmp_path)
+
+
 def test_force_refuses_links_devices_and_fifos(result, tmp_path, inproc):
     link = tmp_path / "link"
     link.symlink_to(_copy(result, tmp_path / "r"))
