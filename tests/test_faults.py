@@ -459,7 +459,8 @@ def test_diverging_run_shows_the_guard_line_not_numpy_warnings(tmp_path):
     tiny = ", ".join(["1e-6"] * 12)
     done = dualarm("run", "--scenario_file", CIRCLE, "--scenario_name", "smic_sgn",
                    "--scenario_text", f"{{duration: 1.0, guards: {{enabled: false}}, "
-                   f"impedance: {{M_m: [{tiny}]}}}}", "--output", str(tmp_path / "r"))
+                   f"impedance: {{M_m: [{tiny}]}}}}", "--allow-unstable",
+                   "--output", str(tmp_path / "r"))
     assert done.returncode == exitcodes.INCOMPLETE, done.stderr
     assert "Warning" not in done.stderr and "Traceback" not in done.stderr, done.stderr
     assert message(done.stderr) == [
