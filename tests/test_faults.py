@@ -456,6 +456,9 @@ def test_duplicate_key_names_the_key_and_both_lines(tmp_path):
 
 
 def test_diverging_run_shows_the_guard_line_not_numpy_warnings(tmp_path):
+    # The Python controllers warned on overflow here; since the compiled kernels the run
+    # itself emits none, and simulate's np.errstate keeps any Python path quiet too: the
+    # guard's line is the only one.
     tiny = ", ".join(["1e-6"] * 12)
     done = dualarm("run", "--scenario_file", CIRCLE, "--scenario_name", "smic_sgn",
                    "--scenario_text", f"{{duration: 1.0, guards: {{enabled: false}}, "
