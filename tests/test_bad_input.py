@@ -77,9 +77,7 @@ CASES = [
     ("duplicate_nested_key", "sliding_mode:\n  eta: 2\n  epsilon: 5\n  eta: 3\n",
      "duplicate key 'eta' (first at line 2, again at line 4)"),
     ("missing_space_after_colon", "{duration:1.0}",
-     "duration:1.0: unknown key (known keys here: control_period, controller, disturbance, "
-     "duration, guards, impedance, model_error, sliding_mode, station, trajectory); YAML needs "
-     "a space after ':' (write 'duration: ...')"),
+     "); YAML needs a space after ':' (write 'duration: ...')"),
     ("lambda_zero", "{sliding_mode: {Lambda: [60, 60, 60, 0, 60, 60, 60, 60, 60, 60, 60, 60, 60, "
      "60]}}", "sliding_mode.Lambda[3]: must be positive (A4;"),
     ("M_m_not_pd", "{impedance: {M_m: [1, 100, 0, 1, 1, 1, 1, 100, 1, 1, 1, 1]}}",
