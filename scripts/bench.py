@@ -28,7 +28,8 @@ TARGETS = {"ratio": 2.0, "controller_us_per_tick": 80.0, "msmic_circle_s": 2.5,
 PIECES = (
     ("model", "dualarm_drake.systems.model", "ModelEvaluator", "_calc_model"),
     ("sensing", "dualarm_drake.systems.sensing", "WristSensing", "_calc"),
-    ("trajectory", "dualarm_drake.systems.trajectory", "ObjectTrajectory", "sample"),
+    ("trajectory", "dualarm_drake.systems.trajectory", "ObjectTrajectory",
+     "_calc_ee_targets"),
     ("impedance_refs", "dualarm_drake.systems.impedance", "ObjectImpedance", "_calc_refs"),
     ("impedance_update", "dualarm_drake.systems.impedance", "ObjectImpedance", "_update"),
     ("law", "dualarm_drake.systems.sliding_mode", "SlidingModeController", "_update"),
@@ -57,39 +58,54 @@ def plant_only_s(duration: float) -> float:
     return time.perf_counter() - start
 
 
-def msmic_circle(duration: float) -> tuple[float, float]:
-    """(wall s, controller us per tick) of the msmic_tanh circle, logging on.
-
-    The controller cost is the in-simulation time of the two control updates per tick (the
-    sliding-mode update, which evaluates the shared model, the sensing and the impedance
-    references, and the impedance state update), timed by wrapping them.
-    """
+def msmic_circle(duration: float) -> float:
+    """Wall seconds of the msmic_tanh circle (AdvanceTo only), logging and guards on."""
     from dualarm_drake.scenario import load_scenario
     from dualarm_drake.simulate import simulate
-    from dualarm_drake.systems.impedance import ObjectImpedance
-    from dualarm_drake.systems.sliding_mode import SlidingModeController
 
-    spent = [0.0, 0]
-    originals = []
-    for cls in (SlidingModeController, ObjectImpedance):
-        original = cls._update
-        originals.append((cls, original))
+    scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
+    return simulate(scenario).wall_time_s
 
-        def timed(self, context, state, original=original):
-            t0 = time.perf_counter()
-            original(self, context, state)
-            spent[0] += time.perf_counter() - t0
-            spent[1] += 1
 
-        cls._update = timed
-    try:
-        scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
-        logs = simulate(scenario)
-    finally:
-        for cls, original in originals:
-            cls._update = original
-    ticks = spent[1] / 2
-    return logs.wall_time_s, spent[0] / ticks * 1e6
+CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impedance_update",
+                     "law")
+"""The controller blocks' per-tick callbacks (``controller_us_per_tick`` is their sum)."""
+
+
+def friction_circle_s(duration: float) -> float:
+    """Wall time of the msmic_tanh circle on the friction grasp (diagrams/friction_grasp.yaml:
+    hydroelastic pads, contact sensing and slip logs), logging and guards on."""
+    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.simulate import simulate
+
+    scenario = load_scenario(ROOT / "diagrams" / "friction_grasp.yaml", "msmic_tanh",
+                             f"{{duration: {duration}}}")
+    logs = simulate(scenario)
+    if not logs.complete:
+        raise RuntimeError(f"friction circle stopped: {logs.stop_reason}")
+    return logs.wall_time_s
+
+
+def friction_only(args: argparse.Namespace) -> int:
+    """``--friction-only``: the friction circle and the weld circle, alternated, one run."""
+    if args.quick:
+        args.repeats, args.duration = 1, 1.0
+    weld, friction = [], []
+    for k in range(args.repeats):
+        print(f"[{k + 1}/{args.repeats}] weld and friction circles, {args.duration:g} s",
+              file=sys.stderr, flush=True)
+        weld.append(msmic_circle(args.duration)[0])
+        friction.append(friction_circle_s(args.duration))
+    result = {"msmic_circle_s": stats(weld), "friction_circle_s": stats(friction),
+              "friction_over_weld": stats([f / w for f, w in zip(friction, weld,
+                                                                 strict=True)]),
+              "simulated_s": args.duration}
+    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    for key in ("msmic_circle_s", "friction_circle_s", "friction_over_weld"):
+        v = result[key]
+        print(f"{key:20s} {v['min']:8.3f} {v['median']:8.3f} {v['max']:8.3f}")
+    print(f"wrote {args.output}")
+    return 0
 
 
 def pieces(duration: float) -> dict[str, float]:
@@ -172,24 +188,85 @@ def peak_rss_of_one_run(duration: float) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def sweep(n: int, duration: float, workers: int) -> tuple[float, list[float]]:
-    """Wall time of ``n`` circle runs through the runner, and each worker's peak RSS."""
-    from dualarm_drake.parallel import Job, run_jobs
+def _sweep_jobs(n: int, duration: float, figures: bool = False) -> list:
+    from dualarm_drake.runner import Job
+    from dualarm_drake.scenario import dump_scenario, load_scenario
+
+    text = dump_scenario(load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}"))
+    return [Job(f"run{k:03d}", text, {"k": k}, figures=figures) for k in range(n)]
+
+
+def sweep_sequential(n: int, duration: float, figures: bool = False) -> float:
+    """Wall time of ``n`` circle runs one after another in this process (no Dask)."""
+    from dualarm_drake.run import run_to_folder
     from dualarm_drake.scenario import load_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
-        jobs = [
-            Job(f"run{k:02d}", load_scenario(CIRCLE, "msmic_tanh",
-                                             f"{{duration: {duration}}}"), Path(tmp) / f"r{k}")
-            for k in range(n)
-        ]
         start = time.perf_counter()
-        results = run_jobs(jobs, workers=workers, progress=None)
+        for job in _sweep_jobs(n, duration, figures):
+            run_to_folder(load_scenario(None, None, job.scenario_text), Path(tmp) / job.name,
+                          progress=False, figures=figures)
+        return time.perf_counter() - start
+
+
+def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> float:
+    """Wall time of ``n`` circle runs through ``run_many`` on a fresh LocalCluster of
+    ``workers`` processes, the cluster's start included (what ``dualarm sweep`` costs)."""
+    from dualarm_drake.runner import run_many
+
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        rows = run_many(_sweep_jobs(n, duration, figures), Path(tmp) / "out", workers=workers,
+                        progress=False)
         wall = time.perf_counter() - start
-    failed = [r.name for r in results if r.error]
+    failed = [r["name"] for r in rows if r["status"] != "complete"]
     if failed:
         raise RuntimeError(f"sweep runs failed: {failed}")
-    return wall, [r.peak_rss_mb for r in results]
+    return wall
+
+
+def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
+    """On one warm local worker: the Dask overhead per run, worker RSS over ``memory_runs``
+    runs with a forked child per run (the runner) and without (runs in the worker: leaks), and
+    what restarting a worker costs (the alternative mitigation)."""
+    from dualarm_drake.runner import _run_many, open_client
+
+    out: dict = {}
+    with tempfile.TemporaryDirectory() as tmp, open_client(None, 1) as client:
+        def batch(tag: str, jobs: list, isolate: bool) -> tuple[float, list[dict]]:
+            results: list[dict] = []
+            start = time.perf_counter()
+            _run_many(jobs, Path(tmp) / tag, scheduler=None, workers=None, force=True,
+                      progress=False, isolate=isolate, on_result=results.append,
+                      client=client)
+            return time.perf_counter() - start, results
+
+        batch("warm", _sweep_jobs(1, duration), True)  # start the worker's run helper
+        wall, results = batch("fork", _sweep_jobs(n, duration), True)
+        out["dask_n_runs"] = n
+        out["dask_warm_1worker_s"] = wall
+        out["fork_ipc_per_run_s"] = stats([r["task_wall_s"] - r["run_wall_s"]
+                                           for r in results])
+        for tag, isolate in (("fork", True), ("inline", False)):
+            _, results = batch(f"mem_{tag}", _sweep_jobs(memory_runs, duration), isolate)
+            rss = [r["worker_rss_mb"] for r in results]
+            out[f"worker_rss_mb_{tag}"] = {"first": rss[0], "last": rss[-1],
+                                           "max": max(rss), "runs": len(rss),
+                                           "growth_per_run_mb": (rss[-1] - rss[0])
+                                           / (len(rss) - 1)}
+        # The alternative: a worker restarted (Dask's Nanny) every N runs, here measured as
+        # the wall time of a restart plus its first run minus a warm run in the worker.
+        warm, _ = batch("warm_inline", _sweep_jobs(1, duration), False)
+        start = time.perf_counter()
+        status = client.restart_workers(list(client.scheduler_info()["workers"]),
+                                        timeout=120, raise_for_error=False)
+        out["worker_restart_status"] = sorted(set(status.values()))
+        if out["worker_restart_status"] == ["OK"]:
+            batch("cold_inline", _sweep_jobs(1, duration), False)
+            out["worker_restart_s"] = time.perf_counter() - start - warm
+        else:  # a worker that has imported Drake may not close in time: Nanny kills it
+            out["worker_restart_s"] = None
+    return out
 
 
 def stats(values: list[float]) -> dict:
@@ -207,45 +284,64 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sweep-duration", type=float, default=2.0)
     parser.add_argument("--memory-runs", type=int, default=50)
     parser.add_argument("--quick", action="store_true", help="1 repeat, short runs (smoke)")
+    parser.add_argument("--friction-only", action="store_true",
+                        help="only friction_circle_s against msmic_circle_s (the weld grasp)")
     args = parser.parse_args(argv)
+    if args.friction_only:
+        return friction_only(args)
     if args.quick:
         args.repeats, args.duration, args.sweep_duration, args.memory_runs = 1, 1.0, 0.3, 4
     r = args.repeats
     say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
-    plant, circle, ctrl = [], [], []
+    from dualarm_drake import kernels
+
+    kernels.warm_up()
+    plant, circle = [], []
     for k in range(r):
         say(f"[{k + 1}/{r}] plant only and msmic_tanh circle, {args.duration:g} s simulated")
         plant.append(plant_only_s(args.duration))
-        wall, us = msmic_circle(args.duration)
-        circle.append(wall)
-        ctrl.append(us)
+        circle.append(msmic_circle(args.duration))
+        say(f"      plant alone {plant[-1]:.3f} s, circle {circle[-1]:.3f} s, "
+            f"ratio {circle[-1] / plant[-1]:.2f}")
     ratios = [c / p for c, p in zip(circle, plant, strict=True)]
+    friction = []
+    for k in range(r):
+        say(f"[{k + 1}/{r}] msmic_tanh circle on the friction grasp")
+        friction.append(friction_circle_s(args.duration))
     say("per-piece profile and plant alone, same durations")
     prof, plant_prof = [], []
     for _ in range(r):
         plant_prof.append(plant_only_s(args.duration) / (args.duration / 1e-3) * 1e6)
         prof.append(pieces(args.duration))
+        say("      " + ", ".join(f"{k} {v:.1f}" for k, v in prof[-1].items()) + " us/tick")
+    ctrl = [sum(p[name] for name in CONTROLLER_PIECES) for p in prof]
     profile = {name: statistics.median(p[name] for p in prof) for name in prof[0]}
     profile["plant_alone"] = statistics.median(plant_prof)
     profile["unprofiled"] = profile["wall"] - sum(
         profile[name] for name, *_ in PIECES) - profile["plant_alone"]
     say("kernel compile time (empty numba cache) and load time (cached)")
     compile_s = compile_times()
+    say(f"      {compile_s}")
     say("peak RSS of one run")
     rss_one = peak_rss_of_one_run(args.duration)
     seq, par = [], []
     for k in range(r):
-        say(f"[{k + 1}/{r}] sweep: 8 runs sequential in one process vs 2 workers")
-        seq.append(sweep(8, args.sweep_duration, workers=0)[0])
-        par.append(sweep(8, args.sweep_duration, workers=2)[0])
-    say(f"memory: {args.memory_runs} runs through the runner")
-    _, rss_workers = sweep(args.memory_runs, args.sweep_duration, workers=2)
+        say(f"[{k + 1}/{r}] sweep: 8 runs with figures, in one process vs dask, 2 workers")
+        seq.append(sweep_sequential(8, args.sweep_duration, figures=True))
+        par.append(sweep_dask(8, args.sweep_duration, workers=2, figures=True))
+    say(f"dask: overhead per run, worker memory over {args.memory_runs} runs, restart cost")
+    costs = dask_costs(8, args.sweep_duration, args.memory_runs)
+    one = sweep_sequential(8, args.sweep_duration)  # beside the warm 1-worker figure
+    costs["dask_overhead_per_run_s"] = (costs["dask_warm_1worker_s"] - one) / 8
     parent_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     result = {
         "plant_only_s": stats(plant),
         "msmic_circle_s": stats(circle),
         "ratio": stats(ratios),
+        "friction_circle_s": stats(friction),
+        "friction_over_weld": stats([f / c for f, c in zip(friction, circle, strict=True)]),
         "controller_us_per_tick": stats(ctrl),
+        "controller_pieces": list(CONTROLLER_PIECES),
         "closed_loop_overhead_us_per_tick": stats(
             [(c - p) / (args.duration / 1e-3) * 1e6 for c, p in zip(circle, plant, strict=True)]
         ),
@@ -256,17 +352,17 @@ def main(argv: list[str] | None = None) -> int:
         "sweep_parallel_s": stats(par),
         "sweep_speedup": stats([s / p for s, p in zip(seq, par, strict=True)]),
         "memory_runs": args.memory_runs,
-        "worker_peak_rss_mb": stats(rss_workers),
-        "worker_rss_spread": (max(rss_workers) - min(rss_workers)) / min(rss_workers),
+        **costs,
         "bench_process_peak_rss_mb": parent_rss,
         "simulated_s": args.duration,
         "targets": TARGETS,
     }
     args.output.write_text(json.dumps(result, indent=2) + "\n")
     print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
-    for key in ("plant_only_s", "msmic_circle_s", "ratio", "controller_us_per_tick",
+    for key in ("plant_only_s", "msmic_circle_s", "friction_circle_s", "friction_over_weld",
+                "ratio", "controller_us_per_tick",
                 "closed_loop_overhead_us_per_tick", "sweep_sequential_s", "sweep_parallel_s",
-                "sweep_speedup", "worker_peak_rss_mb"):
+                "sweep_speedup", "fork_ipc_per_run_s"):
         v = result[key]
         target = TARGETS.get(key, "")
         print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")
@@ -276,7 +372,13 @@ def main(argv: list[str] | None = None) -> int:
           f"load {compile_s['cached_s']:.2f} s from the cache "
           f"(+ import {compile_s['cached_import_s']:.2f} s)")
     print(f"peak_rss_mb (one run, fresh process): {rss_one:.0f}")
-    print(f"worker RSS spread over {args.memory_runs} runs: {result['worker_rss_spread']:.1%}")
+    print(f"dask overhead per run (warm 1 worker vs in-process): "
+          f"{costs['dask_overhead_per_run_s'] * 1e3:.0f} ms; worker restart "
+          f"{costs['worker_restart_s']} s ({costs['worker_restart_status']})")
+    for tag in ("fork", "inline"):
+        m = costs[f"worker_rss_mb_{tag}"]
+        print(f"worker RSS, {m['runs']} runs, {tag:6s}: {m['first']:.0f} -> {m['last']:.0f} MB"
+              f" ({m['growth_per_run_mb']:+.2f} MB per run)")
     print(f"wrote {args.output}")
     return 0
 
