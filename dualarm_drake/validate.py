@@ -22,7 +22,8 @@ values. The checks, in order:
   are refused with their new names under ``station.plant_config`` (Drake's
   MultibodyPlantConfig);
 - timing: control_period a positive integer multiple of station.plant_config.time_step (the
-  controller's periodic events must land on plant steps);
+  controller's periodic events must land on plant steps); duration at least two control
+  periods (three samples: what the metrics and figures need);
 - reach: q_start inside the joint limits; a joint_sine reference inside its joint's limits;
   a circle followed by inverse kinematics of each arm's tool pose every 0.1 s (at most 0.1 rad
   of circle angle per sample), damped least squares warm-started from the previous sample,
@@ -62,6 +63,7 @@ CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
 TIME_STEP = "station.plant_config.time_step"
 AXIS_NAMES = tuple(f"{arm}.{ax}" for arm in "AB" for ax in ("x", "y", "z", "rx", "ry", "rz"))
 PERIOD_REL_TOL = 1e-9
+MIN_DURATION_PERIODS = 2
 IK_SAMPLE_S = 0.1
 IK_MAX_ANGLE_STEP = 0.1
 IK_TOL_POS = 1e-4
@@ -279,7 +281,11 @@ class _Checker:
                     self.fail(f"{path}{key}", f"renamed: use {moved} (Drake's "
                               "MultibodyPlantConfig, applied with AddMultibodyPlant)")
                 known = ", ".join(sorted(hints))
-                self.fail(f"{path}{key}", f"unknown key (known keys here: {known})")
+                head = str(key).split(":", 1)[0]
+                # '{duration:1}' is the key "duration:1" in YAML: say so.
+                hint = (f"; YAML needs a space after ':' (write '{head}: ...')"
+                        if ":" in str(key) and head in hints else "")
+                self.fail(f"{path}{key}", f"unknown key (known keys here: {known}){hint}")
             self.types(item, hints[key], f"{path}{key}.")
 
     # ---------------------------------------------------------------- values
@@ -373,6 +379,12 @@ def _check_values(s: Scenario, c: _Checker) -> None:
         c.fail("control_period",
                f"must be a positive integer multiple of {TIME_STEP} = {_num(ts)} s, "
                f"got {_num(cp)} s ({ratio:.6g} steps)", blame=(TIME_STEP,))
+    # Fewer than three samples (t = 0, one and two periods) cannot be scored or drawn.
+    if s.duration < MIN_DURATION_PERIODS * cp * (1 - PERIOD_REL_TOL):
+        c.fail("duration", f"must be at least {MIN_DURATION_PERIODS} control periods "
+               f"({MIN_DURATION_PERIODS} x control_period = {_num(MIN_DURATION_PERIODS * cp)} s) "
+               f"so the log has the 3 samples its metrics and figures need, got "
+               f"{_num(s.duration)} s", blame=("control_period",))
     approx_path = "station.plant_config.discrete_contact_approximation"
     approx = pc.discrete_contact_approximation
     c.one_of("station.grasp", st.grasp, GRASPS, "grasp")

@@ -148,9 +148,10 @@ def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
 def test_sensitivity_study_end_to_end_finds_the_boundary(mini, tmp_path):
     out = tmp_path / "sens"
     # The M_m = 20 run fails the squeeze-loop check on purpose (allow_unstable): it is
-    # simulated and stopped by a guard, so the study exits 3 (some runs stopped).
+    # simulated and stopped by a guard, which is the study's result, so the command exits 0
+    # (only runs that raised make a study exit 3).
     assert cli.main(["study", "sens2", "--file", str(mini), "--output", str(out),
-                     "--workers", "1"]) == 3
+                     "--workers", "1"]) == 0
     study = json.loads((out / "study.json").read_text())
     (row,) = study["headline"]
     # M_m = 20 < K_eId m = 5 x 9.5 kg diverges; M_m = 100 above it is stable.
