@@ -6,12 +6,18 @@ is an error that names it instead of a silently ignored setting.
 """
 
 
+import copyreg
 import dataclasses as dc
 import typing
 from pathlib import Path
 
+import numpy as np
 import yaml
+from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.geometry import Rgba
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.sensors import CameraConfig
 
 from dualarm_drake import iiwa_params as P
 
@@ -160,6 +166,47 @@ class GuardConfig:
     hold, or a contact grasp that slips)."""
 
 
+# ------------------------------------------------------------------------------ cameras
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> RigidTransform:
+    """Pose of a Drake camera body at ``eye`` looking at ``target`` (camera frame: +z out of
+    the lens, +x right and +y down in the image), with world ``up`` pointing up in the image."""
+    eye, target, up = (np.asarray(v, float) for v in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    return RigidTransform(RotationMatrix(np.column_stack([x, np.cross(z, x), z])), eye)
+
+
+SCENE_CENTER = (0.0, 0.0, 0.55)
+"""Middle of the station: the bases at z = 0, the circle at z = 0.8, the arms below 1.2 m."""
+
+
+def _camera(eye, target=SCENE_CENTER, up=(0.0, 0.0, 1.0)) -> CameraConfig:
+    return CameraConfig(
+        width=400, height=300, renderer_name="vtk", renderer_class="RenderEngineVtk",
+        background=Rgba(1.0, 1.0, 1.0, 1.0), X_PB=Transform(look_at(eye, target, up)),
+        z_far=10.0)
+
+
+def default_cameras() -> dict[str, CameraConfig]:
+    """``oblique``: from the front right, above, both arms and the whole circle in view;
+    ``top``: straight down, world +y to the right and +x down (arm A left, arm B right)."""
+    return {"oblique": _camera(eye=(2.3, -1.5, 1.75)),
+            "top": _camera(eye=(0.0, 0.0, 3.4), up=(-1.0, 0.0, 0.0))}
+
+
+def _camera_from_yaml(text: str) -> CameraConfig:
+    return yaml_load_typed(schema=CameraConfig, data=text)
+
+
+# Scenarios go to worker processes by pickle (sweeps, reproduce); Drake's CameraConfig does
+# not pickle, so it travels as Drake's own YAML of it.
+copyreg.pickle(CameraConfig, lambda c: (_camera_from_yaml, (yaml_dump_typed(c),)))
+
+
 @dc.dataclass
 class Scenario:
     """Everything one simulation needs.
@@ -181,6 +228,53 @@ class Scenario:
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
     disturbance: DisturbanceConfig = dc.field(default_factory=DisturbanceConfig)
     guards: GuardConfig = dc.field(default_factory=GuardConfig)
+    cameras: dict[str, CameraConfig] = dc.field(default_factory=default_cameras)
+    """Views for ``dualarm render`` (pictures only, never the simulation), Drake's
+    CameraConfig as in examples/hardware_sim: size, focal, pose ``X_PB`` (world parent),
+    background, ``renderer_class: RenderEngineVtk``. A mapping merges into the defaults."""
+
+
+class _Tagged(dict):
+    """A YAML mapping with a local tag (Drake's variant marker, e.g. ``!Rpy``)."""
+
+    tag = ""
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader that keeps Drake's local tags (a dumped CameraConfig has
+    ``focal: !FovDegrees`` and ``rotation: !Rpy``) instead of refusing them."""
+
+
+def _construct_tagged(loader: _Loader, suffix: str, node: yaml.Node) -> _Tagged:
+    if isinstance(node, yaml.MappingNode):
+        out = _Tagged(loader.construct_mapping(node, deep=True))
+    elif isinstance(node, yaml.ScalarNode) and node.value == "":
+        out = _Tagged()
+    else:
+        raise yaml.constructor.ConstructorError(
+            None, None, f"tag !{suffix} must mark a mapping", node.start_mark)
+    out.tag = "!" + suffix
+    return out
+
+
+_Loader.add_multi_constructor("!", _construct_tagged)
+
+
+class _Dumper(yaml.SafeDumper):
+    """Writes ``_Tagged`` mappings back with their tag."""
+
+
+_Dumper.add_representer(_Tagged, lambda d, v: d.represent_mapping(v.tag, dict(v)))
+
+
+def yaml_load(text: str):
+    """``yaml.safe_load`` that accepts Drake's variant tags (use it on scenario YAML)."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+
+
+def yaml_dump(data, **kwargs) -> str:
+    """``yaml.safe_dump`` that writes back what ``yaml_load`` read, tags included."""
+    return yaml.dump(data, Dumper=_Dumper, **kwargs)
 
 
 def _yaml_error(label: str, err: yaml.YAMLError) -> ScenarioError:
@@ -229,7 +323,7 @@ def load_scenario(
     file_label = "--scenario_text"
     for label, text, child in sources:
         try:
-            root = yaml.safe_load(text)
+            root = yaml_load(text)
         except yaml.YAMLError as err:
             raise _yaml_error(label, err) from err
         if root is None:
@@ -239,7 +333,7 @@ def load_scenario(
                 names = ", ".join(sorted(root)) if isinstance(root, dict) else "none"
                 raise ScenarioError(f"{label}: no scenario named '{child}' (has: {names})")
             root = root[child]
-            text = yaml.safe_dump({child: root})
+            text = yaml_dump({child: root})
             label = file_label = f"{label}[{child}]"
         if not isinstance(root, dict):
             raise ScenarioError(f"{label}: a scenario must be a mapping of keys, got {root!r}")

@@ -23,7 +23,13 @@ import yaml
 
 from dualarm_drake import io
 from dualarm_drake.parallel import Job, JobResult, run_jobs
-from dualarm_drake.scenario import ScenarioError, dump_scenario, load_scenario
+from dualarm_drake.scenario import (
+    ScenarioError,
+    dump_scenario,
+    load_scenario,
+    yaml_dump,
+    yaml_load,
+)
 
 SUMMARY_KEYS = (
     "complete", "stop_reason", "pos_err_rms_m", "pos_err_max_m", "fI_settling_time_s",
@@ -140,8 +146,8 @@ def run_sweep(
 
 def _merge(base_yaml: str, override: str) -> str:
     """Deep-merge the override mapping into the resolved base scenario (YAML text)."""
-    base = yaml.safe_load(base_yaml)
-    over = yaml.safe_load(override)
+    base = yaml_load(base_yaml)  # the resolved scenario has Drake tags (cameras)
+    over = yaml_load(override)
 
     def merge(a: dict, b: dict) -> dict:
         for key, value in b.items():
@@ -151,4 +157,4 @@ def _merge(base_yaml: str, override: str) -> str:
                 a[key] = value
         return a
 
-    return yaml.safe_dump(merge(base, over))
+    return yaml_dump(merge(base, over))

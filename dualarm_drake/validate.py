@@ -72,6 +72,7 @@ def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
     check = _Checker(where)
     check.types(scenario, Scenario, "")
     _check_values(scenario, check)
+    _check_cameras(scenario, check)
     if reach:
         _check_reach(scenario, check)
 
@@ -118,6 +119,19 @@ class _Checker:
             (inner,) = typing.get_args(hint)
             for i, item in enumerate(value):
                 self.types(item, inner, f"{path}[{i}]")
+        elif origin is dict:  # cameras: a mapping of names to Drake CameraConfigs
+            if not isinstance(value, dict):
+                self.fail(path, f"must be a mapping of names, got {_show(value)}")
+            _, inner = typing.get_args(hint)
+            for key, item in value.items():
+                self.types(item, inner, f"{path}.{key}.")
+        elif hasattr(hint, "__fields__") and isinstance(value, dict):  # a Drake schema struct
+            fields = {f.name: f.type for f in hint.__fields__}
+            for key, item in value.items():
+                if key not in fields:
+                    known = ", ".join(sorted(fields))
+                    self.fail(f"{path}.{key}", f"unknown key (known keys here: {known})")
+                self.types(item, fields[key], f"{path}.{key}.")
         elif hint is float:
             if not _is_number(value):
                 self.fail(path, f"must be a number, got {_show(value)}")
@@ -197,6 +211,43 @@ def _num(x: float) -> str:
 def check_yaml_types(data: dict, source: str) -> None:
     """Raise ScenarioError naming the first key of raw YAML ``data`` with a wrong type."""
     _Checker(lambda _path: source).types(data, Scenario, "")
+
+
+# ------------------------------------------------------------------------------ cameras
+
+RENDERER_CLASSES = ("", "RenderEngineVtk")
+"""What ``dualarm render`` builds: Drake's VTK engine, which renders headless here."""
+MAX_IMAGE_SIDE = 4096
+
+
+def _check_cameras(s: Scenario, c: _Checker) -> None:
+    """Each camera makes a Drake color camera, with a world-parent pose and a VTK renderer."""
+    from pydrake.geometry import RenderEngineVtkParams
+
+    for name, cam in s.cameras.items():
+        path = f"cameras.{name}"
+        renderer = cam.renderer_class
+        if not (isinstance(renderer, RenderEngineVtkParams) or renderer in RENDERER_CLASSES):
+            shown = renderer if isinstance(renderer, str) else type(renderer).__name__
+            c.fail(f"{path}.renderer_class",
+                   f"must be RenderEngineVtk (the renderer that works headless), got '{shown}'")
+        for side in ("width", "height"):
+            size = getattr(cam, side)
+            if size > MAX_IMAGE_SIDE:
+                c.fail(f"{path}.{side}", f"at most {MAX_IMAGE_SIDE} pixels, got {size}")
+        if cam.X_PB.base_frame not in (None, "", "world"):
+            c.fail(f"{path}.X_PB.base_frame",
+                   f"cameras are placed in the world frame, got '{cam.X_PB.base_frame}'")
+        if not cam.X_PB.IsDeterministic():
+            c.fail(f"{path}.X_PB", "must be a fixed pose (no random distributions)")
+        for frame in ("X_BC", "X_BD"):
+            X = getattr(cam, frame)
+            if X.base_frame not in (None, "") or not X.IsDeterministic():
+                c.fail(f"{path}.{frame}", "must be a fixed pose with no base_frame")
+        try:
+            cam.MakeCameras()
+        except RuntimeError as err:  # Drake lists every bad value ("Width (-3) should be...")
+            c.fail(path, " ".join(str(err).split()))
 
 
 # ------------------------------------------------------------------------------- values

@@ -7,7 +7,8 @@
      Joint limits: +-170/120/170/120/170/120/175 deg, 85/85/100/75/130/135/135 deg/s,
      320/320/176/176/110/40/40 N m. The flange (D-H frame 7) carries a fixed joint
      `iiwa_ft_sensor` to a light tool body `iiwa_tool` (mass 0.01 kg), the wrist
-     force/torque sensor. -->
+     force/torque sensor. Visuals are primitives on the D-H offsets (no meshes): orange
+     cylinders for links with an offset, grey spheres and axles at the hinge joints. -->
 <robot name="iiwa14">
   <link name="iiwa_link_0">
     <inertial>
@@ -15,6 +16,11 @@
       <mass value="5"/>
       <inertia ixx="0.05" ixy="0" ixz="0" iyy="0.06" iyz="0" izz="0.03"/>
     </inertial>
+    <visual name="base">
+      <origin xyz="0 0 0.04" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.11" length="0.08"/></geometry>
+      <material name="base_color"><color rgba="0.3 0.3 0.33 1"/></material>
+    </visual>
   </link>
   <joint name="iiwa_joint_1" type="revolute">
     <parent link="iiwa_link_0"/>
@@ -34,6 +40,11 @@
       <mass value="4"/>
       <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.09" iyz="0" izz="0.02"/>
     </inertial>
+    <visual name="link1">
+      <origin xyz="0 0 0.18" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.065" length="0.36"/></geometry>
+      <material name="link1_color"><color rgba="0.96 0.45 0.05 1"/></material>
+    </visual>
   </link>
   <joint name="iiwa_joint_2" type="revolute">
     <parent link="iiwa_link_1"/>
@@ -53,6 +64,16 @@
       <mass value="4"/>
       <inertia ixx="0.05" ixy="0" ixz="0" iyy="0.018" iyz="0" izz="0.044"/>
     </inertial>
+    <visual name="joint2">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.07"/></geometry>
+      <material name="joint2_color"><color rgba="0.3 0.3 0.33 1"/></material>
+    </visual>
+    <visual name="axle2">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.049" length="0.161"/></geometry>
+      <material name="axle2_color"><color rgba="0.3 0.3 0.33 1"/></material>
+    </visual>
   </link>
   <joint name="iiwa_joint_3" type="revolute">
     <parent link="iiwa_link_2"/>
@@ -72,6 +93,11 @@
       <mass value="3"/>
       <inertia ixx="0.08" ixy="0" ixz="0" iyy="0.075" iyz="0" izz="0.01"/>
     </inertial>
+    <visual name="link3">
+      <origin xyz="0 0 0.21" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.42"/></geometry>
+      <material name="link3_color"><color rgba="0.96 0.45 0.05 1"/></material>
+    </visual>
   </link>
   <joint name="iiwa_joint_4" type="revolute">
     <parent link="iiwa_link_3"/>
@@ -91,6 +117,16 @@
       <mass value="2.7"/>
       <inertia ixx="0.03" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.029"/>
     </inertial>
+    <visual name="joint4">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.065"/></geometry>
+      <material name="joint4_color"><color rgba="0.3 0.3 0.33 1"/></material>
+    </visual>
+    <visual name="axle4">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.0455" length="0.1495"/></geometry>
+      <material name="axle4_color"><color rgba="0.3 0.3 0.33 1"/></material>
+    </visual>
   </link>
   <joint name="iiwa_joint_5" type="revolute">
     <parent link="iiwa_link_4"/>
@@ -110,6 +146,11 @@
       <mass value="1.7"/>
       <inertia ixx="0.02" ixy="0" ixz="0" iyy="0.018" iyz="0" izz="0.005"/>
     </inertial>
+    <visual name="link5">
+      <origin xyz="0 0 0.2" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.055" length="0.4"/></geometry>
+      <material name="link5_color"><color rgba="0.96 0.45 0.05 1"/></material>
+    </visual>
   </link>
   <joint name="iiwa_joint_6" type="revolute">
     <parent link="iiwa_link_5"/>
@@ -129,6 +170,16 @@
       <mass value="1.8"/>
       <inertia ixx="0.005" ixy="0" ixz="0" iyy="0.0036" iyz="0" izz="0.0047"/>
     </inertial>
+    <visual name="joint6">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.06"/></geometry>
+      <material name="joint6_color"><color rgba="0.3 0.3 0.33 1"/></material>
+    </visual>
+    <visual name="axle6">
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.042" length="0.138"/></geometry>
+      <material name="axle6_color"><color rgba="0.3 0.3 0.33 1"/></material>
+    </visual>
   </link>
   <joint name="iiwa_joint_7" type="revolute">
     <parent link="iiwa_link_6"/>
@@ -148,6 +199,16 @@
       <mass value="0.3"/>
       <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/>
     </inertial>
+    <visual name="link7">
+      <origin xyz="0 0 0.043" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.042" length="0.086"/></geometry>
+      <material name="link7_color"><color rgba="0.96 0.45 0.05 1"/></material>
+    </visual>
+    <visual name="ft_sensor">
+      <origin xyz="0 0 0.101" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.03"/></geometry>
+      <material name="ft_sensor_color"><color rgba="0.3 0.3 0.33 1"/></material>
+    </visual>
   </link>
   <joint name="iiwa_ft_sensor" type="fixed">
     <parent link="iiwa_link_7"/>
@@ -160,5 +221,10 @@
       <mass value="0.01"/>
       <inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06"/>
     </inertial>
+    <visual name="tool_plate">
+      <origin xyz="0 0 -0.005" rpy="0 0 0"/>
+      <geometry><box size="0.09 0.09 0.01"/></geometry>
+      <material name="tool_plate_color"><color rgba="0.78 0.78 0.8 1"/></material>
+    </visual>
   </link>
 </robot>

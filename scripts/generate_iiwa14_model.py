@@ -15,6 +15,13 @@ paper's Table 1 (the same model MATLAB's Robotics System Toolbox ships as kukaIi
 the paper used). That description has its own link frames; both models are the same straight
 arm at q = 0, so each link's COM and inertia are mapped from its iiwa_stack frame to our D-H
 link frame through the two models' world poses at q = 0.
+
+Visual geometry (for pictures only; the simulation plant has no SceneGraph, so Drake's parser
+skips it there): primitives placed on the D-H offsets, no meshes. Each link with a D-H offset
+d_i (links 1, 3, 5, 7) is an orange cylinder from its joint along z to the next joint; each
+pure-hinge link (2, 4, 6: d_i = 0) is a grey sphere at its joint with a short axle along its
+joint axis, so an elbow's bend direction shows. Link 7 ends in the grey F/T sensor disc and
+the tool body carries a silver plate on the flange's side away from the object.
 """
 
 from __future__ import annotations
@@ -58,6 +65,18 @@ _STACK_INERTIALS = (
 )
 _STACK_BASE = ((-0.1, 0, 0.07), 5.0, (0.05, 0.06, 0.03))
 
+# Visual primitives [m] (roughly the real arm's proportions) and their colours (RGBA).
+LINK_RADII = (0.065, 0.07, 0.06, 0.065, 0.055, 0.06, 0.042)
+"""Cylinder radius of each offset link, sphere radius of each hinge link (index = link - 1)."""
+AXLE_RADIUS_SCALE, AXLE_LENGTH_SCALE = 0.7, 2.3  # hinge axle vs its sphere
+BASE_RADIUS, BASE_HEIGHT = 0.11, 0.08
+SENSOR_RADIUS, SENSOR_LENGTH, SENSOR_GAP = 0.05, 0.03, 0.01
+"""F/T sensor disc on link 7, ending ``SENSOR_GAP`` before the flange (where the plate is)."""
+PLATE_SIDE, PLATE_THICKNESS = 0.09, 0.01
+ORANGE = (0.96, 0.45, 0.05, 1.0)
+GREY = (0.3, 0.3, 0.33, 1.0)
+SILVER = (0.78, 0.78, 0.8, 1.0)
+
 TOOL_MASS = 0.01  # kg; light, so the sensed wrench is almost the grasp wrench
 TOOL_INERTIA = 1e-6  # kg m^2
 
@@ -70,7 +89,8 @@ HEADER = """<?xml version="1.0"?>
      Joint limits: +-170/120/170/120/170/120/175 deg, 85/85/100/75/130/135/135 deg/s,
      320/320/176/176/110/40/40 N m. The flange (D-H frame 7) carries a fixed joint
      `iiwa_ft_sensor` to a light tool body `iiwa_tool` (mass {tool_mass} kg), the wrist
-     force/torque sensor. -->
+     force/torque sensor. Visuals are primitives on the D-H offsets (no meshes): orange
+     cylinders for links with an offset, grey spheres and axles at the hinge joints. -->
 """
 
 
@@ -132,12 +152,57 @@ def _inertial_xml(mass: float, com: np.ndarray, inertia: np.ndarray) -> str:
     )
 
 
+def _visual_xml(name: str, geometry: str, xyz, rgba) -> str:
+    return (
+        f'    <visual name="{name}">\n'
+        f'      <origin xyz="{_fmt(xyz)}" rpy="0 0 0"/>\n'
+        f"      <geometry>{geometry}</geometry>\n"
+        f'      <material name="{name}_color"><color rgba="{_fmt(rgba)}"/></material>\n'
+        "    </visual>\n"
+    )
+
+
+def _cylinder(radius: float, length: float) -> str:
+    return f'<cylinder radius="{radius:.12g}" length="{length:.12g}"/>'
+
+
+def link_visuals(i: int) -> str:
+    """Visual primitives of link ``i`` (0 = base, 1..7) in its URDF frame (z = joint i axis).
+
+    A link with D-H offset d_i spans z in [0, d_i] to the next joint (D-H Table 2, a_i = 0);
+    a hinge link (d_i = 0) is a sphere at its joint and an axle along the joint axis.
+    """
+    if i == 0:
+        return _visual_xml("base", _cylinder(BASE_RADIUS, BASE_HEIGHT),
+                           (0, 0, BASE_HEIGHT / 2), GREY)
+    d, a, _ = DH_TABLE[i - 1]
+    assert a == 0.0, "visuals assume the paper's a_i = 0"
+    r = LINK_RADII[i - 1]
+    if d == 0.0:
+        axle = _cylinder(AXLE_RADIUS_SCALE * r, AXLE_LENGTH_SCALE * r)
+        return (_visual_xml(f"joint{i}", f'<sphere radius="{r:.12g}"/>', (0, 0, 0), GREY)
+                + _visual_xml(f"axle{i}", axle, (0, 0, 0), GREY))
+    if i < 7:
+        return _visual_xml(f"link{i}", _cylinder(r, d), (0, 0, d / 2), ORANGE)
+    length = d - SENSOR_LENGTH - SENSOR_GAP
+    return (_visual_xml(f"link{i}", _cylinder(r, length), (0, 0, length / 2), ORANGE)
+            + _visual_xml("ft_sensor", _cylinder(SENSOR_RADIUS, SENSOR_LENGTH),
+                          (0, 0, length + SENSOR_LENGTH / 2), GREY))
+
+
+def tool_visual() -> str:
+    """The tool's plate: on the flange, on the link side (the object side is z > 0)."""
+    box = f'<box size="{_fmt((PLATE_SIDE, PLATE_SIDE, PLATE_THICKNESS))}"/>'
+    return _visual_xml("tool_plate", box, (0, 0, -PLATE_THICKNESS / 2), SILVER)
+
+
 def generate_urdf() -> str:
     """Return the URDF text of one iiwa14 arm (base link, 7 links, F/T sensor, tool)."""
     parts = [HEADER.format(tool_mass=TOOL_MASS), '<robot name="iiwa14">\n']
     base_com, base_mass, base_diag = _STACK_BASE
     parts.append('  <link name="iiwa_link_0">\n')
     parts.append(_inertial_xml(base_mass, np.asarray(base_com), np.diag(base_diag)))
+    parts.append(link_visuals(0))
     parts.append("  </link>\n")
     inertials = link_inertials()
     origin = np.eye(4)
@@ -163,6 +228,7 @@ def generate_urdf() -> str:
         com, inertia = inertials[i]
         parts.append(f'  <link name="iiwa_link_{i + 1}">\n')
         parts.append(_inertial_xml(LINK_MASSES[i], com, inertia))
+        parts.append(link_visuals(i + 1))
         parts.append("  </link>\n")
         origin = dh_row_constant(*DH_TABLE[i])
     parts.append(
@@ -174,6 +240,7 @@ def generate_urdf() -> str:
         '  <link name="iiwa_tool">\n'
     )
     parts.append(_inertial_xml(TOOL_MASS, np.zeros(3), TOOL_INERTIA * np.eye(3)))
+    parts.append(tool_visual())
     parts.append("  </link>\n</robot>\n")
     return "".join(parts)
 
