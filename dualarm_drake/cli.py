@@ -1,4 +1,4 @@
-"""The ``dualarm`` command: run | graph | reproduce | sweep | bench."""
+"""The ``dualarm`` command: run | render | graph | reproduce | sweep | bench."""
 
 from __future__ import annotations
 
@@ -34,17 +34,34 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Simulate one scenario into an output folder; exit 3 if a guard stopped the run."""
     import json
 
-    from dualarm_drake.run import run_to_folder
+    from dualarm_drake.run import run_to_folder, summary_lines
 
     scenario = _load(args)
-    out = run_to_folder(scenario, args.output, force=args.force)
+    out = run_to_folder(scenario, args.output, force=args.force, render=not args.no_render)
     metrics = json.loads((out / "metrics.json").read_text())
+    print("\n".join(summary_lines(metrics, out)))
     if not metrics.get("complete", True):
         print(f"dualarm: run stopped early: {metrics['stop_reason']}", file=sys.stderr)
-        print(f"wrote partial result {out} ({metrics['samples']} samples; metrics.json "
+        print(f"  (a partial result: {metrics['samples']} samples; metrics.json "
               "has complete: false)")
         return EXIT_INCOMPLETE
-    print(f"wrote {out}")
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """Fig. 10 snapshots (and an animation) of a run folder, from its log.npz."""
+    from dualarm_drake.render import render_run
+
+    if not args.strip and not args.gif:
+        raise ScenarioError("render: nothing to do (--no-strip without --gif)")
+    report = render_run(args.run_dir, times=args.times, gif=args.gif, strip=args.strip,
+                        fps=args.fps, camera=args.camera, scenario_text=args.scenario_text,
+                        progress=True)
+    for path in report.paths:
+        print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB)")
+    print(f"{report.frames} images, {1e3 * report.render_s_per_frame:.1f} ms per image "
+          f"({1e3 * report.render_cpu_s_per_frame:.1f} ms CPU; Drake VTK render), "
+          f"{report.setup_s:.2f} s set-up")
     return 0
 
 
@@ -71,7 +88,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.workers < 0:
         raise ScenarioError(f"--workers: must be 0 or more, got {args.workers}")
     out = reproduce(args.output, force=args.force, workers=args.workers,
-                    duration=args.duration, docs=args.docs)
+                    duration=args.duration, docs=args.docs, render=not args.no_render)
     print(f"wrote {out / 'RESULTS.md'}")
     return 0
 
@@ -112,7 +129,22 @@ def build_parser() -> argparse.ArgumentParser:
     add_scenario_args(run)
     run.add_argument("--output", required=True, type=Path)
     run.add_argument("--force", action="store_true", help="replace an existing output folder")
+    run.add_argument("--no-render", action="store_true",
+                     help="skip the Fig. 10 snapshots (snapshots.png)")
     run.set_defaults(func=cmd_run)
+    ren = sub.add_parser("render", help="Fig. 10 snapshots / animation of a run folder")
+    ren.add_argument("run_dir", type=Path, help="a folder written by run, reproduce or sweep")
+    ren.add_argument("--times", help="snapshot times [s], e.g. 0,2.5,5,7.5,10 "
+                     "(default: 5 from the start to the end of the log)")
+    ren.add_argument("--gif", action="store_true", help="also write animation.gif")
+    ren.add_argument("--no-strip", dest="strip", action="store_false",
+                     help="skip snapshots.png")
+    ren.add_argument("--fps", type=int, default=10,
+                     help="animation frames per simulated second (real-time playback)")
+    ren.add_argument("--camera", help="the animation's camera (default: the first)")
+    ren.add_argument("--scenario_text", default="{}",
+                     help="YAML overrides of the run's scenario, e.g. its cameras")
+    ren.set_defaults(func=cmd_render)
     graph = sub.add_parser("graph", help="export the diagram as Graphviz (.dot, .svg)")
     add_scenario_args(graph)
     graph.add_argument("--output", type=Path, default=DIAGRAMS_DIR)
@@ -124,6 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--workers", type=int, default=2, help="worker processes (0: in-process)")
     rep.add_argument("--duration", type=float, help="shorten every run [s] (for tests)")
     rep.add_argument("--docs", type=Path, help="also copy the headline figures here")
+    rep.add_argument("--no-render", action="store_true",
+                     help="skip the circle runs' snapshots (Fig. 10)")
     rep.set_defaults(func=cmd_reproduce)
     sw = sub.add_parser("sweep", help="run a grid of scenario overrides in worker processes")
     add_scenario_args(sw)

@@ -47,7 +47,7 @@ class DualArmDiagram:
         for name, (stream, cols) in self.columns.items():
             arrays[name] = np.array(data[stream].data()[cols].T)
         if "quat_obj" in arrays:
-            arrays["rot_err"] = orientation_error(arrays.pop("quat_obj"),
+            arrays["rot_err"] = orientation_error(arrays["quat_obj"],
                                                   self.station.X_WO_start.rotation().matrix())
         if self.object_motion is not None:
             arrays["p_obj_d"] = np.array([self.object_motion(t)[0] for t in arrays["t"]])
@@ -95,7 +95,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     state_split = {"q": station.q_index, "v": nq + station.v_index}
     if station.object_body is not None:
         start = station.object_body.floating_positions_start()
-        state_split["quat_obj"] = np.arange(start, start + 4)  # turned into rot_err below
+        state_split["quat_obj"] = np.arange(start, start + 4)  # also gives rot_err below
         state_split["p_obj"] = np.arange(start + 4, start + 7)
     log("plant_state", plant.get_state_output_port(), state_split)
     sensing = None

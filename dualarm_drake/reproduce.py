@@ -51,6 +51,11 @@ FIGURES = (  # (caption, figure in the output folder, name of its copy under doc
     ("Section 4.3: Lyapunov function, disturbance test (MSMIC)",
      "disturbance_msmic_tanh/lyapunov.png", "lyapunov_disturbance_msmic.png"),
 )
+SNAPSHOTS = ("Fig. 10 (MSMIC): snapshots, oblique and top views",
+             "circle_msmic_tanh/snapshots.png", "fig10_msmic_snapshots.png")
+"""Drawn when reproduce renders (the default), listed first among the figures."""
+ANIMATION = ("circle_msmic_tanh/animation.gif", "fig10_msmic_animation.gif")
+"""With ``--docs``: the MSMIC circle's animation (render.py), copied for the README."""
 HEADLINE = tuple(docs for _, _, docs in FIGURES)
 
 
@@ -194,7 +199,7 @@ def disturbance_figure(logs: dict[str, dict], path: Path) -> None:
 
 
 def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, command: str,
-                     docs: bool = False) -> str:
+                     docs: bool = False, figures=FIGURES) -> str:
     """RESULTS.md text: claims, figures, parameters, command and versions.
 
     ``docs``: figure links point at the copies ``make figures`` puts under docs/.
@@ -210,7 +215,7 @@ def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, comm
     for c in claim_rows:
         lines.append(f"| {c.where} | {c.paper} | {c.measured} | {c.verdict} | {c.reason} |")
     lines += ["", "## Figures", ""]
-    for caption, rel, copy in FIGURES:
+    for caption, rel, copy in figures:
         lines += [f"**{caption}**", "", f"![{caption}]({copy if docs else rel})", ""]
     lines += ["## Scenarios", ""]
     for job in jobs:
@@ -221,9 +226,27 @@ def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, comm
     return "\n".join(lines)
 
 
+def _render_circles(results, animation: bool) -> None:
+    """Fig. 10 strips of the circle runs (render.py); the MSMIC animation if asked."""
+    from dualarm_drake.render import render_run
+    from dualarm_drake.run import write_snapshots
+
+    for r in results:
+        if r.name.startswith("circle_"):
+            write_snapshots(r.output)
+    if animation:
+        msmic = next(r for r in results if r.name == "circle_msmic_tanh")
+        render_run(msmic.output, strip=False, gif=True)
+
+
 def reproduce(output: Path, force: bool = False, workers: int = 2,
-              duration: float | None = None, docs: Path | None = None) -> Path:
-    """Run everything into ``output``; copy the headline figures to ``docs`` if given."""
+              duration: float | None = None, docs: Path | None = None,
+              render: bool = True) -> Path:
+    """Run everything into ``output``; copy the headline figures to ``docs`` if given.
+
+    ``render``: each circle run's Fig. 10 snapshots (and, with ``docs``, the MSMIC circle's
+    animation for the README).
+    """
     output = Path(output)
     command = "make figures" if docs is not None else "dualarm reproduce --output " + str(output)
     start = time.perf_counter()
@@ -238,18 +261,23 @@ def reproduce(output: Path, force: bool = False, workers: int = 2,
         if stopped:  # the claims need whole runs; the partial folder is kept as .partial
             raise IncompleteRunError("runs stopped early: " + "; ".join(
                 f"{r.name}: {r.metrics['stop_reason']}" for r in stopped))
+        figures = ((SNAPSHOTS,) if render else ()) + FIGURES
+        if render:
+            _render_circles(results, animation=docs is not None)
         m = {r.name: r.metrics for r in results}
         logs = {r.name: io.load_logs(r.output / "log.npz") for r in results}
         disturbance_figure(logs, tmp / "fig17_19_disturbance.png")
         rows = claims(m, logs)
         io.save_json(tmp / "claims.json", {"claims": [dc.asdict(c) for c in rows]})
         wall = time.perf_counter() - start
-        io.write_text_atomic(tmp / "RESULTS.md", write_results_md(rows, jobs, wall, command))
-        docs_text = write_results_md(rows, jobs, wall, command, docs=True)
+        io.write_text_atomic(tmp / "RESULTS.md",
+                             write_results_md(rows, jobs, wall, command, figures=figures))
+        docs_text = write_results_md(rows, jobs, wall, command, docs=True, figures=figures)
     if docs is not None:
         docs = Path(docs)
         docs.mkdir(parents=True, exist_ok=True)
-        for _, rel, copy in FIGURES:
+        copies = [(rel, copy) for _, rel, copy in figures] + ([ANIMATION] if render else [])
+        for rel, copy in copies:
             shutil.copyfile(output / rel, docs / copy)
         io.write_text_atomic(docs / "RESULTS.md", docs_text)
         io.save_json(docs / "claims.json", {"claims": [dc.asdict(c) for c in rows]})

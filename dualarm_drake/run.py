@@ -20,14 +20,36 @@ LABELS = {"msmic_tanh": "MSMIC(tanh)", "smic_sgn": "SMIC(sgn)", "ifc": "IFC",
           "gravity_compensation": "gravity compensation"}
 
 
-def progress_bar(t: float, duration: float) -> None:
-    """Write a one-line progress bar to stderr."""
-    width = 30
-    done = int(width * t / duration)
-    sys.stderr.write(f"\r  [{'#' * done}{'.' * (width - done)}] t = {t:5.2f} / {duration:g} s")
-    if t >= duration:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
+class ProgressBar:
+    """Run progress on stderr: on a terminal one bar redrawn in place; anywhere else (a log,
+    CI, a batch job) a plain line every ``log_every_s`` simulated seconds and at the end."""
+
+    def __init__(self, log_every_s: float = 2.0, stream=None) -> None:
+        self.log_every_s = log_every_s
+        self.stream = stream
+        self._last = 0.0
+
+    def __call__(self, t: float, duration: float) -> None:
+        stream = self.stream if self.stream is not None else sys.stderr
+        width = 30
+        done = min(width, int(width * t / duration))
+        if stream.isatty():
+            stream.write(f"\r  [{'#' * done}{'.' * (width - done)}] t = {t:5.2f} / "
+                         f"{duration:g} s")
+            if t >= duration:
+                stream.write("\n")
+        else:
+            if t < self._last:  # a new run in this process
+                self._last = 0.0
+            every = self.log_every_s
+            if t >= duration or np.floor(t / every + 1e-9) > np.floor(self._last / every + 1e-9):
+                stream.write(f"  t = {t:5.2f} / {duration:g} s ({100 * t / duration:3.0f} %)\n")
+                self._last = t
+        stream.flush()
+
+
+progress_bar = ProgressBar()
+"""What ``dualarm run`` shows while it simulates: ``progress_bar(t, duration)``."""
 
 
 def experiment_kind(scenario: Scenario) -> str:
@@ -167,12 +189,60 @@ def write_figures(
     return paths
 
 
+def write_snapshots(folder: Path) -> Path | None:
+    """The Fig. 10 strip of the run in ``folder`` (``render.render_run``). A picture that
+    cannot be drawn does not lose the run: the reason is printed and None returned."""
+    from dualarm_drake.render import render_run
+
+    try:
+        return render_run(folder).paths[0]
+    except (RuntimeError, ValueError, OSError) as err:
+        sys.stderr.write(f"dualarm: warning: snapshots not rendered: {err}\n")
+        return None
+
+
+def summary_lines(metrics: dict, folder: Path) -> list[str]:
+    """The few headline lines ``dualarm run`` ends with: the result, then the folder."""
+    label = LABELS.get(metrics.get("controller"), metrics.get("controller", "?"))
+    kind = metrics.get("experiment", "")
+    head = (f"{label} {kind}: {metrics.get('simulated_s', 0):.4g} of "
+            f"{metrics.get('duration_s', 0):g} s simulated in {metrics.get('wall_time_s', 0):.1f}"
+            " s wall, ")
+    head += "complete" if metrics.get("complete", True) else (
+        f"STOPPED: {metrics.get('stop_reason', '')}")
+    lines = [head]
+
+    def mm(key: str) -> str:
+        value = metrics.get(key)
+        return "-" if value is None else f"{1e3 * value:.3g} mm"
+
+    if "pos_err_rms_m" in metrics:
+        lines.append(f"  object position error: RMS {mm('pos_err_rms_m')}, "
+                     f"max {mm('pos_err_max_m')}")
+    if "fI_target_N" in metrics:
+        settle = metrics.get("fI_settling_time_s")
+        lines.append(f"  internal force: within 5 % of {metrics['fI_target_N']:g} N "
+                     + ("never" if settle is None else f"from t = {settle:.3g} s")
+                     + f" (final {metrics.get('fI_final_N', float('nan')):.3g} N)")
+    if "q_err_rms_after_rad" in metrics:
+        lines.append(f"  tracked joint error after {metrics.get('after_s', 0):g} s: RMS "
+                     f"{metrics['q_err_rms_after_rad']:.3g} rad, max "
+                     f"{metrics.get('q_err_max_after_rad', float('nan')):.3g} rad")
+    if "dtau_max_Nm_max" in metrics:
+        lines.append(f"  largest torque step (tick to tick): {metrics['dtau_max_Nm_max']:.3g} N m")
+    if metrics.get("metrics_error"):
+        lines.append(f"  not computed: {metrics['metrics_error']}")
+    lines.append(f"wrote {folder}")
+    return lines
+
+
 def run_to_folder(
     scenario: Scenario,
     output: str | Path,
     force: bool = False,
     progress: bool = True,
     figures: bool = True,
+    render: bool = False,
 ) -> Path:
     """Simulate ``scenario`` and write log.npz, metrics.json, scenario.yaml, figures, graph.
 
@@ -182,6 +252,7 @@ def run_to_folder(
     ``metrics.json`` says ``complete: false`` with ``stop_reason``, the log holds every sample
     up to the stop, and the figures the partial log can draw are drawn. ``figures=False``
     (sweeps) skips the PNGs and the diagram export, which cost more than a short run.
+    ``render`` also draws the Fig. 10 snapshots (``snapshots.png``, ``write_snapshots``).
     """
     output = Path(output)
     with io.output_folder(output, force=force) as tmp:
@@ -215,4 +286,6 @@ def run_to_folder(
         io.save_json(tmp / "metrics.json", json_safe(result))
         if figures:
             write_graph(make_diagram(scenario).diagram, tmp / "diagram")
+        if render:
+            write_snapshots(tmp)
     return output

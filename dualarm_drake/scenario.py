@@ -180,7 +180,7 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> RigidTransform:
     return RigidTransform(RotationMatrix(np.column_stack([x, np.cross(z, x), z])), eye)
 
 
-SCENE_CENTER = (0.0, 0.0, 0.55)
+SCENE_CENTER = (0.0, 0.0, 0.5)
 """Middle of the station: the bases at z = 0, the circle at z = 0.8, the arms below 1.2 m."""
 
 
@@ -194,8 +194,8 @@ def _camera(eye, target=SCENE_CENTER, up=(0.0, 0.0, 1.0)) -> CameraConfig:
 def default_cameras() -> dict[str, CameraConfig]:
     """``oblique``: from the front right, above, both arms and the whole circle in view;
     ``top``: straight down, world +y to the right and +x down (arm A left, arm B right)."""
-    return {"oblique": _camera(eye=(2.3, -1.5, 1.75)),
-            "top": _camera(eye=(0.0, 0.0, 3.4), up=(-1.0, 0.0, 0.0))}
+    return {"oblique": _camera(eye=(1.6, -1.0, 1.35)),
+            "top": _camera(eye=(0.0, 0.0, 2.1), target=(0.0, 0.0, 0.0), up=(-1.0, 0.0, 0.0))}
 
 
 def _camera_from_yaml(text: str) -> CameraConfig:

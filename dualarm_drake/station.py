@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
+from pydrake.geometry import Box
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
@@ -32,6 +33,8 @@ from dualarm_drake.scenario import StationConfig
 ARMS = P.ARMS
 SENSOR_JOINT = "iiwa_ft_sensor"
 TOOL_BODY = "iiwa_tool"
+CUBE_RGBA = np.array([0.1, 0.35, 0.95, 1.0])
+"""The cube's colour: a blue no arm part has (the arms are orange and grey)."""
 
 
 @dc.dataclass
@@ -99,6 +102,13 @@ def add_iiwa_arms(plant: MultibodyPlant, config: StationConfig) -> dict[str, Mod
     return arms
 
 
+def add_cube_visual(plant: MultibodyPlant, body: RigidBody, side: float) -> None:
+    """The cube's box as visual geometry, if ``plant`` has a SceneGraph (pictures only)."""
+    if plant.geometry_source_is_registered():
+        plant.RegisterVisualGeometry(body, RigidTransform(), Box(side, side, side), "cube",
+                                     CUBE_RGBA)
+
+
 def add_station(builder: DiagramBuilder, config: StationConfig) -> Station:
     """Add the finalized station plant to ``builder`` and set its default state to q_start."""
     plant = MultibodyPlant(config.time_step)
@@ -124,6 +134,7 @@ def add_station(builder: DiagramBuilder, config: StationConfig) -> Station:
             instance,
             SpatialInertia(mass, np.zeros(3), UnitInertia.SolidBox(side, side, side)),
         )
+        add_cube_visual(plant, object_body, side)
         X_WF = flange_poses_at_start(config)
         for arm in ARMS:
             weld_ids.append(

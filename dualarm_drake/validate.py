@@ -220,6 +220,11 @@ RENDERER_CLASSES = ("", "RenderEngineVtk")
 MAX_IMAGE_SIDE = 4096
 
 
+def validate_cameras(scenario: Scenario, source: str) -> None:
+    """Only the ``cameras`` checks of ``validate_scenario`` (``dualarm render``)."""
+    _check_cameras(scenario, _Checker(lambda _path: source))
+
+
 def _check_cameras(s: Scenario, c: _Checker) -> None:
     """Each camera makes a Drake color camera, with a world-parent pose and a VTK renderer."""
     from pydrake.geometry import RenderEngineVtkParams
