@@ -386,8 +386,11 @@ def render_run(folder: str | Path, times: str | Sequence[float] | None = None,
     """
     run = load_run(folder, scenario_text)
     t_end = float(run.logs["t"][-1])
-    times = parse_times(times, t_end) if times is None or isinstance(times, str) else [
+    default = times is None
+    times = parse_times(times, t_end) if default or isinstance(times, str) else [
         float(t) for t in times]
+    if default:  # a log shorter than 5 samples: each sample once
+        times = sorted({float(run.logs["t"][run.index(t)]) for t in times})
     if gif and (fps <= 0 or 100 % fps):
         raise ScenarioError(f"--fps: must divide 100 (GIF frame times are 1/100 s), got {fps}")
     camera = camera or next(iter(run.scenario.cameras))

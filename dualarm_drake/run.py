@@ -205,9 +205,8 @@ def summary_lines(metrics: dict, folder: Path) -> list[str]:
     """The few headline lines ``dualarm run`` ends with: the result, then the folder."""
     label = LABELS.get(metrics.get("controller"), metrics.get("controller", "?"))
     kind = metrics.get("experiment", "")
-    head = (f"{label} {kind}: {metrics.get('simulated_s', 0):.4g} of "
-            f"{metrics.get('duration_s', 0):g} s simulated in {metrics.get('wall_time_s', 0):.1f}"
-            " s wall, ")
+    head = (f"{label} {kind}: {metrics.get('simulated_s', 0):.4g} s simulated in "
+            f"{metrics.get('wall_time_s', 0):.1f} s wall, ")
     head += "complete" if metrics.get("complete", True) else (
         f"STOPPED: {metrics.get('stop_reason', '')}")
     lines = [head]

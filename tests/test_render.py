@@ -21,13 +21,12 @@ from dualarm_drake.cli import main
 from dualarm_drake.render import StationRenderer, load_run, render_run
 from dualarm_drake.run import ProgressBar, run_to_folder, summary_lines
 from dualarm_drake.scenario import dump_scenario, load_scenario
-from tests.conftest import ROOT
+from tests.conftest import ROOT, load_script
 
 W, H = 160, 120
 SMALL = f"{{oblique: {{width: {W}, height: {H}}}, top: {{width: {W}, height: {H}}}}}"
 FAST = f"{{duration: 1.0, trajectory: {{period: 2.0}}, cameras: {SMALL}}}"
 SIDE = P.OBJECT_SIDE
-SCRIPT = ROOT / "scripts" / "generate_iiwa14_model.py"
 
 
 @pytest.fixture(scope="module")
@@ -114,19 +113,21 @@ def test_arm_pixels_are_where_the_links_project(rendered, camera):
     px = np.column_stack([cols, rows]) + 0.5
     assert len(px) > 200
     segments = []  # the orange cylinders: links 1, 3, 5 and most of link 7 (D-H offsets)
-    for arm, base, qa in (("A", P.BASE_A, q[:7]), ("B", P.BASE_B, q[7:])):
-        O = _dh_points(qa, base)
-        for i, radius in ((1, 0.065), (3, 0.06), (5, 0.055), (7, 0.042)):
-            end = O[i] if i < 7 else O[6] + (O[7] - O[6]) * (1 - 0.04 / P.DH_TABLE[6][0])
-            segments.append((O[i - 1], end, radius))
+    gen = load_script("generate_iiwa14_model")
+    short = (gen.SENSOR_LENGTH + gen.SENSOR_GAP) / P.DH_TABLE[6][0]  # link 7 ends at the sensor
+    for base, qa in ((P.BASE_A, q[:7]), (P.BASE_B, q[7:])):
+        origins = _dh_points(qa, base)
+        for i in (1, 3, 5, 7):
+            a, b = origins[i - 1], origins[i]
+            segments.append((a, b if i < 7 else a + (1 - short) * (b - a), gen.LINK_RADII[i - 1]))
     near = np.full(len(px), np.inf)
     hits = []
     for a, b, radius in segments:
         uv, z = view.project(np.array([a, b]))
         reach = f * radius / z.min()
         near = np.minimum(near, _segment_distance(px, uv[0], uv[1]) - reach)
-        if radius < 0.05:
-            continue  # link 7 is mostly inside the wrist sphere and the sensor disc
+        if radius < 0.05:  # link 7: mostly inside the wrist sphere and the sensor disc
+            continue
         for s in np.linspace(0.3, 0.7, 5):  # clear of the joint spheres at both ends
             point = a + s * (b - a)
             (c,), (zc,) = view.project(point)
