@@ -17,12 +17,25 @@ from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.geometry import Rgba
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
 
 from dualarm_drake import iiwa_params as P
 
 CONTROLLERS = ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation")
 """The controller names a scenario may ask for (diagram.py builds each)."""
+
+
+def _plant_config(fields: dict) -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(**fields)
+
+
+def _reduce_plant_config(config: MultibodyPlantConfig):
+    return _plant_config, ({f.name: getattr(config, f.name) for f in config.__fields__},)
+
+
+# pydrake's MultibodyPlantConfig does not pickle; scenarios go to worker processes.
+copyreg.pickle(MultibodyPlantConfig, _reduce_plant_config)
 
 
 class ScenarioError(ValueError):
@@ -37,9 +50,14 @@ def _list(values) -> typing.Callable[[], list[float]]:
 class StationConfig:
     """The paper's station (section 5): two iiwa14 arms, the cube, the welds, the sensors."""
 
-    time_step: float = 1e-3
-    """Plant step [s]; the weld constraints need a discrete SAP plant."""
-    discrete_contact_approximation: str = "sap"
+    plant_config: MultibodyPlantConfig = dc.field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=1e-3, discrete_contact_approximation="sap"
+        )
+    )
+    """Drake's own plant settings (time_step, contact_model, discrete_contact_approximation,
+    ...), applied with ``AddMultibodyPlant``; the weld constraints need a discrete SAP plant
+    (``sap`` or ``lagged``)."""
     gravity: list[float] = dc.field(default_factory=_list(P.GRAVITY))
     base_a: list[float] = dc.field(default_factory=_list(P.BASE_A))
     base_b: list[float] = dc.field(default_factory=_list(P.BASE_B))
@@ -275,6 +293,13 @@ def yaml_load(text: str):
 def yaml_dump(data, **kwargs) -> str:
     """``yaml.safe_dump`` that writes back what ``yaml_load`` read, tags included."""
     return yaml.dump(data, Dumper=_Dumper, **kwargs)
+
+
+RENAMED_KEYS = {
+    "station.time_step": "station.plant_config.time_step",
+    "station.discrete_contact_approximation": "station.plant_config.discrete_contact_approximation",
+}
+"""Keys that moved into Drake's MultibodyPlantConfig: the error names the new key."""
 
 
 def _yaml_error(label: str, err: yaml.YAMLError) -> ScenarioError:

@@ -14,11 +14,7 @@ import numpy as np
 from pydrake.geometry import Box
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (
-    ApplyMultibodyPlantConfig,
-    MultibodyPlant,
-    MultibodyPlantConfig,
-)
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import (
     ModelInstanceIndex,
     RigidBody,
@@ -111,15 +107,7 @@ def add_cube_visual(plant: MultibodyPlant, body: RigidBody, side: float) -> None
 
 def add_station(builder: DiagramBuilder, config: StationConfig) -> Station:
     """Add the finalized station plant to ``builder`` and set its default state to q_start."""
-    plant = MultibodyPlant(config.time_step)
-    ApplyMultibodyPlantConfig(
-        MultibodyPlantConfig(
-            time_step=config.time_step,
-            discrete_contact_approximation=config.discrete_contact_approximation,
-        ),
-        plant,
-    )
-    builder.AddNamedSystem("plant", plant)
+    plant, _scene_graph = AddMultibodyPlant(config.plant_config, builder)
     plant.mutable_gravity_field().set_gravity_vector(np.asarray(config.gravity, float))
     arms = add_iiwa_arms(plant, config)
     tools = {arm: plant.GetBodyByName(TOOL_BODY, arms[arm]) for arm in ARMS}
