@@ -2,8 +2,9 @@
 
 1. The plant-only station (10 s at 1 ms, zero torque, as in scripts/bench.py) with the
    committed URDF and with the same URDF stripped of its ``<visual>`` elements, alternated
-   ``--reps`` times: the ratio of medians should be 1 (the simulation plant has no SceneGraph,
-   so Drake's parser skips visuals there).
+   (and without the cube's box) ``--reps`` times: the ratio of medians shows what the
+   visual geometry costs the simulation (its plant has a SceneGraph, so the visuals are
+   registered there too; nothing in the loop queries them).
 2. ``render_run`` of a run folder (``--run``, e.g. results/msmic_tanh): wall and CPU time per
    Drake color image at the scenario's camera sizes, and the sizes of the files written.
 
@@ -28,6 +29,7 @@ def plant_only_ratio(reps: int, duration: float) -> dict:
     from bench import plant_only_s
 
     from dualarm_drake import iiwa_params as P
+    from dualarm_drake import station
 
     with_visuals = P.IIWA_URDF
     text = re.sub(r"\s*<visual .*?</visual>", "", with_visuals.read_text(), flags=re.S)
@@ -36,13 +38,17 @@ def plant_only_ratio(reps: int, duration: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         bare = Path(tmp) / "iiwa14_no_visuals.urdf"
         bare.write_text(text)
+        cube_visual = station.add_cube_visual
         for _ in range(reps):
             for name, path in (("visuals", with_visuals), ("no_visuals", bare)):
                 P.IIWA_URDF = path  # add_iiwa_arms reads it at call time
+                if path is bare:
+                    station.add_cube_visual = lambda *args: None
                 try:
                     times[name].append(plant_only_s(duration))
                 finally:
                     P.IIWA_URDF = with_visuals
+                    station.add_cube_visual = cube_visual
     med = {k: statistics.median(v) for k, v in times.items()}
     return {"plant_only_s_visuals": med["visuals"], "plant_only_s_no_visuals": med["no_visuals"],
             "ratio": med["visuals"] / med["no_visuals"], "reps": reps}

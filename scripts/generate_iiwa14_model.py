@@ -16,8 +16,8 @@ the paper used). That description has its own link frames; both models are the s
 arm at q = 0, so each link's COM and inertia are mapped from its iiwa_stack frame to our D-H
 link frame through the two models' world poses at q = 0.
 
-Visual geometry (for pictures only; the simulation plant has no SceneGraph, so Drake's parser
-skips it there): primitives placed on the D-H offsets, no meshes. Each link with a D-H offset
+Visual geometry (pictures only, no collision geometry): primitives placed on the D-H
+offsets, no meshes. Each link with a D-H offset
 d_i (links 1, 3, 5, 7) is an orange cylinder from its joint along z to the next joint; each
 pure-hinge link (2, 4, 6: d_i = 0) is a grey sphere at its joint with a short axle along its
 joint axis, so an elbow's bend direction shows. Link 7 ends in the grey F/T sensor disc and
