@@ -1,7 +1,8 @@
 """Pictures of a run from its ``log.npz``: the paper's Fig. 10 snapshots and an animation.
 
-Nothing is simulated again. A render-only MultibodyPlant + SceneGraph of the station (the
-same generated URDF, its visual primitives, the blue cube, a floor) is posed at each logged
+Nothing is simulated again. The station's own MultibodyPlant + SceneGraph
+(``station.add_station``: the generated URDF's visual primitives, the blue cube), a floor and
+the cameras make a render-only diagram, whose plant context is posed at each logged
 state (joint angles ``q``, the cube's ``p_obj`` and ``quat_obj``) and Drake's VTK renderer
 draws it through one ``RgbdSensor`` per scenario camera (``Scenario.cameras``, Drake's
 ``CameraConfig``; ``CameraConfig.MakeCameras()`` gives the color camera, without the LCM
@@ -27,30 +28,29 @@ from PIL import Image, ImageDraw, ImageFont
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import (
     Box,
+    GeometryInstance,
     LightParameter,
     MakeRenderEngineVtk,
+    PerceptionProperties,
     RenderEngineVtkParams,
+    RenderLabel,
     Rgba,
 )
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
 
 from dualarm_drake import io
-from dualarm_drake.iiwa_params import ARMS
 from dualarm_drake.kinematics import rotation_exp
+from dualarm_drake.run import LABELS
 from dualarm_drake.scenario import Scenario, ScenarioError, StationConfig, load_scenario
-from dualarm_drake.station import add_cube_visual, add_iiwa_arms
+from dualarm_drake.station import add_station
 
 STRIP = "snapshots.png"
 ANIMATION = "animation.gif"
 FLOOR_RGBA = np.array([0.86, 0.86, 0.86, 1.0])
 DESIRED_RGB = (0, 150, 60)
 ACTUAL_RGB = (220, 20, 20)
-LABELS = {"msmic_tanh": "MSMIC(tanh)", "smic_sgn": "SMIC(sgn)", "ifc": "IFC",
-          "gravity_compensation": "gravity compensation"}
 N_SNAPSHOTS = 5
 
 
@@ -88,25 +88,22 @@ class View:
 
 
 class StationRenderer:
-    """The station's visual model and cameras; ``set_state`` then ``image(name)``."""
+    """The station as simulated (``station.add_station``: the same plant, its visuals, the
+    cube) plus a floor and the cameras, for posing only; ``set_state`` then ``image(name)``."""
 
     def __init__(self, station: StationConfig, cameras: dict[str, CameraConfig]) -> None:
         if not cameras:
             raise ScenarioError("cameras: no camera to render with")
         builder = DiagramBuilder()
-        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        self.arms = add_iiwa_arms(plant, station)
-        self.cube = None
-        if station.with_object:
-            side = station.object_side
-            self.cube = plant.AddRigidBody(
-                "cube", plant.AddModelInstance("object"),
-                SpatialInertia(station.object_mass, np.zeros(3),
-                               UnitInertia.SolidBox(side, side, side)))
-            add_cube_visual(plant, self.cube, side)
-        plant.RegisterVisualGeometry(plant.world_body(), RigidTransform([0, 0, -0.005]),
-                                     Box(20.0, 20.0, 0.01), "floor", FLOOR_RGBA)
-        plant.Finalize()
+        self.station = add_station(builder, station)
+        scene_graph = builder.GetMutableSubsystemByName("scene_graph")
+        floor = PerceptionProperties()
+        floor.AddProperty("phong", "diffuse", Rgba(*FLOOR_RGBA))
+        floor.AddProperty("label", "id", RenderLabel.kDontCare)
+        source = scene_graph.RegisterSource("render_floor")
+        floor_id = scene_graph.RegisterAnchoredGeometry(source, GeometryInstance(
+            RigidTransform([0, 0, -0.005]), Box(20.0, 20.0, 0.01), "floor"))
+        scene_graph.AssignRole(source, floor_id, floor)
         self.views: dict[str, View] = {}
         for name, config in cameras.items():
             if not scene_graph.HasRenderer(config.renderer_name):
@@ -125,12 +122,12 @@ class StationRenderer:
             self.views[name] = View(
                 name, sensor, X_WB @ color.core().sensor_pose_in_camera_body(),
                 intrinsics.intrinsic_matrix(), intrinsics.width(), intrinsics.height())
-        self.plant = plant
+        self.plant = self.station.plant
+        self.cube = self.station.object_body
         self.diagram = builder.Build()
         self.context = self.diagram.CreateDefaultContext()
-        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
-        self.q_index = np.array([plant.GetJointByName(f"iiwa_joint_{i}", self.arms[a])
-                                 .position_start() for a in ARMS for i in range(1, 8)])
+        self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
+        self.q_index = self.station.q_index
 
     def set_state(self, q: np.ndarray, p_obj: np.ndarray | None = None,
                   quat_obj: np.ndarray | None = None) -> None:

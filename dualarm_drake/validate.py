@@ -139,13 +139,6 @@ class _Checker:
             _, inner = typing.get_args(hint)
             for key, item in value.items():
                 self.types(item, inner, f"{path}.{key}.")
-        elif hasattr(hint, "__fields__") and isinstance(value, dict):  # a Drake schema struct
-            fields = {f.name: f.type for f in hint.__fields__}
-            for key, item in value.items():
-                if key not in fields:
-                    known = ", ".join(sorted(fields))
-                    self.fail(f"{path}.{key}", f"unknown key (known keys here: {known})")
-                self.types(item, fields[key], f"{path}.{key}.")
         elif hint is float:
             if not _is_number(value):
                 self.fail(path, f"must be a number, got {_show(value)}")
