@@ -36,6 +36,9 @@ def test_reproduce_short(tmp_path):
     for name in HEADLINE:  # what `make figures` puts under docs/ for the README
         assert (docs / name).stat().st_size > 10_000, name
         assert f"]({name})" in (docs / "RESULTS.md").read_text()
+    for name in ("fig10_msmic_snapshots.png", "fig10_msmic_animation.gif"):  # rendered
+        assert (docs / name).stat().st_size > 10_000, name
+    assert (out / "circle_ifc" / "snapshots.png").exists()
     # An existing folder is refused without --force.
     assert main(["reproduce", "--output", str(out), "--duration", "0.6"]) == 2
 
