@@ -228,7 +228,8 @@ def summary_lines(metrics: dict, folder: Path) -> list[str]:
                      f"{metrics['q_err_rms_after_rad']:.3g} rad, max "
                      f"{metrics.get('q_err_max_after_rad', float('nan')):.3g} rad")
     if "dtau_max_Nm_max" in metrics:
-        lines.append(f"  largest torque step (tick to tick): {metrics['dtau_max_Nm_max']:.3g} N m")
+        lines.append(f"  largest tick-to-tick torque step after "
+                     f"{metrics.get('transient_s', 0):g} s: {metrics['dtau_max_Nm_max']:.3g} N m")
     if metrics.get("metrics_error"):
         lines.append(f"  not computed: {metrics['metrics_error']}")
     lines.append(f"wrote {folder}")

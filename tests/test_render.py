@@ -229,7 +229,7 @@ def test_run_summary_tells_the_result(run_dir):
     assert "complete" in text and f"wrote {run_dir}" in text
     rms = metrics["pos_err_rms_m"] * 1e3
     assert f"RMS {rms:.3g} mm" in text and "internal force" in text
-    assert "largest torque step" in text
+    assert f"torque step after {metrics['transient_s']:g} s" in text
     stopped = dict(metrics, complete=False, stop_reason="object_error: too far at t = 0.5 s")
     assert "STOPPED: object_error: too far" in summary_lines(stopped, run_dir)[0]
 
