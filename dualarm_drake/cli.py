@@ -1,4 +1,4 @@
-"""The ``dualarm`` command: run | graph | reproduce | sweep | study | bench."""
+"""The ``dualarm`` command: run | render | graph | reproduce | sweep | study | bench."""
 
 from __future__ import annotations
 
@@ -73,7 +73,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     _print_squeeze_margins(scenario)
     with StopOnSignal("flag") as stop:
         out = run_to_folder(scenario, args.output, force=args.force,
-                            allow_unstable=args.allow_unstable, should_stop=stop)
+                            allow_unstable=args.allow_unstable, should_stop=stop,
+                            render=not args.no_render)
     return report_run(out, stop.signum)
 
 
@@ -81,7 +82,10 @@ def report_run(out: Path, signum: int | None = None) -> int:
     """Print what ``run_to_folder`` wrote to ``out`` and return the exit code."""
     import json
 
+    from dualarm_drake.run import summary_lines
+
     metrics = json.loads((out / "metrics.json").read_text())
+    say("\n".join(summary_lines(metrics, out)[:-1]))  # "wrote ..." is said below
     complete = metrics.get("complete", True)
     code = exitcodes.outcome(1, 0 if complete else 1, signum)
     if signum is not None:
@@ -100,6 +104,24 @@ def report_run(out: Path, signum: int | None = None) -> int:
         return code
     say(f"wrote {out}")
     return code
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """Fig. 10 snapshots (and an animation) of a run folder, from its log.npz."""
+    from dualarm_drake.render import render_run
+    from dualarm_drake.scenario import ScenarioError
+
+    if not args.strip and not args.gif:
+        raise ScenarioError("render: nothing to do (--no-strip without --gif)")
+    report = render_run(args.run_dir, times=args.times, gif=args.gif, strip=args.strip,
+                        fps=args.fps, camera=args.camera, scenario_text=args.scenario_text,
+                        progress=True)
+    for path in report.paths:
+        print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB)")
+    print(f"{report.frames} images, {1e3 * report.render_s_per_frame:.1f} ms per image "
+          f"({1e3 * report.render_cpu_s_per_frame:.1f} ms CPU; Drake VTK render), "
+          f"{report.setup_s:.2f} s set-up")
+    return 0
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
@@ -169,7 +191,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     try:
         out = reproduce(args.output, force=args.force, workers=args.workers,
                         duration=args.duration, docs=args.docs, scheduler=args.scheduler,
-                        progress=args.progress)
+                        progress=args.progress, render=not args.no_render)
     except Interrupted as err:
         return _interrupted(err)
     except RunnerError as err:
@@ -249,10 +271,25 @@ def build_parser() -> argparse.ArgumentParser:
     add_scenario_args(run)
     run.add_argument("--output", required=True, type=Path)
     run.add_argument("--force", action="store_true", help="replace an existing output folder")
+    run.add_argument("--no-render", action="store_true",
+                     help="skip the Fig. 10 snapshots (snapshots.png)")
     run.add_argument("--allow-unstable", action="store_true",
                      help="run a scenario whose squeeze loop fails its stability check "
                      "(the guards stop it)")
     run.set_defaults(func=cmd_run)
+    ren = sub.add_parser("render", help="Fig. 10 snapshots / animation of a run folder")
+    ren.add_argument("run_dir", type=Path, help="a folder written by run, reproduce or sweep")
+    ren.add_argument("--times", help="snapshot times [s], e.g. 0,2.5,5,7.5,10 "
+                     "(default: 5 from the start to the end of the log)")
+    ren.add_argument("--gif", action="store_true", help="also write animation.gif")
+    ren.add_argument("--no-strip", dest="strip", action="store_false",
+                     help="skip snapshots.png")
+    ren.add_argument("--fps", type=int, default=10,
+                     help="animation frames per simulated second (real-time playback)")
+    ren.add_argument("--camera", help="the animation's camera (default: the first)")
+    ren.add_argument("--scenario_text", default="{}",
+                     help="YAML overrides of the run's scenario, e.g. its cameras")
+    ren.set_defaults(func=cmd_render)
     graph = sub.add_parser("graph", help="export the diagram as Graphviz (.dot, .svg)")
     add_scenario_args(graph)
     graph.add_argument("--output", type=Path, default=DIAGRAMS_DIR)
@@ -265,6 +302,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_dask_args(rep)
     rep.add_argument("--duration", type=float, help="shorten every run [s] (for tests)")
     rep.add_argument("--docs", type=Path, help="also copy the headline figures here")
+    rep.add_argument("--no-render", action="store_true",
+                     help="skip the circle runs' snapshots (Fig. 10)")
     rep.set_defaults(func=cmd_reproduce)
     sw = sub.add_parser("sweep", help="run a grid of scenario overrides on Dask workers")
     add_scenario_args(sw)

@@ -59,6 +59,11 @@ FIGURES = (  # (caption, figure in the output folder, name of its copy under doc
     ("Section 4.3: Lyapunov function, disturbance test (MSMIC)",
      "disturbance_msmic_tanh/lyapunov.png", "lyapunov_disturbance_msmic.png"),
 )
+SNAPSHOTS = ("Fig. 10 (MSMIC): snapshots, oblique and top views",
+             "circle_msmic_tanh/snapshots.png", "fig10_msmic_snapshots.png")
+"""Drawn when reproduce renders (the default), listed first among the figures."""
+ANIMATION = ("circle_msmic_tanh/animation.gif", "fig10_msmic_animation.gif")
+"""With ``--docs``: the MSMIC circle's animation (render.py), copied for the README."""
 HEADLINE = tuple(docs for _, _, docs in FIGURES)
 
 
@@ -440,7 +445,7 @@ def all_joints_figure(logs: dict[str, dict], path: Path, after: float) -> None:
 
 
 def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, command: str,
-                     docs: bool = False) -> str:
+                     docs: bool = False, figures=FIGURES) -> str:
     """RESULTS.md text: claims, figures, parameters, command and versions.
 
     ``docs``: figure links point at the copies ``make figures`` puts under docs/.
@@ -460,7 +465,7 @@ def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, comm
         cells = (c.where, c.paper, c.measured, c.rule, c.verdict, c.reason)
         lines.append("| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |")
     lines += ["", "## Figures", ""]
-    for caption, rel, copy in FIGURES:
+    for caption, rel, copy in figures:
         lines += [f"**{caption}**", "", f"![{caption}]({copy if docs else rel})", ""]
     lines += [beyond_the_paper(docs)]
     lines += ["## Scenarios", ""]
@@ -472,13 +477,28 @@ def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, comm
     return "\n".join(lines)
 
 
+def _render_circles(output: Path, jobs: list[Job], animation: bool) -> None:
+    """Fig. 10 strips of the circle runs (render.py); the MSMIC animation if asked."""
+    from dualarm_drake.render import render_run
+    from dualarm_drake.run import write_snapshots
+
+    for job in jobs:
+        if job.name.startswith("circle_"):
+            write_snapshots(output / job.name)
+    if animation:
+        render_run(output / "circle_msmic_tanh", strip=False, gif=True)
+
+
 def reproduce(output: Path, force: bool = False, workers: int | None = None,
               duration: float | None = None, docs: Path | None = None,
-              scheduler: str | None = None, progress: bool = True) -> Path:
+              scheduler: str | None = None, progress: bool = True,
+              render: bool = True) -> Path:
     """Run everything into ``output``; copy the headline figures to ``docs`` if given.
 
     The runs go through ``runner.run_many`` (``workers`` local processes, or the cluster at
     ``scheduler``); finished runs already in ``output`` are reused unless ``force``.
+    ``render``: each circle run's Fig. 10 snapshots (and, with ``docs``, the MSMIC circle's
+    animation for the README).
     """
     output = Path(output)
     command = "make figures" if docs is not None else "dualarm reproduce --output " + str(output)
@@ -490,6 +510,9 @@ def reproduce(output: Path, force: bool = False, workers: int | None = None,
     if bad:  # the claims need whole runs; each run's folder says what happened
         raise IncompleteRunError(f"{len(bad)} runs did not complete: " + "; ".join(
             f"{r['name']}: {r['status']}: {r['message']}" for r in bad))
+    figures = ((SNAPSHOTS,) if render else ()) + FIGURES
+    if render:
+        _render_circles(output, jobs, animation=docs is not None)
     m = {j.name: json.loads((output / j.name / "metrics.json").read_text()) for j in jobs}
     logs = {j.name: io.load_logs(output / j.name / "log.npz") for j in jobs}
     disturbance_figure(logs, output / "fig17_19_disturbance.png")
@@ -498,12 +521,14 @@ def reproduce(output: Path, force: bool = False, workers: int | None = None,
     rows = claims(m, logs)
     io.save_json(output / "claims.json", {"claims": [dc.asdict(c) for c in rows]})
     wall = time.perf_counter() - start
-    io.write_text_atomic(output / "RESULTS.md", write_results_md(rows, jobs, wall, command))
-    docs_text = write_results_md(rows, jobs, wall, command, docs=True)
+    io.write_text_atomic(output / "RESULTS.md",
+                         write_results_md(rows, jobs, wall, command, figures=figures))
+    docs_text = write_results_md(rows, jobs, wall, command, docs=True, figures=figures)
     if docs is not None:
         docs = Path(docs)
         docs.mkdir(parents=True, exist_ok=True)
-        for _, rel, copy in FIGURES:
+        copies = [(rel, copy) for _, rel, copy in figures] + ([ANIMATION] if render else [])
+        for rel, copy in copies:
             shutil.copyfile(output / rel, docs / copy)
         io.write_text_atomic(docs / "RESULTS.md", docs_text)
         io.save_json(docs / "claims.json", {"claims": [dc.asdict(c) for c in rows]})

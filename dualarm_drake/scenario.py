@@ -11,10 +11,15 @@ import dataclasses as dc
 import typing
 from pathlib import Path
 
+import numpy as np
 import yaml
 from pydrake.common import schema as _schema
+from pydrake.common.schema import Transform
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.geometry import Rgba
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.sensors import CameraConfig
 
 from dualarm_drake import iiwa_params as P
 
@@ -268,6 +273,47 @@ class GuardConfig:
     hold, or a contact grasp that slips)."""
 
 
+# ------------------------------------------------------------------------------ cameras
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> RigidTransform:
+    """Pose of a Drake camera body at ``eye`` looking at ``target`` (camera frame: +z out of
+    the lens, +x right and +y down in the image), with world ``up`` pointing up in the image."""
+    eye, target, up = (np.asarray(v, float) for v in (eye, target, up))
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    return RigidTransform(RotationMatrix(np.column_stack([x, np.cross(z, x), z])), eye)
+
+
+SCENE_CENTER = (0.0, 0.0, 0.5)
+"""Middle of the station: the bases at z = 0, the circle at z = 0.8, the arms below 1.2 m."""
+
+
+def _camera(eye, target=SCENE_CENTER, up=(0.0, 0.0, 1.0)) -> CameraConfig:
+    return CameraConfig(
+        width=400, height=300, renderer_name="vtk", renderer_class="RenderEngineVtk",
+        background=Rgba(1.0, 1.0, 1.0, 1.0), X_PB=Transform(look_at(eye, target, up)),
+        z_far=10.0)
+
+
+def default_cameras() -> dict[str, CameraConfig]:
+    """``oblique``: from the front right, above, both arms and the whole circle in view;
+    ``top``: straight down, world +y to the right and +x down (arm A left, arm B right)."""
+    return {"oblique": _camera(eye=(1.6, -1.0, 1.35)),
+            "top": _camera(eye=(0.0, 0.0, 2.1), target=(0.0, 0.0, 0.0), up=(-1.0, 0.0, 0.0))}
+
+
+def _camera_from_yaml(text: str) -> CameraConfig:
+    return yaml_load_typed(schema=CameraConfig, data=text)
+
+
+# Scenarios go to worker processes by pickle (sweeps, reproduce); Drake's CameraConfig does
+# not pickle, so it travels as Drake's own YAML of it.
+copyreg.pickle(CameraConfig, lambda c: (_camera_from_yaml, (yaml_dump_typed(c),)))
+
+
 @dc.dataclass
 class Scenario:
     """Everything one simulation needs.
@@ -299,6 +345,10 @@ class Scenario:
     """Whole control periods between the torque law and the plant (Drake DiscreteTimeDelay
     on the torque; 0: none)."""
     initial_offset: InitialOffsetConfig = dc.field(default_factory=InitialOffsetConfig)
+    cameras: dict[str, CameraConfig] = dc.field(default_factory=default_cameras)
+    """Views for ``dualarm render`` (pictures only, never the simulation), Drake's
+    CameraConfig as in examples/hardware_sim: size, focal, pose ``X_PB`` (world parent),
+    background, ``renderer_class: RenderEngineVtk``. A mapping merges into the defaults."""
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
@@ -341,6 +391,8 @@ class _TagDumper(yaml.SafeDumper):
 
 
 def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> Tagged:
+    if isinstance(node, yaml.ScalarNode) and node.value == "":
+        return Tagged(suffix, {})  # e.g. a dumped ``!Rpy`` with no fields set
     if not isinstance(node, yaml.MappingNode):
         raise yaml.constructor.ConstructorError(
             None, None, f"!{suffix} must be a mapping", node.start_mark)
@@ -357,9 +409,14 @@ def yaml_load_tagged(text: str):
     return yaml.load(text, Loader=_TagLoader)  # noqa: S506 (a SafeLoader subclass)
 
 
-def yaml_dump_tagged(data) -> str:
+def yaml_dump_tagged(data, **kwargs) -> str:
     """``yaml.safe_dump`` that writes ``Tagged`` dicts back with their tag."""
-    return yaml.dump(data, Dumper=_TagDumper)
+    return yaml.dump(data, Dumper=_TagDumper, **kwargs)
+
+
+yaml_load = yaml_load_tagged
+"""Scenario YAML with Drake's tags (``!Uniform``, a dumped CameraConfig's ``!Rpy``)."""
+yaml_dump = yaml_dump_tagged
 
 
 RENAMED_KEYS = {

@@ -20,7 +20,13 @@ from pathlib import Path
 import yaml
 
 from dualarm_drake.runner import Job, run_many
-from dualarm_drake.scenario import ScenarioError, dump_scenario, load_scenario
+from dualarm_drake.scenario import (
+    ScenarioError,
+    dump_scenario,
+    load_scenario,
+    yaml_dump,
+    yaml_load,
+)
 
 
 @dataclass
@@ -105,8 +111,8 @@ def run_sweep(
 
 def _merge(base_yaml: str, override: str) -> str:
     """Deep-merge the override mapping into the resolved base scenario (YAML text)."""
-    base = yaml.safe_load(base_yaml)
-    over = yaml.safe_load(override)
+    base = yaml_load(base_yaml)  # the resolved scenario has Drake tags (cameras)
+    over = yaml_load(override)
 
     def merge(a: dict, b: dict) -> dict:
         for key, value in b.items():
@@ -116,4 +122,4 @@ def _merge(base_yaml: str, override: str) -> str:
                 a[key] = value
         return a
 
-    return yaml.safe_dump(merge(base, over))
+    return yaml_dump(merge(base, over))
