@@ -272,6 +272,8 @@ class _Checker:
         plain, *distributions = typing.get_args(hint)
         if isinstance(value, tuple(distributions)):
             return
+        if type(value).__module__.startswith("pydrake"):
+            return  # parsed by yaml_load_typed already (e.g. a Transform's Rotation wrapper)
         names = [d.__name__.split("\U0001d4e3")[0] for d in distributions]  # drop 𝓣..𝓤
         if isinstance(value, Tagged):
             if value.tag not in names:
