@@ -258,6 +258,10 @@ def summary_lines(metrics: dict, folder: Path) -> list[str]:
         value = metrics.get(key)
         return "-" if value is None else f"{1e3 * value:.3g} mm"
 
+    def num(key: str) -> str:  # a partial log's metric may be None (not computable)
+        value = metrics.get(key)
+        return "-" if value is None else f"{value:.3g}"
+
     if "pos_err_rms_m" in metrics:
         lines.append(f"  object position error: RMS {mm('pos_err_rms_m')}, "
                      f"max {mm('pos_err_max_m')}")
@@ -265,14 +269,13 @@ def summary_lines(metrics: dict, folder: Path) -> list[str]:
         settle = metrics.get("fI_settling_time_s")
         lines.append(f"  internal force: within 5 % of {metrics['fI_target_N']:g} N "
                      + ("never" if settle is None else f"from t = {settle:.3g} s")
-                     + f" (final {metrics.get('fI_final_N', float('nan')):.3g} N)")
+                     + f" (final {num('fI_final_N')} N)")
     if "q_err_rms_after_rad" in metrics:
-        lines.append(f"  tracked joint error after {metrics.get('after_s', 0):g} s: RMS "
-                     f"{metrics['q_err_rms_after_rad']:.3g} rad, max "
-                     f"{metrics.get('q_err_max_after_rad', float('nan')):.3g} rad")
+        lines.append(f"  tracked joint error after {metrics.get('after_s') or 0:g} s: RMS "
+                     f"{num('q_err_rms_after_rad')} rad, max {num('q_err_max_after_rad')} rad")
     if "dtau_max_Nm_max" in metrics:
         lines.append(f"  largest tick-to-tick torque step after "
-                     f"{metrics.get('transient_s', 0):g} s: {metrics['dtau_max_Nm_max']:.3g} N m")
+                     f"{metrics.get('transient_s') or 0:g} s: {num('dtau_max_Nm_max')} N m")
     if metrics.get("metrics_error"):
         lines.append(f"  not computed: {metrics['metrics_error']}")
     lines.append(f"wrote {folder}")

@@ -12,6 +12,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -83,12 +84,16 @@ def hidden(root: Path) -> list[str]:
     return [p for p in tree(root) if any(part.startswith(".") for part in Path(p).parts)]
 
 
+PROGRESS_LINE = re.compile(r"^t = +[0-9.]+ / [0-9.]+ s \( *[0-9]+ %\)$")
+"""The plain progress line a run writes to a pipe every 2 simulated seconds."""
+
+
 def message(err: str) -> list[str]:
-    """stderr without the progress bar: the lines a user reads."""
+    """stderr without the progress display: the lines a user reads."""
     lines = []
     for line in err.splitlines():
         line = line.split("\r")[-1].strip()
-        if line and not line.startswith("["):
+        if line and not line.startswith("[") and not PROGRESS_LINE.match(line):
             lines.append(line)
     return lines
 
@@ -288,11 +293,12 @@ def _run_then_signal(args: list[str], sig: int, wait_text: str, times: int = 1,
 def test_signal_stops_the_run_and_keeps_the_partial_result(sig, tmp_path):
     out = tmp_path / "r"
     # SIGINT on the circle (a controller, the cube, every figure); SIGTERM on the cheap
-    # station. Each is signalled once the progress bar shows 0.5 s.
+    # station. Each is signalled once the progress (a plain line every 2 s in a pipe) shows
+    # t = 2 s; the runs are long enough to be still going then.
     circle = sig == signal.SIGINT
     scenario = (["--scenario_file", CIRCLE, "--scenario_name", "msmic_tanh", "--scenario_text",
-                 "{duration: 4.0}"] if circle else hold(4.0))
-    code, err = _run_then_signal(["run", *scenario, "--output", str(out)], sig, "t =  0.50")
+                 "{duration: 20.0}"] if circle else hold(20.0))
+    code, err = _run_then_signal(["run", *scenario, "--output", str(out)], sig, "t =  2.00")
     assert code == exitcodes.for_signal(sig) == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig]
     assert "Traceback" not in err
     lines = message(err)
@@ -301,7 +307,7 @@ def test_signal_stops_the_run_and_keeps_the_partial_result(sig, tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["complete"] is False and m["stopped_by"] == "interrupted"
     assert m["stop_reason"].startswith(f"interrupted: {sig.name} at t = ")
-    assert 0.5 <= m["stop_time_s"] < 4.0
+    assert 2.0 <= m["stop_time_s"] < 20.0
     logs = load_logs(out / "log.npz")
     assert len(logs["t"]) == m["samples"] and math.isclose(logs["t"][-1], m["stop_time_s"],
                                                             abs_tol=1e-3)
@@ -318,8 +324,8 @@ def test_second_signal_stops_at_once_and_keeps_what_was_written(tmp_path):
     out = tmp_path / "r"
     # The circle's figures take seconds to draw: the second signal lands while they are.
     args = ["run", "--scenario_file", CIRCLE, "--scenario_name", "msmic_tanh",
-            "--scenario_text", "{duration: 4.0}", "--output", str(out)]
-    code, err = _run_then_signal(args, signal.SIGINT, "t =  0.50", times=2)
+            "--scenario_text", "{duration: 20.0}", "--output", str(out)]
+    code, err = _run_then_signal(args, signal.SIGINT, "t =  2.00", times=2)
     assert code == 130 and "Traceback" not in err
     lines = message(err)
     assert len(lines) == 1, lines

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -128,7 +129,8 @@ def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
     # reproduces the row's metrics (the noise too: it is a function of random_seed).
     folder = out / "runs" / rows[1]["name"]
     text = (folder / "scenario.yaml").read_text()
-    assert "!" not in text and "random_seed: 12" in text
+    assert not re.search(r"!(Uniform|Gaussian|Deterministic)", text)  # cameras keep !Rpy
+    assert "random_seed: 12" in text
     replay = tmp_path / "replay"
     assert cli.main(["run", "--scenario_text", text, "--output", str(replay)]) == 0
     a = json.loads((folder / "metrics.json").read_text())

@@ -3,6 +3,8 @@ control delay, initial offsets, a drawn disturbance."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from pydrake.common import schema as S
@@ -46,7 +48,7 @@ def test_drake_distributions_load_and_resolve_to_numbers():
     assert max(abs(x) for x in r.initial_offset.q_a) <= 0.01
     # A resolved scenario holds numbers only, written out and read back unchanged.
     text = dump_scenario(r)
-    assert "!" not in text
+    assert not re.search(r"!(Uniform|Gaussian|Deterministic)", text)  # cameras keep !Rpy
     again = load_scenario(None, None, text)
     assert dump_scenario(again) == text
     assert resolve(again) is again  # nothing left to draw
