@@ -117,6 +117,21 @@ def read_marker(folder: Path) -> dict | None:
     return entry
 
 
+def record_in_marker(folder: Path, paths: list[Path]) -> None:
+    """Add files written into a finished result folder later (``dualarm render``'s
+    pictures) to its marker, so ``--force`` still recognises the folder as this tool's.
+    A folder without the marker is left alone."""
+    folder = Path(folder)
+    entry = read_marker(folder)
+    if entry is None:
+        return
+    data = json.loads((folder / MARKER_FILE).read_text(encoding="utf-8"))
+    names = {str(Path(p).resolve().relative_to(folder.resolve())) for p in paths}
+    entry["files"] = sorted(set(entry["files"]) | names)
+    data[MARKER_KEY] = entry
+    save_json(folder / MARKER_FILE, data)
+
+
 def _entries(folder: Path) -> list[str]:
     """Every file and folder under ``folder``, relative, folders with a trailing ``/``;
     symbolic links are entries, never followed."""

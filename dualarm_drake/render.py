@@ -417,5 +417,6 @@ def render_run(folder: str | Path, times: str | Sequence[float] | None = None,
             p, format="GIF", save_all=True, append_images=frames[1:],
             duration=1000 // fps, loop=0))
         paths.append(path)
+    io.record_in_marker(folder, paths)  # a rendered run folder stays replaceable (--force)
     n = max(timer.count, 1)
     return RenderReport(paths, timer.count, timer.total / n, timer.cpu / n, setup)

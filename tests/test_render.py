@@ -221,6 +221,21 @@ def test_run_writes_snapshots_unless_asked_not_to(tmp_path, capsys):
     assert not (tmp_path / "b" / "snapshots.png").exists()
 
 
+def test_a_folder_rendered_later_is_still_replaceable_with_force(tmp_path):
+    """``dualarm render`` (and reproduce's strips) write into a finished, marked result: the
+    pictures join its marker, so ``--force`` still replaces it and nothing else is added."""
+    base = ["run", "--scenario_file", str(ROOT / "diagrams/station.yaml"), "--scenario_name",
+            "hold", "--scenario_text", f"{{duration: 0.05, cameras: {SMALL}}}",
+            "--output", str(tmp_path / "a"), "--no-render"]
+    assert main(base) == 0
+    assert main(["render", str(tmp_path / "a"), "--times", "0,0.05"]) == 0
+    (tmp_path / "a" / "notes.txt").write_text("mine")  # something dualarm did not write
+    assert main(base + ["--force"]) == 2
+    (tmp_path / "a" / "notes.txt").unlink()
+    assert main(base + ["--force"]) == 0
+    assert not (tmp_path / "a" / "snapshots.png").exists()
+
+
 def test_run_summary_tells_the_result(run_dir):
     import json
 
