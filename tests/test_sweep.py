@@ -201,8 +201,10 @@ def _descendants(pid: int) -> list[psutil.Process]:
 def test_an_interrupted_sweep_keeps_finished_rows_and_resumes(tmp_path, sig, code):
     out = tmp_path / "sweep"
     cmd = [str(BIN / "dualarm"), "sweep", "--scenario_file", CIRCLE, "--scenario_name",
-           "msmic_tanh", "--scenario_text", "{duration: 1.0}", "--set",
-           "sliding_mode.eta=1,2,3,4", "--workers", "2", "--output", str(out)]
+           "msmic_tanh", "--set", "duration=0.5,8,8,8", "--workers", "2", "--output",
+           str(out)]
+    # The short first run finishes while the other worker is seconds into an 8 s run, so
+    # the signal always finds a run to stop (equal runs finish together on a fast loop).
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (out / "summary.json").exists() \
@@ -229,15 +231,15 @@ def test_an_interrupted_sweep_keeps_finished_rows_and_resumes(tmp_path, sig, cod
     for r in rows:
         m = json.loads((out / r["name"] / "metrics.json").read_text())
         if r["status"] == "interrupted":  # partial result written and marked
-            assert m["stopped_by"] == "interrupted" and m["simulated_s"] < 1.0
+            assert m["stopped_by"] == "interrupted" and m["simulated_s"] < 8.0
             assert r["message"].startswith("interrupted: sweep cancelled at t = ")
         else:
-            assert m["complete"] and m["simulated_s"] == pytest.approx(1.0)
+            assert m["complete"] and m["simulated_s"] == pytest.approx(m["duration_s"])
     stamps = {r["name"]: (out / r["name"] / "log.npz").stat().st_mtime_ns for r in done}
     assert subprocess.run(cmd, capture_output=True, timeout=300).returncode == 0
     rows = read_rows(out)
     assert [r["status"] for r in rows] == ["complete"] * 4
-    assert [r["sliding_mode.eta"] for r in rows] == [1, 2, 3, 4]
+    assert [r["duration"] for r in rows] == [0.5, 8, 8, 8]
     for name, stamp in stamps.items():  # the finished runs were not run again
         assert (out / name / "log.npz").stat().st_mtime_ns == stamp
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")]
