@@ -42,6 +42,9 @@ class DualArmDiagram:
     """t -> desired object (p, v, a): ``p_obj_d`` is computed from it, not logged."""
     scenario: Scenario | None = None
     """The resolved scenario it was built from (every distribution drawn)."""
+    constants: dict[str, np.ndarray] = dc.field(default_factory=dict)
+    """Log arrays that are constant (``F_eId``): one row, repeated for every sample by
+    ``read_logs`` instead of a logger writing the same values every tick."""
 
     def prepare_context(self, root_context) -> None:
         """Seeded random state and offset start (uncertainty.py); no-op without them."""
@@ -58,6 +61,8 @@ class DualArmDiagram:
         arrays = {"t": np.array(first.sample_times())}
         for name, (stream, cols) in self.columns.items():
             arrays[name] = np.array(data[stream].data()[cols].T)
+        for name, row in self.constants.items():
+            arrays[name] = np.tile(row, (len(arrays["t"]), 1))
         if self.station.pads is not None and "quat_obj" in arrays:
             x_obj = np.hstack([arrays["quat_obj"], arrays["p_obj"]])
             arrays.update(friction.slip_arrays(self.station, arrays["q"], x_obj))
@@ -193,8 +198,16 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     builder.ExportOutput(plant.get_state_output_port(), "plant.state")
     diagram = builder.Build()
     diagram.set_name("dualarm_" + scenario.controller)
+    constants = {}
+    if diagram.HasSubsystemNamed("impedance"):
+        # The desired internal wrench is a parameter of the impedance (its F_eId port
+        # depends on nothing), so it is not logged every tick.
+        impedance = diagram.GetSubsystemByName("impedance")
+        constants["F_eId"] = impedance.F_eId_port.Eval(
+            impedance.CreateDefaultContext()).copy()
     return DualArmDiagram(diagram=diagram, station=station, model=model, loggers=loggers,
-                          columns=columns, object_motion=object_motion, scenario=scenario)
+                          columns=columns, object_motion=object_motion, scenario=scenario,
+                          constants=constants)
 
 
 def _add_tracking_controller(builder, scenario, station, model, evaluator, sensing, log):
@@ -251,6 +264,5 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
         zero = builder.AddNamedSystem("no_force", ConstantVector(np.zeros(12)))
         builder.Connect(zero.y, impedance.F_eI)
     builder.Connect(impedance.refs, smc.refs)
-    log("F_eId", impedance.F_eId_port)
     # F_d is connected by make_diagram: to the disturbance when the impedance knows it.
     return smc, traj.object_motion, impedance.F_d

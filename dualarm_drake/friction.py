@@ -38,9 +38,10 @@ from pydrake.multibody.plant import (
     CoulombFriction,
 )
 from pydrake.multibody.tree import SpatialInertia
-from pydrake.systems.framework import Context, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Context, DiagramBuilder
 
 from dualarm_drake.scenario import FrictionGraspConfig, Scenario, StationConfig
+from dualarm_drake.systems.leaf import TickSystem
 
 SQUEEZE_AXIS = 1
 """World y: the line between the two flanges at q_start (arm A at -y pushes +y)."""
@@ -200,7 +201,7 @@ class PadGeometry:
     squeeze_N: float
 
 
-class PadContactSensing(LeafSystem):
+class PadContactSensing(TickSystem):
     """Input ``contact_results`` (plant); output ``pad_contact`` (12): per pad (A, B) the
     hydroelastic force on the cube [N, world] and the contact surface's mean unit normal
     (pointing from the pad into the cube; zeros when the pad does not touch)."""

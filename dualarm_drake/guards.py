@@ -97,9 +97,15 @@ class GuardMonitor:
             sensing = d.GetSubsystemByName("sensing")
             # One evaluation of the sensing bundle [F_A, F_B, F_eI, p_obj_est] per tick.
             self._F = (sensing.GetOutputPort("bundle"), sensing.GetMyContextFromRoot(root_context))
-        # The desired path is a pure function of time (the trajectory's output port looks
-        # one plant step ahead for the controller, and recomputing it here costs more).
+        # The desired path is a pure function of time, evaluated by the guard kernel from the
+        # trajectory's parameters (its output port looks one plant step ahead for the
+        # controller).
         self._p_obj_d = built.object_motion if self._obj is not None else None
+        self._traj = _EMPTY
+        if self._p_obj_d is not None and d.HasSubsystemNamed("trajectory"):
+            self._traj = np.asarray(d.GetSubsystemByName("trajectory").params, float)
+            if self._traj.size != K.TRAJ_SIZE:
+                raise ValueError("guards: the trajectory's parameters are not an object path")
         self.armed = ["non_finite"]
         if self.config.enabled:
             self.armed.append("joint_limit")
@@ -126,70 +132,72 @@ class GuardMonitor:
         if d.HasSubsystemNamed("model"):
             model = d.GetSubsystemByName("model")
             self._model = (model.GetOutputPort("model"), model.GetMyContextFromRoot(root_context))
+        g = self.config
+        self._cfg = np.array([float(g.enabled), self._period,
+                              g.joint_limit_margin_rad + LIMIT_TOL_RAD, g.max_object_error_m,
+                              g.max_internal_force_N, g.max_weld_force_N, g.max_grasp_slip_m])
+        self._last_tick = np.array([-1.0])
+        # Bound once: the monitor runs after every plant step, so each lookup counts.
+        self._x_of = plant.GetPositionsAndVelocities
+        self._tau_of = self._actuation.Eval
+        self._ok = EventStatus.Succeeded()
 
     def __call__(self, root_context: Context) -> EventStatus:
         """The monitor: Succeeded, or ReachedTermination with the trip's reason."""
         if self.trip is None:
             self.trip = self.check(root_context.get_time())
-        if self.trip is None:
-            return EventStatus.Succeeded()
+            if self.trip is None:
+                return self._ok
         return EventStatus.ReachedTermination(self._diagram, self.trip.reason)
 
     def check(self, t: float) -> Trip | None:
-        """The first guard that trips at the context's current state (time ``t``), or None."""
-        x = self._plant.GetPositionsAndVelocities(self._pc)
-        i = K.first_non_finite(x)
-        if i >= 0:
-            return Trip("non_finite", f"plant state {self._state_names[i]} is {x[i]}", t)
-        tau = self._actuation.Eval(self._pc)
-        i = K.first_non_finite(tau)
-        if i >= 0:
-            return Trip("non_finite", f"torque[{JOINT_NAMES[i]}] is {tau[i]}", t)
-        if not self.config.enabled:
+        """The first guard that trips at the context's current state (time ``t``), or None:
+        non-finite values every call, the bounds once per control tick (``kernels.guard_step``
+        and ``kernels.guard_bounds``, one compiled pass each)."""
+        pc = self._pc
+        x = self._x_of(pc)
+        tau = self._tau_of(pc)
+        out = self._out
+        code = K.guard_step(x, tau, t, self._cfg, self._last_tick, out)
+        if code == 0:
             return None
-        tick = int(round(t / self._period))
-        if tick <= self._tick or abs(t - tick * self._period) > 1e-6 * self._period:
-            return None  # bounds once per control tick
-        self._tick = tick
-        return self._check_bounds(x, t)
+        if code == K.GUARD_DUE:
+            bundle = self._F[0].Eval(self._F[1]) if self._F is not None else _EMPTY
+            model = self._model[0].Eval(self._model[1]) if self._model is not None else _EMPTY
+            code = K.guard_bounds(x, t, self._qi, self._lower, self._upper, self._cfg,
+                                  self._obj_start, self._traj, bundle, model, self._p_TO, out)
+            if code == 0:
+                return None
+        return self._trip(code, x, tau, t)
 
-    def _check_bounds(self, x: np.ndarray, t: float) -> Trip | None:
-        g = self.config
-        p_obj_d = self._p_obj_d(t)[0] if self._p_obj_d is not None else _EMPTY
-        bundle = self._F[0].Eval(self._F[1]) if self._F is not None else _EMPTY
-        model = self._model[0].Eval(self._model[1]) if self._model is not None else _EMPTY
-        out = self._out  # every guard's quantity in one compiled pass (kernels.py)
-        K.guard_quantities(x, self._qi, self._lower, self._upper,
-                           g.joint_limit_margin_rad + LIMIT_TOL_RAD, self._obj_start,
-                           p_obj_d, bundle, model, self._p_TO, out)
-        if out[0] >= 0:
-            i = int(out[0])
+    def _trip(self, code: int, x: np.ndarray, tau: np.ndarray, t: float) -> Trip:
+        """The Trip of a guard kernel's code (``kernels.guard_step``), its quantities in
+        ``self._out``."""
+        g, out = self.config, self._out
+        i = int(out[0])
+        if code == 1:
+            return Trip("non_finite", f"plant state {self._state_names[i]} is {x[i]}", t)
+        if code == 2:
+            return Trip("non_finite", f"torque[{JOINT_NAMES[i]}] is {tau[i]}", t)
+        if code == 3:
             q = x[self._qi[i]]
             within = "reached its limit" if not g.joint_limit_margin_rad else (
                 f"came within guards.joint_limit_margin_rad = {g.joint_limit_margin_rad:g} "
                 "of its limit")
             return Trip("joint_limit", f"joint {JOINT_NAMES[i]} at {q:.4f} rad {within} "
                         f"(limits [{self._lower[i]:.4f}, {self._upper[i]:.4f}] rad)", t)
-        if self._obj is None:
-            return None
-        if self._p_obj_d is not None and not out[1] <= g.max_object_error_m:
+        if code == 4:
             return Trip("object_error", f"the cube is {out[1]:.4g} m from its desired path "
                         f"(guards.max_object_error_m = {g.max_object_error_m:g})", t)
-        if self._F is not None:
-            for k, arm in enumerate("AB"):
-                if not out[2 + k] <= g.max_internal_force_N:
-                    return Trip("internal_force", f"arm {arm}'s internal force |F_eI| is "
-                                f"{out[2 + k]:.4g} N (guards.max_internal_force_N = "
-                                f"{g.max_internal_force_N:g})", t)
-            for k, arm in enumerate("AB"):
-                if not out[4 + k] <= g.max_weld_force_N:
-                    return Trip("grasp_lost", f"arm {arm}'s wrist (weld) force is "
-                                f"{out[4 + k]:.4g} N (guards.max_weld_force_N = "
-                                f"{g.max_weld_force_N:g})", t)
-        if self._model is not None:
-            for k, arm in enumerate("AB"):
-                if not out[6 + k] <= g.max_grasp_slip_m:
-                    return Trip("grasp_lost", f"the cube slipped {out[6 + k]:.4g} m relative "
-                                f"to arm {arm}'s tool (guards.max_grasp_slip_m = "
-                                f"{g.max_grasp_slip_m:g})", t)
-        return None
+        arm = "AB"[(code - 5) % 2]
+        if code in (5, 6):
+            return Trip("internal_force", f"arm {arm}'s internal force |F_eI| is "
+                        f"{out[code - 3]:.4g} N (guards.max_internal_force_N = "
+                        f"{g.max_internal_force_N:g})", t)
+        if code in (7, 8):
+            return Trip("grasp_lost", f"arm {arm}'s wrist (weld) force is "
+                        f"{out[code - 3]:.4g} N (guards.max_weld_force_N = "
+                        f"{g.max_weld_force_N:g})", t)
+        return Trip("grasp_lost", f"the cube slipped {out[code - 3]:.4g} m relative "
+                    f"to arm {arm}'s tool (guards.max_grasp_slip_m = "
+                    f"{g.max_grasp_slip_m:g})", t)

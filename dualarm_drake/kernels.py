@@ -673,18 +673,75 @@ def sliding_mode_law(model: np.ndarray, refs: np.ndarray, params: np.ndarray,
 
 
 # --- guards -----------------------------------------------------------------------------------
-@nb.njit(cache=True)
-def first_non_finite(x: np.ndarray) -> int:
-    """Index of the first NaN/inf in x, or -1."""
-    for i in range(x.shape[0]):
-        if not np.isfinite(x[i]):
-            return i
-    return -1
-
-
 # Guard quantities (guards.py): [first joint at its limit (-1: none), object error [m],
 # |F_eI,A|, |F_eI,B|, |F_A|, |F_B| (force parts) [N], slip of the cube in tool A, B [m]].
 GUARD_SIZE = 8
+# Guard configuration (guards.py): [enabled, control period, joint-limit reach, max object
+# error, max internal force, max weld force, max slip].
+GUARD_CFG_SIZE = 7
+# guard_step / guard_bounds codes: 0 healthy; -1 bounds due (a control tick); otherwise the
+# trip: 1 state, 2 torque non-finite (out[0] its index); 3 joint limit; 4 object error;
+# 5, 6 internal force of arm A, B; 7, 8 weld force; 9, 10 slip.
+GUARD_DUE = -1
+
+
+@nb.njit(cache=True)
+def guard_step(x: np.ndarray, tau: np.ndarray, t: float, cfg: np.ndarray,
+               last_tick: np.ndarray, out: np.ndarray) -> int:
+    """The per-step guard pass: non-finite state or torque (code 1, 2, index in out[0]),
+    then whether the bounds are due at t (a control tick not yet checked: GUARD_DUE, and
+    last_tick[0] is set to it), else 0."""
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            out[0] = i
+            return 1
+    for i in range(tau.shape[0]):
+        if not np.isfinite(tau[i]):
+            out[0] = i
+            return 2
+    if cfg[0] == 0.0:
+        return 0
+    period = cfg[1]
+    tick = np.floor(t / period + 0.5)
+    if tick <= last_tick[0] or abs(t - tick * period) > 1e-6 * period:
+        return 0  # bounds once per control tick
+    last_tick[0] = tick
+    return GUARD_DUE
+
+
+@nb.njit(cache=True)
+def guard_bounds(x: np.ndarray, t: float, q_index: np.ndarray, lower: np.ndarray,
+                 upper: np.ndarray, cfg: np.ndarray, obj_index: int, traj: np.ndarray,
+                 bundle: np.ndarray, model: np.ndarray, p_TO: np.ndarray,
+                 out: np.ndarray) -> int:
+    """The bounded guards at one control tick: their quantities into out (GUARD_SIZE, see
+    guard_quantities) and the first that trips (codes 3-10, NaN trips), else 0. ``traj``
+    (TRAJ_SIZE, or empty: no desired path) gives the desired object position at t."""
+    p_obj_d = np.zeros(0)
+    if traj.shape[0] == TRAJ_SIZE:
+        sample = np.zeros(3)
+        object_sample(t, traj, 0, sample)
+        p_obj_d = sample
+    guard_quantities(x, q_index, lower, upper, cfg[2], obj_index, p_obj_d, bundle, model,
+                     p_TO, out)
+    if out[0] >= 0:
+        return 3
+    if obj_index < 0:
+        return 0
+    if p_obj_d.shape[0] == 3 and not out[1] <= cfg[3]:
+        return 4
+    if bundle.shape[0] >= 24:
+        for k in range(2):
+            if not out[2 + k] <= cfg[4]:
+                return 5 + k
+        for k in range(2):
+            if not out[4 + k] <= cfg[5]:
+                return 7 + k
+    if model.shape[0] == MODEL_SIZE:
+        for k in range(2):
+            if not out[6 + k] <= cfg[6]:
+                return 9 + k
+    return 0
 
 
 @nb.njit(cache=True)
@@ -818,17 +875,23 @@ def warm_up() -> float:
     xi.flags.writeable = False  # as Drake serves a discrete state's value
     impedance_refs(model, targets, xi, np.zeros(12), np.zeros(12), imp, np.zeros(REFS_SIZE))
     xi_step(xi, np.zeros(12), np.zeros(12), imp, 1e-3, np.zeros(24))
+    stepped = np.zeros(24)  # ObjectImpedance steps its state in place
+    xi_step(stepped, np.zeros(12), np.zeros(12), imp, 1e-3, stepped)
     model[OFF_M:OFF_H] = np.tile(np.eye(7).ravel(), 2)
     law = np.zeros(LAW_SIZE)
     law[LAW_KIND] = 1.0
     sliding_mode_law(model, np.zeros(REFS_SIZE), law, np.zeros(14), np.zeros(HELD_SIZE))
-    first_non_finite(np.zeros(3))
     guard_quantities(np.zeros(28), np.arange(14, dtype=np.int64), -np.ones(14), np.ones(14),
                      0.0, 0, np.zeros(3), np.zeros(SENSING_SIZE), model, np.zeros((2, 3)),
                      np.zeros(GUARD_SIZE))
     traj = np.zeros(TRAJ_SIZE)
     traj[4:6] = 0.2, 10.0
     object_sample(1.0, traj, 9, np.zeros(48))
+    cfg = np.ones(GUARD_CFG_SIZE)
+    guard_step(np.zeros(28), np.zeros(14), 0.0, cfg, -np.ones(1), np.zeros(GUARD_SIZE))
+    guard_bounds(np.zeros(28), 0.0, np.arange(14, dtype=np.int64), -np.ones(14), np.ones(14),
+                 cfg, 0, traj, np.zeros(SENSING_SIZE), model, np.zeros((2, 3)),
+                 np.zeros(GUARD_SIZE))
     quintic(1.0, 10.0)
     _WARM = True
     return time.perf_counter() - start

@@ -88,13 +88,12 @@ class StopWatch:
         status = self.guards(root_context)
         if self.trip is None:
             self.trip = self.guards.trip
-        if self.trip is None and self.should_stop is not None:
-            why = self.should_stop()
-            if why:
+            if self.trip is None:
+                why = self.should_stop() if self.should_stop is not None else None
+                if not why:
+                    return status
                 what = why if isinstance(why, str) else "stop requested"
                 self.trip = Trip("interrupted", what, root_context.get_time())
-        if self.trip is None:
-            return status
         return EventStatus.ReachedTermination(self._diagram, self.trip.reason)
 
 

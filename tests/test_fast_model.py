@@ -142,7 +142,7 @@ def test_rotation_kernels_match_kinematics() -> None:
 def test_compiled_kernels_are_cached() -> None:
     """cache=True on every kernel: a new process loads machine code instead of compiling."""
     for name in ("model_eval", "sensing_eval", "impedance_refs", "xi_step",
-                 "sliding_mode_law", "guard_quantities"):
+                 "sliding_mode_law", "guard_quantities", "guard_step", "guard_bounds"):
         assert getattr(K, name)._cache.__class__.__name__ == "FunctionCache", name
 
 

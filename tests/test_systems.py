@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydrake.common.value import Value
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from dualarm_drake.dynamics import DualArmModel
 from dualarm_drake.iiwa_params import EFFORT_LIMITS_14
@@ -294,3 +295,54 @@ def test_known_disturbance_is_routed_to_the_impedance():
         np.testing.assert_allclose(F_d, expected, atol=1e-12)
     with pytest.raises(ScenarioError, match="known_to_impedance: needs the impedance"):
         load_scenario(circle, "ifc", text % "true")
+
+
+def test_python_systems_cost_no_attribute_lookups_per_step():
+    """Every Python system of the circle diagram is a TickSystem: after the first step,
+    Drake's per-step witness-function query (the plant's step is an unrestricted update)
+    finds pybind11's cached "not overridden" instead of a failing getattr on each system."""
+    from pydrake.systems.analysis import Simulator
+
+    from dualarm_drake.diagram import make_diagram
+    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.systems.leaf import TickSystem
+    from tests.conftest import ROOT
+
+    built = make_diagram(load_scenario(ROOT / "diagrams/circle_transport.yaml", "msmic_tanh",
+                                       "{duration: 0.02}"))
+    python_systems = [s for s in built.diagram.GetSystems()
+                      if type(s).__module__.startswith("dualarm_drake")]
+    assert len(python_systems) >= 5
+    assert all(isinstance(s, TickSystem) for s in python_systems)
+    missing: list[str] = []
+
+    def record(self, name):  # called only when normal attribute lookup fails
+        missing.append(name)
+        raise AttributeError(name)
+
+    simulator = Simulator(built.diagram)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.002)  # pybind11 fills its cache on the first lookups
+    TickSystem.__getattr__ = record
+    try:
+        simulator.AdvanceTo(0.02)
+    finally:
+        del TickSystem.__getattr__
+    assert missing == []
+    # The same probe sees the lookups on a plain LeafSystem subclass (the probe works).
+    class Plain(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareAbstractState(Value(0))
+            self.DeclarePeriodicUnrestrictedUpdateEvent(1e-3, 0.0, lambda c, s: None)
+
+    builder = DiagramBuilder()
+    builder.AddSystem(Plain())
+    sim = Simulator(builder.Build())
+    sim.Initialize()
+    Plain.__getattr__ = record
+    try:
+        sim.AdvanceTo(0.005)
+    finally:
+        del Plain.__getattr__
+    assert "DoGetWitnessFunctions" in missing

@@ -7,12 +7,13 @@ from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.multibody.tree import RigidBody
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context
 
 from dualarm_drake.scenario import DisturbanceConfig
+from dualarm_drake.systems.leaf import TickSystem
 
 
-class EndEffectorDisturbance(LeafSystem):
+class EndEffectorDisturbance(TickSystem):
     """Time -> ``spatial_force`` (for the plant's applied_spatial_force port), ``f_d`` (3) and
     ``F_d`` (12: the same force as the impedance's external wrench of eq. 21, in the disturbed
     arm's force slot [f; n] of [arm A; arm B], zero elsewhere).

@@ -45,14 +45,15 @@ millimetre-scale z sag of the object.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context
 
 from dualarm_drake import kernels as K
 from dualarm_drake.scenario import ImpedanceConfig, SlidingModeConfig
+from dualarm_drake.systems.leaf import TickSystem
 from dualarm_drake.systems.model import model_value
 
 
-class ObjectImpedance(LeafSystem):
+class ObjectImpedance(TickSystem):
     """Inputs: ``ee_targets`` (48: tool poses (24), twists (12), accelerations (12), as
     ObjectTrajectory), ``F_eI`` (12), ``F_d`` (12), ``model``. State: xi, xi' (24),
     updated every control period.
@@ -106,6 +107,10 @@ class ObjectImpedance(LeafSystem):
         self.F_eId_port = self.DeclareVectorOutputPort(
             "F_eId", 12, lambda c, o: o.SetFromVector(self._F_eId), {self.nothing_ticket()}
         )
+        # Bound once: these run every control tick.
+        self._model_of, self._targets_of = self.model.Eval, self.ee_targets.Eval
+        self._F_eI_of, self._F_d_of = self.F_eI.Eval, self.F_d.Eval
+        self._refs_of, self._xi_step = K.impedance_refs, K.xi_step
         self.xi_port = self.DeclareVectorOutputPort(
             "xi", 12, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).value()[:12]),
             {self.xd_ticket()},
@@ -120,12 +125,13 @@ class ObjectImpedance(LeafSystem):
     def _update(self, context: Context, state) -> None:
         if not self._use:
             return
-        K.xi_step(context.get_discrete_state(self._state).value(), self.F_eI.Eval(context),
-                  self.F_d.Eval(context), self._params, self._h,
-                  state.get_mutable_value(self._state))
+        # Drake hands the update the current state's values: xi is stepped in place.
+        xi = state.get_mutable_value(self._state)
+        self._xi_step(xi, self._F_eI_of(context), self._F_d_of(context), self._params,
+                      self._h, xi)
 
     def _calc_refs(self, context: Context, out: BasicVector) -> None:
-        K.impedance_refs(self.model.Eval(context), self.ee_targets.Eval(context),
-                         context.get_discrete_state(self._state).value(),
-                         self.F_eI.Eval(context), self.F_d.Eval(context), self._params,
-                         out.get_mutable_value())
+        self._refs_of(self._model_of(context), self._targets_of(context),
+                      context.get_discrete_state(self._state).value(),
+                      self._F_eI_of(context), self._F_d_of(context), self._params,
+                      out.get_mutable_value())

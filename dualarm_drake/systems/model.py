@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue, Value
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context
 
 from dualarm_drake import kernels as K
 from dualarm_drake.dynamics import DualArmModel, FastDualArmModel
 from dualarm_drake.scenario import MODEL_BACKENDS  # fast: kernels.model_eval; drake: Drake
 from dualarm_drake.station import Station
+from dualarm_drake.systems.leaf import TickSystem
 
 
 def model_value() -> AbstractValue:
@@ -17,7 +18,7 @@ def model_value() -> AbstractValue:
     return Value(np.zeros(K.MODEL_SIZE))
 
 
-class ModelEvaluator(LeafSystem):
+class ModelEvaluator(TickSystem):
     """plant_state -> model (flat ModelEval: M, C qdot + G, tool poses, J, Jdot qdot), q, v.
 
     Output ports are cached, so every consumer in a tick reads one evaluation; the flat array
@@ -47,14 +48,14 @@ class ModelEvaluator(LeafSystem):
             "model", model_value, self._calc_model,
             prerequisites_of_calc={self.input_port_ticket(self.plant_state.get_index())},
         )
+        self._x_of, self._eval = self.plant_state.Eval, K.model_eval  # bound: every tick
         self.q_port = self.DeclareVectorOutputPort("q", 14, self._calc_q)
         self.v_port = self.DeclareVectorOutputPort("v", 14, self._calc_v)
 
     def _calc_model(self, context: Context, out: AbstractValue) -> None:
-        x = self.plant_state.Eval(context)
+        x = self._x_of(context)
         if self._fast is not None:
-            K.model_eval(x, self._index, self._fast.params, self._split,
-                         out.get_mutable_value())
+            self._eval(x, self._index, self._fast.params, self._split, out.get_mutable_value())
         else:
             self._model.evaluate(x[self._qi], x[self._vi], self._split).pack(
                 out.get_mutable_value())
@@ -66,7 +67,7 @@ class ModelEvaluator(LeafSystem):
         out.SetFromVector(self.plant_state.Eval(context)[self._vi])
 
 
-class GravityCompensation(LeafSystem):
+class GravityCompensation(TickSystem):
     """model -> torque = G(q): the hold used before any controller (arms + half payload).
     Needs a ``split`` model evaluation."""
 

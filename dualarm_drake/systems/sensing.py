@@ -5,14 +5,15 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context
 
 from dualarm_drake import kernels as K
 from dualarm_drake.station import ARMS, Station
+from dualarm_drake.systems.leaf import TickSystem
 from dualarm_drake.systems.model import model_value
 
 
-class WristSensing(LeafSystem):
+class WristSensing(TickSystem):
     """Inputs ``reaction_forces`` (plant) and ``model``; outputs F_A, F_B (6 each: the
     wrench each end-effector applies on the object, referred to its COM, world frame,
     eq. 13-14), F_e (12), F_eI (12, eq. 16), p_obj_est (3), and ``bundle`` (27: all of them,
@@ -52,6 +53,9 @@ class WristSensing(LeafSystem):
         if noise_input:
             self.wrench_noise = self.DeclareVectorInputPort("wrench_noise", 12)
             tickets.add(self.input_port_ticket(self.wrench_noise.get_index()))
+        # Bound once: these run every control tick.
+        self._forces_of, self._model_of = self.reaction_forces.Eval, self.model.Eval
+        self._eval = K.sensing_eval
         self.bundle = self.DeclareVectorOutputPort(
             "bundle", K.SENSING_SIZE, self._calc, tickets)
         for name, lo, hi in (
@@ -69,11 +73,11 @@ class WristSensing(LeafSystem):
         return calc
 
     def _calc(self, context: Context, out: BasicVector) -> None:
-        forces = self.reaction_forces.Eval(context)
+        forces = self._forces_of(context)
         ja, jb = self._joints
         r = self._reaction  # [n; f] on each tool, tool frame: add sensor-frame terms here
         r[0:6] = forces[ja].get_coeffs()
         r[6:12] = forces[jb].get_coeffs()
         if self.wrench_noise is not None:  # the port is [f; n] per arm, Drake's [n; f]
             r += self.wrench_noise.Eval(context).reshape(2, 2, 3)[:, ::-1].ravel()
-        K.sensing_eval(r, self.model.Eval(context), self._params, out.get_mutable_value())
+        self._eval(r, self._model_of(context), self._params, out.get_mutable_value())

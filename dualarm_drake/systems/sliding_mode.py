@@ -20,12 +20,13 @@ plant, which clips actuation) would; the logged torque is therefore the applied 
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import Context, LeafSystem
+from pydrake.systems.framework import Context
 
 from dualarm_drake import kernels as K
 from dualarm_drake.dynamics import ModelEval
 from dualarm_drake.iiwa_params import EFFORT_LIMITS_14
 from dualarm_drake.scenario import SlidingModeConfig
+from dualarm_drake.systems.leaf import TickSystem
 from dualarm_drake.systems.model import model_value
 
 LAWS = ("smic_sgn", "msmic_tanh")
@@ -40,7 +41,7 @@ def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) ->
     return k * np.diag(M_start) if law == "msmic_tanh" else k
 
 
-class SlidingModeController(LeafSystem):
+class SlidingModeController(TickSystem):
     """Inputs ``refs`` (56: q_d, v_d, a_d, tau_ff, 14 each) and ``model``; held outputs
     ``torque`` (14, applied: law + tau_ff, saturated), ``s`` (14), ``tau_law`` (14, eq. 26/29
     alone) and ``q_d_used`` / ``v_d_used`` (the references of the last tick), and ``held``
@@ -77,6 +78,9 @@ class SlidingModeController(LeafSystem):
         self._held = self.DeclareDiscreteState(np.concatenate([np.zeros(14), tau0, q0,
                                                                np.zeros(14)]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
+        # Bound once: these run every control tick.
+        self._model_of, self._refs_of = self.model.Eval, self.refs.Eval
+        self._law_of = K.sliding_mode_law
         self.torque = self.DeclareStateOutputPort("torque", self._torque)
         self.held = self.DeclareStateOutputPort("held", self._held)
         for k, name in enumerate(HELD):
@@ -105,6 +109,5 @@ class SlidingModeController(LeafSystem):
         return held[14:28].copy(), held[0:14].copy()
 
     def _update(self, context: Context, state) -> None:
-        K.sliding_mode_law(self.model.Eval(context), self.refs.Eval(context), self._params,
-                           state.get_mutable_value(self._torque),
-                           state.get_mutable_value(self._held))
+        self._law_of(self._model_of(context), self._refs_of(context), self._params,
+                     state.get_mutable_value(self._torque), state.get_mutable_value(self._held))

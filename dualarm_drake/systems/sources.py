@@ -8,10 +8,11 @@ the controller's cached references get computed twice per tick.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+
+from dualarm_drake.systems.leaf import TickSystem
 
 
-class ConstantVector(LeafSystem):
+class ConstantVector(TickSystem):
     """Output ``y`` = a fixed vector, with no dependencies (never recomputed)."""
 
     def __init__(self, value: np.ndarray) -> None:

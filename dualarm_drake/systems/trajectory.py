@@ -9,6 +9,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from dualarm_drake import kernels as K
 from dualarm_drake.scenario import TrajectoryConfig
+from dualarm_drake.systems.leaf import TickSystem
 
 
 def quintic(t: float, T: float) -> tuple[float, float, float]:
@@ -57,7 +58,7 @@ def _bundle_outputs(
     return ports
 
 
-class ObjectTrajectory(LeafSystem):
+class ObjectTrajectory(TickSystem):
     """Time -> desired object and end-effector motion (eq. 17-18, 38).
 
     Outputs: ``p_obj_d`` (3), ``v_obj_d`` (3), ``a_obj_d`` (3) of the object COM;
@@ -102,6 +103,11 @@ class ObjectTrajectory(LeafSystem):
         self.ee_targets = self.DeclareVectorOutputPort(
             "ee_targets", 48, self._calc_ee_targets, {self.time_ticket()})
 
+    @property
+    def params(self) -> np.ndarray:
+        """The compiled sample's parameters (``kernels.TRAJ_SIZE``; ``kernels.object_sample``)."""
+        return self._params.copy()
+
     def _calc_ee_targets(self, context, out) -> None:
         K.object_sample(context.get_time() + self._lookahead, self._params, 9,
                         out.get_mutable_value())
@@ -119,7 +125,7 @@ class ObjectTrajectory(LeafSystem):
         return out
 
 
-class JointSineTrajectory(LeafSystem):
+class JointSineTrajectory(TickSystem):
     """Joint references for the disturbance test (Figs. 17-19): every joint holds q_start but
     ``joint``, which tracks offset + amplitude sin(omega t) with its exact rates.
 
