@@ -33,6 +33,7 @@ import json
 import os
 import select
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -161,22 +162,30 @@ def _child(request: dict) -> None:
     os.replace(tmp, request["result"])
 
 
+_WARM = False
+
+
 def _warm_up() -> None:
-    """Import the run path and load every compiled kernel once, so each forked child starts
-    warm: a fresh process spends seconds loading numba's cached machine code on its first
-    simulation (measured: 5 s, then 0.1-0.3 s a run). Costs one leaked diagram per
-    controller here, once per worker."""
+    """Import the run path, load every compiled kernel and draw one set of figures, so each
+    forked child starts warm: a fresh process spends seconds loading numba's cached machine
+    code on its first simulation, and matplotlib builds its font cache and mathtext parser on
+    its first figure (measured: a forked child then took 4.5 s for a figure run that takes
+    3.6 s warm). Costs one leaked diagram here, once per process."""
+    global _WARM
+    if _WARM:
+        return
+    _WARM = True
+    from dualarm_drake import kernels
     from dualarm_drake.run import run_to_folder  # the preload every child inherits
     from dualarm_drake.scenario import load_scenario
 
+    kernels.warm_up()  # every kernel, whichever controller the runs use
     with tempfile.TemporaryDirectory(prefix="dualarm-warm-") as tmp:
-        for controller in ("msmic_tanh", "smic_sgn", "ifc", "gravity_compensation"):
-            text = f"{{controller: {controller}, duration: 0.01}}"
-            try:  # the whole run path: simulation, metrics, stability analysis
-                run_to_folder(load_scenario(None, None, text), Path(tmp) / controller,
-                              progress=False, figures=False)
-            except Exception as err:  # a warm-up problem only makes the children slower
-                print(f"run helper: warm-up with {controller} failed: {err}", file=sys.stderr)
+        try:  # the whole run path: simulation, metrics, stability analysis, figures
+            run_to_folder(load_scenario(None, None, "{duration: 0.01}"), Path(tmp) / "warm",
+                          progress=False, figures=True)
+        except Exception as err:  # a warm-up problem only makes the children slower
+            print(f"run helper: warm-up failed: {err}", file=sys.stderr)
 
 
 def serve() -> int:
@@ -214,14 +223,124 @@ def serve() -> int:
     return 0
 
 
+def _zygote_loop(listener: socket.socket, parent: int) -> None:
+    """The LocalCluster's run zygote: a warm, single-threaded process that forks one child
+    per connection on ``listener`` (a Unix socket) and runs the request it reads there. It
+    ends when its parent (the client) is gone or sends SIGTERM."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # the kernel reaps the children
+    import gc
+
+    gc.freeze()  # the children's collector leaves the shared pages alone: fewer copies
+    listener.settimeout(1.0)
+    while os.getppid() == parent:
+        try:
+            conn, _ = listener.accept()
+        except (TimeoutError, InterruptedError):
+            continue
+        pid = os.fork()
+        if pid == 0:  # pragma: no cover (the child; coverage cannot see it)
+            code = 1
+            try:
+                listener.close()
+                signal.signal(signal.SIGCHLD, signal.SIG_DFL)  # graphviz runs as a subprocess
+                os.dup2(2, 1)  # the client's stdout is not the child's to write
+                _serve_connection(conn)
+                code = 0
+            except BaseException:
+                traceback.print_exc()
+            finally:
+                os._exit(code)
+        conn.close()
+
+
+def _serve_connection(conn: socket.socket) -> None:
+    """One run on a zygote connection: read the request line, answer ``{"pid": ...}``, run
+    it (``_child``), answer ``{"exit": 0}``."""
+    stream = conn.makefile("rwb", buffering=0)
+    request = json.loads(stream.readline())
+    stream.write(json.dumps({"pid": os.getpid()}).encode() + b"\n")
+    _child(request)
+    stream.write(b'{"exit": 0}\n')
+
+
+class _Zygote:
+    """The client's side of ``_zygote_loop`` (LocalCluster only: the workers share this
+    machine). Forked from the client, already warm, when the client is single-threaded;
+    otherwise started as ``python -m dualarm_drake.runner --zygote FD``."""
+
+    def __init__(self) -> None:
+        self._dir = tempfile.TemporaryDirectory(prefix="dualarm-zygote-")
+        self.path = str(Path(self._dir.name) / "run.sock")
+        listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        listener.bind(self.path)
+        listener.listen(64)
+        self._proc = None
+        if threading.active_count() == 1:
+            _warm_up()
+            self.pid = os.fork()
+            if self.pid == 0:  # pragma: no cover (the zygote)
+                code = 0
+                try:
+                    _zygote_loop(listener, os.getppid())
+                except BaseException:
+                    traceback.print_exc()
+                    code = 1
+                finally:
+                    os._exit(code)
+        else:  # forking a threaded process is not safe: a fresh interpreter instead
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "dualarm_drake.runner", "--zygote",
+                 str(listener.fileno())], pass_fds=[listener.fileno()], env=_helper_env())
+            self.pid = self._proc.pid
+        listener.close()
+
+    def close(self) -> None:
+        """Stop the zygote (runs still going end on their own: they watch their worker)."""
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(self.pid, signal.SIGTERM)
+        with contextlib.suppress(ChildProcessError):
+            os.waitpid(self.pid, 0)
+        self._dir.cleanup()
+
+
+def _run_in_zygote(path: str, request: dict, should_stop: Callable[[], bool]) -> int | None:
+    """Run one request in a fresh child of the zygote at ``path``; signal it to stop when
+    ``should_stop()``. 0 when the child reported its end, None when it died first."""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn:
+        conn.connect(path)
+        stream = conn.makefile("rwb", buffering=0)
+        stream.write(json.dumps(request).encode() + b"\n")
+        line = stream.readline()
+        if not line:
+            return None
+        pid = json.loads(line)["pid"]
+        signalled = False
+        while True:
+            ready, _, _ = select.select([conn], [], [], POLL_S)
+            if ready:
+                line = stream.readline()
+                return json.loads(line)["exit"] if line else None
+            if not signalled and should_stop():
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGUSR1)
+                signalled = True
+
+
+def _helper_env() -> dict:
+    """The environment of a helper interpreter: the package importable as the worker has it."""
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [env.get("PYTHONPATH")] if p])
+    return env
+
+
 class _Helper:
     """The Dask worker's side of ``serve``: one helper process per worker process."""
 
     def __init__(self) -> None:
-        env = dict(os.environ)
-        # The package must import in the helper even when the worker found it via sys.path.
-        root = str(Path(__file__).resolve().parents[1])
-        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [env.get("PYTHONPATH")] if p])
+        env = _helper_env()
         # Own session: a terminal's Ctrl-C reaches the client, which stops runs cleanly.
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "dualarm_drake.runner", "--serve"], stdin=subprocess.PIPE,
@@ -289,14 +408,17 @@ def run_task(spec: dict, stop_event: str, isolate: bool = True) -> dict:
     with tempfile.TemporaryDirectory(prefix="dualarm-run-") as tmp:
         result_path = Path(tmp) / "result.json"
         request = dict(spec, watch_pid=os.getpid(), result=str(result_path))
-        if isolate:
+        if isolate and spec.get("zygote"):
+            code = _run_in_zygote(spec["zygote"], request, should_stop)
+        elif isolate:
             code = _get_helper().run(request, should_stop)
         else:
             _child_inline(request, should_stop)
             code = 0
         result = json.loads(result_path.read_text()) if result_path.exists() else None
     if result is None:
-        why = f"signal {-code}" if code < 0 else f"exit code {code}"
+        why = ("no report" if code is None else f"signal {-code}" if code < 0
+               else f"exit code {code}")
         result = {"status": "failed", "message": f"run process ended with {why}", "metrics": {}}
     result["task_wall_s"] = time.perf_counter() - start
     result["worker_pid"] = os.getpid()
@@ -441,9 +563,16 @@ class _Signals:
 @contextlib.contextmanager
 def open_client(scheduler: str | None = None, workers: int | None = None):
     """A Client on ``scheduler``, or on a LocalCluster of ``workers`` single-threaded worker
-    processes (default: one per core)."""
+    processes (default: one per core).
+
+    On a LocalCluster the workers are forked from this process (Dask's ``fork`` start
+    method: no second import of Dask, measured 0.1 s to start and close two workers against
+    4.1 s spawned) and every run is a child of one warm zygote process (``_Zygote``), whose
+    socket the client carries as ``client.dualarm_zygote``.
+    """
     import logging
 
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -458,17 +587,23 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     if n < 1:
         raise RunnerError(f"--workers: must be 1 or more, got {n}")
     main = threading.current_thread() is threading.main_thread()
-    # Worker processes start with SIGINT ignored (it survives their exec): a terminal's Ctrl-C
-    # goes to the whole process group, and only the client must see it, to stop runs cleanly.
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    zygote = _Zygote()  # before the cluster: its threads must not be forked
     try:
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
+        # Worker processes start with SIGINT ignored: a terminal's Ctrl-C goes to the whole
+        # process group, and only the client must see it, to stop runs cleanly.
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            with dask.config.set({"distributed.worker.multiprocessing-method": "fork"}):
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                       dashboard_address=":0", silence_logs=logging.ERROR)
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
+        with cluster, Client(cluster) as client:
+            client.dualarm_zygote = zygote.path
+            yield client
     finally:
-        if main:
-            signal.signal(signal.SIGINT, previous)
-    with cluster, Client(cluster) as client:
-        yield client
+        zygote.close()
 
 
 def _check_jobs(jobs: list[Job]) -> None:
@@ -534,7 +669,8 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
         for job in todo:
             spec = {"folder": str((output / job.name).resolve()),
                     "scenario_text": job.scenario_text, "figures": job.figures,
-                    "allow_unstable": job.allow_unstable}
+                    "allow_unstable": job.allow_unstable,
+                    "zygote": getattr(client, "dualarm_zygote", None)}
             future = client.submit(run_task, spec, stop.name, isolate, pure=False,
                                    key=f"dualarm-{job.name}-{uuid.uuid4().hex[:8]}")
             futures[future] = job
@@ -601,12 +737,17 @@ def _cancel_queued(client, pending: set) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m dualarm_drake.runner --serve``: the per-worker run helper."""
+    """``python -m dualarm_drake.runner --serve``: the per-worker run helper (a cluster's
+    workers); ``--zygote FD``: the LocalCluster's run zygote on the listening socket FD."""
     args = sys.argv[1:] if argv is None else argv
-    if args != ["--serve"]:
-        print("usage: python -m dualarm_drake.runner --serve", file=sys.stderr)
-        return 2
-    return serve()
+    if args == ["--serve"]:
+        return serve()
+    if len(args) == 2 and args[0] == "--zygote" and args[1].isdigit():
+        _warm_up()
+        _zygote_loop(socket.socket(fileno=int(args[1])), os.getppid())
+        return 0
+    print("usage: python -m dualarm_drake.runner --serve | --zygote FD", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

@@ -225,6 +225,46 @@ def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> 
     return wall
 
 
+def parallel_ceiling(duration: float, repeats: int) -> dict:
+    """What two cores give without Dask: one figure run (the sweep's job) in a forked child
+    of a warm process, against two such children at once. ``ceiling`` = 2 t_one / t_two is
+    the best 2-worker sweep speedup this machine allows for these runs."""
+    import os
+
+    from dualarm_drake.run import run_to_folder
+    from dualarm_drake.runner import _warm_up
+    from dualarm_drake.scenario import load_scenario
+
+    _warm_up()
+    text = _sweep_jobs(1, duration, True)[0].scenario_text
+    one, two = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        def forked(n: int) -> float:
+            start = time.perf_counter()
+            pids = []
+            for k in range(n):
+                pid = os.fork()
+                if pid == 0:  # the child: one run, then leave without cleanup
+                    code = 1
+                    try:
+                        run_to_folder(load_scenario(None, None, text), Path(tmp) / f"r{k}",
+                                      progress=False, figures=True, force=True)
+                        code = 0
+                    finally:
+                        os._exit(code)
+                pids.append(pid)
+            for pid in pids:
+                if os.waitpid(pid, 0)[1] != 0:
+                    raise RuntimeError("a forked ceiling run failed")
+            return time.perf_counter() - start
+
+        for _ in range(repeats):
+            one.append(forked(1))
+            two.append(forked(2))
+    return {"one_run_s": stats(one), "two_at_once_s": stats(two),
+            "ceiling": stats([2 * a / b for a, b in zip(one, two, strict=True)])}
+
+
 def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
     """On one warm local worker: the Dask overhead per run, worker RSS over ``memory_runs``
     runs with a forked child per run (the runner) and without (runs in the worker: leaks), and
@@ -329,6 +369,8 @@ def main(argv: list[str] | None = None) -> int:
         say(f"[{k + 1}/{r}] sweep: 8 runs with figures, in one process vs dask, 2 workers")
         seq.append(sweep_sequential(8, args.sweep_duration, figures=True))
         par.append(sweep_dask(8, args.sweep_duration, workers=2, figures=True))
+    say("parallel ceiling: one forked run against two at once, no Dask")
+    ceiling = parallel_ceiling(args.sweep_duration, r)
     say(f"dask: overhead per run, worker memory over {args.memory_runs} runs, restart cost")
     costs = dask_costs(8, args.sweep_duration, args.memory_runs)
     one = sweep_sequential(8, args.sweep_duration)  # beside the warm 1-worker figure
@@ -351,6 +393,7 @@ def main(argv: list[str] | None = None) -> int:
         "sweep_sequential_s": stats(seq),
         "sweep_parallel_s": stats(par),
         "sweep_speedup": stats([s / p for s, p in zip(seq, par, strict=True)]),
+        "parallel_ceiling": ceiling,
         "memory_runs": args.memory_runs,
         **costs,
         "bench_process_peak_rss_mb": parent_rss,
@@ -368,6 +411,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")
     print("per tick in simulation [us] (medians):", ", ".join(
         f"{k} {v:.1f}" for k, v in profile.items()))
+    c = ceiling["ceiling"]
+    print(f"parallel ceiling (2 forked runs at once vs 1, no Dask): {c['min']:.2f} / "
+          f"{c['median']:.2f} / {c['max']:.2f}")
     print(f"kernels: compile {compile_s['first_run_s']:.1f} s on a first run, "
           f"load {compile_s['cached_s']:.2f} s from the cache "
           f"(+ import {compile_s['cached_import_s']:.2f} s)")

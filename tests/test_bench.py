@@ -31,3 +31,5 @@ def test_bench_quick_writes_every_figure(tmp_path):
     assert bench["worker_rss_mb_fork"]["growth_per_run_mb"] < 0.5
     assert bench["worker_rss_mb_inline"]["growth_per_run_mb"] > 1.0
     assert bench["dask_overhead_per_run_s"] < 1.0
+    # Two forked runs at once against one: between no gain and the two cores' limit.
+    assert 0.8 < bench["parallel_ceiling"]["ceiling"]["median"] < 2.3
