@@ -9,10 +9,12 @@ one row per finished run, rewritten atomically after each run, so an interrupted
 nothing that finished and the same call later runs only what is missing.
 
 Memory: Python LeafSystems are never freed (each built diagram keeps about 2.7 MB alive), so a
-Dask worker that ran the simulations itself would grow without bound. Instead each worker keeps
-one small helper process that has imported pydrake once (``python -m dualarm_drake.runner
---serve``) and forks a fresh child per run: the child's leak dies with it, a fork costs
-milliseconds, and the Dask worker never builds a diagram. (Restarting workers after N runs with
+Dask worker that ran the simulations itself would grow without bound. Instead every run is a
+fresh child forked from a warm single-threaded process: the child's leak dies with it, a fork
+costs milliseconds, and the Dask worker never builds a diagram. On a LocalCluster that process
+is one zygote forked from the client (``_Zygote``; the workers are forked too, Dask's ``fork``
+start method); on a cluster each worker keeps a helper that has imported pydrake once
+(``python -m dualarm_drake.runner --serve``). (Restarting workers after N runs with
 Dask's own lifetime machinery costs a worker restart, seconds of import and reconnection, every
 N runs and lets memory grow N x 2.7 MB in between; ``make bench`` measures both.)
 
