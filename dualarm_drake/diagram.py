@@ -7,7 +7,12 @@ import typing
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, VectorLogSink
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    DiscreteTimeDelay,
+    LogVectorOutput,
+    VectorLogSink,
+)
 
 from dualarm_drake import friction, kernels
 from dualarm_drake.dynamics import DualArmModel
@@ -259,7 +264,12 @@ def _add_tracking_controller(builder, scenario, station, model, evaluator, sensi
     builder.Connect(traj.ee_targets, impedance.ee_targets)
     builder.Connect(evaluator.model_port, impedance.model)
     if sensing is not None:
-        builder.Connect(sensing.F_eI, impedance.F_eI)
+        # F_eI reaches the impedance through Drake's C++ Demultiplexer of the sensing bundle
+        # [F_A, F_B | F_eI | p_obj_est] (the same numbers as sensing's F_eI port, which is a
+        # Python slice of the bundle: one Python callback a tick fewer).
+        split = builder.AddNamedSystem("F_eI", Demultiplexer([12, 12, 3]))
+        builder.Connect(sensing.bundle, split.get_input_port())
+        builder.Connect(split.get_output_port(1), impedance.F_eI)
     else:
         zero = builder.AddNamedSystem("no_force", ConstantVector(np.zeros(12)))
         builder.Connect(zero.y, impedance.F_eI)
