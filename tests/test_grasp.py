@@ -104,6 +104,24 @@ class SqueezeController(LeafSystem):
         out.SetFromVector(tau)
 
 
+def _station_with_sensing(controller):
+    """The weld station with the shared model evaluation, the wrist sensing, and
+    ``controller`` (model -> torque) driving the arms: (builder, station, sensing)."""
+    config = StationConfig()
+    builder = DiagramBuilder()
+    station = add_station(builder, config)
+    plant = station.plant
+    evaluator = builder.AddSystem(ModelEvaluator(station, DualArmModel(config), split=True))
+    builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
+    sensing = builder.AddSystem(WristSensing(station, TOOL_MASS))
+    builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)
+    builder.Connect(evaluator.model_port, sensing.model)
+    builder.AddSystem(controller)
+    builder.Connect(evaluator.model_port, controller.model)
+    builder.Connect(controller.torque, plant.get_actuation_input_port())
+    return builder, station, sensing
+
+
 def test_sensing_reads_a_squeeze_as_force_on_the_object() -> None:
     """Simulated, not restated: the arms squeeze the welded cube with 15 N along y (arm A, at
     -y, pushes +y) while gravity is compensated. The wrist sensing must report F_eI,A,y =
@@ -114,18 +132,8 @@ def test_sensing_reads_a_squeeze_as_force_on_the_object() -> None:
     moment about it, and the welds hold the cube still (it moves < 0.1 mm), so inertial forces
     are nil. Tolerances: 1 % of 15 N and of the 33 N weight.
     """
-    config = StationConfig()
-    builder = DiagramBuilder()
-    station = add_station(builder, config)
-    plant = station.plant
-    evaluator = builder.AddSystem(ModelEvaluator(station, DualArmModel(config), split=True))
-    builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
-    sensing = builder.AddSystem(WristSensing(station, TOOL_MASS))
-    builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)
-    builder.Connect(evaluator.model_port, sensing.model)
-    controller = builder.AddSystem(SqueezeController(15.0))
-    builder.Connect(evaluator.model_port, controller.model)
-    builder.Connect(controller.torque, plant.get_actuation_input_port())
+    builder, station, sensing = _station_with_sensing(SqueezeController(15.0))
+    config, plant = station.config, station.plant
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(0.3)
     root = simulator.get_context()
@@ -186,18 +194,8 @@ class PickSpatialVectors(LeafSystem):
 @pytest.fixture(scope="module")
 def perturbed_run() -> dict:
     """Simulate the station for DURATION s and return the logs sampled at every plant step."""
-    config = StationConfig()
-    builder = DiagramBuilder()
-    station = add_station(builder, config)
-    plant = station.plant
-    evaluator = builder.AddSystem(ModelEvaluator(station, DualArmModel(config), split=True))
-    builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
-    sensing = builder.AddSystem(WristSensing(station, TOOL_MASS))
-    builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)
-    builder.Connect(evaluator.model_port, sensing.model)
-    controller = builder.AddSystem(PerturbedGravityCompensation())
-    builder.Connect(evaluator.model_port, controller.model)
-    builder.Connect(controller.torque, plant.get_actuation_input_port())
+    builder, station, sensing = _station_with_sensing(PerturbedGravityCompensation())
+    config, plant = station.config, station.plant
     bodies = [station.object_body, station.tools["iiwa_a"], station.tools["iiwa_b"]]
     accel = builder.AddSystem(
         PickSpatialVectors([SpatialAcceleration()] * plant.num_bodies(),
