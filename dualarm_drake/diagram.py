@@ -207,9 +207,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     if diagram.HasSubsystemNamed("impedance"):
         # The desired internal wrench is a parameter of the impedance (its F_eId port
         # depends on nothing), so it is not logged every tick.
-        impedance = diagram.GetSubsystemByName("impedance")
-        constants["F_eId"] = impedance.F_eId_port.Eval(
-            impedance.CreateDefaultContext()).copy()
+        constants["F_eId"] = diagram.GetSubsystemByName("impedance").F_eId
     return DualArmDiagram(diagram=diagram, station=station, model=model, loggers=loggers,
                           columns=columns, object_motion=object_motion, scenario=scenario,
                           constants=constants)

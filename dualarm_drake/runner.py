@@ -45,6 +45,7 @@ import traceback
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TypeVar
 
 HEADLINE_KEYS = (
     "complete", "stop_reason", "pos_err_rms_m", "pos_err_max_m", "fI_settling_time_s",
@@ -53,6 +54,8 @@ HEADLINE_KEYS = (
     "wall_time_s",
 )
 """metrics.json keys copied into each summary row."""
+
+_T = TypeVar("_T")
 
 FINISHED = ("complete", "stopped", "failed")
 """Row statuses a rerun skips (runs are deterministic: they would end the same way).
@@ -177,17 +180,54 @@ def _warm_up() -> None:
     if _WARM:
         return
     _WARM = True
-    from dualarm_drake import kernels
     from dualarm_drake.run import run_to_folder  # the preload every child inherits
     from dualarm_drake.scenario import load_scenario
 
-    kernels.warm_up()  # every kernel, whichever controller the runs use
+    # make_diagram loads every kernel (kernels.warm_up), whichever controller later runs use.
     with tempfile.TemporaryDirectory(prefix="dualarm-warm-") as tmp:
         try:  # the whole run path: simulation, metrics, stability analysis, figures
             run_to_folder(load_scenario(None, None, "{duration: 0.01}"), Path(tmp) / "warm",
                           progress=False, figures=True)
         except Exception as err:  # a warm-up problem only makes the children slower
             print(f"run helper: warm-up failed: {err}", file=sys.stderr)
+
+
+def _fork(body: Callable[[], None]) -> int:
+    """Fork a child that runs ``body()`` and exits (1 if it raised, its traceback on
+    stderr); the parent gets the child's pid."""
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover (the child; coverage cannot see it)
+        code = 1
+        try:
+            body()
+            code = 0
+        except BaseException:
+            traceback.print_exc()
+        finally:
+            os._exit(code)
+    return pid
+
+
+def _await_end(readable, read_line: Callable[[], _T], pid: int,
+               should_stop: Callable[[], bool]) -> _T:
+    """Wait for the line ``read_line()`` gives once ``readable`` is ready (the end of run
+    ``pid``), sending the run SIGUSR1 once when ``should_stop()`` turns true."""
+    signalled = False
+    while True:
+        ready, _, _ = select.select([readable], [], [], POLL_S)
+        if ready:
+            return read_line()
+        if not signalled and should_stop():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGUSR1)
+            signalled = True
+
+
+def _run_child(request: dict) -> None:
+    """A forked child's run: its stdout is not its own to write (the protocol pipe, or the
+    client's terminal), so it goes to stderr."""
+    os.dup2(2, 1)
+    _child(request)
 
 
 def serve() -> int:
@@ -203,17 +243,7 @@ def serve() -> int:
     out = sys.stdout.buffer
     for line in sys.stdin.buffer:
         request = json.loads(line)
-        pid = os.fork()
-        if pid == 0:  # pragma: no cover (the child; coverage cannot see it)
-            code = 0
-            try:
-                os.dup2(2, 1)  # the child must not write into the protocol pipe
-                _child(request)
-            except BaseException:
-                traceback.print_exc()
-                code = 1
-            finally:
-                os._exit(code)
+        pid = _fork(lambda request=request: _run_child(request))
         try:
             out.write(json.dumps({"pid": pid}).encode() + b"\n")
             out.flush()
@@ -241,29 +271,19 @@ def _zygote_loop(listener: socket.socket, parent: int) -> None:
             conn, _ = listener.accept()
         except (TimeoutError, InterruptedError):
             continue
-        pid = os.fork()
-        if pid == 0:  # pragma: no cover (the child; coverage cannot see it)
-            code = 1
-            try:
-                listener.close()
-                signal.signal(signal.SIGCHLD, signal.SIG_DFL)  # graphviz runs as a subprocess
-                os.dup2(2, 1)  # the client's stdout is not the child's to write
-                _serve_connection(conn)
-                code = 0
-            except BaseException:
-                traceback.print_exc()
-            finally:
-                os._exit(code)
+        _fork(lambda conn=conn: _serve_connection(listener, conn))
         conn.close()
 
 
-def _serve_connection(conn: socket.socket) -> None:
-    """One run on a zygote connection: read the request line, answer ``{"pid": ...}``, run
-    it (``_child``), answer ``{"exit": 0}``."""
+def _serve_connection(listener: socket.socket, conn: socket.socket) -> None:
+    """One run on a zygote connection, in the zygote's child: read the request line, answer
+    ``{"pid": ...}``, run it, answer ``{"exit": 0}``."""
+    listener.close()
+    signal.signal(signal.SIGCHLD, signal.SIG_DFL)  # graphviz runs as a subprocess
     stream = conn.makefile("rwb", buffering=0)
     request = json.loads(stream.readline())
     stream.write(json.dumps({"pid": os.getpid()}).encode() + b"\n")
-    _child(request)
+    _run_child(request)
     stream.write(b'{"exit": 0}\n')
 
 
@@ -281,16 +301,8 @@ class _Zygote:
         self._proc = None
         if threading.active_count() == 1:
             _warm_up()
-            self.pid = os.fork()
-            if self.pid == 0:  # pragma: no cover (the zygote)
-                code = 0
-                try:
-                    _zygote_loop(listener, os.getppid())
-                except BaseException:
-                    traceback.print_exc()
-                    code = 1
-                finally:
-                    os._exit(code)
+            parent = os.getpid()
+            self.pid = _fork(lambda: _zygote_loop(listener, parent))
         else:  # forking a threaded process is not safe: a fresh interpreter instead
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "dualarm_drake.runner", "--zygote",
@@ -317,17 +329,8 @@ def _run_in_zygote(path: str, request: dict, should_stop: Callable[[], bool]) ->
         line = stream.readline()
         if not line:
             return None
-        pid = json.loads(line)["pid"]
-        signalled = False
-        while True:
-            ready, _, _ = select.select([conn], [], [], POLL_S)
-            if ready:
-                line = stream.readline()
-                return json.loads(line)["exit"] if line else None
-            if not signalled and should_stop():
-                with contextlib.suppress(ProcessLookupError):
-                    os.kill(pid, signal.SIGUSR1)
-                signalled = True
+        line = _await_end(conn, stream.readline, json.loads(line)["pid"], should_stop)
+        return json.loads(line)["exit"] if line else None
 
 
 def _helper_env() -> dict:
@@ -360,15 +363,7 @@ class _Helper:
         with self.lock:
             self.proc.stdin.write(json.dumps(request).encode() + b"\n")
             pid = self._line()["pid"]
-            signalled = False
-            while True:
-                ready, _, _ = select.select([self.proc.stdout], [], [], POLL_S)
-                if ready:
-                    return self._line()["exit"]
-                if not signalled and should_stop():
-                    with contextlib.suppress(ProcessLookupError):
-                        os.kill(pid, signal.SIGUSR1)
-                    signalled = True
+            return _await_end(self.proc.stdout, self._line, pid, should_stop)["exit"]
 
 
 _helper: _Helper | None = None

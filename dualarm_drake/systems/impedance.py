@@ -116,6 +116,11 @@ class ObjectImpedance(TickSystem):
             {self.xd_ticket()},
         )
 
+    @property
+    def F_eId(self) -> np.ndarray:
+        """The desired internal wrench F_eId (12; what the ``F_eId`` port serves)."""
+        return self._F_eId.copy()
+
     def _slicer(self, lo: int, hi: int):
         def calc(context: Context, out: BasicVector) -> None:
             out.SetFromVector(self.refs.Eval(context)[lo:hi])
