@@ -25,30 +25,47 @@ AXES = ("x", "y", "z")
 WIDTH_IN = 7.0
 PANELS = ((0, 1, 2), (3, 4, 5, 6))  # the paper's (a) joints 1-2-3 and (b) joints 4-5-6-7
 JOINT_COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+DPI = 120
+"""Figures are made and saved at this resolution: the layout pass and the PNG's draw then
+share one renderer, so matplotlib measures each text once (measured: about 7 % of the
+figures' time)."""
+OUTSIDE = "dualarm-outside-legend"
+"""The gid that marks a legend drawn outside its axes, on the right (``_finish`` makes
+room for it)."""
+_SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+
+
+def _sub(i: int) -> str:
+    """``i`` in Unicode subscript digits. Legends use these, not mathtext ("$q_1$"): a run's
+    figures hold more distinct mathtext labels than matplotlib's parse cache (50), and
+    parsing them again took about a sixth of the figures' time."""
+    return str(i).translate(_SUBSCRIPTS)
+
+
+def subplots(*args, **kwargs) -> tuple[Figure, object]:
+    """``plt.subplots`` at ``DPI`` (every figure of this package is made here)."""
+    return plt.subplots(*args, dpi=DPI, **kwargs)
 
 
 def wrist_forces(arrays: dict[str, np.ndarray], title: str = "") -> Figure:
     """Sensed forces F_A, F_B (on the object, world frame) and their sum vs the weight."""
     t = arrays["t"]
-    fig, axs = plt.subplots(1, 3, figsize=(11, 3.2), sharex=True)
+    fig, axs = subplots(1, 3, figsize=(11, 3.2), sharex=True)
     for k, name in enumerate(("F_A", "F_B")):
         for i, ax_name in enumerate(AXES):
             axs[k].plot(t, arrays[name][:, i], label=f"f_{ax_name}")
-        axs[k].set_title(f"{name}: force of end-effector {name[-1]} on the object")
+        axs[k].set_title(f"{name}: force of end-effector {name[-1]} on the object", fontsize=10)
         axs[k].set_ylabel("force [N]")
     total = arrays["F_A"][:, :3] + arrays["F_B"][:, :3]
     for i, ax_name in enumerate(AXES):
         axs[2].plot(t, total[:, i], label=f"sum f_{ax_name}")
-    axs[2].set_title("F_A + F_B")
+    axs[2].set_title("F_A + F_B", fontsize=10)
     axs[2].set_ylabel("force [N]")
     for ax in axs:
         ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, title, wspace=1.1, right=0.15, bottom=0.5)
 
 
 def _arm_offset(arm: str) -> int:
@@ -57,9 +74,37 @@ def _arm_offset(arm: str) -> int:
     return 0 if arm == "A" else 7
 
 
-def _finish(fig: Figure, title: str) -> Figure:
-    fig.suptitle(title)
-    fig.tight_layout()
+def _finish(fig: Figure, title: str, *, left: float = 1.0, right: float = 0.2,
+            bottom: float = 0.55, top: float | None = None, hspace: float = 0.5,
+            wspace: float = 0.9) -> Figure:
+    """Title the figure and place its axes with fixed margins, in inches (in place of
+    ``tight_layout``, which measured about a quarter of a run's figure time: it lays out
+    every tick label once more before the PNG's draw lays them out again).
+
+    The margins hold tick labels of up to about eight characters (matplotlib's formatters
+    move larger magnitudes to an offset text) and one axis label; ``top`` defaults to room
+    for the title and the axes' own titles. Legends placed outside on the right (``_style``
+    with ``outside=True``) are measured, which is cheap, and ``right`` grows to hold them.
+    ``hspace``/``wspace`` are the gaps between axes, in inches.
+    ``tests/test_plotting.py`` draws every figure and checks that nothing leaves the canvas
+    or overlaps the next axes."""
+    if title:
+        fig.suptitle(title, y=1.0 - 0.08 / fig.get_figheight(), va="top")
+    w, h = fig.get_size_inches()
+    if top is None:
+        titled = any(ax.get_title() for ax in fig.axes)
+        top = (0.45 if title else 0.12) + (0.3 if titled else 0.0)
+    outside = [ax.get_legend() for ax in fig.axes
+               if ax.get_legend() is not None and ax.get_legend().get_gid() == OUTSIDE]
+    if outside:
+        renderer = fig.canvas.get_renderer()
+        widest = max(leg.get_window_extent(renderer).width for leg in outside) / fig.dpi
+        right = max(right, widest + 0.2)
+    rows, cols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry()
+    ax_w = (w - left - right - (cols - 1) * wspace) / cols
+    ax_h = (h - top - bottom - (rows - 1) * hspace) / rows
+    fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h,
+                        top=1.0 - top / h, wspace=wspace / ax_w, hspace=hspace / ax_h)
     return fig
 
 
@@ -76,7 +121,8 @@ def _style(
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     if legend and outside:
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0
+                  ).set_gid(OUTSIDE)
     elif legend:
         ax.legend(fontsize=8, loc=loc, framealpha=0.85)
 
@@ -96,7 +142,7 @@ def internal_force(
     y_d = metrics.get_array(arrays, "F_eId", 12)[:, component]
     arm, axis = "AB"[component // 6], ("f_x", "f_y", "f_z", "m_x", "m_y", "m_z")[component % 6]
     unit = "N" if component % 6 < 3 else "N·m"
-    fig, ax = plt.subplots(figsize=(WIDTH_IN, 3.6))
+    fig, ax = subplots(figsize=(WIDTH_IN, 3.6))
     band = rel_tol * np.abs(y_d)
     ax.fill_between(
         t,
@@ -132,13 +178,13 @@ def _joint_panels(
     t = metrics.time_vector(arrays)
     x = metrics.get_array(arrays, key, metrics.N_JOINTS)
     x_d = None if desired_key is None else metrics.get_array(arrays, desired_key, metrics.N_JOINTS)
-    fig, axs = plt.subplots(2, 1, figsize=(WIDTH_IN, 6.4), sharex=True)
+    fig, axs = subplots(2, 1, figsize=(WIDTH_IN, 6.4), sharex=True)
     for ax, joints, letter in zip(axs, PANELS, "ab", strict=True):
         for i in joints:
             c = JOINT_COLORS[i % len(JOINT_COLORS)]
-            ax.plot(t, x[:, off + i], color=c, lw=1.3, label=f"${symbol}_{i + 1}$")
+            ax.plot(t, x[:, off + i], color=c, lw=1.3, label=f"{symbol}{_sub(i + 1)}")
             if x_d is not None:
-                label = f"${symbol}_{{d,{i + 1}}}$ (desired)"
+                label = f"{symbol}{_sub(i + 1)} desired"
                 ax.plot(t, x_d[:, off + i], color=c, ls="--", lw=1.3, label=label)
         first, last = joints[0] + 1, joints[-1] + 1
         ax.set_title(f"({letter}) arm {arm}, joints {first}-{last}", fontsize=10)
@@ -169,7 +215,7 @@ def joint_torques(
     """
     if title is None:
         title = f"Fig. {13 if _arm_offset(arm) == 0 else 14}: joint torques, arm {arm}"
-    fig = _joint_panels(arrays, "tau", arm, "torque [N·m]", r"\tau", zoom=zoom)
+    fig = _joint_panels(arrays, "tau", arm, "torque [N·m]", "τ", zoom=zoom)
     return _finish(fig, title)
 
 
@@ -197,7 +243,7 @@ def object_path(
     p_d = metrics.get_array(arrays, "p_obj_d", 3)
     err_mm = 1e3 * metrics.position_error_norm(arrays)
     rot = metrics.orientation_error_norm(arrays)
-    fig, (ax0, ax1) = plt.subplots(
+    fig, (ax0, ax1) = subplots(
         1, 2, figsize=(WIDTH_IN + 1.0, 3.9), gridspec_kw={"width_ratios": (1.0, 1.15)}
     )
     ax0.plot(p_d[:, 0], p_d[:, 1], "k--", lw=1.5, label="desired")
@@ -216,7 +262,7 @@ def object_path(
         ax1.plot([], [], color="tab:orange", lw=1.1, label="orientation ‖rot_err‖ (right)")
     ax1.set_title("(b) tracking error", fontsize=10)
     _style(ax1, "position error [mm]")
-    return _finish(fig, title)
+    return _finish(fig, title, right=0.85 if rot is not None else 0.2, wspace=1.0)
 
 
 def disturbance_tracking(
@@ -236,13 +282,13 @@ def disturbance_tracking(
     name = metrics.JOINT_NAMES[j]
     label = f"joint {name[1]} of arm {name[0]}"
     n = len(arrays_by_controller)
-    fig, axs = plt.subplots(
+    fig, axs = subplots(
         3, n, figsize=(max(WIDTH_IN, 3.8 * n), 7.2), sharex="col", sharey="row", squeeze=False
     )
     rows = (
         ("q", "q_d", "position [rad]", "q", "rad"),
-        ("v", "v_d", "velocity [rad/s]", r"\dot{q}", "rad/s"),
-        ("tau", None, "torque [N·m]", r"\tau", ""),
+        ("v", "v_d", "velocity [rad/s]", "q\u0307", "rad/s"),
+        ("tau", None, "torque [N·m]", "τ", ""),
     )
     twins: dict[int, Axes] = {}
     for col, (controller, arrays) in enumerate(arrays_by_controller.items()):
@@ -252,8 +298,8 @@ def disturbance_tracking(
             x = metrics.get_array(arrays, key, metrics.N_JOINTS)[:, j]
             if dkey is not None:
                 x_d = metrics.get_array(arrays, dkey, metrics.N_JOINTS)[:, j]
-                ax.plot(t, x_d, "k--", lw=1.4, label=f"desired ${sym}_d$")
-            ax.plot(t, x, color="tab:blue", lw=1.2, label=f"actual ${sym}$")
+                ax.plot(t, x_d, "k--", lw=1.4, label=f"desired {sym}_d")
+            ax.plot(t, x, color="tab:blue", lw=1.2, label=f"actual {sym}")
             if dkey is not None:
                 # The tracking error on a right-hand axis shared along the row.
                 err = ax.twinx()
@@ -262,7 +308,7 @@ def disturbance_tracking(
                 twins.setdefault(row, err)
                 err.plot(t, x_d - x, color="tab:red", lw=0.8, alpha=0.8)
                 err.tick_params(axis="y", colors="tab:red", labelsize=8)
-                err.set_ylabel(f"error ${sym}_d - {sym}$ [{unit}]", color="tab:red", fontsize=9)
+                err.set_ylabel(f"error {sym}_d - {sym} [{unit}]", color="tab:red", fontsize=9)
                 ax.plot([], [], color="tab:red", lw=0.8, label="error (right axis)")
             if row == 0:
                 ax.set_title(f"({chr(ord('a') + col)}) {controller}", fontsize=10)
@@ -284,7 +330,8 @@ def disturbance_tracking(
         axs[2, 0].set_ylim(lo - pad, hi + pad)
         axs[2, 0].annotate("start transient clipped from view", (0.02, 0.92), fontsize=7,
                            xycoords="axes fraction", color="grey")
-    return _finish(fig, f"Figs. 17-19: disturbance test, {label}" if title is None else title)
+    title = f"Figs. 17-19: disturbance test, {label}" if title is None else title
+    return _finish(fig, title, right=0.9, wspace=1.5, hspace=0.2)
 
 
 def cartesian_tracking(
@@ -302,7 +349,7 @@ def cartesian_tracking(
         raise ValueError(f"p_tool and p_tool_d must be (N, 2, 3) with N = {t.size}, "
                          f"got {np.shape(p_tool)} and {np.shape(p_tool_d)}")
     err = 1e3 * (np.asarray(p_tool_d, float) - np.asarray(p_tool, float))
-    fig, axs = plt.subplots(2, 1, figsize=(WIDTH_IN, 5.4), sharex=True)
+    fig, axs = subplots(2, 1, figsize=(WIDTH_IN, 5.4), sharex=True)
     for k, ax in enumerate(axs):
         for i, (axis, color) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"),
                                               strict=True)):
@@ -324,7 +371,7 @@ def joint_errors_all(
     if not arrays_by_controller:
         raise ValueError("arrays_by_controller is empty: give at least one controller's arrays")
     n = len(arrays_by_controller)
-    fig, axs = plt.subplots(2, n, figsize=(max(WIDTH_IN, 4.2 * n), 6.4), squeeze=False,
+    fig, axs = subplots(2, n, figsize=(max(WIDTH_IN, 4.2 * n), 6.4), squeeze=False,
                             sharey="row")
     colors = plt.get_cmap("tab10").colors
     for col, (controller, arrays) in enumerate(arrays_by_controller.items()):
@@ -340,16 +387,20 @@ def joint_errors_all(
         _style(ax, "error [rad]" if col == 0 else "", legend=col == n - 1, outside=True)
         rms = np.sqrt(np.mean(e[t >= after] ** 2, axis=0))
         bx = axs[1, col]
-        bx.bar(np.arange(14), np.maximum(rms, 1e-9),
-               color=[colors[j % 7] for j in range(14)])
+        bars = np.maximum(rms, 1e-9)
+        bx.bar(np.arange(14), bars, color=[colors[j % 7] for j in range(14)])
         bx.set_yscale("log")
+        # Over a decade and a half whatever the spread, so the axis shows a power of ten and
+        # the values printed above the bars fit.
+        bx.set_ylim(bars.min() / 3, bars.max() * 10)
         bx.set_xticks(np.arange(14), metrics.JOINT_NAMES, fontsize=7)
         for j in range(14):
             bx.annotate(f"{rms[j]:.1e}", (j, max(rms[j], 1e-9)), ha="center", va="bottom",
                         fontsize=5, rotation=90)
         _style(bx, f"RMS error after {after:g} s [rad]" if col == 0 else "", xlabel="joint",
                legend=False)
-    return _finish(fig, title or "Disturbance test: every joint's tracking error")
+    return _finish(fig, title or "Disturbance test: every joint's tracking error", hspace=0.75,
+                   wspace=0.25)
 
 
 def lyapunov(
@@ -365,7 +416,7 @@ def lyapunov(
     t = np.asarray(series["t"], float)
     V = np.asarray(series["V"], float)
     holds = np.asarray(series["assumption_holds"], bool)
-    fig, ax = plt.subplots(figsize=(WIDTH_IN, 3.6))
+    fig, ax = subplots(figsize=(WIDTH_IN, 3.6))
     ax.fill_between(t, 0, 1, where=~holds, color="tab:red", alpha=0.12, step="post",
                     transform=ax.get_xaxis_transform(), label="eq. 36 assumption fails")
     ax.semilogy(t, np.maximum(V, 1e-12), label="V = 1/2 s^T s (logged)")
@@ -381,8 +432,8 @@ def lyapunov(
 
 
 def save(fig: Figure, path) -> None:
-    """Save a figure as PNG (120 dpi) and close it."""
-    fig.savefig(path, dpi=120)
+    """Save a figure as PNG (``DPI``) and close it."""
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
 
 
@@ -393,14 +444,14 @@ def grasp_slip(arrays: Mapping[str, np.ndarray], mu: float, title: str = "") -> 
     from dualarm_drake import grasp_metrics as gm
 
     t = metrics.time_vector(arrays)
-    fig, axes = plt.subplots(3, 1, figsize=(WIDTH_IN, 7.5), sharex=True)
+    fig, axes = subplots(3, 1, figsize=(WIDTH_IN, 7.5), sharex=True)
     for arm, color in (("A", "tab:blue"), ("B", "tab:orange")):
         axes[0].plot(t, 1e3 * gm.tangential_slip(arrays, arm), color=color,
                      label=f"tangential, pad {arm} [mm]")
         axes[0].plot(t, 1e3 * gm.rotational_slip(arrays, arm), color=color, ls=":",
                      label=f"rotation, pad {arm} [mrad]")
         axes[2].plot(t, gm.friction_ratio(arrays, arm, mu), color=color, label=f"pad {arm}")
-    _style(axes[0], "slip", loc="upper left")
+    _style(axes[0], "slip", xlabel="", loc="upper left")
     y = metrics.get_array(arrays, "F_eI", 12)[:, 1]
     axes[1].plot(t, y, color="tab:blue", label="measured F_eI (A, f_y)")
     if "F_eId" in arrays:
@@ -409,11 +460,11 @@ def grasp_slip(arrays: Mapping[str, np.ndarray], mu: float, title: str = "") -> 
         axes[1].fill_between(t, y_d - band, y_d + band, color="tab:green", alpha=0.2, lw=0,
                              label="±5 % band")
         axes[1].plot(t, y_d, "k--", label="desired F_eId")
-    _style(axes[1], "squeeze [N]", loc="lower right")
+    _style(axes[1], "squeeze [N]", xlabel="", loc="lower right")
     axes[2].axhline(1.0, color="tab:red", ls="--", lw=1, label="Coulomb limit")
     axes[2].set_ylim(0, 1.5)
     _style(axes[2], f"|f_t| / (μ f_n), μ = {mu:g}", loc="upper right")
-    return _finish(fig, title)
+    return _finish(fig, title, hspace=0.2)
 
 
 def grasp_comparison(runs: Mapping[str, Mapping[str, np.ndarray]], mu: float,
@@ -422,7 +473,7 @@ def grasp_comparison(runs: Mapping[str, Mapping[str, np.ndarray]], mu: float,
     pads [mm], the squeeze F_eI (arm A, y) [N] and the larger friction use of the two."""
     from dualarm_drake import grasp_metrics as gm
 
-    fig, axes = plt.subplots(3, 1, figsize=(WIDTH_IN, 7.5), sharex=True)
+    fig, axes = subplots(3, 1, figsize=(WIDTH_IN, 7.5), sharex=True)
     for (label, arrays), color in zip(runs.items(), JOINT_COLORS, strict=False):
         t = metrics.time_vector(arrays)
         slip = np.maximum(gm.tangential_slip(arrays, "A"), gm.tangential_slip(arrays, "B"))
@@ -431,9 +482,13 @@ def grasp_comparison(runs: Mapping[str, Mapping[str, np.ndarray]], mu: float,
         ratio = np.fmax(gm.friction_ratio(arrays, "A", mu), gm.friction_ratio(arrays, "B", mu))
         axes[2].plot(t, ratio, color=color, label=label)
     axes[0].set_yscale("symlog", linthresh=0.01)
-    _style(axes[0], "tangential slip [mm]", loc="upper left")
-    _style(axes[1], "squeeze F_eI (A, f_y) [N]", loc="lower right")
+    # From 0 to at least 0.1 mm: a grasp that sticks (slip of nanometres) would otherwise get
+    # an axis a hair wide with unreadable tick labels.
+    top = max(np.nanmax(line.get_ydata(), initial=0.0) for line in axes[0].lines)
+    axes[0].set_ylim(0.0, max(0.1, 1.5 * top))
+    _style(axes[0], "tangential slip [mm]", xlabel="", loc="upper left")
+    _style(axes[1], "squeeze F_eI (A, f_y) [N]", xlabel="", loc="lower right")
     axes[2].axhline(1.0, color="tab:red", ls="--", lw=1)
     axes[2].set_ylim(0, 1.5)
     _style(axes[2], f"max |f_t| / (μ f_n), μ = {mu:g}", loc="upper right")
-    return _finish(fig, title)
+    return _finish(fig, title, hspace=0.2)

@@ -26,6 +26,7 @@ event before they start and return without running.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import csv
 import dataclasses as dc
@@ -299,6 +300,7 @@ class _Zygote:
         listener.bind(self.path)
         listener.listen(64)
         self._proc = None
+        self._closed = False
         if threading.active_count() == 1:
             _warm_up()
             parent = os.getpid()
@@ -310,13 +312,41 @@ class _Zygote:
             self.pid = self._proc.pid
         listener.close()
 
+    def alive(self) -> bool:
+        """Whether the zygote still serves (it is this process's child: reap it if not)."""
+        if self._closed:
+            return False
+        try:
+            return os.waitpid(self.pid, os.WNOHANG) == (0, 0)
+        except ChildProcessError:
+            return False
+
     def close(self) -> None:
         """Stop the zygote (runs still going end on their own: they watch their worker)."""
+        if self._closed:
+            return
+        self._closed = True
         with contextlib.suppress(ProcessLookupError):
             os.kill(self.pid, signal.SIGTERM)
         with contextlib.suppress(ChildProcessError):
             os.waitpid(self.pid, 0)
         self._dir.cleanup()
+
+
+_ZYGOTE: _Zygote | None = None
+
+
+def _zygote() -> _Zygote:
+    """This process's zygote: started by its first LocalCluster and kept for the later ones
+    (closed at exit). A zygote started once the process has threads (any earlier Dask client
+    leaves some) is a fresh interpreter that spends about 2 s importing and drawing its warm-up
+    figures before the first run can start; measured on a sweep of 8 runs of 2 s, that was
+    an eighth of its wall time."""
+    global _ZYGOTE
+    if _ZYGOTE is None or not _ZYGOTE.alive():
+        _ZYGOTE = _Zygote()
+        atexit.register(_ZYGOTE.close)
+    return _ZYGOTE
 
 
 def _run_in_zygote(path: str, request: dict, should_stop: Callable[[], bool]) -> int | None:
@@ -564,8 +594,8 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
 
     On a LocalCluster the workers are forked from this process (Dask's ``fork`` start
     method: no second import of Dask, measured 0.1 s to start and close two workers against
-    4.1 s spawned) and every run is a child of one warm zygote process (``_Zygote``), whose
-    socket the client carries as ``client.dualarm_zygote``.
+    4.1 s spawned) and every run is a child of one warm zygote process (``_Zygote``, one per
+    process: ``_zygote``), whose socket the client carries as ``client.dualarm_zygote``.
     """
     import logging
 
@@ -584,23 +614,20 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     if n < 1:
         raise RunnerError(f"--workers: must be 1 or more, got {n}")
     main = threading.current_thread() is threading.main_thread()
-    zygote = _Zygote()  # before the cluster: its threads must not be forked
+    zygote = _zygote()  # before the cluster: its threads must not be forked
+    # Worker processes start with SIGINT ignored: a terminal's Ctrl-C goes to the whole
+    # process group, and only the client must see it, to stop runs cleanly.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
-        # Worker processes start with SIGINT ignored: a terminal's Ctrl-C goes to the whole
-        # process group, and only the client must see it, to stop runs cleanly.
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-        try:
-            with dask.config.set({"distributed.worker.multiprocessing-method": "fork"}):
-                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", silence_logs=logging.ERROR)
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
-        with cluster, Client(cluster) as client:
-            client.dualarm_zygote = zygote.path
-            yield client
+        with dask.config.set({"distributed.worker.multiprocessing-method": "fork"}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=logging.ERROR)
     finally:
-        zygote.close()
+        if main:
+            signal.signal(signal.SIGINT, previous)
+    with cluster, Client(cluster) as client:
+        client.dualarm_zygote = zygote.path
+        yield client
 
 
 def _check_jobs(jobs: list[Job]) -> None:

@@ -396,8 +396,7 @@ def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path) -> dict:
     """Pareto fronts per law, the figure and the headline table."""
     from dualarm_drake import plotting
 
-    plt = plotting.plt
-    fig, axs = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, axs = plotting.subplots(1, 2, figsize=(11, 4.2))
     headline = []
     for law in study.controllers:
         mine = [r for r in rows if r["controller"] == law]
@@ -468,12 +467,11 @@ def analyze_monte_carlo(study: StudyConfig, rows: list[dict], folder: Path) -> d
     """Success rates per controller, empirical CDFs of the metrics."""
     from dualarm_drake import plotting
 
-    plt = plotting.plt
     crit = study.success
     headline = []
     for r in rows:
         r.update(success_flags(r, crit))
-    fig, axs = plt.subplots(2, 2, figsize=(11, 7))
+    fig, axs = plotting.subplots(2, 2, figsize=(11, 7))
     for law in study.controllers:
         mine = [r for r in rows if r["controller"] == law]
         n = len(mine)
@@ -536,13 +534,12 @@ def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
     """One-at-a-time curves, the K_eId x M_m map and the boundary vs M_m = K_eId m."""
     from dualarm_drake import plotting
 
-    plt = plotting.plt
     m = mass["held"]
     groups = [g for g in ("K_eId", "M_m", "B_m") if any(r["group"] == g for r in rows)]
     figures = []
     headline = []
     if groups:
-        fig, axs = plt.subplots(2, len(groups), figsize=(4.2 * len(groups), 6.4),
+        fig, axs = plotting.subplots(2, len(groups), figsize=(4.2 * len(groups), 6.4),
                                 squeeze=False)
         for j, g in enumerate(groups):
             mine = sorted([r for r in rows if r["group"] == g], key=lambda r: r[g])
@@ -586,7 +583,7 @@ def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
         for r in maprows:
             s_ = force_settling(r["metrics"])
             Z[Ms.index(r["M_m"]), Ks.index(r["K_eId"])] = s_ if _stable(r) else np.nan
-        fig, ax = plt.subplots(figsize=(6.5, 5))
+        fig, ax = plotting.subplots(figsize=(6.5, 5))
         im = ax.pcolormesh(np.arange(len(Ks) + 1), np.arange(len(Ms) + 1),
                            np.ma.masked_invalid(Z), cmap="viridis", shading="flat")
         for a in range(len(Ms)):

@@ -187,3 +187,94 @@ def test_cartesian_tracking_and_all_joint_errors(tmp_path):
     assert len(fig.axes) == 4
     plotting.save(fig, tmp_path / "joints.png")
     assert (tmp_path / "joints.png").stat().st_size > 10_000
+
+
+# --- layout: fixed margins (plotting._finish) must hold what each figure draws ---------------
+
+
+def _groups(fig: Figure, renderer) -> list:
+    """Per grid cell, the union of its axes' tight boxes (an axes and its twins share one)."""
+    from matplotlib.transforms import Bbox
+
+    cells: dict[tuple, list] = {}
+    for ax in fig.axes:
+        cells.setdefault(tuple(np.round(ax.get_position().bounds, 6)), []).append(
+            ax.get_tightbbox(renderer))
+    return [Bbox.union(boxes) for boxes in cells.values()]
+
+
+def layout_problems(fig: Figure, tol_px: float = 1.0) -> list[str]:
+    """What a reader would see as broken: an axes' tick labels, labels, title or legend (its
+    tight box, as matplotlib's own layout measures it) off the canvas or over another
+    cell's, the figure title off the canvas or over an axes."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    canvas = fig.bbox
+    cells = _groups(fig, renderer)
+    title = fig._suptitle
+    boxes = [("axes", c) for c in cells]
+    if title is not None and title.get_text():
+        boxes.append(("title", title.get_window_extent(renderer)))
+    problems = []
+    for what, box in boxes:
+        if (box.x0 < canvas.x0 - tol_px or box.y0 < canvas.y0 - tol_px
+                or box.x1 > canvas.x1 + tol_px or box.y1 > canvas.y1 + tol_px):
+            problems.append(f"{what} off the canvas: {np.round(box.bounds)}")
+    for i, (what_a, a) in enumerate(boxes):
+        for what_b, b in boxes[i + 1:]:
+            w = min(a.x1, b.x1) - max(a.x0, b.x0)
+            h = min(a.y1, b.y1) - max(a.y0, b.y0)
+            if w > tol_px and h > tol_px:
+                problems.append(f"{what_a} and {what_b} overlap by {w:.0f} x {h:.0f} px: "
+                                f"{np.round(a.bounds)} {np.round(b.bounds)}")
+    return problems
+
+
+def _grasp_log(scale: float) -> dict:
+    """Slip growing to 0.1 mm (times ``scale``), pads pressing 15 N along +-y with friction."""
+    n = synthetic_log()["t"].size
+    ramp = np.linspace(0, 1, n)[:, None]
+    normal = np.tile([0.0, 1.0, 0.0, 0.0, -1.0, 0.0], (n, 1))
+    out = {"pad_normal": normal, "pad_force": 15 * normal + scale * ramp * [1, 0, 2, 1, 0, 2]}
+    for arm in "AB":
+        out[f"slip_{arm}"] = scale * 1e-4 * ramp * np.ones((n, 3))
+        out[f"slip_rot_{arm}"] = scale * 1e-3 * ramp * np.ones((n, 3))
+    return out
+
+
+def _all_figures(log: dict) -> dict:
+    t = log["t"]
+    p_d = np.stack([log["p_obj_d"] - [0, 0.0765, 0], log["p_obj_d"] + [0, 0.0765, 0]], axis=1)
+    series = {"t": t, "V": np.exp(-t) + 1e-9, "assumption_holds": t > 0.1}
+    figs = {name: (lambda make=make: make(log)) for name, (make, _, _) in CASES.items()}
+    figs.update({
+        "wrist_forces": lambda: plotting.wrist_forces(log, "sensed wrist forces"),
+        "cartesian_tracking": lambda: plotting.cartesian_tracking(t, p_d + 1e-3, p_d, "tools"),
+        "joint_errors_all": lambda: plotting.joint_errors_all(
+            {"SMIC(sgn)": log, "SMIC(sgn), k = 5": log, "MSMIC(tanh)": log}, after=1.0),
+        "lyapunov": lambda: plotting.lyapunov(series, 5.0, 0.5, "Section 4.3"),
+        "grasp_slip": lambda: plotting.grasp_slip(log, 0.8, "slip"),
+        "grasp_comparison": lambda: plotting.grasp_comparison(
+            {"MSMIC(tanh)": log, "SMIC(sgn)": log}, 0.8, "grasp"),
+    })
+    return figs
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e3, 1e-3])
+def test_fixed_margins_hold_every_figure(scale):
+    """Every figure a run or the report draws, with its data as logged and 1000 times larger
+    or smaller (longer tick labels): no text leaves the canvas, no two axes' labels, ticks or
+    legends overlap, the title clears the axes."""
+    log = {k: (v if k == "t" else scale * v) for k, v in synthetic_log().items()}
+    log.update(_grasp_log(scale))
+    bad = {}
+    for name, make in _all_figures(log).items():
+        try:
+            fig = make()
+        except (KeyError, ValueError) as err:  # a figure these synthetic logs cannot feed
+            pytest.fail(f"{name}: {err}")
+        problems = layout_problems(fig)
+        plt.close(fig)
+        if problems:
+            bad[name] = problems[:3]
+    assert not bad, bad
