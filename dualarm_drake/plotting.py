@@ -374,6 +374,7 @@ def joint_errors_all(
     fig, axs = subplots(2, n, figsize=(max(WIDTH_IN, 4.2 * n), 6.4), squeeze=False,
                             sharey="row")
     colors = plt.get_cmap("tab10").colors
+    lowest, highest = np.inf, 0.0
     for col, (controller, arrays) in enumerate(arrays_by_controller.items()):
         t = metrics.time_vector(arrays)
         e = (metrics.get_array(arrays, "q_d", metrics.N_JOINTS)
@@ -388,17 +389,18 @@ def joint_errors_all(
         rms = np.sqrt(np.mean(e[t >= after] ** 2, axis=0))
         bx = axs[1, col]
         bars = np.maximum(rms, 1e-9)
+        lowest, highest = min(lowest, bars.min()), max(highest, bars.max())
         bx.bar(np.arange(14), bars, color=[colors[j % 7] for j in range(14)])
         bx.set_yscale("log")
-        # Over a decade and a half whatever the spread, so the axis shows a power of ten and
-        # the values printed above the bars fit.
-        bx.set_ylim(bars.min() / 3, bars.max() * 10)
         bx.set_xticks(np.arange(14), metrics.JOINT_NAMES, fontsize=7)
         for j in range(14):
             bx.annotate(f"{rms[j]:.1e}", (j, max(rms[j], 1e-9)), ha="center", va="bottom",
                         fontsize=5, rotation=90)
         _style(bx, f"RMS error after {after:g} s [rad]" if col == 0 else "", xlabel="joint",
                legend=False)
+    # The row shares one log axis: over a decade and a half whatever the spread, so it shows
+    # a power of ten, and room above the tallest bar for its printed value.
+    axs[1, 0].set_ylim(lowest / 3, highest * 10)
     return _finish(fig, title or "Disturbance test: every joint's tracking error", hspace=0.75,
                    wspace=0.25)
 

@@ -225,6 +225,32 @@ def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> 
     return wall
 
 
+def _pool_run(scenario_text: str, folder: str, figures: bool) -> None:
+    from dualarm_drake.run import run_to_folder
+    from dualarm_drake.scenario import load_scenario
+
+    run_to_folder(load_scenario(None, None, scenario_text), folder, progress=False,
+                  figures=figures, force=True)
+
+
+def sweep_pool(n: int, duration: float, workers: int, figures: bool = False) -> float:
+    """Wall time of ``n`` circle runs on the process pool that Dask replaced: a forkserver
+    that has imported the run path, a fresh process per run (``max_tasks_per_child=1``), as
+    ``parallel.py`` ran sweeps before. Kept here only to measure Dask "as before"."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["dualarm_drake.run"])
+    jobs = _sweep_jobs(n, duration, figures)
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        with ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1) as pool:
+            list(pool.map(_pool_run, [j.scenario_text for j in jobs],
+                          [str(Path(tmp) / j.name) for j in jobs], [figures] * n))
+        return time.perf_counter() - start
+
+
 def parallel_ceiling(duration: float, repeats: int) -> dict:
     """What two cores give without Dask: one figure run (the sweep's job) in a forked child
     of a warm process, against two such children at once. ``ceiling`` = 2 t_one / t_two is
@@ -364,11 +390,14 @@ def main(argv: list[str] | None = None) -> int:
     say(f"      {compile_s}")
     say("peak RSS of one run")
     rss_one = peak_rss_of_one_run(args.duration)
-    seq, par = [], []
+    seq, par, pool = [], [], []
     for k in range(r):
-        say(f"[{k + 1}/{r}] sweep: 8 runs with figures, in one process vs dask, 2 workers")
+        say(f"[{k + 1}/{r}] sweep: 8 runs with figures, in one process vs dask, 2 workers, "
+            "vs the old process pool")
         seq.append(sweep_sequential(8, args.sweep_duration, figures=True))
         par.append(sweep_dask(8, args.sweep_duration, workers=2, figures=True))
+        pool.append(sweep_pool(8, args.sweep_duration, workers=2, figures=True))
+        say(f"      one process {seq[-1]:.2f} s, dask {par[-1]:.2f} s, pool {pool[-1]:.2f} s")
     say("parallel ceiling: one forked run against two at once, no Dask")
     ceiling = parallel_ceiling(args.sweep_duration, r)
     say(f"dask: overhead per run, worker memory over {args.memory_runs} runs, restart cost")
@@ -393,6 +422,9 @@ def main(argv: list[str] | None = None) -> int:
         "sweep_sequential_s": stats(seq),
         "sweep_parallel_s": stats(par),
         "sweep_speedup": stats([s / p for s, p in zip(seq, par, strict=True)]),
+        "sweep_pool_s": stats(pool),
+        "sweep_pool_speedup": stats([s / p for s, p in zip(seq, pool, strict=True)]),
+        "dask_over_pool": stats([p / d for p, d in zip(pool, par, strict=True)]),
         "parallel_ceiling": ceiling,
         "memory_runs": args.memory_runs,
         **costs,
@@ -405,7 +437,8 @@ def main(argv: list[str] | None = None) -> int:
     for key in ("plant_only_s", "msmic_circle_s", "friction_circle_s", "friction_over_weld",
                 "ratio", "controller_us_per_tick",
                 "closed_loop_overhead_us_per_tick", "sweep_sequential_s", "sweep_parallel_s",
-                "sweep_speedup", "fork_ipc_per_run_s"):
+                "sweep_speedup", "sweep_pool_speedup", "dask_over_pool",
+                "fork_ipc_per_run_s"):
         v = result[key]
         target = TARGETS.get(key, "")
         print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")

@@ -22,7 +22,8 @@ def test_bench_quick_writes_every_figure(tmp_path):
                     "--output", str(out)], check=True, capture_output=True, text=True)
     bench = json.loads(out.read_text())
     for key in ("plant_only_s", "msmic_circle_s", "ratio", "controller_us_per_tick",
-                "sweep_speedup", "friction_circle_s", "friction_over_weld"):
+                "sweep_speedup", "sweep_pool_speedup", "dask_over_pool", "friction_circle_s",
+                "friction_over_weld"):
         assert {"min", "median", "max"} <= set(bench[key]), key
         assert bench[key]["median"] > 0, key
     assert bench["msmic_circle_s"]["median"] > bench["plant_only_s"]["median"]
@@ -33,3 +34,6 @@ def test_bench_quick_writes_every_figure(tmp_path):
     assert bench["dask_overhead_per_run_s"] < 1.0
     # Two forked runs at once against one: between no gain and the two cores' limit.
     assert 0.8 < bench["parallel_ceiling"]["ceiling"]["median"] < 2.3
+    # The same runs on the process pool Dask replaced: the same work, so the same order of
+    # wall time (a factor 2 either way would mean one of the two sweeps lost a worker).
+    assert 0.5 < bench["dask_over_pool"]["median"] < 2.0
