@@ -94,8 +94,8 @@ def _finish(fig: Figure, title: str, *, left: float = 1.0, right: float = 0.2,
     if top is None:
         titled = any(ax.get_title() for ax in fig.axes)
         top = (0.45 if title else 0.12) + (0.3 if titled else 0.0)
-    outside = [ax.get_legend() for ax in fig.axes
-               if ax.get_legend() is not None and ax.get_legend().get_gid() == OUTSIDE]
+    outside = [leg for leg in (ax.get_legend() for ax in fig.axes)
+               if leg is not None and leg.get_gid() == OUTSIDE]
     if outside:
         renderer = fig.canvas.get_renderer()
         widest = max(leg.get_window_extent(renderer).width for leg in outside) / fig.dpi
@@ -372,7 +372,7 @@ def joint_errors_all(
         raise ValueError("arrays_by_controller is empty: give at least one controller's arrays")
     n = len(arrays_by_controller)
     fig, axs = subplots(2, n, figsize=(max(WIDTH_IN, 4.2 * n), 6.4), squeeze=False,
-                            sharey="row")
+                        sharey="row")
     colors = plt.get_cmap("tab10").colors
     lowest, highest = np.inf, 0.0
     for col, (controller, arrays) in enumerate(arrays_by_controller.items()):

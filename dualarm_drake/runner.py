@@ -313,13 +313,18 @@ class _Zygote:
         listener.close()
 
     def alive(self) -> bool:
-        """Whether the zygote still serves (it is this process's child: reap it if not)."""
-        if self._closed:
-            return False
-        try:
-            return os.waitpid(self.pid, os.WNOHANG) == (0, 0)
-        except ChildProcessError:
-            return False
+        """Whether the zygote still serves. It is this process's child: one found dead is
+        reaped here and marked closed, so ``close`` never signals its pid, which the system
+        may have given to another process."""
+        if not self._closed:
+            try:
+                running = os.waitpid(self.pid, os.WNOHANG) == (0, 0)
+            except ChildProcessError:
+                running = False
+            if not running:
+                self._closed = True
+                self._dir.cleanup()
+        return not self._closed
 
     def close(self) -> None:
         """Stop the zygote (runs still going end on their own: they watch their worker)."""

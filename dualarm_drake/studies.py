@@ -540,7 +540,7 @@ def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
     headline = []
     if groups:
         fig, axs = plotting.subplots(2, len(groups), figsize=(4.2 * len(groups), 6.4),
-                                squeeze=False)
+                                     squeeze=False)
         for j, g in enumerate(groups):
             mine = sorted([r for r in rows if r["group"] == g], key=lambda r: r[g])
             x = np.array([r[g] for r in mine])

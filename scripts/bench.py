@@ -198,14 +198,10 @@ def _sweep_jobs(n: int, duration: float, figures: bool = False) -> list:
 
 def sweep_sequential(n: int, duration: float, figures: bool = False) -> float:
     """Wall time of ``n`` circle runs one after another in this process (no Dask)."""
-    from dualarm_drake.run import run_to_folder
-    from dualarm_drake.scenario import load_scenario
-
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         for job in _sweep_jobs(n, duration, figures):
-            run_to_folder(load_scenario(None, None, job.scenario_text), Path(tmp) / job.name,
-                          progress=False, figures=figures)
+            _run_one(job.scenario_text, str(Path(tmp) / job.name), figures)
         return time.perf_counter() - start
 
 
@@ -225,7 +221,8 @@ def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> 
     return wall
 
 
-def _pool_run(scenario_text: str, folder: str, figures: bool) -> None:
+def _run_one(scenario_text: str, folder: str, figures: bool) -> None:
+    """One sweep job by ``run_to_folder`` (in this process, a pool worker or a forked child)."""
     from dualarm_drake.run import run_to_folder
     from dualarm_drake.scenario import load_scenario
 
@@ -246,7 +243,7 @@ def sweep_pool(n: int, duration: float, workers: int, figures: bool = False) -> 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
         with ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1) as pool:
-            list(pool.map(_pool_run, [j.scenario_text for j in jobs],
+            list(pool.map(_run_one, [j.scenario_text for j in jobs],
                           [str(Path(tmp) / j.name) for j in jobs], [figures] * n))
         return time.perf_counter() - start
 
@@ -257,9 +254,7 @@ def parallel_ceiling(duration: float, repeats: int) -> dict:
     the best 2-worker sweep speedup this machine allows for these runs."""
     import os
 
-    from dualarm_drake.run import run_to_folder
-    from dualarm_drake.runner import _warm_up
-    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.runner import _fork, _warm_up
 
     _warm_up()
     text = _sweep_jobs(1, duration, True)[0].scenario_text
@@ -267,18 +262,8 @@ def parallel_ceiling(duration: float, repeats: int) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         def forked(n: int) -> float:
             start = time.perf_counter()
-            pids = []
-            for k in range(n):
-                pid = os.fork()
-                if pid == 0:  # the child: one run, then leave without cleanup
-                    code = 1
-                    try:
-                        run_to_folder(load_scenario(None, None, text), Path(tmp) / f"r{k}",
-                                      progress=False, figures=True, force=True)
-                        code = 0
-                    finally:
-                        os._exit(code)
-                pids.append(pid)
+            pids = [_fork(lambda k=k: _run_one(text, str(Path(tmp) / f"r{k}"), True))
+                    for k in range(n)]
             for pid in pids:
                 if os.waitpid(pid, 0)[1] != 0:
                     raise RuntimeError("a forked ceiling run failed")

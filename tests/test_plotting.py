@@ -269,10 +269,7 @@ def test_fixed_margins_hold_every_figure(scale):
     log.update(_grasp_log(scale))
     bad = {}
     for name, make in _all_figures(log).items():
-        try:
-            fig = make()
-        except (KeyError, ValueError) as err:  # a figure these synthetic logs cannot feed
-            pytest.fail(f"{name}: {err}")
+        fig = make()
         problems = layout_problems(fig)
         plt.close(fig)
         if problems:
