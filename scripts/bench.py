@@ -26,14 +26,14 @@ TARGETS = {"ratio": 2.0, "controller_us_per_tick": 80.0, "msmic_circle_s": 2.5,
 """Acceptance targets (issue #11); the aim for the ratio is 1.35."""
 
 PIECES = (
-    ("model", "dualarm_drake.systems.model", "ModelEvaluator", "_calc_model"),
-    ("sensing", "dualarm_drake.systems.sensing", "WristSensing", "_calc"),
-    ("trajectory", "dualarm_drake.systems.trajectory", "ObjectTrajectory",
+    ("model", "dualarm_drake.control.model", "ModelEvaluator", "_calc_model"),
+    ("sensing", "dualarm_drake.control.sensing", "WristSensing", "_calc"),
+    ("trajectory", "dualarm_drake.control.trajectory", "ObjectTrajectory",
      "_calc_ee_targets"),
-    ("impedance_refs", "dualarm_drake.systems.impedance", "ObjectImpedance", "_calc_refs"),
-    ("impedance_update", "dualarm_drake.systems.impedance", "ObjectImpedance", "_update"),
-    ("law", "dualarm_drake.systems.sliding_mode", "SlidingModeController", "_update"),
-    ("guards", "dualarm_drake.guards", "GuardMonitor", "__call__"),
+    ("impedance_refs", "dualarm_drake.control.impedance", "ObjectImpedance", "_calc_refs"),
+    ("impedance_update", "dualarm_drake.control.impedance", "ObjectImpedance", "_update"),
+    ("law", "dualarm_drake.control.sliding_mode", "SlidingModeController", "_update"),
+    ("guards", "dualarm_drake.simulation.guards", "GuardMonitor", "__call__"),
 )
 """The per-tick Python entry points profiled by ``pieces``: (name, module, class, method)."""
 
@@ -44,8 +44,8 @@ def plant_only_s(duration: float) -> float:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from dualarm_drake.scenario import StationConfig
-    from dualarm_drake.station import add_station
+    from dualarm_drake.scenario.schema import StationConfig
+    from dualarm_drake.station.station import add_station
 
     builder = DiagramBuilder()
     station = add_station(builder, StationConfig())
@@ -60,8 +60,8 @@ def plant_only_s(duration: float) -> float:
 
 def msmic_circle(duration: float) -> float:
     """Wall seconds of the msmic_tanh circle (AdvanceTo only), logging and guards on."""
-    from dualarm_drake.scenario import load_scenario
-    from dualarm_drake.simulate import simulate
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.simulation.simulate import simulate
 
     scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
     return simulate(scenario).wall_time_s
@@ -75,8 +75,8 @@ CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impeda
 def friction_circle_s(duration: float) -> float:
     """Wall time of the msmic_tanh circle on the friction grasp (diagrams/friction_grasp.yaml:
     hydroelastic pads, contact sensing and slip logs), logging and guards on."""
-    from dualarm_drake.scenario import load_scenario
-    from dualarm_drake.simulate import simulate
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.simulation.simulate import simulate
 
     scenario = load_scenario(ROOT / "diagrams" / "friction_grasp.yaml", "msmic_tanh",
                              f"{{duration: {duration}}}")
@@ -119,8 +119,8 @@ def pieces(duration: float) -> dict[str, float]:
     """
     import importlib
 
-    from dualarm_drake.scenario import load_scenario
-    from dualarm_drake.simulate import simulate
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.simulation.simulate import simulate
 
     spent: dict[str, float] = {}
     stack: list[float] = []
@@ -189,8 +189,9 @@ def peak_rss_of_one_run(duration: float) -> float:
 
 
 def _sweep_jobs(n: int, duration: float, figures: bool = False) -> list:
-    from dualarm_drake.runner import Job
-    from dualarm_drake.scenario import dump_scenario, load_scenario
+    from dualarm_drake.app.runner import Job
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.scenario.loading import dump_scenario
 
     text = dump_scenario(load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}"))
     return [Job(f"run{k:03d}", text, {"k": k}, figures=figures) for k in range(n)]
@@ -208,7 +209,7 @@ def sweep_sequential(n: int, duration: float, figures: bool = False) -> float:
 def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> float:
     """Wall time of ``n`` circle runs through ``run_many`` on a fresh LocalCluster of
     ``workers`` processes, the cluster's start included (what ``dualarm sweep`` costs)."""
-    from dualarm_drake.runner import run_many
+    from dualarm_drake.app.runner import run_many
 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
@@ -223,8 +224,8 @@ def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> 
 
 def _run_one(scenario_text: str, folder: str, figures: bool) -> None:
     """One sweep job by ``run_to_folder`` (in this process, a pool worker or a forked child)."""
-    from dualarm_drake.run import run_to_folder
-    from dualarm_drake.scenario import load_scenario
+    from dualarm_drake.app.run import run_to_folder
+    from dualarm_drake.model.feasibility import load_scenario
 
     run_to_folder(load_scenario(None, None, scenario_text), folder, progress=False,
                   figures=figures, force=True)
@@ -238,7 +239,7 @@ def sweep_pool(n: int, duration: float, workers: int, figures: bool = False) -> 
     from concurrent.futures import ProcessPoolExecutor
 
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["dualarm_drake.run"])
+    context.set_forkserver_preload(["dualarm_drake.app.run"])
     jobs = _sweep_jobs(n, duration, figures)
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
@@ -254,7 +255,7 @@ def parallel_ceiling(duration: float, repeats: int) -> dict:
     the best 2-worker sweep speedup this machine allows for these runs."""
     import os
 
-    from dualarm_drake.runner import _fork, _warm_up
+    from dualarm_drake.app.runner import _fork, _warm_up
 
     _warm_up()
     text = _sweep_jobs(1, duration, True)[0].scenario_text
@@ -280,7 +281,7 @@ def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
     """On one warm local worker: the Dask overhead per run, worker RSS over ``memory_runs``
     runs with a forked child per run (the runner) and without (runs in the worker: leaks), and
     what restarting a worker costs (the alternative mitigation)."""
-    from dualarm_drake.runner import _run_many, open_client
+    from dualarm_drake.app.runner import _run_many, open_client
 
     out: dict = {}
     with tempfile.TemporaryDirectory() as tmp, open_client(None, 1) as client:
@@ -344,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
         args.repeats, args.duration, args.sweep_duration, args.memory_runs = 1, 1.0, 0.3, 4
     r = args.repeats
     say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
-    from dualarm_drake import kernels
+    from dualarm_drake.control import kernels
 
     kernels.warm_up()
     plant, circle = [], []

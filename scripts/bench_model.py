@@ -21,11 +21,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dualarm_drake import grasp
-from dualarm_drake import kernels as K
-from dualarm_drake.dynamics import DualArmModel, FastDualArmModel
-from dualarm_drake.kinematics import damped_pinv
-from dualarm_drake.scenario import StationConfig
+from dualarm_drake.control import kernels as K
+from dualarm_drake.model import grasp
+from dualarm_drake.model.dynamics import DualArmModel, FastDualArmModel
+from dualarm_drake.robot.kinematics import damped_pinv
+from dualarm_drake.scenario.schema import StationConfig
 
 TOOL_MASS = 0.01  # kg, the generated model's tool body
 

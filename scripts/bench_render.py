@@ -28,8 +28,8 @@ def plant_only_ratio(reps: int, duration: float) -> dict:
     """Median plant-only wall time with visuals / without, alternating the two models."""
     from bench import plant_only_s
 
-    from dualarm_drake import iiwa_params as P
-    from dualarm_drake import station
+    from dualarm_drake.robot import iiwa as P
+    from dualarm_drake.station import station
 
     with_visuals = P.IIWA_URDF
     text = re.sub(r"\s*<visual .*?</visual>", "", with_visuals.read_text(), flags=re.S)
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
           f"without {r['plant_only_s_no_visuals']:.3f} s, ratio {r['ratio']:.3f} "
           f"(medians of {r['reps']})")
     if args.run is not None:
-        from dualarm_drake.render import render_run
+        from dualarm_drake.report.render import render_run
 
         rep = render_run(args.run, gif=True)
         print(f"render: {rep.frames} images, {1e3 * rep.render_s_per_frame:.1f} ms wall, "

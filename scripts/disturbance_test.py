@@ -6,7 +6,7 @@
 import sys
 from pathlib import Path
 
-from dualarm_drake.cli import run_script
+from dualarm_drake.app.cli import run_script
 
 if __name__ == "__main__":
     sys.exit(run_script(Path(__file__).resolve().parents[1] / "diagrams" / "disturbance.yaml"))

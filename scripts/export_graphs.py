@@ -14,9 +14,9 @@ from pathlib import Path
 
 import yaml
 
-from dualarm_drake.diagram import make_diagram
-from dualarm_drake.graph import graphviz_string, write_graph
-from dualarm_drake.scenario import load_scenario
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.report.graph import graphviz_string, write_graph
+from dualarm_drake.simulation.diagram import make_diagram
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 SIDECAR = DIAGRAMS / "graphs.json"

@@ -25,10 +25,12 @@ OTHERS = ("hold", "below_threshold")
 
 def main(argv: list[str] | None = None) -> int:
     """Run the scenarios on Dask workers (``runner.run_many``), then draw the comparison."""
-    from dualarm_drake import io, plotting
-    from dualarm_drake.run import LABELS
-    from dualarm_drake.runner import Job, run_many
-    from dualarm_drake.scenario import dump_scenario, load_scenario
+    from dualarm_drake.app.run import LABELS
+    from dualarm_drake.app.runner import Job, run_many
+    from dualarm_drake.base import files
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.report import plotting
+    from dualarm_drake.scenario.loading import dump_scenario
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", type=Path, default=ROOT / "results" / "friction")
@@ -52,8 +54,8 @@ def main(argv: list[str] | None = None) -> int:
         return 3
     out = args.output
     summary = {n: json.loads((out / n / "metrics.json").read_text()) for n in scenarios}
-    io.save_json(out / "friction_summary.json", summary)
-    runs = {LABELS[n]: io.load_logs(out / n / "log.npz") for n in CIRCLES}
+    files.save_json(out / "friction_summary.json", summary)
+    runs = {LABELS[n]: files.load_logs(out / n / "log.npz") for n in CIRCLES}
     mu = scenarios["msmic_tanh"].station.friction.mu_dynamic
     plotting.save(plotting.grasp_comparison(
         runs, mu, "Friction grasp, circle: MSMIC(tanh) vs SMIC(sgn) vs IFC"),

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm_drake.iiwa_params import (  # the paper's numbers live in one place
+from dualarm_drake.robot.iiwa import (
     DH_TABLE,
     EFFORT_LIMITS,
     IIWA_URDF,

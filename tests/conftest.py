@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from dualarm_drake.scenario import StationConfig
-from dualarm_drake.station import add_station
+from dualarm_drake.scenario.schema import StationConfig
+from dualarm_drake.station.station import add_station
 
 ROOT = Path(__file__).resolve().parents[1]
 

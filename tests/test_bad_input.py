@@ -10,12 +10,12 @@ import pickle
 import time
 
 import pytest
+from dualarm_drake.cli import main
+from dualarm_drake.simulate import simulate
 from pydrake.multibody.plant import DiscreteContactApproximation
 
 from dualarm_drake import diagram, validate
-from dualarm_drake.cli import main
 from dualarm_drake.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
-from dualarm_drake.simulate import simulate
 from tests.conftest import ROOT
 
 CIRCLE = ROOT / "diagrams/circle_transport.yaml"

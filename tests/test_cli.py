@@ -8,9 +8,9 @@ import sys
 
 import pytest
 
-from dualarm_drake.cli import main
-from dualarm_drake.io import load_logs
-from dualarm_drake.scenario import load_scenario
+from dualarm_drake.app.cli import main
+from dualarm_drake.base.files import load_logs
+from dualarm_drake.model.feasibility import load_scenario
 from tests.conftest import ROOT
 
 SHORT = "{duration: 0.3}"
@@ -65,7 +65,7 @@ def test_existing_output_is_refused_unless_forced(tmp_path, capsys):
 
 def test_console_script_reports_bad_key(tmp_path):
     exe = ROOT / ".venv" / "bin" / "dualarm"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "dualarm_drake.cli"]
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "dualarm_drake.app.cli"]
     result = subprocess.run(
         cmd + ["run", "--scenario_file", str(ROOT / "diagrams/circle_transport.yaml"),
                "--scenario_name", "msmic_tanh", "--scenario_text", "{sliding_mod: {}}",

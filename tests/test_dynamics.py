@@ -13,11 +13,11 @@ import pytest
 from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.framework import DiagramBuilder
 
-from dualarm_drake import iiwa_params as P
-from dualarm_drake.dynamics import DualArmModel, task_space_dynamics
-from dualarm_drake.kinematics import damped_pinv
-from dualarm_drake.scenario import ModelErrorConfig, StationConfig
-from dualarm_drake.station import add_station
+from dualarm_drake.model.dynamics import DualArmModel, task_space_dynamics
+from dualarm_drake.robot import iiwa as P
+from dualarm_drake.robot.kinematics import damped_pinv
+from dualarm_drake.scenario.schema import ModelErrorConfig, StationConfig
+from dualarm_drake.station.station import add_station
 
 N_CONFIGS = 5
 

@@ -12,12 +12,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dualarm_drake import iiwa_params as P
-from dualarm_drake import metrics, stability
-from dualarm_drake.dynamics import DualArmModel
-from dualarm_drake.run import compute_metrics, stability_analysis
-from dualarm_drake.scenario import load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.analysis import metrics, stability
+from dualarm_drake.app.run import compute_metrics, stability_analysis
+from dualarm_drake.model.dynamics import DualArmModel
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.robot import iiwa as P
+from dualarm_drake.simulation.simulate import simulate
 from tests.conftest import ROOT
 
 CIRCLE = ROOT / "diagrams" / "circle_transport.yaml"

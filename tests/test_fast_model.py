@@ -15,14 +15,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dualarm_drake import grasp
-from dualarm_drake import iiwa_params as P
-from dualarm_drake import kernels as K
-from dualarm_drake.dynamics import DualArmModel, FastDualArmModel
-from dualarm_drake.kinematics import damped_pinv, rotation_exp, rotation_log
-from dualarm_drake.metrics import circle_metrics
-from dualarm_drake.scenario import ModelErrorConfig, StationConfig, load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.analysis.metrics import circle_metrics
+from dualarm_drake.control import kernels as K
+from dualarm_drake.model import grasp
+from dualarm_drake.model.dynamics import DualArmModel, FastDualArmModel
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.robot import iiwa as P
+from dualarm_drake.robot.kinematics import damped_pinv, rotation_exp, rotation_log
+from dualarm_drake.scenario.schema import ModelErrorConfig, StationConfig
+from dualarm_drake.simulation.simulate import simulate
 from tests.conftest import ROOT
 
 N_STATES = 50

@@ -22,13 +22,13 @@ from pathlib import Path
 
 import pytest
 
-from dualarm_drake import exitcodes, io
-from dualarm_drake.interrupt import Interrupted, StopOnSignal
-from dualarm_drake.io import load_logs
+from dualarm_drake.base import exitcodes, files
+from dualarm_drake.base.files import load_logs
+from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
 from tests.conftest import ROOT
 
 EXE = ROOT / ".venv" / "bin" / "dualarm"
-CMD = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "dualarm_drake.cli"]
+CMD = [str(EXE)] if EXE.exists() else [sys.executable, "-m", "dualarm_drake.app.cli"]
 STATION = str(ROOT / "diagrams/station.yaml")
 CIRCLE = str(ROOT / "diagrams/circle_transport.yaml")
 
@@ -52,7 +52,7 @@ def inproc(capsys, monkeypatch):
     fault whose first case is run as a real process."""
     from types import SimpleNamespace
 
-    from dualarm_drake.cli import main
+    from dualarm_drake.app.cli import main
 
     def run(*args: str, cwd: Path | None = None):
         if cwd is not None:
@@ -129,7 +129,7 @@ def _copy(src: Path, dst: Path) -> Path:
 
 def test_force_replaces_a_result_folder_this_tool_wrote(result, tmp_path):
     out = _copy(result, tmp_path / "r")
-    marker = json.loads((out / "versions.json").read_text())[io.MARKER_KEY]
+    marker = json.loads((out / "versions.json").read_text())[files.MARKER_KEY]
     assert sorted(marker["files"]) == sorted(tree(out)), "the marker lists every entry"
     before = (out / "log.npz").stat().st_ino
     done = dualarm("run", *hold(), "--output", str(out), "--force")
@@ -232,8 +232,8 @@ def test_second_writer_of_the_same_output_is_refused_at_its_start(tmp_path):
 
 def test_output_created_meanwhile_by_someone_else_is_not_replaced(tmp_path):
     out = tmp_path / "r"
-    with pytest.raises(io.OutputExistsError, match="appeared while this run worked"):
-        with io.output_folder(out, force=True) as work:
+    with pytest.raises(files.OutputExistsError, match="appeared while this run worked"):
+        with files.output_folder(out, force=True) as work:
             (work / "log.txt").write_text("result")
             out.mkdir()
             (out / "theirs.txt").write_text("theirs")
@@ -317,7 +317,7 @@ def test_signal_stops_the_run_and_keeps_the_partial_result(sig, tmp_path):
         assert m["pos_err_rms_m"] < 1e-3
         for png in ("internal_force", "torques_A", "object_path", "lyapunov"):
             assert (out / f"{png}.png").stat().st_size > 10_000, png
-    assert io.read_marker(out) is not None, "a partial result is a result: --force replaces it"
+    assert files.read_marker(out) is not None, "a partial result is a result: --force replaces it"
 
 
 def test_second_signal_stops_at_once_and_keeps_what_was_written(tmp_path):

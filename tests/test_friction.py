@@ -12,12 +12,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dualarm_drake import friction
-from dualarm_drake import grasp_metrics as gm
-from dualarm_drake.diagram import make_diagram
-from dualarm_drake.run import compute_metrics
-from dualarm_drake.scenario import ScenarioError, StationConfig, load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.analysis import grasp_metrics as gm
+from dualarm_drake.app.run import compute_metrics
+from dualarm_drake.model import friction
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.scenario.schema import ScenarioError, StationConfig
+from dualarm_drake.simulation.diagram import make_diagram
+from dualarm_drake.simulation.simulate import simulate
 from tests.conftest import ROOT
 
 FRICTION = ROOT / "diagrams/friction_grasp.yaml"

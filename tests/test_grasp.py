@@ -14,12 +14,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, Context, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
-from dualarm_drake import grasp
-from dualarm_drake.dynamics import DualArmModel, ModelEval
-from dualarm_drake.scenario import StationConfig
-from dualarm_drake.station import ARMS, add_station
-from dualarm_drake.systems.model import ModelEvaluator, model_value
-from dualarm_drake.systems.sensing import WristSensing
+from dualarm_drake.control.model import ModelEvaluator, model_value
+from dualarm_drake.control.sensing import WristSensing
+from dualarm_drake.model import grasp
+from dualarm_drake.model.dynamics import DualArmModel, ModelEval
+from dualarm_drake.robot.iiwa import ARMS
+from dualarm_drake.scenario.schema import StationConfig
+from dualarm_drake.station.station import add_station
 
 TOOL_MASS = 0.01  # kg, the generated model's tool body (models/iiwa14_dh.urdf)
 

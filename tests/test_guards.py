@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from dualarm_drake import reproduce
-from dualarm_drake import simulate as simulate_module
-from dualarm_drake.cli import main
-from dualarm_drake.diagram import make_diagram
-from dualarm_drake.guards import GuardMonitor
-from dualarm_drake.io import load_logs
-from dualarm_drake.run import compute_metrics, json_safe
-from dualarm_drake.scenario import load_scenario
-from dualarm_drake.simulate import IncompleteRunError, Logs, simulate
+from dualarm_drake.app import reproduce
+from dualarm_drake.app.cli import main
+from dualarm_drake.app.run import compute_metrics, json_safe
+from dualarm_drake.base.files import load_logs
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.simulation import simulate as simulate_module
+from dualarm_drake.simulation.diagram import make_diagram
+from dualarm_drake.simulation.guards import GuardMonitor
+from dualarm_drake.simulation.simulate import IncompleteRunError, Logs, simulate
 from tests.conftest import ROOT
 
 CIRCLE = ROOT / "diagrams/circle_transport.yaml"

@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dualarm_drake import iiwa_params as P
-from dualarm_drake.dynamics import DualArmModel
-from dualarm_drake.kinematics import (
+from dualarm_drake.model.dynamics import DualArmModel
+from dualarm_drake.robot import iiwa as P
+from dualarm_drake.robot.arms import arm_bases
+from dualarm_drake.robot.kinematics import (
     DEFAULT_LAMBDA_MAX,
     DEFAULT_SIGMA0,
     damped_pinv,
@@ -22,8 +23,7 @@ from dualarm_drake.kinematics import (
     rotation_log_batch,
     skew,
 )
-from dualarm_drake.scenario import StationConfig
-from dualarm_drake.station import arm_bases
+from dualarm_drake.scenario.schema import StationConfig
 
 N_CONFIGS = 6
 S_MIN_AWAY = 0.1
@@ -290,7 +290,7 @@ def test_damped_pinv_blocks_regular_and_singular(model: DualArmModel,
 
 def test_object_orientation_error_from_quaternions():
     """diagram.orientation_error: a quaternion turned by 0.3 rad about z reads -0.3 z."""
-    from dualarm_drake.diagram import orientation_error
+    from dualarm_drake.simulation.diagram import orientation_error
 
     a = 0.3
     quat = np.array([[1.0, 0, 0, 0], [np.cos(a / 2), 0, 0, np.sin(a / 2)]])

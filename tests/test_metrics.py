@@ -1,4 +1,4 @@
-"""dualarm_drake.metrics on synthetic logs whose scores are known in closed form."""
+"""dualarm_drake.analysis.metrics on synthetic logs whose scores are known in closed form."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from dualarm_drake import metrics
-from dualarm_drake.iiwa_params import EFFORT_LIMITS_ARRAY, POSITION_LIMITS
+from dualarm_drake.analysis import metrics
+from dualarm_drake.robot.iiwa import EFFORT_LIMITS_ARRAY, POSITION_LIMITS
 
 DT = 1e-3
 

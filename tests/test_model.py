@@ -8,8 +8,9 @@ import sys
 import numpy as np
 from pydrake.math import RigidTransform
 
-from dualarm_drake import iiwa_params as P
-from dualarm_drake.station import ARMS, arm_bases
+from dualarm_drake.robot import iiwa as P
+from dualarm_drake.robot.arms import arm_bases
+from dualarm_drake.robot.iiwa import ARMS
 from tests.conftest import ROOT
 
 

@@ -1,4 +1,4 @@
-"""dualarm_drake.plotting: each paper figure renders synthetic logs to a non-trivial PNG."""
+"""dualarm_drake.report.plotting: each paper figure renders synthetic logs to a non-trivial PNG."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from dualarm_drake import plotting
+from dualarm_drake.report import plotting
 
 UNITS = re.compile(r"\[[^\]]+\]")
 

@@ -16,11 +16,12 @@ from PIL import Image
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RotationMatrix
 
-from dualarm_drake import iiwa_params as P
-from dualarm_drake.cli import main
-from dualarm_drake.render import StationRenderer, load_run, render_run
-from dualarm_drake.run import ProgressBar, run_to_folder, summary_lines
-from dualarm_drake.scenario import dump_scenario, load_scenario
+from dualarm_drake.app.cli import main
+from dualarm_drake.app.run import ProgressBar, run_to_folder, summary_lines
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.report.render import StationRenderer, load_run, render_run
+from dualarm_drake.robot import iiwa as P
+from dualarm_drake.scenario.loading import dump_scenario
 from tests.conftest import ROOT, load_script
 
 W, H = 160, 120

@@ -7,10 +7,10 @@ import re
 
 import pytest
 
-from dualarm_drake import reproduce as R
-from dualarm_drake.cli import main
-from dualarm_drake.iiwa_params import JOINT_NAMES
-from dualarm_drake.reproduce import HEADLINE, RUNS, VERDICTS
+from dualarm_drake.app import reproduce as R
+from dualarm_drake.app.cli import main
+from dualarm_drake.app.reproduce import HEADLINE, RUNS, VERDICTS
+from dualarm_drake.robot.iiwa import JOINT_NAMES
 from tests.conftest import ROOT
 
 RUN_FILES = ("log.npz", "metrics.json", "scenario.yaml", "versions.json", "diagram.dot",

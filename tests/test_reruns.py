@@ -11,11 +11,11 @@ from importlib import metadata
 import numpy as np
 import pytest
 
-from dualarm_drake import io
-from dualarm_drake.io import load_logs
-from dualarm_drake.run import run_to_folder
-from dualarm_drake.scenario import load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.app.run import run_to_folder
+from dualarm_drake.base import files
+from dualarm_drake.base.files import load_logs
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.simulation.simulate import simulate
 from tests.conftest import ROOT
 
 CIRCLE = ROOT / "diagrams/circle_transport.yaml"
@@ -44,7 +44,7 @@ def test_guards_only_read_the_simulation():
 
 def dualarm(*args: str) -> subprocess.CompletedProcess:
     """``dualarm`` in a fresh process, on this checkout."""
-    return subprocess.run([sys.executable, "-m", "dualarm_drake.cli", *args], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "dualarm_drake.app.cli", *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=300)
 
 
@@ -59,7 +59,7 @@ def test_rerun_from_the_written_scenario_yaml_is_bit_identical(tmp_path):
     assert {"numpy", "python", "dualarm_drake"} <= set(versions)
     # Exactly the README's command, through a shell: only the folder's scenario.yaml.
     again = tmp_path / "again"
-    cmd = (f"{shlex.quote(sys.executable)} -m dualarm_drake.cli run --scenario_text "
+    cmd = (f"{shlex.quote(sys.executable)} -m dualarm_drake.app.cli run --scenario_text "
            f"\"$(cat {shlex.quote(str(first / 'scenario.yaml'))})\" --output "
            f"{shlex.quote(str(again))}")
     done = subprocess.run(["bash", "-c", cmd], cwd=ROOT, capture_output=True, text=True,
@@ -79,7 +79,7 @@ def test_failed_write_leaves_no_output_folder(tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr("dualarm_drake.run.write_graph", broken)
+    monkeypatch.setattr("dualarm_drake.app.run.write_graph", broken)
     out = tmp_path / "r"
     with pytest.raises(OSError, match="disk full"):
         run_to_folder(s, out, progress=False)
@@ -94,10 +94,10 @@ def test_existing_output_refused_and_force_replaces_only_a_result(tmp_path):
     out = tmp_path / "r"
     out.mkdir()
     (out / "old.txt").write_text("keep me")
-    with pytest.raises(io.OutputExistsError, match="pass --force"):
+    with pytest.raises(files.OutputExistsError, match="pass --force"):
         run_to_folder(s, out, progress=False)
     # A folder of the user's is never replaced, even with force.
-    with pytest.raises(io.OutputExistsError, match="will not replace it"):
+    with pytest.raises(files.OutputExistsError, match="will not replace it"):
         run_to_folder(s, out, force=True, progress=False)
     assert (out / "old.txt").read_text() == "keep me"
     (out / "old.txt").unlink()

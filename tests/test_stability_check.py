@@ -1,14 +1,14 @@
-"""The squeeze loop's discrete stability check (validate.squeeze_loop_margins, docs/DESIGN.md
+"""The squeeze loop's discrete stability check (feasibility.squeeze_loop_margins, docs/DESIGN.md
 §6): scenarios on either side of the limit, the CLI's refusal and --allow-unstable."""
 
 from __future__ import annotations
 
 import pytest
 
-from dualarm_drake import validate
-from dualarm_drake.cli import main
-from dualarm_drake.scenario import load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.app.cli import main
+from dualarm_drake.model import feasibility
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.simulation.simulate import simulate
 from tests.conftest import ROOT
 
 CIRCLE = ROOT / "diagrams/circle_transport.yaml"
@@ -19,13 +19,13 @@ def _m_m(y: float) -> str:
 
 
 def test_margins_of_the_paper_circle():
-    rows = validate.squeeze_loop_margins(load_scenario(CIRCLE, "msmic_tanh"))
+    rows = feasibility.squeeze_loop_margins(load_scenario(CIRCLE, "msmic_tanh"))
     assert [r.axis for r in rows] == ["A.y", "B.y"]
     for r in rows:
         assert 9.4 < r.M_X < 9.7  # the arm's task-space mass along y at q_start (with cube)
         assert r.ratio == pytest.approx(5 * r.M_X / 100)
         assert 4.0 < r.margin < 4.4 and 23 < r.M_m_min < 24.5
-    assert validate.squeeze_loop_margins(load_scenario(CIRCLE, "ifc")) == []
+    assert feasibility.squeeze_loop_margins(load_scenario(CIRCLE, "ifc")) == []
 
 
 def test_limit_separates_measured_stable_and_diverging_runs():
@@ -34,11 +34,11 @@ def test_limit_separates_measured_stable_and_diverging_runs():
     ok = load_scenario(CIRCLE, "msmic_tanh", _m_m(24).replace("}}", "}, duration: 0.3}"))
     logs = simulate(ok)
     assert logs.complete and abs(logs["F_eI"][-1, 1] - 15.0) < 0.1
-    with pytest.raises(validate.UnstableScenarioError, match=r"impedance.M_m\[1\]: the squeeze"):
+    with pytest.raises(feasibility.UnstableScenarioError, match=r"impedance.M_m\[1\]: the squeeze"):
         load_scenario(CIRCLE, "msmic_tanh", _m_m(20))
     bad = load_scenario(CIRCLE, "msmic_tanh", _m_m(20).replace("}}", "}, duration: 0.3}"),
                         allow_unstable=True)
-    with pytest.raises(validate.UnstableScenarioError):
+    with pytest.raises(feasibility.UnstableScenarioError):
         simulate(bad)
     logs = simulate(bad, allow_unstable=True)
     assert not logs.complete and logs.stopped_by == "internal_force"

@@ -6,9 +6,9 @@ import numpy as np
 from pydrake.multibody.tree import WeldJoint
 from pydrake.systems.analysis import Simulator
 
-from dualarm_drake.diagram import make_diagram
-from dualarm_drake.scenario import Scenario
-from dualarm_drake.station import ARMS
+from dualarm_drake.robot.iiwa import ARMS
+from dualarm_drake.scenario.schema import Scenario
+from dualarm_drake.simulation.diagram import make_diagram
 
 
 def test_station_structure(station):

@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dualarm_drake import cli
-from dualarm_drake.scenario import ScenarioError, load_scenario
-from dualarm_drake.studies import STUDIES_FILE, load_study, pareto_front, plan
+from dualarm_drake.app import cli
+from dualarm_drake.app.studies import STUDIES_FILE, load_study, pareto_front, plan
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.scenario.schema import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[1]
 CIRCLE = ROOT / "diagrams" / "circle_transport.yaml"
@@ -169,7 +170,7 @@ def test_studies_file_is_the_default():
 
 def test_committed_study_docs_are_complete():
     """docs/study_*: what `make studies` copies there (the README's plots), consistent."""
-    from dualarm_drake.studies import DOC_STUDIES, beyond_the_paper_section
+    from dualarm_drake.app.studies import DOC_STUDIES, beyond_the_paper_section
 
     docs = ROOT / "docs"
     for name in DOC_STUDIES:
@@ -193,7 +194,7 @@ def test_committed_pareto_study_is_current(tmp_path):
 
 
 def test_results_md_gets_the_beyond_the_paper_section():
-    from dualarm_drake.reproduce import write_results_md
+    from dualarm_drake.app.reproduce import write_results_md
 
     text = write_results_md([], [], 0.0, "make figures", docs=True)
     assert "## Beyond the paper" in text and "](study_pareto_pareto.png)" in text

@@ -17,10 +17,12 @@ from pathlib import Path
 import psutil
 import pytest
 
-from dualarm_drake.cli import main
-from dualarm_drake.runner import Job, _run_many, read_rows, run_many, write_rows
-from dualarm_drake.scenario import ScenarioError, dump_scenario, load_scenario
-from dualarm_drake.sweep import grid, override_text, parse_axis
+from dualarm_drake.app.cli import main
+from dualarm_drake.app.runner import Job, _run_many, read_rows, run_many, write_rows
+from dualarm_drake.app.sweep import grid, override_text, parse_axis
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.scenario.loading import dump_scenario
+from dualarm_drake.scenario.schema import ScenarioError
 from tests.conftest import ROOT
 
 CIRCLE = str(ROOT / "diagrams/circle_transport.yaml")

@@ -8,18 +8,19 @@ from pydrake.common.value import Value
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from dualarm_drake.dynamics import DualArmModel
-from dualarm_drake.iiwa_params import EFFORT_LIMITS_14
-from dualarm_drake.scenario import (
+from dualarm_drake.control.impedance import ObjectImpedance
+from dualarm_drake.control.sliding_mode import SlidingModeController
+from dualarm_drake.control.trajectory import ObjectTrajectory
+from dualarm_drake.model.dynamics import DualArmModel
+from dualarm_drake.model.path import circle_point, quintic
+from dualarm_drake.robot.iiwa import EFFORT_LIMITS_14
+from dualarm_drake.scenario.schema import (
     ImpedanceConfig,
     SlidingModeConfig,
     StationConfig,
     TrajectoryConfig,
 )
-from dualarm_drake.station import add_station
-from dualarm_drake.systems.impedance import ObjectImpedance
-from dualarm_drake.systems.sliding_mode import SlidingModeController
-from dualarm_drake.systems.trajectory import ObjectTrajectory, circle_point, quintic
+from dualarm_drake.station.station import add_station
 
 Q0 = np.concatenate([StationConfig().q_start_a, StationConfig().q_start_b])
 
@@ -276,8 +277,9 @@ def test_station_builds_without_object():
 def test_known_disturbance_is_routed_to_the_impedance():
     """disturbance.known_to_impedance: the impedance's F_d input is the disturbance force in
     the disturbed arm's slot; by default it is zero; without the impedance it is refused."""
-    from dualarm_drake.diagram import make_diagram
-    from dualarm_drake.scenario import ScenarioError, load_scenario
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.scenario.schema import ScenarioError
+    from dualarm_drake.simulation.diagram import make_diagram
     from tests.conftest import ROOT
 
     circle = ROOT / "diagrams/circle_transport.yaml"
@@ -303,9 +305,9 @@ def test_python_systems_cost_no_attribute_lookups_per_step():
     finds pybind11's cached "not overridden" instead of a failing getattr on each system."""
     from pydrake.systems.analysis import Simulator
 
-    from dualarm_drake.diagram import make_diagram
-    from dualarm_drake.scenario import load_scenario
-    from dualarm_drake.systems.leaf import TickSystem
+    from dualarm_drake.base.systems import TickSystem
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.simulation.diagram import make_diagram
     from tests.conftest import ROOT
 
     built = make_diagram(load_scenario(ROOT / "diagrams/circle_transport.yaml", "msmic_tanh",

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualarm_drake.scenario import load_scenario
-from dualarm_drake.simulate import simulate
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.simulation.simulate import simulate
 from tests.conftest import ROOT
 
 

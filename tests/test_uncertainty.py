@@ -9,14 +9,12 @@ import numpy as np
 import pytest
 from pydrake.common import schema as S
 
-from dualarm_drake.scenario import ScenarioError, dump_scenario, load_scenario
-from dualarm_drake.simulate import simulate
-from dualarm_drake.uncertainty import (
-    draw_scenarios,
-    is_distribution,
-    offset_start,
-    resolve,
-)
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.scenario.loading import dump_scenario
+from dualarm_drake.scenario.schema import ScenarioError
+from dualarm_drake.scenario.stochastic import draw_scenarios, is_distribution, resolve
+from dualarm_drake.simulation.simulate import simulate
+from dualarm_drake.station.initial import offset_start
 
 CIRCLE = "diagrams/circle_transport.yaml"
 STATION = "diagrams/station.yaml"
@@ -108,7 +106,7 @@ def test_zero_noise_zero_delay_zero_offset_is_the_plain_run():
                  "sensor_noise: {stddev: [0,0,0,0,0,0,0,0,0,0,0,0], "
                  "bias: !GaussianVector {mean: [0,0,0,0,0,0,0,0,0,0,0,0], stddev: [0]}}, "
                  "initial_offset: {q_a: [0, 0, 0, 0, 0, 0, 0]}}")
-    from dualarm_drake.diagram import make_diagram
+    from dualarm_drake.simulation.diagram import make_diagram
 
     names = {s.get_name() for s in make_diagram(zero).diagram.GetSystems()}
     assert names == {s.get_name() for s in make_diagram(plain).diagram.GetSystems()}

@@ -1,1 +1,0 @@
-"""The paper's Simulink blocks as Drake LeafSystems, one concern per module."""
