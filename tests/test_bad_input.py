@@ -6,16 +6,20 @@ the message names the right source, field and problem.
 
 from __future__ import annotations
 
+import dataclasses as dc
 import pickle
 import time
 
 import pytest
-from dualarm_drake.cli import main
-from dualarm_drake.simulate import simulate
 from pydrake.multibody.plant import DiscreteContactApproximation
 
-from dualarm_drake import diagram, validate
-from dualarm_drake.scenario import Scenario, ScenarioError, dump_scenario, load_scenario
+from dualarm_drake.app.cli import main
+from dualarm_drake.model import feasibility
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.scenario.loading import dump_scenario
+from dualarm_drake.scenario.schema import CONTROLLERS, Scenario, ScenarioError
+from dualarm_drake.simulation import diagram
+from dualarm_drake.simulation.simulate import simulate
 from tests.conftest import ROOT
 
 CIRCLE = ROOT / "diagrams/circle_transport.yaml"
@@ -170,11 +174,11 @@ def test_paper_scenarios_validate_and_reach_check_is_fast():
     scenario = load_scenario(CIRCLE, "msmic_tanh", validate=False)
     assert scenario.duration == 10.0
     start = time.perf_counter()
-    validate.validate_scenario(scenario, "paper circle")
+    feasibility.validate_scenario(scenario, "paper circle")
     assert time.perf_counter() - start < 5.0  # about 0.1 s; generous for a loaded machine
-    assert validate.circle_reach_failure(scenario) is None
+    assert feasibility.circle_reach_failure(scenario) is None
     scenario.trajectory.radius = 1.5
-    assert "workspace" in validate.circle_reach_failure(scenario)
+    assert "workspace" in feasibility.circle_reach_failure(scenario)
 
 
 def test_control_period_multiple_of_step_is_accepted():
@@ -214,11 +218,16 @@ def test_simulate_refuses_a_bad_scenario_built_in_code():
     s = Scenario()
     s.impedance.M_m = [1.0] * 6
     with pytest.raises(ScenarioError, match="impedance.M_m: must have 12 entries"):
-        validate.validate_scenario(s, "code")
+        feasibility.validate_scenario(s, "code")
 
 
-def test_controller_names_match_the_diagram():
-    assert validate.CONTROLLERS is diagram.CONTROLLERS  # one definition, in scenario.py
+def test_every_controller_name_builds_and_no_other():
+    for name in CONTROLLERS:
+        built = diagram.make_diagram(Scenario(controller=name, trajectory=dc.replace(
+            Scenario().trajectory, kind="hold")))
+        assert built.diagram.get_name() == f"dualarm_{name}"
+    with pytest.raises(ValueError, match="controller: unknown controller 'pid'"):
+        diagram.make_diagram(Scenario(controller="pid"))
 
 
 def test_cli_bad_input_exits_2_with_one_line(tmp_path, capsys):
