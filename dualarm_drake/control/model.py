@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue, Value
 from pydrake.systems.framework import BasicVector, Context
 
 from dualarm_drake.base.systems import TickSystem
-from dualarm_drake.control import kernels as K
+from dualarm_drake.model import model_kernel as K
 from dualarm_drake.model.dynamics import DualArmModel, FastDualArmModel
 from dualarm_drake.scenario.schema import MODEL_BACKENDS
 from dualarm_drake.station.station import Station
