@@ -1,4 +1,4 @@
-"""TODO docstring (from friction)."""
+"""Derived log arrays: the cube's slip relative to each pad (friction grasp)."""
 
 from __future__ import annotations
 

@@ -1,1 +1,1 @@
-"""TODO."""
+"""Layer 9: the application: run, the Dask runner, sweeps, studies, reproduce, CLI, bench."""

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from dualarm_drake.base import exitcodes
 from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
-from dualarm_drake.base.resources import diagrams_dir
+from dualarm_drake.base.resources import diagrams_dir, scenario_path
 
 # Heavy imports (pydrake) happen inside the commands, after the signal handlers are in
 # place, so a Ctrl-C while Drake loads still ends with one line and no traceback.
@@ -19,7 +19,8 @@ DIAGRAMS_DIR = diagrams_dir()
 
 def add_scenario_args(parser: argparse.ArgumentParser) -> None:
     """The scenario flags of Drake's hardware_sim."""
-    parser.add_argument("--scenario_file", type=Path, help="YAML file of named scenarios")
+    parser.add_argument("--scenario_file", type=scenario_path,
+                        help="YAML file of named scenarios (or the name of a packaged one)")
     parser.add_argument("--scenario_name", help="which scenario of the file")
     parser.add_argument(
         "--scenario_text", default="{}", help="YAML overrides, e.g. '{duration: 1.0}'"

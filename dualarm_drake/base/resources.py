@@ -23,3 +23,18 @@ def models_dir() -> Path:
 def diagrams_dir() -> Path:
     """The folder of the scenario files (``circle_transport.yaml``, ...) and Graphviz exports."""
     return _folder("dualarm_drake._diagrams")
+
+
+def scenario_path(given: str) -> Path:
+    """``--scenario_file``: the path as given if it exists, else the packaged scenario file of
+    that name when the path is a bare name or ``diagrams/NAME`` (so the README's commands
+    work from any folder once the package is installed)."""
+    path = Path(given)
+    if path.exists():
+        return path
+    parts = path.parts
+    if len(parts) == 1 or (len(parts) == 2 and parts[0] == "diagrams"):
+        packaged = diagrams_dir() / path.name
+        if packaged.is_file():
+            return packaged
+    return path

@@ -1,4 +1,4 @@
-"""TODO docstring (from systems.leaf, systems.sources)."""
+"""Small Drake systems every layer above may use: the per-tick LeafSystem base, a constant."""
 
 from __future__ import annotations
 

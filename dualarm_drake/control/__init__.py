@@ -1,1 +1,1 @@
-"""TODO."""
+"""Layer 5: the paper's blocks, one LeafSystem each, their compiled kernels, the controller."""

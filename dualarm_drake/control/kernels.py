@@ -1,4 +1,15 @@
-"""TODO docstring (from kernels)."""
+"""Compiled per-tick kernels (numba) of the controller's blocks: sensing, impedance, laws,
+guards, the object trajectory.
+
+Every kernel takes whole arrays and writes into a caller-owned output array: the slicing,
+small allocations and copies that cost more than the arithmetic in numpy happen inside
+compiled code. The systems in ``dualarm_drake/control`` stay the paper's blocks with their
+ports; each calls one kernel per tick. The model's kernel and the flat model layout are
+``model.model_kernel``'s; the path's are ``model.path``'s.
+
+Compiled with ``cache=True``: the first process on a machine compiles (seconds, measured by
+``make bench`` as ``compile_s``), later ones load the machine code from ``__pycache__``.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""TODO docstring (from systems.trajectory)."""
+"""The desired motion (eq. 17-18, 38): the object's circle and the tools' targets, or joint
+references for the disturbance test."""
 
 from __future__ import annotations
 

@@ -1,1 +1,1 @@
-"""TODO."""
+"""Layer 3: the controller's model: dynamics, grasp map, path, feasibility."""

@@ -33,9 +33,8 @@ from pydrake.multibody.tree import (
 
 from dualarm_drake.model import model_kernel as K
 from dualarm_drake.robot.arms import add_iiwa_arms, flange_poses_at_start, object_pose_at_start
-from dualarm_drake.robot.iiwa import ARMS
+from dualarm_drake.robot.iiwa import ARMS, TOOL_BODY
 from dualarm_drake.scenario.schema import ModelErrorConfig, StationConfig
-from dualarm_drake.station.station import TOOL_BODY
 
 N_ARM = 7
 N_Q = 2 * N_ARM

@@ -1,4 +1,11 @@
-"""TODO docstring (from validate)."""
+"""What a scenario needs of the controller's model to run: reach and squeeze-loop stability.
+
+``validate_scenario`` runs the schema's checks (``scenario.checks``), then follows the circle
+by inverse kinematics of each tool pose every ``IK_SAMPLE_S`` (and every ``IK_MAX_ANGLE_STEP``
+of circle angle), and checks the squeeze loop's discrete stability margin
+(``squeeze_loop_margins``, docs/DESIGN.md §6). ``load_scenario`` reads a scenario and runs
+all of it: the entry point of every command, script and study.
+"""
 
 from __future__ import annotations
 

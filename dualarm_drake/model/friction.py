@@ -1,4 +1,10 @@
-"""TODO docstring (from friction)."""
+"""The friction grasp's threshold physics (``station.grasp: friction``, docs/friction_grasp.md).
+
+Two-sided Coulomb grasp: each pad pushes with normal force N (the internal force, eq. 16)
+and can give at most mu N of friction, so the cube stays while 2 mu N >= m |a - g|_t. The
+smallest squeeze that holds it along a path is N_min = m (g + a_max) / (2 mu)
+(``min_squeeze``, a_max the path's worst acceleration, ``path_max_acceleration``).
+"""
 
 from __future__ import annotations
 

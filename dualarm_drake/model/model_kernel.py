@@ -1,4 +1,10 @@
-"""TODO docstring (from kernels)."""
+"""The controller's model compiled (numba): the flat model layout and ``model_eval``.
+
+The shared model evaluation travels between the controller's blocks as one flat float64
+array (``MODEL_SIZE``; offsets below); ``model.dynamics.ModelEval.from_flat`` gives named
+views of it. ``model_eval`` is a Newton-Euler / composite-rigid-body pass over parameters
+read from Drake's plant (``model.dynamics.FastDualArmModel``). Compiled with ``cache=True``.
+"""
 
 from __future__ import annotations
 

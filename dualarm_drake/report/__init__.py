@@ -1,1 +1,1 @@
-"""TODO."""
+"""Layer 8: figures, pictures, Graphviz exports."""

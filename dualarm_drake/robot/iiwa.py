@@ -28,6 +28,11 @@ VELOCITY_LIMITS = np.deg2rad(VELOCITY_LIMITS_DEG)
 EFFORT_LIMITS_ARRAY = np.asarray(EFFORT_LIMITS, dtype=float)
 
 ARMS = ("iiwa_a", "iiwa_b")
+SENSOR_JOINT = "iiwa_ft_sensor"
+"""The weld joint between link 7 and the tool whose reaction force is the wrist F/T reading
+(the generated URDF, ``scripts/generate_iiwa14_model.py``)."""
+TOOL_BODY = "iiwa_tool"
+"""The tool body hanging from the sensor joint; the grasp holds the cube by it."""
 """Model instance names, arm A (at -y) first everywhere."""
 JOINT_NAMES: tuple[str, ...] = tuple(f"{arm}{i}" for arm in "AB" for i in range(1, 8))
 """Names of the 14 joints in the order of every 14-vector: A1..A7, B1..B7."""

@@ -1,4 +1,4 @@
-"""TODO docstring (from validate)."""
+"""Damped least-squares inverse kinematics of one arm's flange pose on the D-H table."""
 
 from __future__ import annotations
 

@@ -1,1 +1,1 @@
-"""TODO."""
+"""Layer 2: the scenario as pure data: schema, YAML reading, checks, stochastic draws."""

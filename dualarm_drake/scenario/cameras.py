@@ -1,4 +1,8 @@
-"""TODO docstring (from scenario)."""
+"""The default camera views for pictures (Drake ``CameraConfig``, as in examples/hardware_sim).
+
+Pictures only, never the simulation. ``CameraConfig`` does not pickle, so it travels to worker
+processes as Drake's own YAML of it (the ``copyreg`` registration below).
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,27 @@
-"""TODO docstring (from validate)."""
+"""The schema's checks of a scenario: types, dimensions, signs, names, timing.
+
+``check_scenario(scenario, source)`` raises ``ScenarioError`` with one line that names the
+source (file and scenario name, or ``--scenario_text``), the dotted field and what is wrong::
+
+    diagrams/x.yaml[msmic_tanh]: sliding_mode.epsilon: must be positive, got -1
+
+- types: every field has its schema's type (``check_yaml_types`` does the same on the raw YAML
+  before it is parsed, so the message can name the field instead of Drake's "could not
+  convert string to float");
+- dimensions: 3-vectors (gravity, bases, disturbance direction), 7-vectors (q_start_a/b),
+  12-vectors (impedance, arm A [x y z rx ry rz] then arm B), 14-vectors (Lambda,
+  switching_gain: joints A1..A7 then B1..B7);
+- signs: every number finite; durations, time steps, masses, sizes, eta, epsilon, Lambda and
+  the impedance mass M_m positive; the other gains non-negative (``_check_values``);
+- names: controller, trajectory kind and offset, the plant's contact model and approximation,
+  disturbance arm; the old ``station.time_step`` / ``station.discrete_contact_approximation``
+  are refused with their new names under ``station.plant_config``;
+- timing: control_period a positive integer multiple of station.plant_config.time_step;
+  duration at least two control periods (three samples: what the metrics need).
+
+What needs the controller's model (reach, the squeeze loop's stability) is
+``model.feasibility``'s.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,9 @@
-"""TODO docstring (from scenario)."""
+"""The scenario schema: dataclasses read by Drake's ``yaml_load_typed``, and their names.
+
+Everything one simulation needs, as pure data (no Drake systems are built here). Read with
+``scenario.loading``; checked with ``scenario.checks`` and ``model.feasibility``. No
+``from __future__ import annotations`` here: ``yaml_load_typed`` reads the field types.
+"""
 
 
 import copyreg

@@ -1,4 +1,14 @@
-"""TODO docstring (from uncertainty)."""
+"""Seeded uncertainty in a scenario: drawing its distributions (pure data, no Drake systems).
+
+A scenario's ``Scalar`` / ``Vector`` fields may hold Drake's stochastic schema types
+(``!Uniform``, ``!Gaussian``, ``!UniformDiscrete``, ``!UniformVector``, ...), as in Drake's
+``examples/hardware_sim``. ``resolve(scenario)`` draws every one of them, in the schema's field
+order, from one ``RandomGenerator(scenario.random_seed)`` and returns a scenario holding
+numbers only: that resolved scenario is what is built, run and written to ``scenario.yaml``,
+so ``dualarm run`` on it replays the run exactly. ``draw_scenarios`` makes the M scenarios of
+a Monte Carlo study (seed S + i for sample i). The sensor noise's samples are a separate
+stream derived from ``random_seed`` (``noise_seed``; ``station.noise`` uses it).
+"""
 
 from __future__ import annotations
 

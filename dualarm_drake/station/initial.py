@@ -1,4 +1,4 @@
-"""TODO docstring (from uncertainty)."""
+"""Initial offsets: the arms started away from q_start, the grasp kept closed (IK)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""TODO docstring (from uncertainty)."""
+"""The wrist sensors' error: seeded Gaussian noise and a bias, as Drake systems."""
 
 from __future__ import annotations
 

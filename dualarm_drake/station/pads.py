@@ -1,4 +1,10 @@
-"""TODO docstring (from friction)."""
+"""The friction grasp's pads: contact properties, placement, and the pad contact sensor.
+
+A compliant hydroelastic pad on each tool presses on one face of the rigid hydroelastic cube
+(along world y). The pads are placed so that the cube starts squeezed at the desired force:
+``pad_penetration`` measures Drake's hydroelastic force of the pad on the face at a trial
+depth, with SceneGraph's own contact surface, and corrects the depth by secant steps.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,11 @@
-"""TODO docstring (from station)."""
+"""The paper's station as a Drake MultibodyPlant (section 5, Fig. 7).
+
+Two iiwa14 arms (``iiwa_a`` at -y, ``iiwa_b`` at +y) start at the paper's q_start; the cube is
+placed at the midpoint of the two flanges and held by one weld constraint to each arm's tool
+body (``grasp: weld``), or only by the squeeze of a pad on each tool (``grasp: friction``,
+``station.pads``). Each tool hangs from link 7 through a weld joint (``SENSOR_JOINT``) whose
+reaction force is the wrist force/torque reading (docs/DESIGN.md §1).
+"""
 
 from __future__ import annotations
 
@@ -23,16 +30,10 @@ from dualarm_drake.robot.arms import (
     flange_poses_at_start,
     object_pose_at_start,
 )
-from dualarm_drake.robot.iiwa import ARMS
+from dualarm_drake.robot.iiwa import ARMS, SENSOR_JOINT, TOOL_BODY
 from dualarm_drake.scenario.schema import ImpedanceConfig, StationConfig
 from dualarm_drake.station import pads
 from dualarm_drake.station.pads import PadGeometry
-
-SENSOR_JOINT = "iiwa_ft_sensor"
-
-
-TOOL_BODY = "iiwa_tool"
-
 
 CUBE_RGBA = np.array([0.1, 0.35, 0.95, 1.0])
 """The cube's colour: a blue no arm part has (the arms are orange and grey)."""

@@ -1,0 +1,85 @@
+# Circle transport (paper section 5, eq. 38, Figs. 8-16).
+# Run one: dualarm run --scenario_file diagrams/circle_transport.yaml \
+#            --scenario_name msmic_tanh --output results/msmic_tanh
+#
+# The paper's values: eta = 2, epsilon = 10, T = 10 s, r = 0.2 m, a 15 N squeeze along world
+# y (arm A pushes +y, arm B -y), K_eId = 5 on each arm's y force only.
+# Our choices (the paper printed them as figures that did not survive):
+# - Lambda = 60 1/s: with eta = 2 the joint servo's position gain is eta*Lambda*M; 60 keeps the
+#   object path error about a millimetre at a 1 ms control period (pole at 60 rad/s, far
+#   below the 1 kHz loop rate). Lambda = 200 measured worse here (1.35 mm RMS vs 1.10 mm).
+# - switching gain k = 5 rad/s^2 per joint: SMIC applies K = diag(k) inside M (eq. 26); MSMIC
+#   applies K_i = k_i M_ii(q_start) N m outside (eq. 29), so both switch with the same torque
+#   size, and MSMIC's discrete loop (rate about k^2/epsilon = 2.5 1/s) is far from the
+#   1 ms stability limit (docs/DESIGN.md §8).
+# - Impedance (admittance reading of eq. 21): on the squeeze axis (y) M_m = 100 kg,
+#   B_m = 100 N s/m, K_m = 0. K_m = 0 gives zero steady-state force error; M_m must exceed
+#   the arm's task-space mass times K_eId (9.5 kg * 5) or the force loop, which feeds xi''
+#   into the joint acceleration reference, flips sign every tick (measured: it diverges in
+#   30 ms with M_m = 20). Other axes (no force reference, F_d = 0): M_m = 1, B_m = 40,
+#   K_m = 400, a critically damped 20 rad/s compliance for an external wrench F_d.
+
+msmic_tanh:
+  controller: msmic_tanh
+  duration: 10.0
+  trajectory: {kind: circle, radius: 0.2, period: 10.0}
+  sliding_mode:
+    eta: 2.0
+    epsilon: 10.0
+    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
+  impedance:
+    M_m: [1, 100, 1, 1, 1, 1, 1, 100, 1, 1, 1, 1]
+    B_m: [40, 100, 40, 40, 40, 40, 40, 100, 40, 40, 40, 40]
+    K_m: [400, 0, 400, 400, 400, 400, 400, 0, 400, 400, 400, 400]
+    K_eId: [0, 5, 0, 0, 0, 0, 0, 5, 0, 0, 0, 0]
+    F_eId: [0, 15, 0, 0, 0, 0, 0, -15, 0, 0, 0, 0]
+
+smic_sgn:
+  controller: smic_sgn
+  duration: 10.0
+  trajectory: {kind: circle, radius: 0.2, period: 10.0}
+  sliding_mode:
+    eta: 2.0
+    epsilon: 10.0
+    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
+  impedance:
+    M_m: [1, 100, 1, 1, 1, 1, 1, 100, 1, 1, 1, 1]
+    B_m: [40, 100, 40, 40, 40, 40, 40, 100, 40, 40, 40, 40]
+    K_m: [400, 0, 400, 400, 400, 400, 400, 0, 400, 400, 400, 400]
+    K_eId: [0, 5, 0, 0, 0, 0, 0, 5, 0, 0, 0, 0]
+    F_eId: [0, 15, 0, 0, 0, 0, 0, -15, 0, 0, 0, 0]
+
+# Impedance-free baseline: the MSMIC(tanh) torque law tracking the nominal circle, with no
+# impedance model and no internal-force term (docs/DESIGN.md §2).
+ifc:
+  controller: ifc
+  duration: 10.0
+  trajectory: {kind: circle, radius: 0.2, period: 10.0}
+  sliding_mode:
+    eta: 2.0
+    epsilon: 10.0
+    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
+
+# MSMIC(tanh) without the J^T F_eId feed-forward: the squeeze comes only from the impedance
+# loop through servo error, closer to the paper's structure. Measured: internal force inside
+# +-5 % from 0.34 s (the paper: 1.74 s), but the anisotropic servo stiffness sags the object:
+# position error 2.8 mm RMS, 4.2 mm max (with the feed-forward: 1.1 mm, 2.7 mm).
+msmic_tanh_no_ff:
+  controller: msmic_tanh
+  duration: 10.0
+  trajectory: {kind: circle, radius: 0.2, period: 10.0}
+  sliding_mode:
+    eta: 2.0
+    epsilon: 10.0
+    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
+  impedance:
+    M_m: [1, 100, 1, 1, 1, 1, 1, 100, 1, 1, 1, 1]
+    B_m: [40, 100, 40, 40, 40, 40, 40, 100, 40, 40, 40, 40]
+    K_m: [400, 0, 400, 400, 400, 400, 400, 0, 400, 400, 400, 400]
+    K_eId: [0, 5, 0, 0, 0, 0, 0, 5, 0, 0, 0, 0]
+    F_eId: [0, 15, 0, 0, 0, 0, 0, -15, 0, 0, 0, 0]
+    internal_force_feedforward: false

@@ -1,0 +1,76 @@
+# Studies beyond the paper (dualarm_drake/studies.py). Run one:
+#   dualarm study pareto [--workers N] [--scheduler tcp://host:8786] [--output DIR]
+#   dualarm study robustness --samples 200 --seed 1
+#   dualarm study sensitivity
+# `make studies` runs all three into results/studies/.
+#
+# Duration: every study runs the first 2 s of the paper's 10 s circle (trajectory period
+# unchanged: the paper's motion, cut short), not the whole circle, so that the ~720 runs of
+# the three studies fit on a shared 2-core machine. 2 s holds the squeeze transient and its
+# settling, the switching behaviour from the first ticks, and the static effect of a wrong
+# model (a wrong payload sags the cube at once); it is the circle's slow start (speed up to
+# 40 % of its peak), so path errors are smaller than over the whole circle. Give
+# `--scenario_text '{duration: 10.0}'` for whole circles.
+
+pareto:
+  kind: pareto
+  description: >
+    SMIC(sgn) and MSMIC(tanh) at matched switching amplitude (the same k [rad/s^2] gives about
+    the same switching torque: K = k inside M for SMIC, K_i = k M_ii(q_start) outside for
+    MSMIC). MSMIC over k x epsilon (5 x 4); SMIC's sgn has no epsilon (eq. 26), so 20 values
+    of k over the same range.
+  scenario_file: circle_transport.yaml
+  scenario_name: msmic_tanh
+  scenario_text: "{duration: 2.0}"
+  controllers: [smic_sgn, msmic_tanh]
+  switching_gain: [1, 2, 5, 10, 20]
+  epsilon: [2, 5, 10, 30]
+  smic_switching_gain: [1.0, 1.17, 1.37, 1.6, 1.88, 2.2, 2.57, 3.01, 3.52, 4.12, 4.83, 5.65,
+                        6.61, 7.74, 9.06, 10.6, 12.4, 14.5, 17.0, 20.0]
+
+robustness:
+  kind: monte_carlo
+  description: >
+    Each draw: the controller's model with the payload scaled by U(0.7, 1.3) and every link's
+    mass and inertia by U(0.8, 1.2); wrist sensors with white noise (0.3 N, 0.015 N m per axis
+    per tick) and a bias drawn per run (Gaussian, 0.5 N, 0.025 N m); the torque one control
+    tick late; the arms starting off q_start by Gaussian joint offsets (0.005 rad), the grasp
+    kept. Success: completes, path RMS after 0.5 s <= 2 mm, the true squeeze inside +-5 % of
+    15 N from 1 s on, no joint at its effort limit.
+  scenario_file: circle_transport.yaml
+  scenario_name: msmic_tanh
+  controllers: [msmic_tanh, smic_sgn, ifc]
+  samples: 200
+  seed: 1
+  scenario_text: |
+    duration: 2.0
+    model_error:
+      payload_scale: !Uniform {min: 0.7, max: 1.3}
+      link_mass_scale: !Uniform {min: 0.8, max: 1.2}
+    sensor_noise:
+      stddev: [0.3, 0.3, 0.3, 0.015, 0.015, 0.015, 0.3, 0.3, 0.3, 0.015, 0.015, 0.015]
+      bias: !GaussianVector
+        mean: [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+        stddev: [0.5, 0.5, 0.5, 0.025, 0.025, 0.025, 0.5, 0.5, 0.5, 0.025, 0.025, 0.025]
+    control_delay_ticks: 1
+    initial_offset:
+      q_a: !GaussianVector {mean: [0, 0, 0, 0, 0, 0, 0], stddev: [0.005]}
+      q_b: !GaussianVector {mean: [0, 0, 0, 0, 0, 0, 0], stddev: [0.005]}
+
+sensitivity:
+  kind: sensitivity
+  description: >
+    The squeeze-axis (y) impedance of both arms: K_eId, M_m, B_m one at a time around
+    (5, 100 kg, 100 N s/m), and a K_eId x M_m map. Base: MSMIC(tanh) without the J^T F_eId
+    feed-forward, so the squeeze comes from the impedance loop alone (with the feed-forward
+    the force is at its target from the first ticks whatever these gains are). Stable: the
+    run completes (no guard trips) and ends with the squeeze within 50 % of 15 N; the settling time is the first time after which it stays inside +-5 %.
+  scenario_file: circle_transport.yaml
+  scenario_name: msmic_tanh_no_ff
+  scenario_text: "{duration: 2.0}"
+  nominal: [5.0, 100.0, 100.0]
+  K_eId: [1, 2, 5, 8, 10, 12, 15]
+  M_m: [20, 30, 40, 45, 50, 60, 100, 200, 400]
+  B_m: [0, 25, 50, 100, 200, 400, 800]
+  map_K_eId: [1, 2, 4, 8]
+  map_M_m: [5, 10, 20, 30, 40, 60, 80]

@@ -1,0 +1,411 @@
+"""The ``dualarm`` command: run | render | graph | reproduce | sweep | study | bench."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from pathlib import Path
+
+from dualarm_drake.base import exitcodes
+from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
+from dualarm_drake.base.resources import diagrams_dir, scenario_path
+
+# Heavy imports (pydrake) happen inside the commands, after the signal handlers are in
+# place, so a Ctrl-C while Drake loads still ends with one line and no traceback.
+DIAGRAMS_DIR = diagrams_dir()
+
+
+def add_scenario_args(parser: argparse.ArgumentParser) -> None:
+    """The scenario flags of Drake's hardware_sim."""
+    parser.add_argument("--scenario_file", type=scenario_path,
+                        help="YAML file of named scenarios (or the name of a packaged one)")
+    parser.add_argument("--scenario_name", help="which scenario of the file")
+    parser.add_argument(
+        "--scenario_text", default="{}", help="YAML overrides, e.g. '{duration: 1.0}'"
+    )
+
+
+def say(text: str) -> None:
+    """Print to stdout; a closed stdout (``dualarm run ... | head -0``) is not an error: the
+    result is written and the exit code still tells how the run went."""
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def _load(args: argparse.Namespace):
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.scenario.schema import ScenarioError
+
+    if args.scenario_file is not None and args.scenario_name is None:
+        raise ScenarioError(f"{args.scenario_file}: --scenario_name is required")
+    if args.scenario_name is not None and args.scenario_file is None:
+        raise ScenarioError(f"--scenario_name {args.scenario_name}: needs --scenario_file "
+                            "(the file that holds the named scenario)")
+    return load_scenario(args.scenario_file, args.scenario_name, args.scenario_text,
+                         allow_unstable=getattr(args, "allow_unstable", False))
+
+
+def _print_squeeze_margins(scenario) -> None:
+    """The squeeze loop's discrete stability margin per force axis (validate.py)."""
+    from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, squeeze_loop_margins
+
+    for row in squeeze_loop_margins(scenario):
+        state = "stable" if row.ratio < SQUEEZE_RATIO_LIMIT else "UNSTABLE (--allow-unstable)"
+        print(f"squeeze loop {row.axis}: K_eId M_X / M_m = {row.K_eId:g} x {row.M_X:.3g} kg / "
+              f"{row.M_m:g} kg = {row.ratio:.3g} (limit {SQUEEZE_RATIO_LIMIT:g}, margin "
+              f"{row.margin:.2f}x): {state}")
+
+
+EXIT_BAD_INPUT = exitcodes.BAD_INPUT
+EXIT_INCOMPLETE = exitcodes.INCOMPLETE
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Simulate one scenario into an output folder (exit codes: ``exitcodes``).
+
+    SIGINT / SIGTERM stop the simulator at the current step; the partial result is written
+    to ``--output`` like a guard's stop, and the command exits 130 / 143.
+    """
+    from dualarm_drake.app.run import run_to_folder
+
+    scenario = _load(args)
+    _print_squeeze_margins(scenario)
+    with StopOnSignal("flag") as stop:
+        out = run_to_folder(scenario, args.output, force=args.force,
+                            allow_unstable=args.allow_unstable, should_stop=stop,
+                            render=not args.no_render)
+    return report_run(out, stop.signum)
+
+
+def report_run(out: Path, signum: int | None = None) -> int:
+    """Print what ``run_to_folder`` wrote to ``out`` and return the exit code."""
+    import json
+
+    from dualarm_drake.app.run import summary_lines
+
+    metrics = json.loads((out / "metrics.json").read_text())
+    say("\n".join(summary_lines(metrics, out)[:-1]))  # "wrote ..." is said below
+    complete = metrics.get("complete", True)
+    code = exitcodes.outcome(1, 0 if complete else 1, signum)
+    if signum is not None:
+        name = exitcodes.signal_name(signum)
+        if complete:
+            print(f"dualarm: {name} after the run completed; wrote {out}", file=sys.stderr)
+        else:
+            print(f"dualarm: {name}: stopped at t = {metrics['stop_time_s']:.4g} s; partial "
+                  f"result in {out} ({metrics['samples']} samples, metrics.json has "
+                  "complete: false)", file=sys.stderr)
+        return code
+    if not complete:
+        print(f"dualarm: run stopped early: {metrics['stop_reason']}", file=sys.stderr)
+        say(f"wrote partial result {out} ({metrics['samples']} samples; metrics.json "
+              "has complete: false)")
+        return code
+    say(f"wrote {out}")
+    return code
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """Fig. 10 snapshots (and an animation) of a run folder, from its log.npz."""
+    from dualarm_drake.report.render import render_run
+    from dualarm_drake.scenario.schema import ScenarioError
+
+    if not args.strip and not args.gif:
+        raise ScenarioError("render: nothing to do (--no-strip without --gif)")
+    report = render_run(args.run_dir, times=args.times, gif=args.gif, strip=args.strip,
+                        fps=args.fps, camera=args.camera, scenario_text=args.scenario_text,
+                        progress=True)
+    for path in report.paths:
+        print(f"wrote {path} ({path.stat().st_size / 1e3:.0f} kB)")
+    print(f"{report.frames} images, {1e3 * report.render_s_per_frame:.1f} ms per image "
+          f"({1e3 * report.render_cpu_s_per_frame:.1f} ms CPU; Drake VTK render), "
+          f"{report.setup_s:.2f} s set-up")
+    return 0
+
+
+def cmd_graph(args: argparse.Namespace) -> int:
+    """Write the scenario's diagram as Graphviz to ``--output`` (default diagrams/)."""
+    from dualarm_drake.report.graph import write_graph
+    from dualarm_drake.simulation.diagram import make_diagram
+
+    scenario = _load(args)
+    # Named after the scenario file (diagrams/circle_transport.dot), as `make graphs` does.
+    name = Path(args.scenario_file).stem if args.scenario_file else "default"
+    stem = Path(args.output) / (args.stem or name)
+    for path in write_graph(make_diagram(scenario).diagram, stem):
+        say(f"wrote {path}")
+    return 0
+
+
+def add_dask_args(parser: argparse.ArgumentParser) -> None:
+    """Where the runs go: a LocalCluster here (``--workers``) or a cluster (``--scheduler``)."""
+    parser.add_argument("--workers", type=int,
+                        help="local single-threaded Dask worker processes (default: one per core)")
+    parser.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                        help="run on this existing Dask scheduler instead of a local cluster")
+    parser.add_argument("--no-progress", dest="progress", action="store_false",
+                        help="no progress lines on stderr")
+
+
+def _check_dask_args(args: argparse.Namespace) -> None:
+    from dualarm_drake.scenario.schema import ScenarioError
+
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers: must be 1 or more, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise ScenarioError("--workers and --scheduler: give one (the cluster has its workers)")
+
+
+def _runner_error(err) -> int:
+    print(f"dualarm: error: {err}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def _interrupted(err) -> int:
+    """The exit code of a stopped ``run_many`` (130 SIGINT, 143 SIGTERM), with a note."""
+    import signal
+
+    kept = sum(1 for r in err.rows if r["status"] != "interrupted")
+    print(f"dualarm: {err}; kept {kept} finished runs (rerun the same command to resume)",
+          file=sys.stderr)
+    return 130 if err.signum == signal.SIGINT else 143
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """Every paper experiment on Dask workers, figures and RESULTS.md."""
+    from dualarm_drake.app.reproduce import make_jobs, reproduce
+    from dualarm_drake.app.runner import Interrupted, RunnerError
+    from dualarm_drake.scenario.schema import ScenarioError
+
+    if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise ScenarioError(f"--duration: must be a positive finite number of seconds, "
+                                f"got {args.duration}")
+        try:  # every run's scenario with this duration, before anything is written
+            make_jobs(args.duration)
+        except ScenarioError as err:
+            why = str(err).split(": ", 1)[-1].removeprefix("duration: ")
+            raise ScenarioError(f"--duration: {why}") from err
+    _check_dask_args(args)
+    try:
+        out = reproduce(args.output, force=args.force, workers=args.workers,
+                        duration=args.duration, docs=args.docs, scheduler=args.scheduler,
+                        progress=args.progress, render=not args.no_render)
+    except Interrupted as err:
+        return _interrupted(err)
+    except RunnerError as err:
+        return _runner_error(err)
+    say(f"wrote {out / 'RESULTS.md'}")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """A grid of overrides of one scenario, on Dask workers; exit 3 if any run did not
+    complete (the count is printed), 130/143 when interrupted (finished rows kept)."""
+    from dualarm_drake.app.runner import Interrupted, RunnerError
+    from dualarm_drake.app.sweep import parse_axis, run_sweep
+    from dualarm_drake.scenario.schema import ScenarioError
+
+    if args.scenario_file is None or args.scenario_name is None:
+        raise ScenarioError("sweep: --scenario_file and --scenario_name are required")
+    if not args.set:
+        raise ScenarioError("sweep: give at least one --set key=v1,v2,...")
+    _check_dask_args(args)
+    axes = [parse_axis(text) for text in args.set]
+    try:
+        rows = run_sweep(args.scenario_file, args.scenario_name, axes, args.output,
+                         base_text=args.scenario_text, workers=args.workers,
+                         scheduler=args.scheduler, force=args.force, figures=args.figures,
+                         progress=args.progress)
+    except Interrupted as err:
+        return _interrupted(err)
+    except RunnerError as err:
+        return _runner_error(err)
+    bad = [r for r in rows if r["status"] != "complete"]
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("stopped", "failed", "lost")}
+    print(f"wrote {args.output / 'summary.csv'} ({len(rows)} runs: "
+          f"{len(rows) - len(bad)} complete, {counts['stopped']} stopped early, "
+          f"{counts['failed'] + counts['lost']} failed)")
+    return 0 if not bad else EXIT_INCOMPLETE
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """One study of diagrams/studies.yaml (studies.py): runs, table.csv, figures."""
+    from dualarm_drake.app.studies import run_study
+    from dualarm_drake.scenario.schema import ScenarioError
+
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError(f"--workers: must be 1 or more, got {args.workers}")
+    output = args.output or Path("results") / "studies" / args.name
+    summary = run_study(args.name, output, studies_file=args.file, samples=args.samples,
+                        seed=args.seed, scenario_text=args.scenario_text,
+                        workers=args.workers, scheduler=args.scheduler, force=args.force)
+    if args.docs is not None:
+        from dualarm_drake.app.studies import copy_to_docs
+
+        for path in copy_to_docs(output, args.docs):
+            print(f"wrote {path}")
+    print(f"wrote {output / 'table.csv'}, {output / 'summary.md'} "
+          f"({summary['runs']} runs, {summary['complete']} complete, "
+          f"{summary['wall_time_s']:.0f} s)")
+    # A study's runs may stop early by design (unstable gains): that is its result, not a
+    # failure of the command; runs that raised are.
+    return 0 if summary.get("failed", 0) == 0 else 3
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """The benchmark suite (scripts/bench.py)."""
+    import runpy
+
+    bench = runpy.run_path(str(Path(__file__).resolve().parents[1] / "scripts" / "bench.py"))
+    return bench["main"](args.bench_args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``dualarm``."""
+    parser = argparse.ArgumentParser(prog="dualarm", description=__doc__)
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="simulate a scenario into an output folder")
+    add_scenario_args(run)
+    run.add_argument("--output", required=True, type=Path)
+    run.add_argument("--force", action="store_true", help="replace an existing output folder")
+    run.add_argument("--no-render", action="store_true",
+                     help="skip the Fig. 10 snapshots (snapshots.png)")
+    run.add_argument("--allow-unstable", action="store_true",
+                     help="run a scenario whose squeeze loop fails its stability check "
+                     "(the guards stop it)")
+    run.set_defaults(func=cmd_run)
+    ren = sub.add_parser("render", help="Fig. 10 snapshots / animation of a run folder")
+    ren.add_argument("run_dir", type=Path, help="a folder written by run, reproduce or sweep")
+    ren.add_argument("--times", help="snapshot times [s], e.g. 0,2.5,5,7.5,10 "
+                     "(default: 5 from the start to the end of the log)")
+    ren.add_argument("--gif", action="store_true", help="also write animation.gif")
+    ren.add_argument("--no-strip", dest="strip", action="store_false",
+                     help="skip snapshots.png")
+    ren.add_argument("--fps", type=int, default=10,
+                     help="animation frames per simulated second (real-time playback)")
+    ren.add_argument("--camera", help="the animation's camera (default: the first)")
+    ren.add_argument("--scenario_text", default="{}",
+                     help="YAML overrides of the run's scenario, e.g. its cameras")
+    ren.set_defaults(func=cmd_render)
+    graph = sub.add_parser("graph", help="export the diagram as Graphviz (.dot, .svg)")
+    add_scenario_args(graph)
+    graph.add_argument("--output", type=Path, default=DIAGRAMS_DIR)
+    graph.add_argument("--stem", help="file name without suffix (default: the file's stem)")
+    graph.set_defaults(func=cmd_graph)
+    rep = sub.add_parser("reproduce", help="run every paper experiment, write RESULTS.md")
+    rep.add_argument("--output", required=True, type=Path)
+    rep.add_argument("--force", action="store_true",
+                     help="rerun every experiment (default: skip the runs that finished)")
+    add_dask_args(rep)
+    rep.add_argument("--duration", type=float, help="shorten every run [s] (for tests)")
+    rep.add_argument("--docs", type=Path, help="also copy the headline figures here")
+    rep.add_argument("--no-render", action="store_true",
+                     help="skip the circle runs' snapshots (Fig. 10)")
+    rep.set_defaults(func=cmd_reproduce)
+    sw = sub.add_parser("sweep", help="run a grid of scenario overrides on Dask workers")
+    add_scenario_args(sw)
+    sw.add_argument("--set", action="append", default=[],
+                    help="key=v1,v2,... one swept field (repeatable: the grid is the product)")
+    sw.add_argument("--output", required=True, type=Path)
+    add_dask_args(sw)
+    sw.add_argument("--figures", action="store_true", help="also draw every run's figures")
+    sw.add_argument("--force", action="store_true",
+                    help="rerun every point (default: skip the points that finished)")
+    sw.set_defaults(func=cmd_sweep)
+    st = sub.add_parser("study", help="a study beyond the paper (diagrams/studies.yaml)")
+    st.add_argument("name", help="pareto, robustness, sensitivity, ... (a key of --file)")
+    st.add_argument("--file", type=Path, default=DIAGRAMS_DIR / "studies.yaml")
+    st.add_argument("--samples", type=int, help="Monte Carlo draws per controller")
+    st.add_argument("--seed", type=int, help="Monte Carlo seed (sample i uses seed + i)")
+    st.add_argument("--scenario_text", default="{}",
+                    help="YAML overrides for every run, e.g. '{duration: 1.0}'")
+    st.add_argument("--workers", type=int, help="local worker processes (default: cores)")
+    st.add_argument("--scheduler", help="address of a running Dask scheduler")
+    st.add_argument("--output", type=Path, help="default results/studies/NAME")
+    st.add_argument("--force", action="store_true", help="rerun runs already finished")
+    st.add_argument("--docs", type=Path, help="also copy the summary and figures here")
+    st.set_defaults(func=cmd_study)
+    bench = sub.add_parser("bench", help="benchmarks (scripts/bench.py), writes bench.json")
+    bench.add_argument("bench_args", nargs=argparse.REMAINDER,
+                       help="arguments for scripts/bench.py (--quick, --output, ...)")
+    bench.set_defaults(func=cmd_bench)
+    return parser
+
+
+def run_script(default_file: Path, argv: list[str] | None = None) -> int:
+    """``dualarm run`` with ``--scenario_file`` defaulting to ``default_file`` (the thin
+    scripts in scripts/ share this one code path with the CLI)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if "--scenario_file" not in args:
+        args = ["--scenario_file", str(default_file)] + args
+    return main(["run"] + args)
+
+
+def error_message(err: BaseException) -> str:
+    """One line for the user: an OSError as ``<path>: <problem>``, plus the notes added on
+    the way up (where a partial result was kept)."""
+    if isinstance(err, OSError) and err.strerror is not None:
+        where = err.filename if err.filename is not None else ""
+        if err.filename2 is not None:
+            where = f"{where} -> {err.filename2}"
+        text = f"{where}: {err.strerror}" if where else err.strerror
+    else:
+        text = str(err) or type(err).__name__
+    notes = getattr(err, "__notes__", None) or []
+    return " ".join("; ".join([text, *notes]).split())
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; the exit codes are ``exitcodes``' rule (README, "Exit codes"): 0 done and
+    complete; 2 bad input or an OS error (one line, ``--debug`` for the traceback); 3 a run
+    stopped early or failed (its partial result written, marked ``complete: false``); 130 /
+    143 interrupted by SIGINT / SIGTERM (partial results kept and marked)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        # Outside a command's own handling a signal stops the command at once (Interrupted);
+        # ``run`` turns the first one into a stop request instead (cmd_run).
+        with StopOnSignal("raise"):
+            return _dispatch(args)
+    except (Interrupted, KeyboardInterrupt) as err:
+        if args.debug:
+            raise
+        # KeyboardInterrupt: a Ctrl-C that came before the handlers were in place.
+        signum = err.signum if isinstance(err, Interrupted) else 2
+        notes = getattr(err, "__notes__", [])
+        text = "; ".join([f"interrupted by {exitcodes.signal_name(signum)}", *notes])
+        print(f"dualarm: {text}", file=sys.stderr)
+        return exitcodes.for_signal(signum)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    from dualarm_drake.scenario.schema import ScenarioError
+    from dualarm_drake.simulation.simulate import IncompleteRunError
+
+    try:
+        return args.func(args)
+    except BrokenPipeError:
+        # stdout closed early (``dualarm run ... | head -1``): what was written stands; no
+        # traceback at exit either.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return exitcodes.OK
+    except (ScenarioError, OSError) as err:
+        if args.debug:
+            raise
+        print(f"dualarm: error: {error_message(err)}", file=sys.stderr)
+        return exitcodes.BAD_INPUT
+    except IncompleteRunError as err:
+        if args.debug:
+            raise
+        print(f"dualarm: error: {error_message(err)}", file=sys.stderr)
+        return exitcodes.INCOMPLETE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

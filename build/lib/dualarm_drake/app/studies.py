@@ -1,0 +1,747 @@
+"""Studies beyond the paper, one command each: ``dualarm study NAME``.
+
+A study file (``diagrams/studies.yaml``) holds named studies, loaded with Drake's
+``yaml_load_typed`` into ``StudyConfig`` and validated like scenarios (unknown keys and bad
+values are errors naming the field). Three kinds:
+
+- ``pareto``: SMIC(sgn) and MSMIC(tanh) at matched switching amplitude (the same k gives
+  about the same switching torque, systems/sliding_mode.py) across the switching gain k and,
+  for MSMIC, the tanh boundary epsilon; chattering (largest torque step, share of torque power
+  above 10 Hz) against object tracking error, one Pareto front per law. SMIC's sgn has no
+  epsilon (eq. 26), so it gets its own, denser k axis.
+- ``monte_carlo``: seeded draws of the scenario's uncertainty (uncertainty.py) per controller,
+  the success rate and the empirical CDFs of the metrics.
+- ``sensitivity``: internal-force settling time and path error against K_eId, M_m and B_m on
+  the squeeze axis, one at a time and as a K_eId x M_m map, with the stability boundary found
+  and compared with M_m > K_eId x the arm's task-space mass along the squeeze.
+
+Every run is a fully resolved scenario (every distribution replaced by its draw) handed to
+the runner (``runner.run_many``); its folder ``runs/<name>/scenario.yaml`` replays it with
+``dualarm run --scenario_text "$(cat .../scenario.yaml)"``. The study folder gets
+``table.csv`` (one row per run: parameters, seed, drawn values, metrics), ``summary.md`` (the
+headline table), ``study.json`` and the figures.
+"""
+
+# No "from __future__ import annotations": Drake's yaml_load_typed reads the field types.
+
+import copy
+import csv
+import dataclasses as dc
+import io as _io
+import json
+import math
+import sys
+import time
+import typing
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_load_typed
+
+from dualarm_drake.base import files
+from dualarm_drake.base.resources import diagrams_dir
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.model.friction import SQUEEZE_AXIS
+from dualarm_drake.scenario.loading import dump_scenario
+from dualarm_drake.scenario.schema import IMPEDANCE_CONTROLLERS, LABELS, ScenarioError
+from dualarm_drake.scenario.yaml_io import yaml_dump_tagged, yaml_load_tagged
+
+DIAGRAMS = diagrams_dir()
+STUDIES_FILE = DIAGRAMS / "studies.yaml"
+KINDS = ("pareto", "monte_carlo", "sensitivity")
+SQUEEZE_AXES = (SQUEEZE_AXIS, 6 + SQUEEZE_AXIS)
+"""Arm A's and arm B's force along the squeeze axis in the impedance 12-vectors."""
+
+
+@dc.dataclass
+class SuccessConfig:
+    """When a Monte Carlo run counts as a success (all must hold)."""
+
+    path_rms_max_m: float = 0.002
+    """Object path error RMS after the start transient (metrics ``pos_err_rms_after_m``)."""
+    force_band: float = 0.05
+    """The squeeze (true, not the noisy reading) stays within this fraction of F_eId ..."""
+    force_after_s: float = 1.0
+    """... from this time to the end (its settling time is at most this)."""
+    max_saturation_s: float = 0.0
+    """Seconds any joint may spend at its effort limit (0: none)."""
+
+
+@dc.dataclass
+class StudyConfig:
+    """One named study of ``diagrams/studies.yaml``."""
+
+    kind: str = "pareto"
+    description: str = ""
+    scenario_file: str = "circle_transport.yaml"
+    """Scenario file, relative to the studies file's folder."""
+    scenario_name: str = "msmic_tanh"
+    """Base scenario; ``controllers`` replace its controller."""
+    scenario_text: str = "{}"
+    """YAML overrides for every run (e.g. a shorter duration); may hold distributions."""
+    controllers: list[str] = dc.field(default_factory=lambda: list(IMPEDANCE_CONTROLLERS))
+    # pareto
+    switching_gain: list[float] = dc.field(default_factory=list)
+    """MSMIC's k axis [rad/s^2] (the same k on every joint)."""
+    epsilon: list[float] = dc.field(default_factory=list)
+    """MSMIC's tanh boundary axis."""
+    smic_switching_gain: list[float] = dc.field(default_factory=list)
+    """SMIC's k axis (sgn has no epsilon)."""
+    # monte_carlo
+    samples: int = 200
+    seed: int = 0
+    success: SuccessConfig = dc.field(default_factory=SuccessConfig)
+    # sensitivity (squeeze axis of both arms; the others keep the base scenario's values)
+    K_eId: list[float] = dc.field(default_factory=list)
+    M_m: list[float] = dc.field(default_factory=list)
+    B_m: list[float] = dc.field(default_factory=list)
+    nominal: list[float] = dc.field(default_factory=lambda: [5.0, 100.0, 100.0])
+    """(K_eId, M_m, B_m) held while another is varied."""
+    map_K_eId: list[float] = dc.field(default_factory=list)
+    map_M_m: list[float] = dc.field(default_factory=list)
+
+
+def load_study(name: str, path: str | Path = STUDIES_FILE) -> StudyConfig:
+    """``name`` from the studies file, checked: ScenarioError naming file[name] and field."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
+    root = yaml_load_tagged(text) or {}
+    if not isinstance(root, dict) or name not in root:
+        names = ", ".join(sorted(root)) if isinstance(root, dict) else "none"
+        raise ScenarioError(f"{path}: no study named '{name}' (has: {names})")
+    label = f"{path}[{name}]"
+    data = root[name]
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{label}: a study must be a mapping of keys")
+    hints = typing.get_type_hints(StudyConfig)
+    for key in data:
+        if key not in hints:
+            raise ScenarioError(f"{label}: {key}: unknown key (known: {', '.join(hints)})")
+    try:
+        study = yaml_load_typed(schema=StudyConfig, data=yaml_dump_tagged({name: data}),
+                                child_name=name, defaults=StudyConfig())
+    except Exception as err:  # Drake raises plain Runtime/Type/ValueErrors here
+        raise ScenarioError(f"{label}: {err}") from err
+    _check_study(study, label)
+    study.scenario_file = str((path.parent / study.scenario_file).resolve())
+    return study
+
+
+def _check_study(s: StudyConfig, label: str) -> None:
+    def fail(field: str, problem: str) -> typing.NoReturn:
+        raise ScenarioError(f"{label}: {field}: {problem}")
+
+    if s.kind not in KINDS:
+        fail("kind", f"unknown kind '{s.kind}' (known: {', '.join(KINDS)})")
+    for c in s.controllers:
+        if c not in LABELS:
+            fail("controllers", f"unknown controller '{c}' (known: {', '.join(LABELS)})")
+    if not s.controllers:
+        fail("controllers", "needs at least one")
+
+    def positive_list(field: str, values: list[float], need: int = 1) -> None:
+        if len(values) < need:
+            fail(field, f"needs at least {need} value(s) for a {s.kind} study")
+        for v in values:
+            if not (math.isfinite(v) and v > 0):
+                fail(field, f"every value must be positive, got {v:g}")
+
+    if s.kind == "pareto":
+        if "msmic_tanh" in s.controllers:
+            positive_list("switching_gain", s.switching_gain)
+            positive_list("epsilon", s.epsilon)
+        if "smic_sgn" in s.controllers:
+            positive_list("smic_switching_gain", s.smic_switching_gain)
+        if "ifc" in s.controllers:
+            fail("controllers", "a pareto study compares the two sliding-mode laws")
+    elif s.kind == "monte_carlo":
+        if s.samples < 1:
+            fail("samples", f"must be positive, got {s.samples}")
+        if not 0 <= s.seed < 2**32:
+            fail("seed", f"must be in 0..{2**32 - 1}, got {s.seed}")
+        if not s.success.path_rms_max_m > 0 or not 0 < s.success.force_band < 1:
+            fail("success", "path_rms_max_m must be positive and force_band in (0, 1)")
+    else:
+        for field in ("K_eId", "M_m", "B_m", "map_K_eId", "map_M_m"):
+            values = getattr(s, field)
+            if any(not (math.isfinite(v) and v >= 0) for v in values):
+                fail(field, "every value must be >= 0")
+            if field in ("M_m", "map_M_m") and any(v <= 0 for v in values):
+                fail(field, "M_m must be positive (eq. 21 divides by it)")
+        if len(s.nominal) != 3 or s.nominal[1] <= 0:
+            fail("nominal", "must be [K_eId, M_m, B_m] with M_m > 0")
+        if not (s.K_eId or s.M_m or s.B_m or (s.map_K_eId and s.map_M_m)):
+            fail("K_eId", "give at least one axis (K_eId, M_m, B_m) or the map axes")
+
+
+# --------------------------------------------------------------------------- the runs
+
+
+def _merge(a: dict, b: dict) -> dict:
+    for key, value in b.items():
+        if isinstance(value, dict) and not hasattr(value, "tag") and isinstance(
+                a.get(key), dict):
+            _merge(a[key], value)
+        else:
+            a[key] = value
+    return a
+
+
+def override(*texts: str | dict) -> str:
+    """Deep-merge YAML mappings (texts or dicts; distributions' tags kept) into one text."""
+    root: dict = {}
+    for t in texts:
+        data = yaml_load_tagged(t) if isinstance(t, str) else copy.deepcopy(t)
+        _merge(root, data or {})
+    return yaml_dump_tagged(root)
+
+
+def squeeze_vector(base: list[float], value: float) -> list[float]:
+    """``base`` (a 12-vector of the impedance) with both arms' squeeze (y) entry = value."""
+    out = [float(x) for x in base]
+    for i in SQUEEZE_AXES:
+        out[i] = float(value)
+    return out
+
+
+@dc.dataclass
+class PlannedRun:
+    """One run of a study: its folder name, parameter columns and resolved scenario."""
+
+    name: str
+    params: dict
+    scenario_text: str
+    allow_unstable: bool = False
+    """A sensitivity run may fail the squeeze-loop stability check on purpose."""
+
+
+def plan(study: StudyConfig, samples: int | None = None, seed: int | None = None,
+         scenario_text: str = "{}") -> list[PlannedRun]:
+    """Every run of ``study``, each a validated, fully resolved scenario.
+
+    ``samples``/``seed`` override a Monte Carlo study's; ``scenario_text`` is applied after
+    the study's own overrides (e.g. ``{duration: 1.0}``).
+    """
+    from dualarm_drake.scenario.stochastic import draw_scenarios
+
+    def scenario(label: str, *texts: str | dict):
+        text = override(study.scenario_text, *texts, scenario_text)
+        try:
+            # A sensitivity study crosses the squeeze loop's stability boundary on purpose.
+            return load_scenario(study.scenario_file, study.scenario_name, text,
+                                 allow_unstable=study.kind == "sensitivity")
+        except ScenarioError as err:
+            raise ScenarioError(f"study run {label}: {err}") from err
+
+    runs: list[PlannedRun] = []
+    if study.kind == "pareto":
+        for law in study.controllers:
+            if law == "smic_sgn":
+                grid = [(k, None) for k in study.smic_switching_gain]
+            else:
+                grid = [(k, e) for k in study.switching_gain for e in study.epsilon]
+            for i, (k, eps) in enumerate(grid):
+                sm: dict = {"switching_gain": [float(k)] * 14}
+                if eps is not None:
+                    sm["epsilon"] = float(eps)
+                name = f"{law}_{i:03d}"
+                s = scenario(name, {"controller": law, "sliding_mode": sm})
+                runs.append(PlannedRun(name, {"controller": law, "k": k, "epsilon": eps},
+                                       dump_scenario(s)))
+    elif study.kind == "monte_carlo":
+        n = study.samples if samples is None else samples
+        s0 = study.seed if seed is None else seed
+        for law in study.controllers:
+            base = scenario(law, {"controller": law})
+            for i, (seed_i, resolved, drawn) in enumerate(draw_scenarios(base, n, s0)):
+                params = {"controller": law, "random_seed": seed_i}
+                params.update({f"drawn.{k}": _compact(v) for k, v in drawn.items()})
+                runs.append(PlannedRun(f"{law}_{i:04d}", params, dump_scenario(resolved)))
+    else:
+        base = scenario("base")
+        imp = base.impedance
+        K0, M0, B0 = study.nominal
+
+        def point(group: str, i: int, K: float, M: float, B: float) -> None:
+            imp_over = {"K_eId": squeeze_vector(imp.K_eId, K),
+                        "M_m": squeeze_vector(imp.M_m, M), "B_m": squeeze_vector(imp.B_m, B)}
+            name = f"{group}_{i:03d}"
+            s = scenario(name, {"impedance": imp_over})
+            runs.append(PlannedRun(name, {"group": group, "K_eId": K, "M_m": M, "B_m": B},
+                                   dump_scenario(s), allow_unstable=True))
+
+        for i, K in enumerate(study.K_eId):
+            point("K_eId", i, K, M0, B0)
+        for i, M in enumerate(study.M_m):
+            point("M_m", i, K0, M, B0)
+        for i, B in enumerate(study.B_m):
+            point("B_m", i, K0, M0, B)
+        grid = [(K, M) for K in study.map_K_eId for M in study.map_M_m]
+        for i, (K, M) in enumerate(grid):
+            point("map", i, K, M, B0)
+    return runs
+
+
+def _compact(value):
+    """A drawn value for a table cell: a float, or a list as a short JSON string."""
+    if isinstance(value, list):
+        return json.dumps([round(v, 6) for v in value])
+    return value
+
+
+def run_planned(runs: list[PlannedRun], output: Path, *, workers: int | None,
+                scheduler: str | None, force: bool, progress: bool) -> list[dict]:
+    """Hand the runs to the runner; each row gets the run's full metrics.json."""
+    from dualarm_drake.app.runner import Job, run_many
+
+    jobs = [Job(r.name, r.scenario_text, r.params, allow_unstable=r.allow_unstable)
+            for r in runs]
+    rows = run_many(jobs, output, scheduler=scheduler, workers=workers, force=force,
+                    progress=progress)
+    out = []
+    by_name = {row.get("name"): row for row in rows}
+    for r in runs:
+        row = dict(by_name.get(r.name, {"name": r.name, "status": "missing"}))
+        row.update(r.params)
+        path = output / r.name / "metrics.json"
+        row["metrics"] = json.loads(path.read_text()) if path.exists() else {}
+        out.append(row)
+    return out
+
+
+# --------------------------------------------------------------------------- analysis
+
+
+def _num(x) -> float:
+    """A metric as a float (None, missing -> nan)."""
+    try:
+        return float(x) if x is not None else math.nan
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def completed(row: dict) -> bool:
+    """The run simulated its whole duration (no guard, no solver error, not failed)."""
+    return bool(row["metrics"].get("complete")) and row.get("status", "complete") != "failed"
+
+
+def force_settling(m: dict) -> float:
+    """The squeeze's settling time [s]: the true force's when the sensor is noisy; inf when
+    it never settles or the run did not complete."""
+    key = "true_fI_settling_time_s" if "true_fI_settling_time_s" in m else "fI_settling_time_s"
+    value = m.get(key)
+    return math.inf if value is None or not m.get("complete") else float(value)
+
+
+def success_flags(row: dict, crit: SuccessConfig) -> dict[str, bool]:
+    """Each success criterion of a Monte Carlo run, and their conjunction."""
+    m = row["metrics"]
+    flags = {
+        "completes": completed(row),
+        "path_ok": _num(m.get("pos_err_rms_after_m")) <= crit.path_rms_max_m,
+        "squeeze_ok": force_settling(m) <= crit.force_after_s,
+        "no_saturation": _num(m.get("sat_time_total_s")) <= crit.max_saturation_s,
+    }
+    flags["success"] = all(flags.values())
+    return flags
+
+
+def pareto_front(points: np.ndarray) -> np.ndarray:
+    """Indices of the non-dominated points (minimising both columns), sorted by column 0."""
+    finite = np.flatnonzero(np.all(np.isfinite(points), axis=1))
+    front = [i for i in finite
+             if not any(np.all(points[j] <= points[i]) and np.any(points[j] < points[i])
+                        for j in finite)]
+    return np.asarray(sorted(front, key=lambda i: points[i, 0]), dtype=int)
+
+
+def task_space_mass(scenario_text: str) -> dict[str, float]:
+    """Arm A's task-space mass along the squeeze (world y) at q_start, from the controller's
+    model (which carries half the cube): Lambda_yy of Lambda = (J M^-1 J^T)^-1 (the force
+    needed per unit acceleration with the other five directions held), and 1 / (J M^-1
+    J^T)_yy (the other directions free)."""
+    from dualarm_drake.model.dynamics import DualArmModel
+
+    s = load_scenario(None, None, scenario_text, allow_unstable=True)  # any M_m: only M_X
+    model = DualArmModel(s.station, s.model_error)
+    q0 = np.concatenate([s.station.q_start_a, s.station.q_start_b])
+    ev = model.evaluate(q0, np.zeros(14))
+    J, M = ev.blocks[0], ev.M[:7, :7]
+    inv_lambda = J @ np.linalg.solve(M, J.T)
+    return {"held": float(np.linalg.inv(inv_lambda)[1, 1]), "free": float(1 / inv_lambda[1, 1])}
+
+
+def _table(rows: list[dict], columns: list[str]) -> str:
+    """A Markdown table."""
+    out = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    out += ["| " + " | ".join(str(r.get(c, "")) for c in columns) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def _g(x, digits: int = 3) -> str:
+    x = _num(x)
+    if math.isnan(x):
+        return "–"
+    if math.isinf(x):
+        return "never"
+    return f"{x:.{digits}g}"
+
+
+def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path) -> dict:
+    """Pareto fronts per law, the figure and the headline table."""
+    from dualarm_drake.report import plotting
+
+    fig, axs = plotting.subplots(1, 2, figsize=(11, 4.2))
+    headline = []
+    for law in study.controllers:
+        mine = [r for r in rows if r["controller"] == law]
+        err = np.array([_num(r["metrics"].get("pos_err_rms_m")) * 1e3 for r in mine])
+        ok = np.array([completed(r) for r in mine])
+        for ax, key, label in ((axs[0], "dtau_max_Nm_max", "largest torque step [N m]"),
+                               (axs[1], "tau_hf_frac_max", "torque power above 10 Hz")):
+            y = np.array([_num(r["metrics"].get(key)) for r in mine])
+            pts = np.column_stack([np.where(ok, err, np.nan), y])
+            front = pareto_front(pts)
+            line = ax.plot(err[ok], y[ok], "o", alpha=0.45, label=f"{LABELS[law]} runs")[0]
+            ax.plot(err[front], y[front], "-", color=line.get_color(), lw=2,
+                    label=f"{LABELS[law]} Pareto front")
+            if np.any(~ok):
+                ax.plot(err[~ok], y[~ok], "x", color=line.get_color(),
+                        label=f"{LABELS[law]} stopped early")
+            ax.set_xlabel("object path error RMS [mm]")
+            ax.set_ylabel(label)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.xaxis.set_minor_formatter(plotting.matplotlib.ticker.NullFormatter())
+            ax.grid(alpha=0.3, which="both")
+        for r in mine:
+            m = r["metrics"]
+            headline.append({
+                "law": LABELS[law], "k": _g(r["k"]),
+                "epsilon": "–" if r.get("epsilon") is None else _g(r["epsilon"]),
+                "path RMS [mm]": _g(_num(m.get("pos_err_rms_m")) * 1e3),
+                "largest step [N m]": _g(m.get("dtau_max_Nm_max")),
+                "power > 10 Hz": _g(m.get("tau_hf_frac_max")),
+                "run": "complete" if completed(r) else f"stopped: {m.get('stopped_by', '?')}",
+            })
+    axs[0].legend(fontsize=7)
+    fig.suptitle("Chattering vs tracking at matched switching amplitude "
+                 f"({_g(_num(rows[0]['metrics'].get('duration_s')))} s of the circle)")
+    fig.tight_layout()
+    plotting.save(fig, folder / "pareto.png")
+    # Headline: per law the best tracking and the least chattering among complete runs.
+    best = []
+    for law in study.controllers:
+        mine = [r for r in rows if r["controller"] == law and completed(r)]
+        if not mine:
+            best.append({"law": LABELS[law], "complete runs": 0})
+            continue
+        err = [_num(r["metrics"].get("pos_err_rms_m")) for r in mine]
+        step = [_num(r["metrics"].get("dtau_max_Nm_max")) for r in mine]
+        hf = [_num(r["metrics"].get("tau_hf_frac_max")) for r in mine]
+        best.append({
+            "law": LABELS[law], "complete runs": f"{len(mine)} / "
+            f"{sum(r['controller'] == law for r in rows)}",
+            "path RMS [mm] min / median": f"{_g(min(err) * 1e3)} / "
+            f"{_g(np.median(err) * 1e3)}",
+            "largest step [N m] min / median": f"{_g(min(step))} / {_g(np.median(step))}",
+            "power > 10 Hz min / median": f"{_g(min(hf))} / {_g(np.median(hf))}",
+        })
+    return {"headline": best, "points": headline, "figures": ["pareto.png"]}
+
+
+CDF_METRICS = (
+    ("pos_err_rms_after_m", 1e3, "object path error RMS after 0.5 s [mm]"),
+    ("force_settling", 1.0, "squeeze settling time (true force) [s]"),
+    ("dtau_max_Nm_max", 1.0, "largest torque step [N m]"),
+    ("tau_hf_frac_max", 1.0, "torque power above 10 Hz"),
+)
+
+
+def analyze_monte_carlo(study: StudyConfig, rows: list[dict], folder: Path) -> dict:
+    """Success rates per controller, empirical CDFs of the metrics."""
+    from dualarm_drake.report import plotting
+
+    crit = study.success
+    headline = []
+    for r in rows:
+        r.update(success_flags(r, crit))
+    fig, axs = plotting.subplots(2, 2, figsize=(11, 7))
+    for law in study.controllers:
+        mine = [r for r in rows if r["controller"] == law]
+        n = len(mine)
+
+        def share(key: str, mine=mine, n=n) -> str:
+            return f"{sum(r[key] for r in mine) / n:.1%}"
+
+        err = np.array([_num(r["metrics"].get("pos_err_rms_after_m")) for r in mine])
+        headline.append({
+            "controller": LABELS[law], "runs": n, "success": share("success"),
+            "completes": share("completes"), "path RMS ≤ "
+            f"{crit.path_rms_max_m * 1e3:g} mm": share("path_ok"),
+            f"squeeze in ±{crit.force_band:.0%} after {crit.force_after_s:g} s":
+                share("squeeze_ok"),
+            "no saturation": share("no_saturation"),
+            "path RMS [mm] median / p95": f"{_g(np.nanmedian(err) * 1e3)} / "
+            f"{_g(np.nanpercentile(err, 95) * 1e3)}" if np.isfinite(err).any() else "–",
+        })
+        for ax, (key, scale, label) in zip(axs.ravel(), CDF_METRICS, strict=True):
+            if key == "force_settling":
+                x = np.array([force_settling(r["metrics"]) for r in mine])
+            else:
+                x = np.array([_num(r["metrics"].get(key)) for r in mine]) * scale
+            x = np.sort(np.where(np.isnan(x), np.inf, x))
+            y = np.arange(1, n + 1) / n
+            finite = np.isfinite(x)
+            ax.step(x[finite], y[finite], where="post",
+                    label=f"{LABELS[law]} ({np.count_nonzero(~finite)} never/none)")
+            ax.set_xlabel(label)
+            ax.set_ylabel("share of runs ≤ x")
+            ax.set_ylim(0, 1.02)
+            ax.grid(alpha=0.3)
+    for ax, (key, _, _) in zip(axs.ravel(), CDF_METRICS, strict=True):
+        if key in ("dtau_max_Nm_max", "pos_err_rms_after_m"):
+            ax.set_xscale("log")
+        ax.legend(fontsize=7)
+    axs[0, 0].axvline(crit.path_rms_max_m * 1e3, color="k", ls=":", lw=1)
+    axs[0, 1].axvline(crit.force_after_s, color="k", ls=":", lw=1)
+    fig.suptitle(f"Monte Carlo robustness: {len(rows) // len(study.controllers)} draws per "
+                 "controller (empirical CDFs)")
+    fig.tight_layout()
+    plotting.save(fig, folder / "robustness_cdf.png")
+    return {"headline": headline, "figures": ["robustness_cdf.png"]}
+
+
+STABLE_FORCE_ERROR = 0.5
+"""A sensitivity run is stable when it completes (no guard: an unstable squeeze loop trips
+the 200 N internal-force guard within tens of ms) and ends with its squeeze within this
+fraction of the target (a slow loop that has not settled yet is still stable)."""
+
+
+def _stable(row: dict) -> bool:
+    m = row["metrics"]
+    final, target = _num(m.get("fI_final_N")), _num(m.get("fI_target_N"))
+    return completed(row) and abs(final - target) <= STABLE_FORCE_ERROR * abs(target)
+
+
+def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
+                        mass: dict[str, float]) -> dict:
+    """One-at-a-time curves, the K_eId x M_m map and the boundary vs M_m = K_eId m."""
+    from dualarm_drake.report import plotting
+
+    m = mass["held"]
+    groups = [g for g in ("K_eId", "M_m", "B_m") if any(r["group"] == g for r in rows)]
+    figures = []
+    headline = []
+    if groups:
+        fig, axs = plotting.subplots(2, len(groups), figsize=(4.2 * len(groups), 6.4),
+                                     squeeze=False)
+        for j, g in enumerate(groups):
+            mine = sorted([r for r in rows if r["group"] == g], key=lambda r: r[g])
+            x = np.array([r[g] for r in mine])
+            settle = np.array([force_settling(r["metrics"]) for r in mine])
+            err = np.array([_num(r["metrics"].get("pos_err_rms_m")) * 1e3 if completed(r)
+                            else np.nan for r in mine])
+            stable = np.array([_stable(r) for r in mine])
+            axs[0, j].plot(x[stable], settle[stable], "o-")
+            axs[0, j].plot(x[~stable], np.zeros(np.count_nonzero(~stable)), "rx",
+                           label="unstable / stopped")
+            axs[1, j].plot(x[stable], err[stable], "o-")
+            for ax in axs[:, j]:
+                ax.set_xlabel(f"{g} (squeeze axis)")
+                ax.grid(alpha=0.3)
+                if g == "M_m":
+                    ax.axvline(study.nominal[0] * m, color="k", ls=":", lw=1,
+                               label="K_eId m")
+                if g == "K_eId":
+                    ax.axvline(study.nominal[1] / m, color="k", ls=":", lw=1,
+                               label="M_m / m")
+            axs[0, j].set_ylabel("squeeze settling time [s]")
+            axs[1, j].set_ylabel("object path error RMS [mm]")
+            axs[0, j].legend(fontsize=7)
+            for r, s_, e_, st in zip(mine, settle, err, stable, strict=True):
+                headline.append({"varied": g, "K_eId": _g(r["K_eId"]), "M_m": _g(r["M_m"]),
+                                 "B_m": _g(r["B_m"]), "stable": "yes" if st else "no",
+                                 "settling [s]": _g(s_), "path RMS [mm]": _g(e_)})
+        fig.suptitle("Squeeze-axis impedance, one at a time (others at "
+                     f"K_eId = {_g(study.nominal[0])}, M_m = {_g(study.nominal[1])}, "
+                     f"B_m = {_g(study.nominal[2])})")
+        fig.tight_layout()
+        plotting.save(fig, folder / "sensitivity_oat.png")
+        figures.append("sensitivity_oat.png")
+    boundary = []
+    maprows = [r for r in rows if r["group"] == "map"]
+    if maprows:
+        Ks = sorted({r["K_eId"] for r in maprows})
+        Ms = sorted({r["M_m"] for r in maprows})
+        Z = np.full((len(Ms), len(Ks)), np.nan)
+        for r in maprows:
+            s_ = force_settling(r["metrics"])
+            Z[Ms.index(r["M_m"]), Ks.index(r["K_eId"])] = s_ if _stable(r) else np.nan
+        fig, ax = plotting.subplots(figsize=(6.5, 5))
+        im = ax.pcolormesh(np.arange(len(Ks) + 1), np.arange(len(Ms) + 1),
+                           np.ma.masked_invalid(Z), cmap="viridis", shading="flat")
+        for a in range(len(Ms)):
+            for b in range(len(Ks)):
+                if np.isnan(Z[a, b]):
+                    ax.text(b + 0.5, a + 0.5, "×", ha="center", va="center", color="red")
+        fig.colorbar(im, ax=ax, label="squeeze settling time [s] (× unstable)")
+        # The predicted boundary M_m = K_eId m, drawn in the grid's index coordinates.
+        kk = np.linspace(Ks[0], Ks[-1], 200)
+        ax.plot(np.interp(kk, Ks, np.arange(len(Ks)) + 0.5),
+                np.interp(kk * m, Ms, np.arange(len(Ms)) + 0.5, left=np.nan, right=np.nan),
+                "w--", label=f"M_m = K_eId × {m:.2f} kg")
+        ax.set_xticks(np.arange(len(Ks)) + 0.5, [_g(k) for k in Ks])
+        ax.set_yticks(np.arange(len(Ms)) + 0.5, [_g(x) for x in Ms])
+        ax.set_xlabel("K_eId (squeeze axis)")
+        ax.set_ylabel("M_m (squeeze axis) [kg]")
+        ax.legend(fontsize=7, loc="upper left")
+        ax.set_title("Stability map of the squeeze loop")
+        fig.tight_layout()
+        plotting.save(fig, folder / "sensitivity_map.png")
+        figures.append("sensitivity_map.png")
+        for K in Ks:
+            col = {r["M_m"]: _stable(r) for r in maprows if r["K_eId"] == K}
+            unstable = [M for M, ok in col.items() if not ok]
+            stable = [M for M, ok in col.items() if ok]
+            lo = max(unstable) if unstable else None
+            hi = min([M for M in stable if lo is None or M > lo], default=None)
+            inconsistent = any(ok for M, ok in col.items() if lo is not None and M < lo)
+            boundary.append({
+                "K_eId": _g(K), "predicted M_m > K_eId m": _g(K * m),
+                "largest unstable M_m": _g(lo), "smallest stable M_m above it": _g(hi),
+                "agrees": ("yes" if (lo is None or lo <= K * m * 1.0001) and
+                           (hi is None or hi >= K * m * 0.9999) else "no")
+                + (" (stable below an unstable point)" if inconsistent else ""),
+            })
+    return {"headline": boundary or headline, "points": headline, "figures": figures,
+            "task_space_mass_kg": mass}
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def write_table(rows: list[dict], path: Path) -> None:
+    """table.csv: the parameter columns, status, and every scalar metric."""
+    flat = []
+    for r in rows:
+        row = {k: v for k, v in r.items() if k != "metrics"}
+        for k, v in r["metrics"].items():
+            if isinstance(v, int | float | str | bool) or v is None:
+                row.setdefault(f"m.{k}", v)
+        flat.append(row)
+    keys: list[str] = []
+    for row in flat:
+        keys += [k for k in row if k not in keys]
+    buf = _io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=keys)
+    writer.writeheader()
+    writer.writerows(flat)
+    files.write_text_atomic(path, buf.getvalue())
+
+
+def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
+              samples: int | None = None, seed: int | None = None,
+              scenario_text: str = "{}", workers: int | None = None,
+              scheduler: str | None = None, force: bool = False,
+              progress: bool = True) -> dict:
+    """Plan, run (resumable: finished runs in ``output/runs`` are kept), analyse, write.
+
+    Returns the study's summary (also ``output/study.json``)."""
+    study = load_study(name, studies_file)
+    if study.kind != "monte_carlo" and (samples is not None or seed is not None):
+        raise ScenarioError(f"--samples/--seed: only for monte_carlo studies ('{name}' is "
+                            f"{study.kind})")
+    start = time.perf_counter()
+    runs = plan(study, samples, seed, scenario_text)  # every run validated: nothing written
+    output = Path(output)
+    if progress:
+        sys.stderr.write(f"study {name}: {len(runs)} runs into {output}\n")
+    output.mkdir(parents=True, exist_ok=True)
+    rows = run_planned(runs, output / "runs", workers=workers, scheduler=scheduler,
+                       force=force, progress=progress)
+    if study.kind == "pareto":
+        result = analyze_pareto(study, rows, output)
+    elif study.kind == "monte_carlo":
+        result = analyze_monte_carlo(study, rows, output)
+    else:
+        result = analyze_sensitivity(study, rows, output, task_space_mass(runs[0].scenario_text))
+    write_table(rows, output / "table.csv")
+    summary = {
+        "study": name, "kind": study.kind, "description": study.description,
+        "runs": len(rows), "complete": sum(completed(r) for r in rows),
+        "failed": sum(r.get("status") in ("failed", "missing") for r in rows),
+        "wall_time_s": time.perf_counter() - start, "workers": workers,
+        "scheduler": scheduler, "duration_s": load_scenario(
+            None, None, runs[0].scenario_text, validate=False).duration, **result,
+    }
+    if study.kind == "monte_carlo":
+        summary["samples"] = samples or study.samples
+        summary["seed"] = study.seed if seed is None else seed
+    files.save_json(output / "study.json", summary)
+    files.write_text_atomic(output / "summary.md", summary_markdown(summary))
+    return summary
+
+
+def summary_markdown(summary: dict) -> str:
+    """The study's headline table as Markdown (also used by RESULTS.md)."""
+    head = summary["headline"]
+    cols = list(head[0]) if head else []
+    lines = [f"### {summary['study']} ({summary['kind']})", "",
+             summary.get("description", "").strip(), "",
+             f"{summary['runs']} runs of {summary['duration_s']:g} s, "
+             f"{summary['complete']} complete, {summary['wall_time_s']:.0f} s wall time.", ""]
+    if "task_space_mass_kg" in summary:
+        m = summary["task_space_mass_kg"]
+        lines += [f"Arm A's task-space mass along the squeeze at q_start: {m['held']:.2f} kg "
+                  f"(other directions held; {m['free']:.2f} kg with them free).", ""]
+    if cols:
+        lines.append(_table(head, cols))
+    lines += [""] + [f"![{f}]({f})" for f in summary.get("figures", [])]
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- docs / RESULTS
+
+DOC_STUDIES = ("pareto", "robustness", "sensitivity")
+"""The studies `make studies` runs and whose headline tables and figures go to docs/."""
+
+
+def copy_to_docs(output: Path, docs: Path) -> list[Path]:
+    """Copy a finished study's summary and figures to ``docs`` as ``study_<name>*``."""
+    summary = json.loads((Path(output) / "study.json").read_text())
+    name = summary["study"]
+    docs = Path(docs)
+    docs.mkdir(parents=True, exist_ok=True)
+    written = []
+    renamed = dict(summary, figures=[f"study_{name}_{f}" for f in summary["figures"]])
+    for src, dst in zip(summary["figures"], renamed["figures"], strict=True):
+        (docs / dst).write_bytes((Path(output) / src).read_bytes())
+        written.append(docs / dst)
+    files.save_json(docs / f"study_{name}.json", {k: v for k, v in renamed.items()
+                                                if k != "points"})
+    written.append(docs / f"study_{name}.json")
+    return written
+
+
+def beyond_the_paper_section(studies: Path, names: tuple[str, ...] = DOC_STUDIES,
+                             prefix: str = "study_") -> str:
+    """The "Beyond the paper" section of RESULTS.md from the studies' ``study_<name>.json``
+    in ``studies`` (docs/, as ``make studies`` leaves it); empty if none is there."""
+    parts = []
+    for name in names:
+        path = Path(studies) / f"{prefix}{name}.json"
+        if path.exists():
+            parts.append(summary_markdown(json.loads(path.read_text())))
+    if not parts:
+        return ""
+    head = ["## Beyond the paper", "",
+            "<!-- GENERATED by `make studies` (dualarm study NAME --docs docs); "
+            "do not edit. -->", "",
+            "Studies the paper does not make (diagrams/studies.yaml, `dualarm study NAME`): a "
+            "fair chattering/tracking comparison, Monte Carlo robustness, and the squeeze "
+            "loop's sensitivity and stability boundary.", ""]
+    return "\n".join(head) + "\n" + "\n".join(parts)

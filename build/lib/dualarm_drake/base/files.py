@@ -1,0 +1,448 @@
+"""Files: logs <-> npz, metrics json, resolved scenario yaml; atomic writes, no clobbering."""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import functools
+import json
+import os
+import platform
+import shutil
+import stat
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_drake import __version__
+
+MARKER_FILE = "versions.json"
+MARKER_KEY = "dualarm_drake_output"
+"""``versions.json`` of every folder ``output_folder`` writes has this key: ``{"kind": ...,
+"files": [every file and folder it wrote, relative, folders ending in "/"]}``. ``--force``
+replaces only a folder with this marker and nothing else in it."""
+WORK_SUFFIX = ".dualarm-tmp"
+MAX_MARKER_BYTES = 50_000_000
+
+
+class OutputExistsError(FileExistsError):
+    """The output exists and the caller did not ask to replace it, or it cannot be replaced
+    (``--force`` replaces only a result folder this tool wrote)."""
+
+
+class OutputBusyError(OutputExistsError):
+    """Another dualarm process is writing the same output right now."""
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of everything that decides a result (written beside every result)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    import matplotlib
+    import numba
+
+    try:  # pydrake has no __version__; the wheel's metadata has it
+        drake = version("drake")
+    except PackageNotFoundError:
+        drake = "unknown"
+    return {
+        "dualarm_drake": __version__,
+        "drake": drake,
+        "numpy": np.__version__,
+        "matplotlib": matplotlib.__version__,
+        "numba": numba.__version__,  # compiles the per-tick kernels
+        "python": platform.python_version(),
+    }
+
+
+def git_revision() -> str | None:
+    """The project's git commit (``+dirty`` with uncommitted changes), None outside git."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True,
+                             text=True, timeout=10)
+        if rev.returncode != 0:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return rev.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def provenance() -> dict[str, str]:
+    """versions.json: ``package_versions()`` plus pyyaml, the platform and the git commit.
+
+    With the resolved scenario.yaml beside it this is what a rerun needs: runs draw no random
+    numbers, so the same scenario on the same versions gives a bit-identical log.npz.
+    """
+    import yaml
+
+    out = package_versions()
+    out["pyyaml"] = yaml.__version__
+    out["platform"] = f"{platform.system()} {platform.machine()}"
+    rev = git_revision()
+    if rev is not None:
+        out["git"] = rev
+    return out
+
+
+def _kind_of(mode: int) -> str:
+    for test, name in ((stat.S_ISREG, "file"), (stat.S_ISCHR, "character device"),
+                       (stat.S_ISBLK, "block device"), (stat.S_ISFIFO, "FIFO (named pipe)"),
+                       (stat.S_ISSOCK, "socket"), (stat.S_ISLNK, "symbolic link")):
+        if test(mode):
+            return name
+    return "special file"
+
+
+def read_marker(folder: Path) -> dict | None:
+    """The ``MARKER_KEY`` entry of ``folder/versions.json``, or None if there is none."""
+    marker = folder / MARKER_FILE
+    try:
+        st = os.lstat(marker)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_MARKER_BYTES:
+            return None
+        data = json.loads(marker.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    entry = data.get(MARKER_KEY) if isinstance(data, dict) else None
+    if not isinstance(entry, dict) or not isinstance(entry.get("files"), list):
+        return None
+    return entry
+
+
+def record_in_marker(folder: Path, paths: list[Path]) -> None:
+    """Add files written into a finished result folder later (``dualarm render``'s
+    pictures) to its marker, so ``--force`` still recognises the folder as this tool's.
+    A folder without the marker is left alone."""
+    folder = Path(folder)
+    entry = read_marker(folder)
+    if entry is None:
+        return
+    data = json.loads((folder / MARKER_FILE).read_text(encoding="utf-8"))
+    names = {str(Path(p).resolve().relative_to(folder.resolve())) for p in paths}
+    entry["files"] = sorted(set(entry["files"]) | names)
+    data[MARKER_KEY] = entry
+    save_json(folder / MARKER_FILE, data)
+
+
+def _entries(folder: Path) -> list[str]:
+    """Every file and folder under ``folder``, relative, folders with a trailing ``/``;
+    symbolic links are entries, never followed."""
+    out = []
+    stack = [(folder, "")]
+    while stack:
+        here, prefix = stack.pop()
+        with os.scandir(here) as it:
+            for entry in it:
+                rel = prefix + entry.name
+                if entry.is_dir(follow_symlinks=False):
+                    out.append(rel + "/")
+                    stack.append((Path(entry.path), rel + "/"))
+                else:
+                    out.append(rel)
+    return sorted(out)
+
+
+def replace_refusal(path: str | Path) -> str | None:
+    """Why ``--force`` must not replace ``path`` (None: it is a result folder this tool wrote,
+    holding nothing else, and may be replaced).
+
+    Refused: anything that is not a folder (a file, a device, a FIFO, a symbolic link), the
+    working directory or a folder holding it, the home directory, a mount point, a non-empty
+    folder without the marker ``versions.json`` (``MARKER_KEY``), and a marked folder holding
+    any file or folder the marker does not list (a user's own file put into a result). An
+    empty folder may be replaced.
+    """
+    path = Path(path)
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if not stat.S_ISDIR(st.st_mode):
+        return f"it is a {_kind_of(st.st_mode)}, not a result folder"
+    real = path.resolve()
+    cwd = Path.cwd().resolve()
+    if real == cwd or real in cwd.parents:
+        return "it is the working directory" if real == cwd else "it holds the working directory"
+    try:
+        home = Path.home().resolve()
+    except (RuntimeError, KeyError):  # no HOME and no passwd entry
+        home = None
+    if real == home:
+        return "it is the home directory"
+    if os.path.ismount(real):
+        return "it is a mount point"
+    try:
+        empty = not any(os.scandir(path))
+    except OSError as err:
+        return f"it cannot be listed ({err.strerror})"
+    if empty:
+        return None  # nothing in it to lose (a folder made beforehand for the result)
+    marker = read_marker(path)
+    if marker is None:
+        return (f"it has no {MARKER_FILE} with the '{MARKER_KEY}' key that dualarm writes into "
+                "every result folder, so it is not one")
+    wrote = set(marker["files"])
+    foreign = [e for e in _entries(path) if e not in wrote]
+    if foreign:
+        more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
+        return f"it holds {foreign[0]}{more}, which dualarm did not write"
+    return None
+
+
+def _check_target(path: Path, shown: Path, force: bool) -> None:
+    if not os.path.lexists(path):
+        return
+    if not force:
+        raise OutputExistsError(f"{shown}: output exists (pass --force to replace a result "
+                                "folder dualarm wrote)")
+    why = replace_refusal(path)
+    if why is not None:
+        raise OutputExistsError(f"{shown}: --force will not replace it: {why}; choose another "
+                                "--output, or move it away yourself")
+
+
+def _check_parent(parent: Path, shown: Path) -> None:
+    """The nearest existing ancestor of ``parent`` must be a folder (``--output file/x``)."""
+    for p in (parent, *parent.parents):
+        if os.path.lexists(p):
+            if not p.is_dir():
+                raise NotADirectoryError(
+                    errno.ENOTDIR, f"cannot create {shown}: {p} is not a folder", str(shown))
+            return
+
+
+def _lock(fd: int) -> bool:
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+def _reserve(work: Path, shown: Path) -> int:
+    """Create (or take over from a killed run) the work folder ``work`` and lock it.
+
+    The lock is held until the result is in place, so a second writer of the same output is
+    refused at its start (``OutputBusyError``) instead of racing at the final rename.
+    """
+    busy = OutputBusyError(f"{shown}: another dualarm process is writing it now (its work "
+                           f"folder {work} is locked); wait for it or choose another --output")
+    try:
+        os.mkdir(work)
+        created = True
+    except FileExistsError:
+        created = False
+    except OSError as err:
+        raise OSError(err.errno, f"cannot write into {work.parent}: {err.strerror}",
+                      str(shown)) from err
+    try:
+        fd = os.open(work, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except OSError as err:
+        raise OutputExistsError(f"{work}: exists and is not a dualarm work folder; remove "
+                                "it") from err
+    if not _lock(fd):
+        os.close(fd)
+        raise busy
+    if not created:  # left by a run that was killed (SIGKILL): reuse it, if it is ours
+        if read_marker(work) is None and any(os.scandir(work)):
+            os.close(fd)
+            raise OutputExistsError(f"{work}: exists and was not written by dualarm; remove it")
+        for entry in _entries(work)[::-1]:
+            (os.rmdir if entry.endswith("/") else os.unlink)(work / entry)
+    return fd
+
+
+def _write_marker(folder: Path, kind: str, files: list[str], versions: dict) -> None:
+    data = dict(versions)
+    data[MARKER_KEY] = {"kind": kind, "files": files}
+    save_json(folder / MARKER_FILE, data)
+
+
+def _seal(folder: Path, kind: str, versions: dict) -> None:
+    """Rewrite the marker with the list of everything in ``folder`` (itself included)."""
+    files = _entries(folder)
+    if MARKER_FILE not in files:
+        files = sorted([*files, MARKER_FILE])
+    _write_marker(folder, kind, files, versions)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two folders (Linux renameat2 RENAME_EXCHANGE); False if unsupported."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    rc = renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange)
+    if rc != 0:
+        err = ctypes.get_errno()
+        if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+            return False
+        raise OSError(err, os.strerror(err), str(b))
+    return True
+
+
+def _free_partial(path: Path) -> Path:
+    """``<name>.partial``, replacing an older one only if dualarm wrote it."""
+    partial = path.with_name(path.name + ".partial")
+    k = 2
+    while os.path.lexists(partial) and replace_refusal(partial) is not None:
+        partial = path.with_name(f"{path.name}.partial.{k}")
+        k += 1
+    if os.path.lexists(partial):
+        shutil.rmtree(partial)
+    return partial
+
+
+@contextmanager
+def output_folder(path: str | Path, force: bool = False, kind: str = "run") -> Iterator[Path]:
+    """Yield a work folder that becomes ``path`` when the block succeeds.
+
+    Before the block runs (so before any simulation): an existing ``path`` raises
+    ``OutputExistsError`` unless ``force``, and with ``force`` unless it is a result folder
+    this tool wrote and holds nothing else (``replace_refusal``). The work folder is
+    ``.<name>.dualarm-tmp`` beside ``path``, locked for the whole block: a second writer of
+    the same output is refused at its start (``OutputBusyError``), so concurrent runs never
+    race at the final step. At the end the work folder is sealed (``versions.json`` lists
+    every entry: the marker ``--force`` looks for) and renamed to ``path``; a replaced result
+    is swapped out atomically where the file system allows, then deleted.
+
+    If the block raises, the work folder is kept, sealed, as ``<name>.partial`` (an older
+    ``.partial`` dualarm wrote is replaced) and a note naming it is added to the exception.
+    """
+    shown = Path(path)
+    path = Path(os.path.abspath(shown))
+    if path == path.parent:
+        raise OutputExistsError(f"{shown}: cannot be an output folder (the file system root)")
+    _check_target(path, shown, force)
+    _check_parent(path.parent, shown)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OSError(err.errno, f"cannot create the folder {err.filename or path.parent}: "
+                      f"{err.strerror}", str(shown)) from err
+    work = path.with_name(f".{path.name}{WORK_SUFFIX}")
+    fd = _reserve(work, shown)
+    try:
+        try:
+            _check_target(path, shown, force)  # again: a writer may have finished meanwhile
+            versions = provenance()
+            _write_marker(work, kind, [], versions)
+        except BaseException:
+            shutil.rmtree(work, ignore_errors=True)
+            raise
+        try:
+            yield work
+            _seal(work, kind, versions)
+        except BaseException as err:
+            try:
+                _seal(work, kind, versions)
+            except OSError:
+                pass  # a full disk: the marker lists nothing, the folder is still kept
+            try:
+                partial = _free_partial(path)
+                os.rename(work, partial)
+            except OSError:
+                partial = work
+            if isinstance(err, OSError) and str(err.filename or "").startswith(f"{work}/"):
+                err.filename = str(partial) + str(err.filename)[len(str(work)):]
+            err.add_note(f"what was written is kept in {partial}")
+            raise
+        _finish(work, path, shown, force)
+    finally:
+        os.close(fd)
+
+
+def _finish(work: Path, path: Path, shown: Path, force: bool) -> None:
+    """Put the sealed ``work`` folder at ``path`` (held: the lock on ``work``)."""
+    if not os.path.lexists(path):
+        os.rename(work, path)
+        return
+    why = "output exists" if not force else replace_refusal(path)
+    if why is not None:  # created meanwhile by something other than dualarm
+        partial = _free_partial(path)
+        os.rename(work, partial)
+        raise OutputExistsError(f"{shown}: appeared while this run worked and is not "
+                                f"replaced ({why}); this result is in {partial}")
+    old_fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    try:
+        # Lock the old result too: after the swap it sits at the work name, and no other
+        # writer may take that over while it is being deleted.
+        _lock(old_fd)
+        if _exchange(work, path):
+            shutil.rmtree(work)
+            return
+        old = path.with_name(f".{path.name}.dualarm-old")
+        if os.path.lexists(old):
+            shutil.rmtree(old)
+        os.rename(path, old)
+        os.rename(work, path)
+        shutil.rmtree(old)
+    finally:
+        os.close(old_fd)
+
+
+@functools.cache
+def _create_mode() -> int:
+    """0o666 less the umask: what ``open()`` would give (mkstemp makes 0o600 files)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to a temporary file in the same folder, then rename it into
+    place; the temporary file is removed if writing fails (a full disk)."""
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path: str | Path, data: bytes | None = None, writer=None) -> None:
+    """Write ``data`` (or call ``writer(file)``) into a temporary file, then rename it."""
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as err:  # name the file the user asked for, not the temporary one
+        raise OSError(err.errno, err.strerror, str(path)) from err
+    try:
+        with os.fdopen(fd, "wb") as f:
+            if writer is not None:
+                writer(f)
+            else:
+                f.write(data)
+        os.chmod(tmp, _create_mode())
+        os.replace(tmp, path)
+    except BaseException as err:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        if isinstance(err, OSError) and err.strerror and err.filename in (None, tmp):
+            raise OSError(err.errno, err.strerror, str(path)) from err
+        raise
+
+
+def save_logs(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """Save log arrays as an uncompressed npz (atomic)."""
+    write_bytes_atomic(path, writer=lambda f: np.savez(f, **arrays))
+
+
+def load_logs(path: str | Path) -> dict[str, np.ndarray]:
+    """Load the arrays of a ``log.npz``."""
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
+
+
+def save_json(path: str | Path, data: dict) -> None:
+    """Write ``data`` as indented JSON (atomic)."""
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")

@@ -1,0 +1,88 @@
+"""SIGINT / SIGTERM as a stop request: the run ends at the current step with its partial result.
+
+``StopOnSignal`` installs handlers for the duration of a ``with`` block. In ``flag`` mode (a
+single run, a sweep worker) the first signal only records itself; the simulator's monitor
+polls the instance (it is the ``should_stop`` callable of ``simulate`` / ``run_to_folder``)
+and the run ends at the next plant step, its partial log, metrics and figures are written,
+marked ``complete: false`` with ``stop_reason: "interrupted: SIGINT at t = ... s"``. A second
+signal raises ``Interrupted`` at once (the user insists: the output folder is then kept as
+``<output>.partial``). In ``raise`` mode the first signal raises ``Interrupted``, like Python's
+KeyboardInterrupt but for SIGTERM too.
+
+Sweep workers use the same class: each worker wraps its ``run_to_folder`` in
+``StopOnSignal()`` and passes it as ``should_stop``.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from types import FrameType
+
+from dualarm_drake.base.exitcodes import for_signal, signal_name
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class Interrupted(BaseException):  # noqa: N818 (like KeyboardInterrupt: not an error)
+    """A signal that must stop the command now. A BaseException, so ``except Exception``
+    blocks in run code do not swallow it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"interrupted by {signal_name(signum)}")
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        """130 for SIGINT, 143 for SIGTERM."""
+        return for_signal(self.signum)
+
+
+class StopOnSignal:
+    """Context manager turning SIGINT/SIGTERM into a stop request (see the module doc).
+
+    Calling the instance returns None until a signal arrived, then its name (``"SIGINT"``),
+    which is what ``simulate``'s ``should_stop`` expects. Outside the main thread (where
+    Python cannot install handlers) it installs nothing and never asks to stop.
+    """
+
+    def __init__(self, mode: str = "flag", signals: tuple[int, ...] = SIGNALS,
+                 notice: bool | None = None) -> None:
+        if mode not in ("flag", "raise"):
+            raise ValueError(f"mode must be 'flag' or 'raise', got {mode!r}")
+        self.mode = mode
+        self.signals = signals
+        self.signum: int | None = None
+        # The "stopping..." line is for a person at a terminal; logs get the final line only.
+        self._notice = sys.stderr.isatty() if notice is None else notice
+        self._previous: dict[int, object] = {}
+
+    def __call__(self) -> str | None:
+        return None if self.signum is None else signal_name(self.signum)
+
+    @property
+    def exit_code(self) -> int | None:
+        """128 + the signal number once a signal arrived, else None."""
+        return None if self.signum is None else for_signal(self.signum)
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.mode == "raise" or self.signum is not None:
+            self.signum = self.signum or signum
+            raise Interrupted(signum)
+        self.signum = signum
+        if self._notice:
+            sys.stderr.write(f"\ndualarm: {signal_name(signum)}: stopping at the current step "
+                             "and writing the partial result (again to stop at once)\n")
+            sys.stderr.flush()
+
+    def __enter__(self) -> StopOnSignal:
+        if threading.current_thread() is threading.main_thread():
+            for s in self.signals:
+                self._previous[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, old in self._previous.items():
+            signal.signal(s, old)
+        self._previous.clear()

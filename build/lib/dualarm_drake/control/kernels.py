@@ -1,0 +1,662 @@
+"""Compiled per-tick kernels (numba) of the controller's blocks: sensing, impedance, laws,
+guards, the object trajectory.
+
+Every kernel takes whole arrays and writes into a caller-owned output array: the slicing,
+small allocations and copies that cost more than the arithmetic in numpy happen inside
+compiled code. The systems in ``dualarm_drake/control`` stay the paper's blocks with their
+ports; each calls one kernel per tick. The model's kernel and the flat model layout are
+``model.model_kernel``'s; the path's are ``model.path``'s.
+
+Compiled with ``cache=True``: the first process on a machine compiles (seconds, measured by
+``make bench`` as ``compile_s``), later ones load the machine code from ``__pycache__``.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from dualarm_drake.model.model_kernel import (
+    _AXIS,
+    _MASS,
+    MODEL_SIZE,
+    OFF_H,
+    OFF_J,
+    OFF_JDV,
+    OFF_M,
+    OFF_P,
+    OFF_Q,
+    OFF_R,
+    OFF_V,
+    PARAM_WIDTH,
+    _cross,
+    _rot_axis,
+    model_eval,
+)
+from dualarm_drake.model.path import circle_motion, quintic
+
+# --- sensing (eq. 13-16) ----------------------------------------------------------------------
+SENSING_SIZE = 27  # [F_A (6), F_B (6), F_eI (12), p_obj_est (3)]
+
+
+@nb.njit(cache=True)
+def sensing_eval(reaction: np.ndarray, model: np.ndarray, params: np.ndarray,
+                 out: np.ndarray) -> None:
+    """Wrist reactions -> [F_e (12, eq. 13-14), F_eI (12, eq. 16 with W = I), p_o (3)].
+
+    ``reaction`` (12): each sensor joint's reaction [n; f] on the tool, in the tool frame
+    (Drake's reaction-force port), arm A then B; an additive sensor-frame term (noise, a bias)
+    is simply added to it before the call. ``params``: the COM in each tool frame (6), the
+    tool mass, gravity (3). The tool's weight is removed; the COM is estimated from the tool
+    poses and the rigid grasp (eq. 17), the wrenches referred to it (F_oA, F_oB).
+    """
+    po0 = po1 = po2 = 0.0
+    for k in range(2):
+        rr = OFF_R + 9 * k
+        pk = OFF_P + 3 * k
+        for a in range(3):
+            s = model[pk + a]
+            for b in range(3):
+                s += model[rr + 3 * a + b] * params[3 * k + b]
+            if a == 0:
+                po0 += 0.5 * s
+            elif a == 1:
+                po1 += 0.5 * s
+            else:
+                po2 += 0.5 * s
+    mt = params[6]
+    for k in range(2):
+        rr = OFF_R + 9 * k
+        pk = OFF_P + 3 * k
+        n = np.empty(3)
+        f = np.empty(3)
+        for a in range(3):
+            sn = 0.0
+            sf = 0.0
+            for b in range(3):
+                sn += model[rr + 3 * a + b] * reaction[6 * k + b]
+                sf += model[rr + 3 * a + b] * reaction[6 * k + 3 + b]
+            n[a] = sn
+            f[a] = sf + mt * params[7 + a]
+        t0, t1, t2 = _cross(model[pk] - po0, model[pk + 1] - po1, model[pk + 2] - po2,
+                            f[0], f[1], f[2])
+        o = 6 * k
+        out[o], out[o + 1], out[o + 2] = f[0], f[1], f[2]
+        out[o + 3], out[o + 4], out[o + 5] = n[0] + t0, n[1] + t1, n[2] + t2
+    for i in range(6):
+        half = 0.5 * (out[i] - out[6 + i])  # (I - G_o^+ G_o) F_e with G_o^+ = [I6; I6] / 2
+        out[12 + i] = half
+        out[18 + i] = -half
+    out[24], out[25], out[26] = po0, po1, po2
+
+
+# --- small dense helpers ----------------------------------------------------------------------
+@nb.njit(cache=True)
+def _cholesky_solve(A: np.ndarray, B: np.ndarray) -> None:
+    """A X = B for symmetric positive definite A (n x n, overwritten by its factor), B in
+    place (n x m)."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        if s <= 0.0:
+            raise ValueError("matrix is not positive definite")
+        d = np.sqrt(s)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    for col in range(B.shape[1]):
+        for i in range(n):
+            s = B[i, col]
+            for k in range(i):
+                s -= A[i, k] * B[k, col]
+            B[i, col] = s / A[i, i]
+        for i in range(n - 1, -1, -1):
+            s = B[i, col]
+            for k in range(i + 1, n):
+                s -= A[k, i] * B[k, col]
+            B[i, col] = s / A[i, i]
+
+
+@nb.njit(cache=True)
+def _is_positive_definite(A: np.ndarray, shift: float, work: np.ndarray) -> bool:
+    """Whether A - shift I is positive definite (a Cholesky attempt in ``work``)."""
+    n = A.shape[0]
+    for i in range(n):
+        for j in range(n):
+            work[i, j] = A[i, j]
+        work[i, i] -= shift
+    for j in range(n):
+        s = work[j, j]
+        for k in range(j):
+            s -= work[j, k] * work[j, k]
+        if s <= 0.0:
+            return False
+        d = np.sqrt(s)
+        work[j, j] = d
+        for i in range(j + 1, n):
+            s = work[i, j]
+            for k in range(j):
+                s -= work[i, k] * work[j, k]
+            work[i, j] = s / d
+    return True
+
+
+@nb.njit(cache=True)
+def min_eigenvalue(A: np.ndarray) -> float:
+    """Smallest eigenvalue of the symmetric A (cyclic Jacobi rotations, to rounding).
+
+    Written out rather than numba's np.linalg.eigvalsh, which needs LAPACK through scipy and
+    multiplies the compile time; it runs only where the damping is active.
+    """
+    n = A.shape[0]
+    a = A.copy()
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale += a[i, j] * a[i, j]
+    for _ in range(30):
+        off = 0.0
+        for p in range(n):
+            for q in range(p + 1, n):
+                off += a[p, q] * a[p, q]
+        if off <= 1e-32 * scale:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(n):
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p] = c * akp - s * akq
+                    a[k, q] = s * akp + c * akq
+                for k in range(n):
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k] = c * apk - s * aqk
+                    a[q, k] = s * apk + c * aqk
+    out = a[0, 0]
+    for i in range(1, n):
+        out = min(out, a[i, i])
+    return out
+
+
+@nb.njit(cache=True)
+def damped_pinv_arm(Jb: np.ndarray, sigma0: float, lambda_max: float) -> np.ndarray:
+    """One arm's damped least-squares pseudo-inverse J^T (J J^T + lambda^2 I)^-1 (eq. 7),
+    lambda^2 = lambda_max^2 (1 - (s_min / sigma0)^2) below s_min = sigma0, else 0.
+
+    s_min >= sigma0 exactly when J J^T - sigma0^2 I is positive definite, which a Cholesky
+    attempt decides; only below it is the smallest eigenvalue computed.
+    """
+    A = np.empty((6, 6))
+    for i in range(6):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(7):
+                s += Jb[i, k] * Jb[j, k]
+            A[i, j] = s
+            A[j, i] = s
+    work = np.empty((6, 6))
+    if not _is_positive_definite(A, sigma0 * sigma0, work):
+        s_min_sq = max(min_eigenvalue(A), 0.0)
+        if s_min_sq < sigma0 * sigma0:
+            lam_sq = lambda_max * lambda_max * (1.0 - s_min_sq / (sigma0 * sigma0))
+            for i in range(6):
+                A[i, i] += lam_sq
+    X = Jb.copy()
+    _cholesky_solve(A, X)
+    return X.T.copy()
+
+
+@nb.njit(cache=True)
+def _rotation_log(R: np.ndarray, out: np.ndarray) -> None:
+    """Rotation vector of R into out (3): kinematics.rotation_log, compiled."""
+    cos = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    cos = min(max(cos, -1.0), 1.0)
+    w0 = 0.5 * (R[2, 1] - R[1, 2])
+    w1 = 0.5 * (R[0, 2] - R[2, 0])
+    w2 = 0.5 * (R[1, 0] - R[0, 1])
+    sin = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    angle = np.arctan2(sin, cos)
+    if angle < 1e-6:
+        out[0], out[1], out[2] = w0, w1, w2
+        return
+    if cos < 0.0 and sin < 1e-3:
+        # Near pi the skew part vanishes: the axis from the symmetric part, sign from w.
+        best, kk = -1.0, 0
+        for i in range(3):
+            bii = R[i, i] - cos
+            if bii > best:
+                best, kk = bii, i
+        a = np.empty(3)
+        for i in range(3):
+            a[i] = 0.5 * (R[i, kk] + R[kk, i]) - (cos if i == kk else 0.0)
+        norm = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+        sgn = 1.0 if a[0] * w0 + a[1] * w1 + a[2] * w2 >= 0.0 else -1.0
+        for i in range(3):
+            out[i] = sgn * angle * a[i] / norm
+        return
+    scale = angle / sin
+    out[0], out[1], out[2] = scale * w0, scale * w1, scale * w2
+
+
+@nb.njit(cache=True)
+def _rotation_exp(w: np.ndarray, out: np.ndarray) -> None:
+    """Rodrigues exp([w]x) into out (3x3): kinematics.rotation_exp, compiled."""
+    angle = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    if angle < 1e-12:
+        out[0, 0], out[0, 1], out[0, 2] = 1.0, -w[2], w[1]
+        out[1, 0], out[1, 1], out[1, 2] = w[2], 1.0, -w[0]
+        out[2, 0], out[2, 1], out[2, 2] = -w[1], w[0], 1.0
+        return
+    _rot_axis(w / angle, angle, out)
+
+
+# --- impedance (eq. 20-23) --------------------------------------------------------------------
+# params: M_m, B_m, K_m, K_eId, F_eId (12 each), q_rest (14), null-space gain, sigma0,
+# lambda_max, use_impedance, feedforward.
+IMP_M, IMP_B, IMP_K, IMP_KE, IMP_FD, IMP_QR = 0, 12, 24, 36, 48, 60
+
+
+IMP_GN, IMP_S0, IMP_LM, IMP_USE, IMP_FF = 74, 75, 76, 77, 78
+
+
+IMP_SIZE = 79
+
+
+REFS_SIZE = 56  # [q_d, v_d, a_d, tau_ff], 14 each
+
+
+@nb.njit(cache=True)
+def xi_ddot(xi: np.ndarray, F_eI: np.ndarray, F_d: np.ndarray, params: np.ndarray,
+            out: np.ndarray) -> None:
+    """Eq. 21 solved for xi'' (diagonal M_m): xi = [xi (12), xi' (12)] -> out (12)."""
+    for i in range(12):
+        force = params[IMP_KE + i] * (params[IMP_FD + i] - F_eI[i]) + F_d[i]
+        out[i] = (force - params[IMP_B + i] * xi[12 + i] - params[IMP_K + i] * xi[i]) \
+            / params[IMP_M + i]
+
+
+@nb.njit(cache=True)
+def xi_step(xi: np.ndarray, F_eI: np.ndarray, F_d: np.ndarray, params: np.ndarray, h: float,
+            out: np.ndarray) -> None:
+    """One semi-implicit Euler step of eq. 21 over the control period ``h`` into out (24)."""
+    acc = np.empty(12)
+    xi_ddot(xi, F_eI, F_d, params, acc)
+    for i in range(12):
+        xd = xi[12 + i] + h * acc[i]
+        out[12 + i] = xd
+        out[i] = xi[i] + h * xd
+
+
+@nb.njit(cache=True)
+def impedance_refs(model: np.ndarray, targets: np.ndarray, xi: np.ndarray, F_eI: np.ndarray,
+                   F_d: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
+    """Joint references (eq. 7, 21-23) from the compliant reference X_c = X_d (+) xi into
+    out (56): q_d = q + J^+ (X_c - x) + g_n (I - J^+ J)(q_rest - q), qd_d = J^+ Xd_c,
+    qdd_d = J^+ (Xdd_c - Jdot qdot), tau_ff = J^T F_eId (at the tools).
+
+    ``targets`` (48): tool poses (2 x [p (3), R (9)]), twists (12), accelerations (12).
+    """
+    use = params[IMP_USE] != 0.0
+    twist = targets[24:36].copy()
+    accel = targets[36:48].copy()
+    if use:
+        acc = np.empty(12)
+        xi_ddot(xi, F_eI, F_d, params, acc)
+        for i in range(12):
+            twist[i] += xi[12 + i]
+            accel[i] += acc[i]
+    Rd = np.empty((3, 3))
+    Rc = np.empty((3, 3))
+    E = np.empty((3, 3))
+    Rerr = np.empty((3, 3))
+    logv = np.empty(3)
+    rhs = np.empty((6, 3))
+    Jb = np.empty((6, 7))
+    dq = np.empty(7)
+    Jdq = np.empty(6)
+    null = np.zeros(7)
+    mapped = np.empty((7, 3))
+    gn = params[IMP_GN]
+    for k in range(2):
+        base = 12 * k
+        for a in range(3):
+            for b in range(3):
+                Rd[a, b] = targets[base + 3 + 3 * a + b]
+        if use and (xi[6 * k + 3] != 0.0 or xi[6 * k + 4] != 0.0 or xi[6 * k + 5] != 0.0):
+            _rotation_exp(xi[6 * k + 3:6 * k + 6], E)
+            for a in range(3):
+                for b in range(3):
+                    Rc[a, b] = E[a, 0] * Rd[0, b] + E[a, 1] * Rd[1, b] + E[a, 2] * Rd[2, b]
+        else:
+            Rc[:, :] = Rd
+        # R_c R^T, R the measured tool orientation.
+        rr = OFF_R + 9 * k
+        for a in range(3):
+            for b in range(3):
+                Rerr[a, b] = (Rc[a, 0] * model[rr + 3 * b] + Rc[a, 1] * model[rr + 3 * b + 1]
+                              + Rc[a, 2] * model[rr + 3 * b + 2])
+        _rotation_log(Rerr, logv)
+        for a in range(3):
+            p_c = targets[base + a] + (xi[6 * k + a] if use else 0.0)
+            rhs[a, 0] = p_c - model[OFF_P + 3 * k + a]
+            rhs[3 + a, 0] = logv[a]
+        for a in range(6):
+            rhs[a, 1] = twist[6 * k + a]
+            rhs[a, 2] = accel[6 * k + a] - model[OFF_JDV + 6 * k + a]
+        for a in range(6):
+            for b in range(7):
+                Jb[a, b] = model[OFF_J + 42 * k + 7 * a + b]
+        pinv = damped_pinv_arm(Jb, params[IMP_S0], params[IMP_LM])
+        for i in range(7):
+            for col in range(3):
+                acc = 0.0
+                for a in range(6):
+                    acc += pinv[i, a] * rhs[a, col]
+                mapped[i, col] = acc
+        if gn != 0.0:
+            for i in range(7):
+                dq[i] = params[IMP_QR + 7 * k + i] - model[OFF_Q + 7 * k + i]
+            for a in range(6):
+                acc = 0.0
+                for i in range(7):
+                    acc += Jb[a, i] * dq[i]
+                Jdq[a] = acc
+            for i in range(7):
+                acc = 0.0
+                for a in range(6):
+                    acc += pinv[i, a] * Jdq[a]
+                null[i] = dq[i] - acc
+        for i in range(7):
+            e = mapped[i, 0]
+            if gn != 0.0:
+                e += gn * null[i]
+            out[7 * k + i] = model[OFF_Q + 7 * k + i] + e
+            out[14 + 7 * k + i] = mapped[i, 1]
+            out[28 + 7 * k + i] = mapped[i, 2]
+        if params[IMP_FF] != 0.0:
+            # F_eId is referred to the COM (eq. 13-14); at the tool point n = n_o - r x f,
+            # r_A = (p_A - p_B) / 2 = -r_B.
+            sgn = 1.0 if k == 0 else -1.0
+            r0 = sgn * 0.5 * (model[OFF_P] - model[OFF_P + 3])
+            r1 = sgn * 0.5 * (model[OFF_P + 1] - model[OFF_P + 4])
+            r2 = sgn * 0.5 * (model[OFF_P + 2] - model[OFF_P + 5])
+            fd = IMP_FD + 6 * k
+            f0, f1, f2 = params[fd], params[fd + 1], params[fd + 2]
+            t0, t1, t2 = _cross(r0, r1, r2, f0, f1, f2)
+            W = (f0, f1, f2, params[fd + 3] - t0, params[fd + 4] - t1, params[fd + 5] - t2)
+            for i in range(7):
+                s = 0.0
+                for a in range(6):
+                    s += Jb[a, i] * W[a]
+                out[42 + 7 * k + i] = s
+        else:
+            for i in range(7):
+                out[42 + 7 * k + i] = 0.0
+
+
+# --- sliding-mode laws (eq. 24-29) ------------------------------------------------------------
+# params: Lambda (14), K (14), K / epsilon (14), effort limits (14), eta, law (0 SMIC, 1 MSMIC)
+LAW_LAMBDA, LAW_K, LAW_KE, LAW_LIM, LAW_ETA, LAW_KIND = 0, 14, 28, 42, 56, 57
+
+
+LAW_SIZE = 58
+
+
+HELD_SIZE = 56  # [s, tau_law, q_d, v_d], 14 each: what the law used and produced
+
+
+@nb.njit(cache=True)
+def sliding_mode_law(model: np.ndarray, refs: np.ndarray, params: np.ndarray,
+                     torque: np.ndarray, held: np.ndarray) -> None:
+    """tau of eq. 26 (SMIC, sgn) or eq. 29 (MSMIC, tanh) and s = de + Lambda e (eq. 25):
+    torque (14) = clip(tau + tau_ff) at the effort limits, held (56) = [s, tau, q_d, v_d]."""
+    msmic = params[LAW_KIND] != 0.0
+    eta = params[LAW_ETA]
+    s = np.empty(14)
+    u = np.empty(14)
+    for i in range(14):
+        e = refs[i] - model[OFF_Q + i]
+        de = refs[14 + i] - model[OFF_V + i]
+        lam = params[LAW_LAMBDA + i]
+        s[i] = de + lam * e
+        u[i] = refs[28 + i] + lam * de
+        if msmic:
+            u[i] += eta * s[i]
+        else:
+            u[i] += params[LAW_K + i] * np.sign(s[i])
+    Mk = np.empty((7, 7))
+    ms = np.empty((7, 1))
+    for k in range(2):
+        om = OFF_M + 49 * k
+        for i in range(7):
+            acc = model[OFF_H + 7 * k + i]
+            for j in range(7):
+                acc += model[om + 7 * i + j] * u[7 * k + j]
+            held[14 + 7 * k + i] = acc
+        if msmic:
+            for i in range(7):
+                ms[i, 0] = s[7 * k + i]
+                for j in range(7):
+                    Mk[i, j] = model[om + 7 * i + j]
+            _cholesky_solve(Mk, ms)
+            for i in range(7):
+                j = 7 * k + i
+                held[14 + j] += params[LAW_K + j] * np.tanh(params[LAW_KE + j] * ms[i, 0])
+    for i in range(14):
+        lim = params[LAW_LIM + i]
+        torque[i] = min(max(held[14 + i] + refs[42 + i], -lim), lim)
+        held[i] = s[i]
+        held[28 + i] = refs[i]
+        held[42 + i] = refs[14 + i]
+
+
+# --- guards -----------------------------------------------------------------------------------
+# Guard quantities (guards.py): [first joint at its limit (-1: none), object error [m],
+# |F_eI,A|, |F_eI,B|, |F_A|, |F_B| (force parts) [N], slip of the cube in tool A, B [m]].
+GUARD_SIZE = 8
+
+
+# Guard configuration (guards.py): [enabled, control period, joint-limit reach, max object
+# error, max internal force, max weld force, max slip].
+GUARD_CFG_SIZE = 7
+
+
+# guard_step / guard_bounds codes: 0 healthy; -1 bounds due (a control tick); otherwise the
+# trip: 1 state, 2 torque non-finite (out[0] its index); 3 joint limit; 4 object error;
+# 5, 6 internal force of arm A, B; 7, 8 weld force; 9, 10 slip.
+GUARD_DUE = -1
+
+
+@nb.njit(cache=True)
+def guard_step(x: np.ndarray, tau: np.ndarray, t: float, cfg: np.ndarray,
+               last_tick: np.ndarray, out: np.ndarray) -> int:
+    """The per-step guard pass: non-finite state or torque (code 1, 2, index in out[0]),
+    then whether the bounds are due at t (a control tick not yet checked: GUARD_DUE, and
+    last_tick[0] is set to it), else 0."""
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            out[0] = i
+            return 1
+    for i in range(tau.shape[0]):
+        if not np.isfinite(tau[i]):
+            out[0] = i
+            return 2
+    if cfg[0] == 0.0:
+        return 0
+    period = cfg[1]
+    tick = np.floor(t / period + 0.5)
+    if tick <= last_tick[0] or abs(t - tick * period) > 1e-6 * period:
+        return 0  # bounds once per control tick
+    last_tick[0] = tick
+    return GUARD_DUE
+
+
+@nb.njit(cache=True)
+def guard_bounds(x: np.ndarray, t: float, q_index: np.ndarray, lower: np.ndarray,
+                 upper: np.ndarray, cfg: np.ndarray, obj_index: int, traj: np.ndarray,
+                 bundle: np.ndarray, model: np.ndarray, p_TO: np.ndarray,
+                 out: np.ndarray) -> int:
+    """The bounded guards at one control tick: their quantities into out (GUARD_SIZE, see
+    guard_quantities) and the first that trips (codes 3-10, NaN trips), else 0. ``traj``
+    (TRAJ_SIZE, or empty: no desired path) gives the desired object position at t."""
+    p_obj_d = np.zeros(0)
+    if traj.shape[0] == TRAJ_SIZE:
+        sample = np.zeros(3)
+        object_sample(t, traj, 0, sample)
+        p_obj_d = sample
+    guard_quantities(x, q_index, lower, upper, cfg[2], obj_index, p_obj_d, bundle, model,
+                     p_TO, out)
+    if out[0] >= 0:
+        return 3
+    if obj_index < 0:
+        return 0
+    if p_obj_d.shape[0] == 3 and not out[1] <= cfg[3]:
+        return 4
+    if bundle.shape[0] >= 24:
+        for k in range(2):
+            if not out[2 + k] <= cfg[4]:
+                return 5 + k
+        for k in range(2):
+            if not out[4 + k] <= cfg[5]:
+                return 7 + k
+    if model.shape[0] == MODEL_SIZE:
+        for k in range(2):
+            if not out[6 + k] <= cfg[6]:
+                return 9 + k
+    return 0
+
+
+@nb.njit(cache=True)
+def guard_quantities(x: np.ndarray, q_index: np.ndarray, lower: np.ndarray,
+                     upper: np.ndarray, reach: float, obj_index: int, p_obj_d: np.ndarray,
+                     bundle: np.ndarray, model: np.ndarray, p_TO: np.ndarray,
+                     out: np.ndarray) -> None:
+    """Every bounded guard's quantity at one state into out (GUARD_SIZE), in one pass.
+
+    ``obj_index`` < 0: no cube (object error and slip 0); ``bundle``/``model`` of size 0:
+    no sensing / no model (their quantities 0).
+    """
+    out[0] = -1.0
+    for i in range(q_index.shape[0]):
+        qi = x[q_index[i]]
+        if qi >= upper[i] - reach or qi <= lower[i] + reach:
+            out[0] = i
+            break
+    for i in range(1, GUARD_SIZE):
+        out[i] = 0.0
+    if obj_index < 0:
+        return
+    if p_obj_d.shape[0] == 3:
+        s = 0.0
+        for a in range(3):
+            d = x[obj_index + a] - p_obj_d[a]
+            s += d * d
+        out[1] = np.sqrt(s)
+    if bundle.shape[0] >= 24:
+        for j, lo in enumerate((12, 18, 0, 6)):
+            out[2 + j] = np.sqrt(bundle[lo] ** 2 + bundle[lo + 1] ** 2 + bundle[lo + 2] ** 2)
+    if model.shape[0] == MODEL_SIZE:
+        # The cube's COM in each tool frame, R^T (p_WO - p), against the grasp at the start.
+        for k in range(2):
+            s = 0.0
+            for a in range(3):
+                acc = 0.0
+                for b in range(3):
+                    acc += model[OFF_R + 9 * k + 3 * b + a] * (
+                        x[obj_index + b] - model[OFF_P + 3 * k + b])
+                d = acc - p_TO[k, a]
+                s += d * d
+            out[6 + k] = np.sqrt(s)
+
+
+# --- object trajectory (eq. 17-18, 38) ----------------------------------------------------------
+# params: kind (0 circle, 1 hold), p0 (3), radius, period T, tool offsets r (2, 3) from the
+# object, tool orientations (2, 3, 3).
+TRAJ_SIZE = 30
+
+
+SAMPLE_SIZE = 57  # p, v, a of the object (9), tool poses (24), twists (12), accelerations (12)
+
+
+@nb.njit(cache=True)
+def object_sample(t: float, params: np.ndarray, first: int, out: np.ndarray) -> None:
+    """The desired object motion and the tools' targets at time t (ObjectTrajectory.LAYOUT,
+    SAMPLE_SIZE entries), entries ``first`` to ``first + len(out)`` into out: the object
+    orientation is constant, so the tools translate with the object (eq. 17-18)."""
+    full = np.zeros(SAMPLE_SIZE)
+    if params[0] == 0.0:
+        circle_motion(t, params[1:4], params[4], params[5], full)
+    else:
+        full[0:3] = params[1:4]
+    for k in range(2):
+        base = 9 + 12 * k
+        for a in range(3):
+            full[base + a] = full[a] + params[6 + 3 * k + a]
+            full[33 + 6 * k + a] = full[3 + a]  # twist: linear part, angular 0
+            full[45 + 6 * k + a] = full[6 + a]
+        for a in range(9):
+            full[base + 3 + a] = params[12 + 9 * k + a]
+    for i in range(first, min(SAMPLE_SIZE, first + out.shape[0])):
+        out[i - first] = full[i]
+
+
+_WARM = False
+
+
+def warm_up() -> float:
+    """Compile (first process on a machine) or load from the cache every kernel, so that no
+    simulated tick pays for it. Returns the seconds it took (0 once done in this process)."""
+    global _WARM
+    if _WARM:
+        return 0.0
+    import time
+
+    start = time.perf_counter()
+    params = np.zeros((2, 8, PARAM_WIDTH))
+    params[:, :7, _AXIS + 2] = 1.0
+    params[:, :, _MASS] = 1.0
+    model = np.zeros(MODEL_SIZE)
+    model_eval(np.zeros(28), np.arange(28, dtype=np.int64), params, True, model)
+    sensing_eval(np.zeros(12), model, np.zeros(10), np.zeros(SENSING_SIZE))
+    imp = np.ones(IMP_SIZE)
+    model[OFF_R:OFF_J] = np.tile(np.eye(3).ravel(), 2)
+    model[OFF_J:OFF_JDV] = np.tile(np.eye(6, 7).ravel(), 2)
+    targets = np.zeros(48)
+    targets[0:24] = np.tile(np.r_[np.zeros(3), np.eye(3).ravel()], 2)
+    xi = np.zeros(24)
+    xi.flags.writeable = False  # as Drake serves a discrete state's value
+    impedance_refs(model, targets, xi, np.zeros(12), np.zeros(12), imp, np.zeros(REFS_SIZE))
+    xi_step(xi, np.zeros(12), np.zeros(12), imp, 1e-3, np.zeros(24))
+    stepped = np.zeros(24)  # ObjectImpedance steps its state in place
+    xi_step(stepped, np.zeros(12), np.zeros(12), imp, 1e-3, stepped)
+    model[OFF_M:OFF_H] = np.tile(np.eye(7).ravel(), 2)
+    law = np.zeros(LAW_SIZE)
+    law[LAW_KIND] = 1.0
+    sliding_mode_law(model, np.zeros(REFS_SIZE), law, np.zeros(14), np.zeros(HELD_SIZE))
+    guard_quantities(np.zeros(28), np.arange(14, dtype=np.int64), -np.ones(14), np.ones(14),
+                     0.0, 0, np.zeros(3), np.zeros(SENSING_SIZE), model, np.zeros((2, 3)),
+                     np.zeros(GUARD_SIZE))
+    traj = np.zeros(TRAJ_SIZE)
+    traj[4:6] = 0.2, 10.0
+    object_sample(1.0, traj, 9, np.zeros(48))
+    cfg = np.ones(GUARD_CFG_SIZE)
+    guard_step(np.zeros(28), np.zeros(14), 0.0, cfg, -np.ones(1), np.zeros(GUARD_SIZE))
+    guard_bounds(np.zeros(28), 0.0, np.arange(14, dtype=np.int64), -np.ones(14), np.ones(14),
+                 cfg, 0, traj, np.zeros(SENSING_SIZE), model, np.zeros((2, 3)),
+                 np.zeros(GUARD_SIZE))
+    quintic(1.0, 10.0)
+    _WARM = True
+    return time.perf_counter() - start

@@ -1,0 +1,80 @@
+"""Evaluates the controller's model once per plant state and shares it (flat ModelEval)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue, Value
+from pydrake.systems.framework import BasicVector, Context
+
+from dualarm_drake.base.systems import TickSystem
+from dualarm_drake.model import model_kernel as K
+from dualarm_drake.model.dynamics import DualArmModel, FastDualArmModel
+from dualarm_drake.scenario.schema import MODEL_BACKENDS
+from dualarm_drake.station.station import Station
+
+
+def model_value() -> AbstractValue:
+    """A model port value: one flat evaluation (``kernels.MODEL_SIZE``, ``ModelEval.pack``)."""
+    return Value(np.zeros(K.MODEL_SIZE))
+
+
+class ModelEvaluator(TickSystem):
+    """plant_state -> model (flat ModelEval: M, C qdot + G, tool poses, J, Jdot qdot), q, v.
+
+    Output ports are cached, so every consumer in a tick reads one evaluation; the flat array
+    is written in place and must be treated as read-only by consumers
+    (``ModelEval.from_flat`` gives named copies). ``split`` also fills C qdot and G
+    separately (the hold needs G). ``backend``: see ``MODEL_BACKENDS``.
+    """
+
+    def __init__(self, station: Station, model: DualArmModel, split: bool = False,
+                 backend: str = "fast") -> None:
+        super().__init__()
+        if backend not in MODEL_BACKENDS:
+            raise ValueError(f"model_backend: '{backend}' is not one of {MODEL_BACKENDS}")
+        self._model = model
+        self._split = split
+        self._backend = backend
+        self._fast = FastDualArmModel(model) if backend == "fast" else None
+        plant = station.plant
+        nq = plant.num_positions()
+        self._qi = np.asarray(station.q_index)
+        self._vi = nq + np.asarray(station.v_index)
+        self._index = np.concatenate([self._qi, self._vi]).astype(np.int64)
+        self.plant_state = self.DeclareVectorInputPort(
+            "plant_state", plant.num_positions() + plant.num_velocities()
+        )
+        self.model_port = self.DeclareAbstractOutputPort(
+            "model", model_value, self._calc_model,
+            prerequisites_of_calc={self.input_port_ticket(self.plant_state.get_index())},
+        )
+        self._x_of, self._eval = self.plant_state.Eval, K.model_eval  # bound: every tick
+        self.q_port = self.DeclareVectorOutputPort("q", 14, self._calc_q)
+        self.v_port = self.DeclareVectorOutputPort("v", 14, self._calc_v)
+
+    def _calc_model(self, context: Context, out: AbstractValue) -> None:
+        x = self._x_of(context)
+        if self._fast is not None:
+            self._eval(x, self._index, self._fast.params, self._split, out.get_mutable_value())
+        else:
+            self._model.evaluate(x[self._qi], x[self._vi], self._split).pack(
+                out.get_mutable_value())
+
+    def _calc_q(self, context: Context, out: BasicVector) -> None:
+        out.SetFromVector(self.plant_state.Eval(context)[self._qi])
+
+    def _calc_v(self, context: Context, out: BasicVector) -> None:
+        out.SetFromVector(self.plant_state.Eval(context)[self._vi])
+
+
+class GravityCompensation(TickSystem):
+    """model -> torque = G(q): the hold used before any controller (arms + half payload).
+    Needs a ``split`` model evaluation."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.model = self.DeclareAbstractInputPort("model", model_value())
+        self.torque = self.DeclareVectorOutputPort("torque", 14, self._calc)
+
+    def _calc(self, context: Context, out: BasicVector) -> None:
+        out.SetFromVector(self.model.Eval(context)[K.OFF_G:K.MODEL_SIZE])

@@ -1,0 +1,1 @@
+"""Layer 3: the controller's model: dynamics, grasp map, path, feasibility."""

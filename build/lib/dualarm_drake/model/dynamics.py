@@ -1,0 +1,277 @@
+"""The controller's model of the two arms (paper eq. 8, 10-11) and its per-tick evaluation.
+
+The controller does not read the simulated plant: it owns a separate continuous
+MultibodyPlant of the two arms, each carrying half of the object as a payload welded at its
+tool (the W = I split of eq. 16: G_o^+ = 1/2 [I6; I6], so each arm bears half of the object's
+Newton-Euler wrench). Scale factors on the payload and on the links' masses and inertias
+give the controller a wrong model on purpose (the paper's uncertainty term Phi, eq. 10).
+
+One ``ModelEval`` per tick holds every model quantity (M, C qdot, G, tool poses, J, Jdot qdot);
+the systems that need them share it instead of evaluating the plant again. Between the
+systems it travels as one flat array (``kernels.MODEL_SIZE``, ``ModelEval.pack``), which the
+compiled kernels read directly.
+
+Two evaluations of the same model (``Scenario.model_backend``): ``DualArmModel.evaluate``,
+Drake's MultibodyPlant queries (the reference), and ``FastDualArmModel``, a compiled
+Newton-Euler / composite-rigid-body pass (``kernels.model_eval``) over the parameters read from
+that same plant (joint frames, axes, and the inertias after ``model_error``), so both
+describe exactly one model. tests/test_fast_model.py compares them.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import (
+    JacobianWrtVariable,
+    MultibodyForces,
+    SpatialInertia,
+    UnitInertia,
+)
+
+from dualarm_drake.model import model_kernel as K
+from dualarm_drake.robot.arms import add_iiwa_arms, flange_poses_at_start, object_pose_at_start
+from dualarm_drake.robot.iiwa import ARMS, TOOL_BODY
+from dualarm_drake.scenario.schema import ModelErrorConfig, StationConfig
+
+N_ARM = 7
+N_Q = 2 * N_ARM
+_PAPER_ORDER = np.array([3, 4, 5, 0, 1, 2, 9, 10, 11, 6, 7, 8])
+_BLOCK_ROWS = np.arange(12).reshape(2, 6, 1)
+_BLOCK_COLS = np.arange(14).reshape(2, 1, 7)
+
+
+@dc.dataclass
+class ModelEval:
+    """Model quantities of both arms at one state (q, v); arm A first everywhere.
+
+    ``J`` is the paper's 12x14 block-diagonal Jacobian with rows [v_A; w_A; v_B; w_B]
+    (linear before angular, eq. 5), ``Jdot_v`` its bias term Jdot(q) qdot (eq. 6), both for
+    the tool frame origins in the world frame. ``p``/``R``: tool origins and orientations.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    M: np.ndarray
+    h: np.ndarray
+    """C(q, qdot) qdot + G(q), the only combination the torque laws use (one Drake call)."""
+    Cv: np.ndarray | None
+    """C(q, qdot) qdot; None when evaluated with ``split=False`` (the per-tick path)."""
+    G: np.ndarray | None
+    p: np.ndarray  # (2, 3)
+    R: np.ndarray  # (2, 3, 3)
+    J: np.ndarray  # (12, 14)
+    Jdot_v: np.ndarray  # (12,)
+    blocks: np.ndarray  # (2, 6, 7): each arm's own 6x7 block of J
+
+    def x_dot(self) -> np.ndarray:
+        """End-effector twists [v_A; w_A; v_B; w_B] = J qdot (eq. 5)."""
+        return self.J @ self.v
+
+    def pack(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The flat layout the kernels read (``kernels.OFF_*``); C qdot, G as NaN if absent."""
+        if out is None:
+            out = np.empty(K.MODEL_SIZE)
+        out[K.OFF_Q:K.OFF_Q + 14] = self.q
+        out[K.OFF_V:K.OFF_V + 14] = self.v
+        out[K.OFF_M:K.OFF_H] = np.stack([self.M[:7, :7], self.M[7:, 7:]]).ravel()
+        out[K.OFF_H:K.OFF_P] = self.h
+        out[K.OFF_P:K.OFF_R] = self.p.ravel()
+        out[K.OFF_R:K.OFF_J] = self.R.ravel()
+        out[K.OFF_J:K.OFF_JDV] = self.blocks.ravel()
+        out[K.OFF_JDV:K.OFF_CV] = self.Jdot_v
+        out[K.OFF_CV:K.OFF_G] = np.nan if self.Cv is None else self.Cv
+        out[K.OFF_G:K.MODEL_SIZE] = np.nan if self.G is None else self.G
+        return out
+
+    @classmethod
+    def from_flat(cls, flat: np.ndarray, split: bool = True) -> ModelEval:
+        """Named copies of a flat evaluation (``pack``'s inverse; Cv, G None unless split)."""
+        f = np.asarray(flat, float)
+        Mb = f[K.OFF_M:K.OFF_H].reshape(2, 7, 7)
+        M = np.zeros((N_Q, N_Q))
+        M[:7, :7], M[7:, 7:] = Mb[0], Mb[1]
+        blocks = f[K.OFF_J:K.OFF_JDV].reshape(2, 6, 7).copy()
+        J = np.zeros((12, N_Q))
+        J[:6, :7], J[6:, 7:] = blocks[0], blocks[1]
+        return cls(q=f[K.OFF_Q:K.OFF_Q + 14].copy(), v=f[K.OFF_V:K.OFF_V + 14].copy(), M=M,
+                   h=f[K.OFF_H:K.OFF_P].copy(),
+                   Cv=f[K.OFF_CV:K.OFF_G].copy() if split else None,
+                   G=f[K.OFF_G:K.MODEL_SIZE].copy() if split else None,
+                   p=f[K.OFF_P:K.OFF_R].reshape(2, 3).copy(),
+                   R=f[K.OFF_R:K.OFF_J].reshape(2, 3, 3).copy(), J=J,
+                   Jdot_v=f[K.OFF_JDV:K.OFF_CV].copy(), blocks=blocks)
+
+
+class DualArmModel:
+    """The controller's plant: both arms plus half the object each, continuous, no welds."""
+
+    def __init__(
+        self,
+        station: StationConfig,
+        errors: ModelErrorConfig | None = None,
+        with_payload: bool | None = None,
+    ) -> None:
+        errors = errors or ModelErrorConfig()
+        if with_payload is None:
+            with_payload = station.with_object
+        plant = MultibodyPlant(0.0)
+        plant.mutable_gravity_field().set_gravity_vector(np.asarray(station.gravity, float))
+        arms = add_iiwa_arms(plant, station)
+        self.tool_frames = [plant.GetBodyByName(TOOL_BODY, arms[a]).body_frame() for a in ARMS]
+        self.payloads = []
+        if with_payload:
+            X_WO = object_pose_at_start(station)
+            X_WF = flange_poses_at_start(station)
+            side = station.object_side
+            half = 0.5 * station.object_mass * errors.payload_scale
+            for arm in ARMS:
+                if half <= 0.0:
+                    break
+                body = plant.AddRigidBody(
+                    "payload",
+                    arms[arm],
+                    SpatialInertia(half, np.zeros(3), UnitInertia.SolidBox(side, side, side)),
+                )
+                plant.WeldFrames(
+                    plant.GetFrameByName(TOOL_BODY, arms[arm]),
+                    body.body_frame(),
+                    X_WF[arm].inverse() @ X_WO,
+                )
+                self.payloads.append(body)
+        plant.Finalize()
+        self.plant = plant
+        self.context = plant.CreateDefaultContext()
+        if errors.link_mass_scale != 1.0:
+            for arm in ARMS:
+                for i in range(1, 8):
+                    body = plant.GetBodyByName(f"iiwa_link_{i}", arms[arm])
+                    M = body.default_spatial_inertia()
+                    scaled = SpatialInertia(
+                        M.get_mass() * errors.link_mass_scale,
+                        M.get_com(),
+                        M.get_unit_inertia(),
+                    )
+                    body.SetSpatialInertiaInBodyFrame(self.context, scaled)
+        assert plant.num_positions() == N_Q and plant.num_velocities() == N_Q
+        self._world = plant.world_frame()
+        self._origin = np.zeros(3)
+        self._zero_vdot = np.zeros(N_Q)
+        self._forces = MultibodyForces(plant)
+
+    def set_state(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Point the model's context at the arms' state (14 + 14)."""
+        self.plant.SetPositionsAndVelocities(self.context, np.concatenate([q, v]))
+
+    def kinematics(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Tool poses, the 12x14 Jacobian and Jdot qdot at the context's state."""
+        plant, ctx, world, o = self.plant, self.context, self._world, self._origin
+        fa, fb = self.tool_frames
+        kv = JacobianWrtVariable.kV
+        X = np.array([fa.CalcPoseInWorld(ctx).GetAsMatrix34(),
+                      fb.CalcPoseInWorld(ctx).GetAsMatrix34()])
+        # Drake orders spatial vectors [angular; linear]; the paper (eq. 5) linear first.
+        J = np.concatenate([
+            plant.CalcJacobianSpatialVelocity(ctx, kv, fa, o, world, world),
+            plant.CalcJacobianSpatialVelocity(ctx, kv, fb, o, world, world),
+        ])[_PAPER_ORDER]
+        Jdot_v = np.concatenate([
+            plant.CalcBiasSpatialAcceleration(ctx, kv, fa, o, world, world).get_coeffs(),
+            plant.CalcBiasSpatialAcceleration(ctx, kv, fb, o, world, world).get_coeffs(),
+        ])[_PAPER_ORDER]
+        return X[:, :, 3], X[:, :, :3], J, Jdot_v
+
+    def evaluate(self, q: np.ndarray, v: np.ndarray, split: bool = True) -> ModelEval:
+        """Every model quantity the controllers need at (q, v), each computed once.
+
+        ``split=False`` skips the separate C qdot and G (one more Drake call): the torque
+        laws only need their sum h, which inverse dynamics at zero acceleration gives.
+        """
+        self.set_state(q, v)
+        plant, ctx = self.plant, self.context
+        M = plant.CalcMassMatrix(ctx)
+        # Inverse dynamics at zero acceleration with the force elements (gravity) as applied
+        # forces is C qdot - tau_g = C qdot + G, in fewer operations than the two calls.
+        plant.CalcForceElementsContribution(ctx, self._forces)
+        h = plant.CalcInverseDynamics(ctx, self._zero_vdot, self._forces)
+        Cv = G = None
+        if split:
+            Cv = plant.CalcBiasTerm(ctx)
+            G = h - Cv
+        p, R, J, Jdot_v = self.kinematics()
+        return ModelEval(q=q, v=v, M=M, h=h, Cv=Cv, G=G, p=p, R=R, J=J, Jdot_v=Jdot_v,
+                         blocks=J[_BLOCK_ROWS, _BLOCK_COLS])
+
+
+class FastDualArmModel:
+    """``DualArmModel``'s evaluation compiled (``kernels.model_eval``).
+
+    The parameters come from the Drake model itself: each joint's frame on its parent and
+    axis, each link's spatial inertia in the model's context (so ``model_error``'s link
+    scale), link 7 carrying the composite inertia of everything welded to it (tool and
+    payload), the tool frame and gravity. The algorithm is the world-frame recursive
+    Newton-Euler (C qdot + G at zero acceleration) and the composite-rigid-body M.
+    """
+
+    def __init__(self, model: DualArmModel) -> None:
+        plant, ctx = model.plant, model.context
+        params = np.zeros((2, 8, K.PARAM_WIDTH))
+        for k, tool in enumerate(model.tool_frames):
+            instance = tool.body().model_instance()
+            for i in range(N_ARM):
+                joint = plant.GetJointByName(f"iiwa_joint_{i + 1}", instance)
+                X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame()
+                X_CM = joint.frame_on_child().GetFixedPoseInBodyFrame()
+                if not X_CM.IsExactlyIdentity():
+                    raise ValueError(f"{joint.name()}: child frame offset not supported")
+                if i == 0:  # the base is welded to the world: fold its pose in
+                    X_PF = plant.EvalBodyPoseInWorld(ctx, joint.parent_body()) @ X_PF
+                child = joint.child_body()
+                bodies = ([b.index() for b in plant.GetBodiesWeldedTo(child)]
+                          if i == N_ARM - 1 else [child.index()])
+                Mi = plant.CalcSpatialInertia(ctx, child.body_frame(), bodies)
+                com = Mi.get_com()
+                row = params[k, i]
+                row[0:9] = X_PF.rotation().matrix().ravel()
+                row[9:12] = X_PF.translation()
+                row[K._AXIS:K._AXIS + 3] = joint.revolute_axis()
+                row[K._MASS] = Mi.get_mass()
+                row[K._COM:K._COM + 3] = com
+                row[K._INERTIA:K._INERTIA + 9] = (
+                    Mi.Shift(com).CalcRotationalInertia().CopyToFullMatrix3().ravel())
+            link7 = plant.GetJointByName("iiwa_joint_7", instance).child_body()
+            X_7T = tool.CalcPose(ctx, link7.body_frame())
+            params[k, 7, 0:9] = X_7T.rotation().matrix().ravel()
+            params[k, 7, 9:12] = X_7T.translation()
+            params[k, 7, 12:15] = plant.gravity_field().gravity_vector()
+        self.params = params
+        self.index = np.concatenate([np.arange(N_Q), N_Q + np.arange(N_Q)]).astype(np.int64)
+
+    def evaluate_into(self, x: np.ndarray, index: np.ndarray, split: bool,
+                      out: np.ndarray) -> None:
+        """The flat evaluation at the arms' state picked from ``x`` by ``index`` into out."""
+        K.model_eval(x, index, self.params, split, out)
+
+    def evaluate(self, q: np.ndarray, v: np.ndarray, split: bool = True) -> ModelEval:
+        """``DualArmModel.evaluate``'s ModelEval, from the compiled pass."""
+        out = np.empty(K.MODEL_SIZE)
+        K.model_eval(np.concatenate([q, v]).astype(float), self.index, self.params, split, out)
+        return ModelEval.from_flat(out, split)
+
+
+def task_space_dynamics(
+    ev: ModelEval, J_pinv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 11 with the pseudo-inverse J^+ for J^-1: (M_X, C_X xdot, G_X).
+
+    M_X = J^+T M J^+, C_X xdot = J^+T (C qdot - M J^+ Jdot qdot), G_X = J^+T G.
+    """
+    JpT = J_pinv.T
+    M_X = JpT @ ev.M @ J_pinv
+    if ev.Cv is None or ev.G is None:
+        raise ValueError("task_space_dynamics needs a ModelEval evaluated with split=True")
+    Cx_xdot = JpT @ (ev.Cv - ev.M @ (J_pinv @ ev.Jdot_v))
+    G_X = JpT @ ev.G
+    return M_X, Cx_xdot, G_X

@@ -1,0 +1,207 @@
+"""What a scenario needs of the controller's model to run: reach and squeeze-loop stability.
+
+``validate_scenario`` runs the schema's checks (``scenario.checks``), then follows the circle
+by inverse kinematics of each tool pose every ``IK_SAMPLE_S`` (and every ``IK_MAX_ANGLE_STEP``
+of circle angle), and checks the squeeze loop's discrete stability margin
+(``squeeze_loop_margins``, docs/DESIGN.md §6). ``load_scenario`` reads a scenario and runs
+all of it: the entry point of every command, script and study.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from pathlib import Path
+
+import numpy as np
+
+from dualarm_drake.robot import iiwa as P
+from dualarm_drake.robot.iiwa import ARMS, JOINT_NAMES
+from dualarm_drake.robot.ik import ik_dls
+from dualarm_drake.scenario.checks import (
+    AXIS_NAMES,
+    Where,
+    _Checker,
+    check_scenario,
+)
+from dualarm_drake.scenario.loading import read_scenario
+from dualarm_drake.scenario.schema import (
+    IMPEDANCE_CONTROLLERS,
+    Scenario,
+    ScenarioError,
+)
+
+IK_SAMPLE_S = 0.1
+
+
+IK_MAX_ANGLE_STEP = 0.1
+
+
+def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
+                      reach: bool = True, allow_unstable: bool = False) -> None:
+    """Raise ScenarioError naming ``source``, the field and the problem; None if runnable.
+
+    The schema's checks (``scenario.checks.check_scenario``), then what needs the
+    controller's model: ``reach=False`` skips the inverse-kinematics workspace check;
+    ``allow_unstable`` skips the squeeze loop's discrete stability check (the run-time
+    guards then stop a diverging run). ``source`` is a label (``diagrams/x.yaml[name]``) or
+    a ``Where`` (``load_scenario`` uses that to blame ``--scenario_text`` for overrides).
+    """
+    where = source if callable(source) else (lambda _path, s=source: s)
+    scenario = check_scenario(scenario, where)
+    check = _Checker(where)
+    if reach:
+        _check_reach(scenario, check)
+    if not allow_unstable:
+        for row in squeeze_loop_margins(scenario):
+            if row.ratio >= SQUEEZE_RATIO_LIMIT:
+                label = where("impedance.M_m")
+                raise UnstableScenarioError(
+                    f"{label}: impedance.M_m[{row.index}]: the squeeze loop "
+                    f"on {row.axis} is unstable at the control period: K_eId M_X / M_m = "
+                    f"{row.K_eId:g} x {row.M_X:.3g} kg / {row.M_m:g} kg = {row.ratio:.3g} >= "
+                    f"{SQUEEZE_RATIO_LIMIT:g} (needs M_m > {row.M_m_min:.3g} kg; "
+                    "--allow-unstable runs it anyway and the guards stop it)")
+
+
+def load_scenario(
+    scenario_file: str | Path | None = None,
+    scenario_name: str | None = None,
+    scenario_text: str = "{}",
+    validate: bool = True,
+    allow_unstable: bool = False,
+) -> Scenario:
+    """Read a scenario (``scenario.loading.read_scenario``) and check it whole
+    (``validate_scenario``; ``validate=False`` skips that, for tools that inspect a bad
+    scenario; ``allow_unstable`` skips only the squeeze loop's stability check)."""
+    scenario, where = read_scenario(scenario_file, scenario_name, scenario_text)
+    if validate:
+        validate_scenario(scenario, where, allow_unstable=allow_unstable)
+    return scenario
+
+
+class UnstableScenarioError(ScenarioError):
+    """A scenario whose squeeze loop violates its discrete stability condition."""
+
+
+SQUEEZE_RATIO_LIMIT = 2.0
+"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m (docs/DESIGN.md §6).
+Measured on the circle (1 ms, Lambda = 60, B_m = 100): r = 2.17 (M_m = 22) settles, r = 2.27
+(M_m = 21) diverges in 44 ms. The limit 2 is that measurement, a few per cent on the safe side
+(it matches a one-tick model e+ = (1 - r) e, which is not derived here)."""
+
+
+@dc.dataclass
+class SqueezeMargin:
+    """One force-controlled impedance axis at q_start: r = K_eId M_X / M_m against the limit."""
+
+    index: int
+    axis: str
+    K_eId: float
+    M_m: float
+    M_X: float
+    """The controller model's task-space mass on this axis, (J^+T M J^+)_ii at q_start [kg]."""
+
+    @property
+    def ratio(self) -> float:
+        return self.K_eId * self.M_X / self.M_m
+
+    @property
+    def M_m_min(self) -> float:
+        """The M_m at which r reaches the limit."""
+        return self.K_eId * self.M_X / SQUEEZE_RATIO_LIMIT
+
+    @property
+    def margin(self) -> float:
+        """How many times r fits under the limit (> 1: stable)."""
+        return SQUEEZE_RATIO_LIMIT / self.ratio
+
+
+def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
+    """Every impedance axis with K_eId > 0 of a scenario that runs the force loop.
+
+    The admittance (eq. 21) feeds xi'' = K_eId (F_eId - F_eI) / M_m into the acceleration
+    reference; on a rigid grasp that acceleration becomes force through the arm's task-space
+    mass M_X within a tick: the loop gain per tick is r = K_eId M_X / M_m, and the measured
+    limit is r ~ 2.2 (``SQUEEZE_RATIO_LIMIT``). Empty when the loop is not run (no cube, IFC,
+    joint references, gravity compensation).
+    """
+    if (scenario.controller not in IMPEDANCE_CONTROLLERS or not scenario.station.with_object
+            or scenario.trajectory.kind not in ("circle", "hold")):
+        return []
+    K_eId = np.asarray(scenario.impedance.K_eId, float)
+    M_m = np.asarray(scenario.impedance.M_m, float)
+    if not np.any(K_eId > 0):
+        return []
+    from dualarm_drake.model.dynamics import DualArmModel, task_space_dynamics
+    from dualarm_drake.robot.kinematics import damped_pinv
+
+    st = scenario.station
+    model = DualArmModel(st, scenario.model_error)
+    ev = model.evaluate(np.concatenate([st.q_start_a, st.q_start_b]), np.zeros(14))
+    J_pinv = damped_pinv(ev.J, scenario.sliding_mode.pinv_sigma0,
+                         scenario.sliding_mode.pinv_lambda_max)
+    M_X = np.diag(task_space_dynamics(ev, J_pinv)[0])
+    return [SqueezeMargin(int(i), AXIS_NAMES[i], float(K_eId[i]), float(M_m[i]), float(M_X[i]))
+            for i in np.flatnonzero(K_eId > 0)]
+
+
+def _check_reach(s: Scenario, c: _Checker) -> None:
+    """The desired motion stays inside the joint limits and the arms' workspace."""
+    if s.controller == "gravity_compensation":
+        return  # no desired motion
+    tr = s.trajectory
+    margin = s.guards.joint_limit_margin_rad if s.guards.enabled else 0.0
+    if tr.kind == "joint_sine":
+        q0 = np.concatenate([s.station.q_start_a, s.station.q_start_b])
+        j = tr.joint
+        center = q0[j] if tr.offset == "q_start" else 0.0
+        amp = abs(tr.amplitude) if tr.omega != 0 else 0.0
+        lim = P.POSITION_LIMITS[j % 7] - margin
+        if center + amp > lim or center - amp < -lim:
+            c.fail("trajectory.amplitude",
+                   f"joint {JOINT_NAMES[j]} would track {center:.4g} ± {amp:.4g} rad, "
+                   f"beyond its limits ±{lim:.4g} rad", blame=("trajectory.offset",
+                                                              "trajectory.joint"))
+        return
+    if tr.kind != "circle" or tr.radius == 0:
+        return  # hold: the start pose, inside the limits (checked above)
+    failure = circle_reach_failure(s, margin)
+    if failure is not None:
+        c.fail("trajectory", failure, blame=("trajectory.radius", "station.base_a",
+                                              "station.base_b", "duration"))
+
+
+def circle_sample_times(s: Scenario) -> np.ndarray:
+    """IK sample times: every 0.1 s and every 0.1 rad of circle angle, over the motion."""
+    from dualarm_drake.model.path import quintic
+
+    end = min(s.duration, s.trajectory.period)
+    angle = 2 * np.pi * quintic(end, s.trajectory.period)[0]
+    n = max(int(np.ceil(end / IK_SAMPLE_S)), int(np.ceil(angle / IK_MAX_ANGLE_STEP)), 1)
+    return np.linspace(0.0, end, n + 1)
+
+
+def circle_reach_failure(s: Scenario, margin: float = 0.0) -> str | None:
+    """None if both tools can follow the circle within the joint limits, else why not."""
+    from dualarm_drake.model.path import circle_point
+
+    st = s.station
+    bases = [np.asarray(st.base_a, float), np.asarray(st.base_b, float)]
+    q_start = [np.asarray(st.q_start_a, float), np.asarray(st.q_start_b, float)]
+    X0 = [P.dh_forward_kinematics(q, b) for q, b in zip(q_start, bases, strict=True)]
+    p0 = 0.5 * (X0[0][:3, 3] + X0[1][:3, 3])  # the cube starts at the flanges' midpoint
+    lim = P.POSITION_LIMITS - margin
+    q = [qs.copy() for qs in q_start]
+    for t in circle_sample_times(s):
+        p_obj = circle_point(t, p0, s.trajectory.radius, s.trajectory.period)[0]
+        for k in range(2):
+            target = p_obj + (X0[k][:3, 3] - p0)
+            q[k], err = ik_dls(q[k], bases[k], target, X0[k][:3, :3], lim)
+            if err is not None:
+                arm = ARMS[k]
+                return (f"the circle leaves arm {arm}'s workspace at t = {t:.3g} s: no "
+                        f"joint angles within the limits put its tool at "
+                        f"({target[0]:.3f}, {target[1]:.3f}, {target[2]:.3f}) m with its "
+                        f"start orientation (closest: {err}; inverse kinematics along the "
+                        f"path)")
+    return None

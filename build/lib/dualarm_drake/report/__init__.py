@@ -1,0 +1,1 @@
+"""Layer 8: figures, pictures, Graphviz exports."""

@@ -1,0 +1,422 @@
+"""Pictures of a run from its ``log.npz``: the paper's Fig. 10 snapshots and an animation.
+
+Nothing is simulated again. The station's own MultibodyPlant + SceneGraph
+(``station.add_station``: the generated URDF's visual primitives, the blue cube), a floor and
+the cameras make a render-only diagram, whose plant context is posed at each logged
+state (joint angles ``q``, the cube's ``p_obj`` and ``quat_obj``) and Drake's VTK renderer
+draws it through one ``RgbdSensor`` per scenario camera (``Scenario.cameras``, Drake's
+``CameraConfig``; ``CameraConfig.MakeCameras()`` gives the color camera, without the LCM
+publishing of ``ApplyCameraConfig``). The desired circle and the object's path are 3-D points
+projected through the same camera's intrinsics and pose onto the images.
+
+``render_run(run_dir)`` writes ``snapshots.png`` (one row per camera, one column per time)
+and, with ``gif=True``, ``animation.gif`` at real-time speed.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import json
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.geometry import (
+    Box,
+    GeometryInstance,
+    LightParameter,
+    MakeRenderEngineVtk,
+    PerceptionProperties,
+    RenderEngineVtkParams,
+    RenderLabel,
+    Rgba,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import CameraConfig, RgbdSensor
+
+from dualarm_drake.base import files
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.robot.kinematics import rotation_exp
+from dualarm_drake.scenario.schema import LABELS, Scenario, ScenarioError, StationConfig
+from dualarm_drake.station.station import add_station
+
+STRIP = "snapshots.png"
+ANIMATION = "animation.gif"
+FLOOR_RGBA = np.array([0.86, 0.86, 0.86, 1.0])
+DESIRED_RGB = (0, 150, 60)
+ACTUAL_RGB = (220, 20, 20)
+N_SNAPSHOTS = 5
+
+
+def station_lights() -> list[LightParameter]:
+    """A dimmed headlight (VTK's default, alone, leaves a grazing floor dark) and a light
+    from above the station, for ``renderer_class: RenderEngineVtk`` given by name."""
+    return [
+        LightParameter(type="directional", frame="camera", direction=[0, 0, 1], intensity=0.55),
+        LightParameter(type="directional", frame="world", direction=[-0.3, 0.2, -1.0],
+                       intensity=0.65, color=Rgba(1.0, 1.0, 1.0, 1.0)),
+    ]
+
+
+@dc.dataclass
+class View:
+    """One camera: its Drake sensor and what projects world points onto its image."""
+
+    name: str
+    sensor: RgbdSensor
+    X_WC: RigidTransform
+    """Pose of the color sensor frame C (+z out of the lens, +x right, +y down) in the world."""
+    K: np.ndarray
+    """3x3 intrinsic matrix of the color camera."""
+    width: int
+    height: int
+
+    def project(self, p_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (u right, v down; N x 2) and depth along +z (N) of world points;
+        a point behind the camera has depth <= 0 and meaningless pixels."""
+        p_C = self.X_WC.inverse().multiply(np.asarray(p_W, float).reshape(-1, 3).T)
+        z = p_C[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = (self.K[:2, :2] @ (p_C[:2] / z) + self.K[:2, 2:3]).T
+        return uv, z
+
+
+class StationRenderer:
+    """The station as simulated (``station.add_station``: the same plant, its visuals, the
+    cube) plus a floor and the cameras, for posing only; ``set_state`` then ``image(name)``."""
+
+    def __init__(self, station: StationConfig, cameras: dict[str, CameraConfig]) -> None:
+        if not cameras:
+            raise ScenarioError("cameras: no camera to render with")
+        builder = DiagramBuilder()
+        self.station = add_station(builder, station)
+        scene_graph = builder.GetMutableSubsystemByName("scene_graph")
+        floor = PerceptionProperties()
+        floor.AddProperty("phong", "diffuse", Rgba(*FLOOR_RGBA))
+        floor.AddProperty("label", "id", RenderLabel.kDontCare)
+        source = scene_graph.RegisterSource("render_floor")
+        floor_id = scene_graph.RegisterAnchoredGeometry(source, GeometryInstance(
+            RigidTransform([0, 0, -0.005]), Box(20.0, 20.0, 0.01), "floor"))
+        scene_graph.AssignRole(source, floor_id, floor)
+        self.views: dict[str, View] = {}
+        for name, config in cameras.items():
+            if not scene_graph.HasRenderer(config.renderer_name):
+                params = config.renderer_class
+                if not isinstance(params, RenderEngineVtkParams):  # "" or "RenderEngineVtk"
+                    params = RenderEngineVtkParams(
+                        default_clear_color=config.background.rgba[:3], lights=station_lights())
+                scene_graph.AddRenderer(config.renderer_name, MakeRenderEngineVtk(params))
+            color, depth = config.MakeCameras()
+            X_WB = config.X_PB.GetDeterministicValue()
+            sensor = builder.AddSystem(
+                RgbdSensor(scene_graph.world_frame_id(), X_WB, color, depth))
+            sensor.set_name(f"camera_{name}")
+            builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+            intrinsics = color.core().intrinsics()
+            self.views[name] = View(
+                name, sensor, X_WB @ color.core().sensor_pose_in_camera_body(),
+                intrinsics.intrinsic_matrix(), intrinsics.width(), intrinsics.height())
+        self.plant = self.station.plant
+        self.cube = self.station.object_body
+        self.diagram = builder.Build()
+        self.context = self.diagram.CreateDefaultContext()
+        self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
+        self.q_index = self.station.q_index
+
+    def set_state(self, q: np.ndarray, p_obj: np.ndarray | None = None,
+                  quat_obj: np.ndarray | None = None) -> None:
+        """Pose the arms at the 14 joint angles ``q`` and the cube at ``p_obj`` with the unit
+        quaternion ``quat_obj`` (w, x, y, z), both as logged."""
+        positions = self.plant.GetPositions(self.plant_context)
+        positions[self.q_index] = q
+        if self.cube is not None and p_obj is not None:
+            start = self.cube.floating_positions_start()
+            quat = np.asarray(quat_obj, float)
+            positions[start:start + 4] = quat / np.linalg.norm(quat)
+            positions[start + 4:start + 7] = p_obj
+        self.plant.SetPositions(self.plant_context, positions)
+
+    def image(self, name: str) -> np.ndarray:
+        """The color image (H x W x 3, uint8) of camera ``name`` at the current state."""
+        sensor = self.views[name].sensor
+        rgba = sensor.color_image_output_port().Eval(sensor.GetMyContextFromRoot(self.context))
+        return np.array(rgba.data[:, :, :3], dtype=np.uint8)
+
+
+# ---------------------------------------------------------------------- the logged run
+
+
+@dc.dataclass
+class Run:
+    """A run folder's scenario, log and metrics."""
+
+    folder: Path
+    scenario: Scenario
+    logs: dict[str, np.ndarray]
+    metrics: dict
+
+    def index(self, t: float) -> int:
+        """The log sample nearest to time ``t``."""
+        return int(np.argmin(np.abs(self.logs["t"] - t)))
+
+    def state(self, k: int) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """(q, p_obj, quat_obj) of sample ``k``."""
+        logs = self.logs
+        if "p_obj" not in logs:
+            return logs["q"][k], None, None
+        if "quat_obj" in logs:
+            quat = logs["quat_obj"][k]
+        else:  # a log from before quat_obj was kept: rot_err = log(R_d R^T), R_d = I
+            quat = RotationMatrix(rotation_exp(-logs["rot_err"][k])).ToQuaternion()
+            quat = np.array([quat.w(), quat.x(), quat.y(), quat.z()])
+        return logs["q"][k], logs["p_obj"][k], quat
+
+
+def load_run(folder: str | Path, scenario_text: str = "{}") -> Run:
+    """Read ``scenario.yaml``, ``log.npz`` and ``metrics.json`` of a run folder;
+    ``scenario_text`` overrides fields of the run's scenario (e.g. its cameras)."""
+    folder = Path(folder)
+    for name in ("scenario.yaml", "log.npz"):
+        if not (folder / name).is_file():
+            raise FileNotFoundError(f"{folder}: not a run folder (no {name})")
+    scenario = load_scenario(scenario_text=(folder / "scenario.yaml").read_text(),
+                             validate=False)
+    if scenario_text.strip() not in ("", "{}"):
+        from dualarm_drake.scenario.checks import check_yaml_types
+        from dualarm_drake.scenario.yaml_io import yaml_load
+
+        check_yaml_types(yaml_load(scenario_text) or {}, "--scenario_text")
+        try:
+            scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
+        except Exception as err:  # Drake raises plain Runtime/Type/ValueErrors here
+            raise ScenarioError(f"--scenario_text: {err}") from err
+    from dualarm_drake.scenario.checks import validate_cameras
+
+    validate_cameras(scenario, "--scenario_text" if scenario_text.strip() not in ("", "{}")
+                     else str(folder / "scenario.yaml"))
+    logs = files.load_logs(folder / "log.npz")
+    if len(logs.get("t", ())) == 0 or "q" not in logs:
+        raise ScenarioError(f"{folder / 'log.npz'}: no logged states to render")
+    metrics_path = folder / "metrics.json"
+    metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else {}
+    return Run(folder, scenario, logs, metrics)
+
+
+def parse_times(text: str | None, t_end: float) -> list[float]:
+    """``--times 0,2.5,5`` -> times in [0, t_end]; None -> 5 evenly from 0 to the end."""
+    if text is None:
+        return [float(t) for t in np.linspace(0.0, t_end, N_SNAPSHOTS)]
+    try:
+        times = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError as err:
+        raise ScenarioError(f"--times: expected numbers like 0,2.5,5, got {text!r}") from err
+    if not times:
+        raise ScenarioError("--times: give at least one time")
+    for t in times:
+        if not (np.isfinite(t) and -1e-9 <= t <= t_end + 1e-9):
+            raise ScenarioError(f"--times: t = {t:g} s is outside the log (0 to {t_end:g} s)")
+    return times
+
+
+# ---------------------------------------------------------------------- drawing
+
+
+def _font(size: int) -> ImageFont.ImageFont:
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1 has only the fixed bitmap font
+        return ImageFont.load_default()
+
+
+def _polyline(draw: ImageDraw.ImageDraw, view: View, points: np.ndarray, rgb, width: int,
+              max_points: int = 400) -> None:
+    """Draw the 3-D ``points`` (N x 3) projected through ``view`` (in front of it only)."""
+    if len(points) == 0:
+        return
+    step = max(1, len(points) // max_points)
+    pts = np.concatenate([points[::step], points[-1:]])
+    uv, z = view.project(pts)
+    run: list[tuple[float, float]] = []
+    for (u, v), depth in zip(uv, z, strict=True):
+        if depth > 1e-3:
+            run.append((float(u), float(v)))
+        elif len(run) > 1:
+            draw.line(run, fill=rgb, width=width, joint="curve")
+            run = []
+    if len(run) > 1:
+        draw.line(run, fill=rgb, width=width, joint="curve")
+
+
+def annotate(image: np.ndarray, view: View, run: Run, k: int, label: str) -> Image.Image:
+    """The rendered ``image`` with the desired path (green), the object's path up to sample
+    ``k`` (red, a dot at the object) and ``label`` drawn on it."""
+    out = Image.fromarray(image)
+    draw = ImageDraw.Draw(out)
+    width = max(1, round(view.width / 200))
+    logs = run.logs
+    if "p_obj_d" in logs:
+        _polyline(draw, view, logs["p_obj_d"], DESIRED_RGB, width)
+    if "p_obj" in logs:
+        _polyline(draw, view, logs["p_obj"][:k + 1], ACTUAL_RGB, width)
+        ((u, v),), z = view.project(logs["p_obj"][k])
+        if z[0] > 1e-3:
+            r = 1.5 * width + 1
+            draw.ellipse((u - r, v - r, u + r, v + r), fill=ACTUAL_RGB)
+    draw.text((6, 4), label, fill=(0, 0, 0), font=_font(max(10, view.height // 18)))
+    return out
+
+
+def run_title(run: Run) -> str:
+    """``MSMIC(tanh), circle: ...`` and, for a stopped run, where and why it stopped."""
+    controller = run.scenario.controller
+    title = LABELS.get(controller, controller)
+    kind = run.metrics.get("experiment", "")
+    if kind:
+        title += f", {kind}"
+    if "p_obj_d" in run.logs:
+        title += ": desired path (green), object path (red)"
+    if run.metrics and not run.metrics.get("complete", True):
+        title += f"; stopped: {run.metrics.get('stop_reason', '')}"
+    return title
+
+
+@dc.dataclass
+class RenderReport:
+    """What ``render_run`` wrote and how long the renderer took per image."""
+
+    paths: list[Path]
+    frames: int
+    render_s_per_frame: float
+    """Mean wall time of one Drake color image (the VTK render), overlays excluded."""
+    render_cpu_s_per_frame: float
+    """The same in CPU time of this process (less affected by a busy machine)."""
+    setup_s: float
+    """Building the render-only diagram and the first render (VTK start-up)."""
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.total, self.cpu, self.count = 0.0, 0.0, 0
+
+    def image(self, renderer: StationRenderer, name: str) -> np.ndarray:
+        start, cpu = time.perf_counter(), time.process_time()
+        out = renderer.image(name)
+        self.total += time.perf_counter() - start
+        self.cpu += time.process_time() - cpu
+        self.count += 1
+        return out
+
+
+def _save_atomic(path: Path, save) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        save(tmp)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 is not what a picture should have
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def snapshot_strip(run: Run, renderer: StationRenderer, times: Sequence[float],
+                   timer: _Timer) -> Image.Image:
+    """Fig. 10 style: one row per camera, one column per time, a title line on top."""
+    rows = []
+    for name, view in renderer.views.items():
+        row = []
+        for j, t in enumerate(times):
+            k = run.index(t)
+            renderer.set_state(*run.state(k))
+            label = f"t = {run.logs['t'][k]:.3g} s" + (f"  ({name})" if j == 0 else "")
+            row.append(annotate(timer.image(renderer, name), view, run, k, label))
+        rows.append(row)
+    gap = 4
+    widths = [max(r[j].width for r in rows) for j in range(len(times))]
+    heights = [max(p.height for p in r) for r in rows]
+    font = _font(max(12, heights[0] // 16))
+    title_h = int(font.size * 1.6) if hasattr(font, "size") else 20
+    strip = Image.new("RGB", (sum(widths) + gap * (len(widths) - 1),
+                              title_h + sum(heights) + gap * (len(heights) - 1)), "white")
+    ImageDraw.Draw(strip).text((6, title_h * 0.2), run_title(run), fill=(0, 0, 0), font=font)
+    y = title_h
+    for row, h in zip(rows, heights, strict=True):
+        x = 0
+        for panel, w in zip(row, widths, strict=True):
+            strip.paste(panel, (x, y))
+            x += w + gap
+        y += h + gap
+    return strip
+
+
+def animation_frames(run: Run, renderer: StationRenderer, camera: str, fps: int,
+                     timer: _Timer) -> list[Image.Image]:
+    """One frame every 1/fps s of simulated time, from 0 to the end of the log."""
+    t_end = float(run.logs["t"][-1])
+    frames = []
+    for i in range(int(np.floor(t_end * fps + 1e-9)) + 1):
+        k = run.index(i / fps)
+        renderer.set_state(*run.state(k))
+        frames.append(annotate(timer.image(renderer, camera), renderer.views[camera], run, k,
+                               f"t = {run.logs['t'][k]:5.2f} s"))
+    return frames
+
+
+def render_run(folder: str | Path, times: str | Sequence[float] | None = None,
+               gif: bool = False, strip: bool = True, fps: int = 10,
+               camera: str | None = None, scenario_text: str = "{}",
+               progress: bool = False) -> RenderReport:
+    """Write ``snapshots.png`` (``strip``) and ``animation.gif`` (``gif``) into ``folder``.
+
+    ``times``: ``"0,2.5,5"`` or a list (default: 5 from 0 to the end of the log).
+    ``fps``: animation frames per simulated second, shown at real-time speed (GIF frame
+    times are in 1/100 s, so ``fps`` must divide 100). ``camera``: the animation's camera
+    (default: the first). Each file is written atomically, replacing an earlier render.
+    """
+    run = load_run(folder, scenario_text)
+    t_end = float(run.logs["t"][-1])
+    default = times is None
+    times = parse_times(times, t_end) if default or isinstance(times, str) else [
+        float(t) for t in times]
+    if default:  # a log shorter than 5 samples: each sample once
+        times = sorted({float(run.logs["t"][run.index(t)]) for t in times})
+    if gif and (fps <= 0 or 100 % fps):
+        raise ScenarioError(f"--fps: must divide 100 (GIF frame times are 1/100 s), got {fps}")
+    camera = camera or next(iter(run.scenario.cameras))
+    if camera not in run.scenario.cameras:
+        raise ScenarioError(f"--camera: no camera '{camera}' (cameras: "
+                            f"{', '.join(run.scenario.cameras)})")
+    start = time.perf_counter()
+    renderer = StationRenderer(run.scenario.station, run.scenario.cameras)
+    renderer.set_state(*run.state(0))
+    renderer.image(camera)  # VTK start-up, kept out of the per-frame time
+    setup = time.perf_counter() - start
+    timer = _Timer()
+    paths: list[Path] = []
+    folder = Path(folder)
+    if strip:
+        image = snapshot_strip(run, renderer, times, timer)
+        path = folder / STRIP
+        _save_atomic(path, lambda p: image.save(p, format="PNG", optimize=True))
+        paths.append(path)
+    if gif:
+        if progress:
+            n = int(np.floor(t_end * fps + 1e-9)) + 1
+            print(f"rendering {n} frames ({camera}, {fps} per s) ...", flush=True)
+        frames = animation_frames(run, renderer, camera, fps, timer)
+        path = folder / ANIMATION
+        _save_atomic(path, lambda p: frames[0].save(
+            p, format="GIF", save_all=True, append_images=frames[1:],
+            duration=1000 // fps, loop=0))
+        paths.append(path)
+    files.record_in_marker(folder, paths)  # a rendered run folder stays replaceable (--force)
+    n = max(timer.count, 1)
+    return RenderReport(paths, timer.count, timer.total / n, timer.cpu / n, setup)

@@ -1,0 +1,1 @@
+"""Layer 1: robot facts: the iiwa14's parameters, kinematics, start poses, IK."""

@@ -1,0 +1,1 @@
+"""Layer 2: the scenario as pure data: schema, YAML reading, checks, stochastic draws."""

@@ -1,0 +1,148 @@
+"""Reading a scenario (Drake ``yaml_load_typed``, as examples/hardware_sim does).
+
+A scenario file holds named scenarios at its root; ``read_scenario(file, name, text)`` picks
+one, applies ``--scenario_text`` overrides, checks every key and value type against the
+schema (``checks``) and returns the scenario with a ``Where`` that tells, for a dotted field,
+whether it came from the file or the overrides. The checks that need the controller's model
+(reach, squeeze-loop stability) are ``model.feasibility``'s, whose ``load_scenario`` runs
+both.
+"""
+
+
+from __future__ import annotations
+
+import dataclasses as dc
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+from dualarm_drake.scenario.checks import Where, check_yaml_types
+from dualarm_drake.scenario.schema import Scenario, ScenarioError
+from dualarm_drake.scenario.yaml_io import yaml_dump_tagged, yaml_load_tagged
+
+
+def _yaml_error(label: str, err: yaml.YAMLError) -> ScenarioError:
+    """One line: where the YAML broke and why."""
+    mark = getattr(err, "problem_mark", None)
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    if problem.startswith("duplicate key"):
+        return ScenarioError(f"{label}: {problem}")
+    at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return ScenarioError(f"{label}: malformed YAML{at}: {problem}")
+
+
+MAX_SCENARIO_BYTES = 1_000_000
+"""A scenario file is a few kB; a bigger one is the wrong file (and is not read whole)."""
+
+
+def read_scenario_file(path: str | Path) -> str:
+    """The UTF-8 text of a scenario file; ScenarioError (one line naming the path) for a
+    missing or unreadable file, a folder, a device or FIFO (which could block or never
+    end), a file over ``MAX_SCENARIO_BYTES`` or one that is not UTF-8 text."""
+    import os
+    import stat
+
+    try:
+        st = os.stat(path)
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
+    if stat.S_ISDIR(st.st_mode):
+        raise ScenarioError(f"{path}: is a folder, not a scenario file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else (
+            "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else
+            "a special file")
+        raise ScenarioError(f"{path}: is {kind}, not a regular file: give a scenario file")
+    try:
+        with open(path, "rb") as f:
+            data = f.read(MAX_SCENARIO_BYTES + 1)
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
+    if len(data) > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"{path}: is over {MAX_SCENARIO_BYTES // 1000} kB, not a scenario "
+                            "file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data[: err.start].count(b"\n") + 1
+        raise ScenarioError(f"{path}: is not UTF-8 text (byte 0x{data[err.start]:02x} at "
+                            f"line {line}, offset {err.start})") from err
+
+
+def _key_paths(data, prefix: str = "") -> set[str]:
+    """Every dotted key path set in the YAML mapping ``data``."""
+    out: set[str] = set()
+    if isinstance(data, dict):
+        for key, value in data.items():
+            out.add(prefix + str(key))
+            out |= _key_paths(value, f"{prefix}{key}.")
+    return out
+
+
+def read_scenario(
+    scenario_file: str | Path | None = None,
+    scenario_name: str | None = None,
+    scenario_text: str = "{}",
+) -> tuple[Scenario, Where]:
+    """Read ``scenario_name`` from ``scenario_file`` then apply the YAML ``scenario_text``.
+
+    Every key is checked against the schema and every value's type before Drake parses it.
+    Returns the scenario (distributions not yet drawn) and a ``Where``: the source label of a
+    dotted field (``file[name]``, or ``--scenario_text`` for an overridden one), which the
+    value checks use to blame the right place. Errors are one-line ScenarioErrors.
+    """
+    scenario = Scenario()
+    sources: list[tuple[str, str, str | None]] = []
+    if scenario_file is not None:
+        sources.append((str(scenario_file), read_scenario_file(scenario_file), scenario_name))
+    sources.append(("--scenario_text", scenario_text, None))
+    overridden: set[str] = set()
+    file_label = "--scenario_text"
+    for label, text, child in sources:
+        try:
+            root = yaml_load_tagged(text)
+        except yaml.YAMLError as err:
+            raise _yaml_error(label, err) from err
+        if root is None:
+            if child is not None:
+                raise ScenarioError(f"{label}: the file holds no scenarios (it is empty)")
+            root = {}
+        if child is not None:
+            if not isinstance(root, dict):
+                raise ScenarioError(f"{label}: must be a mapping of scenario names to "
+                                    f"scenarios, got a {type(root).__name__}")
+            if child not in root:
+                names = ", ".join(sorted(map(str, root))) or "none"
+                fields = {f.name for f in dc.fields(Scenario)}
+                one = (" (it looks like one resolved scenario, e.g. a result's scenario.yaml: "
+                       "pass it as --scenario_text \"$(cat FILE)\")"
+                       if root and set(map(str, root)) <= fields else "")
+                raise ScenarioError(f"{label}: no scenario named '{child}' (has: {names})"
+                                    f"{one}")
+            root = root[child]
+            text = yaml_dump_tagged({child: root})
+            label = file_label = f"{label}[{child}]"
+        if not isinstance(root, dict):
+            raise ScenarioError(f"{label}: a scenario must be a mapping of keys, got {root!r}")
+        check_yaml_types(root, label)
+        if child is None:
+            overridden = _key_paths(root)
+        try:
+            scenario = yaml_load_typed(
+                schema=Scenario, data=text, child_name=child, defaults=scenario
+            )
+        except Exception as err:  # Drake raises plain Runtime/Type/ValueErrors here.
+            raise ScenarioError(f"{label}: {err}") from err
+
+    def where(path: str) -> str:
+        hit = any(p == path or p.startswith(path + ".") or path.startswith(p + ".")
+                  or path.startswith(p + "[") for p in overridden)
+        return "--scenario_text" if hit else file_label
+
+    return scenario, where
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The resolved scenario as YAML, loadable again with ``load_scenario``."""
+    return yaml_dump_typed(scenario)

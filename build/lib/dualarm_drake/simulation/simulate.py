@@ -1,0 +1,159 @@
+"""simulate(scenario) -> Logs. No file I/O here.
+
+A run that goes wrong is not lost: a tripped guard (guards.py), a solver error from
+``AdvanceTo`` or a stop request (``should_stop``: a signal, a cancelled sweep) ends it early
+with ``Logs.complete = False``, ``Logs.stop_reason`` (``"<guard>: <what> at t = <time> s"``)
+and the logs up to that moment.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import time
+from collections.abc import Callable
+
+import numpy as np
+from pydrake.systems.analysis import Simulator, SimulatorStatus
+from pydrake.systems.framework import Context, EventStatus
+
+from dualarm_drake.model.feasibility import validate_scenario
+from dualarm_drake.scenario.schema import Scenario
+from dualarm_drake.simulation.diagram import DualArmDiagram, make_diagram
+from dualarm_drake.simulation.guards import GuardMonitor, Trip
+
+RUN_ERRORS = (RuntimeError, ArithmeticError, ValueError)
+"""Errors from ``AdvanceTo`` that end a run as incomplete (SAP not converging, a singular
+matrix, a NaN reaching Drake) rather than as a traceback; others are bugs and propagate."""
+
+
+class IncompleteRunError(RuntimeError):
+    """A run that had to be complete (``dualarm reproduce``) stopped early."""
+
+
+@dc.dataclass
+class Logs:
+    """Arrays sampled at the control period (see README, "log.npz"), plus run facts."""
+
+    arrays: dict[str, np.ndarray]
+    complete: bool = True
+    stop_reason: str = ""
+    """Why an incomplete run stopped: ``"<guard>: <what> at t = <time> s"``."""
+    wall_time_s: float = 0.0
+    stopped_by: str = ""
+    """The guard that stopped the run (``non_finite``, ``joint_limit``, ``object_error``,
+    ``internal_force``, ``grasp_lost``), ``solver`` or ``interrupted`` (``should_stop``); empty
+    for a complete run."""
+    stop_time_s: float | None = None
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.arrays[key]
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.arrays
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times [s]."""
+        return self.arrays["t"]
+
+
+def collect_logs(built: DualArmDiagram, context) -> dict[str, np.ndarray]:
+    """Read every logger into N x k arrays with a shared time vector ``t``."""
+    arrays = built.read_logs(context)
+    n = min(len(a) for a in arrays.values())
+    arrays = {k: v[:n] for k, v in arrays.items()}
+    if "s" in arrays:
+        arrays["V"] = 0.5 * np.einsum("ij,ij->i", arrays["s"], arrays["s"])  # eq. 33
+    return arrays
+
+
+StopRequest = Callable[[], "bool | str | None"]
+"""``should_stop()``: falsy to go on; True, or a short reason such as ``"SIGINT"``, to stop."""
+
+
+class StopWatch:
+    """The Simulator monitor: the guards, then the caller's stop request, after every step.
+
+    ``trip`` is the guard trip or the ``interrupted`` stop, whichever came first.
+    """
+
+    def __init__(self, guards: GuardMonitor, should_stop: StopRequest | None, diagram) -> None:
+        self.guards = guards
+        self.should_stop = should_stop
+        self._diagram = diagram
+        self.trip: Trip | None = None
+
+    def __call__(self, root_context: Context) -> EventStatus:
+        """Succeeded, or ReachedTermination with the trip's reason."""
+        status = self.guards(root_context)
+        if self.trip is None:
+            self.trip = self.guards.trip
+            if self.trip is None:
+                why = self.should_stop() if self.should_stop is not None else None
+                if not why:
+                    return status
+                what = why if isinstance(why, str) else "stop requested"
+                self.trip = Trip("interrupted", what, root_context.get_time())
+        return EventStatus.ReachedTermination(self._diagram, self.trip.reason)
+
+
+def simulate(
+    scenario: Scenario,
+    progress: Callable[[float, float], None] | None = None,
+    validate: bool = True,
+    should_stop: StopRequest | None = None,
+    allow_unstable: bool = False,
+) -> Logs:
+    """Run ``scenario`` for its duration (or until a guard trips) and return its logs.
+
+    The scenario is validated first (``validate.validate_scenario``; ``validate=False`` for a
+    caller that just did). ``progress(t, duration)`` is called about every 0.5 s of
+    simulated time. ``should_stop()`` is polled after every plant step (keep it cheap: a flag
+    read, or throttled by the caller); when it returns True or a reason string the run ends
+    early with ``stopped_by = "interrupted"`` and
+    ``stop_reason = "interrupted: <reason> at t = <time> s"``.
+    """
+    if validate:
+        # allow_unstable: run a squeeze loop that fails its stability check (guards stop it).
+        validate_scenario(scenario, "scenario", allow_unstable=allow_unstable)
+    built = make_diagram(scenario)
+    scenario = built.scenario  # every distribution drawn (uncertainty.resolve)
+    simulator = Simulator(built.diagram)
+    context = simulator.get_mutable_context()
+    built.prepare_context(context)  # seeded noise, offset start (uncertainty.py)
+    monitor = StopWatch(GuardMonitor(built, scenario, context), should_stop, built.diagram)
+    simulator.set_monitor(monitor)
+    start = time.perf_counter()
+    step = 0.5
+    t = 0.0
+    error = None
+    # A diverging run overflows in the controllers before the non_finite guard stops it on
+    # the inf/NaN that results: the guard's stop reason, not numpy's warnings, is what the
+    # user sees.
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            simulator.Initialize()
+            while monitor.trip is None and t < scenario.duration - 1e-12:
+                t = min(scenario.duration, t + step)
+                status = simulator.AdvanceTo(t)
+                if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+                    break
+                if progress is not None:
+                    progress(t, scenario.duration)
+    except RUN_ERRORS as err:
+        message = " ".join(str(err).split()) or type(err).__name__
+        error = (f"{type(err).__name__}: {message[:300]}", context.get_time())
+    wall = time.perf_counter() - start
+    stopped = monitor.trip is not None or error is not None
+    if stopped and progress is not None:
+        progress(context.get_time(), scenario.duration)  # where it stopped
+    arrays = collect_logs(built, simulator.get_context())
+    logs = Logs(arrays=arrays, wall_time_s=wall)
+    if monitor.trip is not None:
+        trip = monitor.trip
+        logs.complete, logs.stop_reason = False, trip.reason
+        logs.stopped_by, logs.stop_time_s = trip.guard, trip.time
+    elif error is not None:
+        logs.complete, logs.stopped_by, logs.stop_time_s = False, "solver", error[1]
+        logs.stop_reason = f"solver: {error[0]} at t = {error[1]:.6g} s"
+    return logs

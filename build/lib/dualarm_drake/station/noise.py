@@ -1,0 +1,44 @@
+"""The wrist sensors' error: seeded Gaussian noise and a bias, as Drake systems."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common import RandomGenerator
+
+from dualarm_drake.scenario.schema import Scenario
+from dualarm_drake.scenario.stochastic import noise_seed
+
+
+def add_sensor_noise(builder, scenario: Scenario, sensing) -> object:
+    """Drake RandomSource (unit Gaussian, one sample per control period) -> Gain(stddev) ->
+    Adder(+ bias) -> ``sensing.wrench_noise``. Returns the RandomSource (its random state is
+    set from ``random_seed`` by ``set_random_state``)."""
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain, RandomSource
+
+    cfg = scenario.sensor_noise
+    source = builder.AddNamedSystem(
+        "sensor_noise", RandomSource(RandomDistribution.kGaussian, 12,
+                                     scenario.control_period))
+    gain = builder.AddNamedSystem("sensor_noise_stddev", Gain(np.asarray(cfg.stddev, float)))
+    bias = builder.AddNamedSystem("sensor_bias", ConstantVectorSource(np.asarray(cfg.bias,
+                                                                                 float)))
+    add = builder.AddNamedSystem("sensor_error", Adder(2, 12))
+    builder.Connect(source.get_output_port(0), gain.get_input_port())
+    builder.Connect(gain.get_output_port(), add.get_input_port(0))
+    builder.Connect(bias.get_output_port(), add.get_input_port(1))
+    builder.Connect(add.get_output_port(), sensing.wrench_noise)
+    return source
+
+
+def set_random_state(diagram, scenario: Scenario, root_context) -> None:
+    """Seed the sensor-noise source (if any) from ``scenario.random_seed``.
+
+    Drake's RandomSource otherwise seeds each instance from a process-wide counter, so the
+    noise would depend on how many diagrams the process built before.
+    """
+    if not diagram.HasSubsystemNamed("sensor_noise"):
+        return
+    source = diagram.GetSubsystemByName("sensor_noise")
+    source.SetRandomContext(source.GetMyMutableContextFromRoot(root_context),
+                            RandomGenerator(noise_seed(scenario.random_seed)))

@@ -1,0 +1,159 @@
+"""The friction grasp's pads: contact properties, placement, and the pad contact sensor.
+
+A compliant hydroelastic pad on each tool presses on one face of the rigid hydroelastic cube
+(along world y). The pads are placed so that the cube starts squeezed at the desired force:
+``pad_penetration`` measures Drake's hydroelastic force of the pad on the face at a trial
+depth, with SceneGraph's own contact surface, and corrects the depth by secant steps.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    Box,
+    HydroelasticContactRepresentation,
+    ProximityProperties,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import (
+    AddMultibodyPlantSceneGraph,
+    ContactResults,
+    CoulombFriction,
+)
+from pydrake.multibody.tree import SpatialInertia
+from pydrake.systems.framework import Context, DiagramBuilder
+
+from dualarm_drake.base.systems import TickSystem
+from dualarm_drake.scenario.schema import FrictionGraspConfig
+
+PROBE_DEPTH_M = 1e-5
+
+
+def pad_properties(cfg: FrictionGraspConfig) -> ProximityProperties:
+    """Compliant hydroelastic pad: modulus, resolution, friction, dissipation."""
+    props = ProximityProperties()
+    AddCompliantHydroelasticProperties(cfg.pad_resolution_hint, cfg.pad_hydroelastic_modulus,
+                                       props)
+    _material(cfg, props)
+    return props
+
+
+def cube_properties(cfg: FrictionGraspConfig) -> ProximityProperties:
+    """Rigid hydroelastic cube with the same friction and dissipation."""
+    props = ProximityProperties()
+    AddRigidHydroelasticProperties(cfg.pad_resolution_hint, props)
+    _material(cfg, props)
+    return props
+
+
+def _material(cfg: FrictionGraspConfig, props: ProximityProperties) -> None:
+    AddContactMaterial(dissipation=cfg.hunt_crossley_dissipation,
+                       friction=CoulombFriction(cfg.mu_static, cfg.mu_dynamic),
+                       properties=props)
+    props.AddProperty("material", "relaxation_time", cfg.relaxation_time)
+
+
+def pad_center_offset(side: float, cfg: FrictionGraspConfig, depth: float) -> float:
+    """Distance from the cube's centre to a pad's centre along the squeeze axis."""
+    return 0.5 * side + 0.5 * cfg.pad_size[1] - depth
+
+
+def hydroelastic_normal_force(cfg: FrictionGraspConfig, side: float, depth: float) -> float:
+    """Normal force [N] of one pad pressed ``depth`` into a rigid cube face, from Drake's
+    contact surface (pressure integrated over its polygons; exact for the linear field)."""
+    builder = DiagramBuilder()
+    plant, sg = AddMultibodyPlantSceneGraph(builder, 0.0)
+    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(),
+                                    Box(side, side, side), "cube", cube_properties(cfg))
+    pad = plant.AddRigidBody("pad", SpatialInertia.SolidBoxWithMass(1.0, *cfg.pad_size))
+    plant.RegisterCollisionGeometry(pad, RigidTransform(), Box(*cfg.pad_size), "pad",
+                                    pad_properties(cfg))
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.SetFreeBodyPose(plant.GetMyContextFromRoot(context), pad, RigidTransform(
+        [0.0, -pad_center_offset(side, cfg, depth), 0.0]))
+    query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(context))
+    surfaces = query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon)
+    total = 0.0
+    for s in surfaces:
+        mesh, e = s.poly_mesh_W(), s.poly_e_MN()
+        total += sum(mesh.area(f) * e.EvaluateCartesian(f, mesh.element_centroid(f))
+                     for f in range(mesh.num_elements()))
+    return float(total)
+
+
+def pad_penetration(cfg: FrictionGraspConfig, side: float, squeeze: float) -> float:
+    """Depth [m] of each pad into the cube for a normal force ``squeeze`` [N].
+
+    The force is linear in depth but for the pad's rim (within the depth of its sides the
+    pressure is lower), so a few secant steps from a probe converge to 1e-9 relative.
+    """
+    d0, f0 = 0.0, 0.0
+    d1 = PROBE_DEPTH_M
+    f1 = hydroelastic_normal_force(cfg, side, d1)
+    if not f1 > 0:
+        raise ValueError("station.friction: the pad probe found no contact force")
+    for _ in range(8):
+        if abs(f1 - squeeze) <= 1e-9 * squeeze:
+            return d1
+        d0, d1, f0 = d1, d1 + (squeeze - f1) * (d1 - d0) / (f1 - f0), f1
+        f1 = hydroelastic_normal_force(cfg, side, d1)
+    raise ValueError(f"station.friction: no pad depth gives {squeeze:.6g} N "
+                     f"(last {f1:.6g} N at {d1:.3g} m)")
+
+
+@dc.dataclass
+class PadGeometry:
+    """The friction grasp's geometry ids (station.py registers them)."""
+
+    pads: dict
+    """arm -> the pad's GeometryId."""
+    cube: object
+    depth_m: float
+    """Each pad's initial penetration into the cube [m]."""
+    squeeze_N: float
+
+
+class PadContactSensing(TickSystem):
+    """Input ``contact_results`` (plant); output ``pad_contact`` (12): per pad (A, B) the
+    hydroelastic force on the cube [N, world] and the contact surface's mean unit normal
+    (pointing from the pad into the cube; zeros when the pad does not touch)."""
+
+    def __init__(self, geometry: PadGeometry, arms: tuple[str, str]) -> None:
+        super().__init__()
+        self._pad_index = {geometry.pads[a]: k for k, a in enumerate(arms)}
+        self._cube = geometry.cube
+        self.contact_results = self.DeclareAbstractInputPort(
+            "contact_results", Value(ContactResults()))
+        self.pad_contact = self.DeclareVectorOutputPort("pad_contact", 12, self._calc)
+
+    def _calc(self, context: Context, out) -> None:
+        results: ContactResults = self.contact_results.Eval(context)
+        y = np.zeros(12)
+        for i in range(results.num_hydroelastic_contacts()):
+            info = results.hydroelastic_contact_info(i)
+            surface = info.contact_surface()
+            ids = (surface.id_M(), surface.id_N())
+            k = self._pad_index.get(ids[0], self._pad_index.get(ids[1]))
+            if k is None or self._cube not in ids:
+                continue
+            # F_Ac_W acts on body A, the body of id_M; the face normals point out of N into M.
+            f = info.F_Ac_W().translational()
+            n = np.zeros(3)
+            for face in range(surface.num_faces()):
+                n += surface.area(face) * surface.face_normal(face)
+            n /= np.linalg.norm(n)
+            if ids[0] == self._cube:  # M is the cube: the force is on the cube, n into it
+                f_cube, n_cube = f, n
+            else:  # M is the pad: the force on the cube is -f, and n points into the pad
+                f_cube, n_cube = -f, -n
+            y[6 * k: 6 * k + 3] += f_cube
+            y[6 * k + 3: 6 * k + 6] = n_cube
+        out.SetFromVector(y)
