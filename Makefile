@@ -39,8 +39,11 @@ test-experiments: setup
 test-all: setup
 	$(BIN)/python -m pytest -q -m "experiment or not experiment"
 
+# ruff, and the layer contract of pyproject.toml (import-linter: each layer imports only from
+# the layers below it, imports inside functions included).
 lint: setup
 	$(BIN)/ruff check dualarm_drake scripts tests
+	$(BIN)/lint-imports --no-cache
 
 model: setup
 	$(BIN)/python scripts/generate_iiwa14_model.py
