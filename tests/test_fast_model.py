@@ -1,4 +1,4 @@
-"""The compiled fast path (kernels.py) against its references.
+"""The compiled fast path (``model.model_kernel``, ``control.kernels``) against its references.
 
 - ``FastDualArmModel`` against Drake's MultibodyPlant evaluation of the same controller model
   (``DualArmModel``): M, C qdot + G, C qdot, G, tool poses, J, Jdot qdot at 50 random states,
@@ -6,8 +6,8 @@
 - The closed loop: a 1 s MSMIC circle with ``model_backend: fast`` and ``drake`` gives the same
   logs to 1e-8; SMIC(sgn), whose sign can switch differently on a 1e-15 difference, the same
   metrics.
-- The sensing and pseudo-inverse kernels against the numpy functions of grasp.py and
-  kinematics.py (separate implementations, used by the offline tools).
+- The sensing and pseudo-inverse kernels against the numpy functions of ``model.grasp`` and
+  ``robot.kinematics`` (separate implementations, used by the offline tools).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Studies (studies.py, ``dualarm study``): the study file, each kind end to end on two short
+"""Studies (``app.studies``, ``dualarm study``): the study file, each kind end to end on two short
 runs, and the replay of a drawn Monte Carlo row with ``dualarm run``."""
 
 from __future__ import annotations

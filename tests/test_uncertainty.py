@@ -1,4 +1,4 @@
-"""Seeded uncertainty (uncertainty.py): distributions in the scenario, sensor noise and bias,
+"""Seeded uncertainty (``scenario.stochastic``, ``station.noise``, ``station.initial``): distributions in the scenario, sensor noise and bias,
 control delay, initial offsets, a drawn disturbance."""
 
 from __future__ import annotations

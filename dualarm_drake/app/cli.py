@@ -50,7 +50,7 @@ def _load(args: argparse.Namespace):
 
 
 def _print_squeeze_margins(scenario) -> None:
-    """The squeeze loop's discrete stability margin per force axis (validate.py)."""
+    """The squeeze loop's discrete stability margin per force axis (``model.feasibility``)."""
     from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, squeeze_loop_margins
 
     for row in squeeze_loop_margins(scenario):
@@ -234,7 +234,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    """One study of diagrams/studies.yaml (studies.py): runs, table.csv, figures."""
+    """One study of diagrams/studies.yaml (``app.studies``): runs, table.csv, figures."""
     from dualarm_drake.app.studies import run_study
     from dualarm_drake.scenario.schema import ScenarioError
 
