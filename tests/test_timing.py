@@ -1,4 +1,5 @@
-"""Pins the sampled-data timing the controllers rely on (``simulation.diagram``, ``control.sliding_mode``).
+"""Pins the sampled-data timing the controllers rely on (``simulation.diagram``,
+``control.sliding_mode``).
 
 Drake steps the discrete plant before the controllers' discrete updates at the same time,
 so a control tick at t sees the plant state of t + h, and its torque is applied from that

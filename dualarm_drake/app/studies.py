@@ -9,8 +9,8 @@ values are errors naming the field). Three kinds:
   for MSMIC, the tanh boundary epsilon; chattering (largest torque step, share of torque power
   above 10 Hz) against object tracking error, one Pareto front per law. SMIC's sgn has no
   epsilon (eq. 26), so it gets its own, denser k axis.
-- ``monte_carlo``: seeded draws of the scenario's uncertainty (``scenario.stochastic``) per controller,
-  the success rate and the empirical CDFs of the metrics.
+- ``monte_carlo``: seeded draws of the scenario's uncertainty (``scenario.stochastic``) per
+  controller, the success rate and the empirical CDFs of the metrics.
 - ``sensitivity``: internal-force settling time and path error against K_eId, M_m and B_m on
   the squeeze axis, one at a time and as a K_eId x M_m map, with the stability boundary found
   and compared with the project's stability rule (``model.feasibility.SQUEEZE_RATIO_LIMIT``):

@@ -259,7 +259,8 @@ class InitialOffsetConfig:
 
 @dc.dataclass
 class GuardConfig:
-    """Run-time guards (``simulation.simulate``, ``simulation.guards``): the run stops, keeping its log, when one trips.
+    """Run-time guards (``simulation.simulate``, ``simulation.guards``): the run stops,
+    keeping its log, when one trips.
 
     The state and torque are checked for non-finite values every plant step; the bounds below
     every control tick. A tripped guard ends the run as incomplete (``metrics.json``:
@@ -300,8 +301,8 @@ class Scenario:
     sliding_mode: SlidingModeConfig = dc.field(default_factory=SlidingModeConfig)
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
     model_backend: str = "fast"
-    """The controller model's evaluation: ``fast`` (compiled Newton-Euler, ``model.model_kernel``) or
-    ``drake`` (MultibodyPlant queries, the reference; same model, results equal to ~1e-15)."""
+    """The controller model's evaluation: ``fast`` (compiled Newton-Euler,
+    ``model.model_kernel``) or ``drake`` (MultibodyPlant queries, the reference; same model, results equal to ~1e-15)."""
     disturbance: DisturbanceConfig = dc.field(default_factory=DisturbanceConfig)
     guards: GuardConfig = dc.field(default_factory=GuardConfig)
     random_seed: int = 0
