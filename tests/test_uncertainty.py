@@ -1,5 +1,6 @@
 """Seeded uncertainty (``scenario.stochastic``, ``station.noise``, ``station.initial``):
-distributions in the scenario, sensor noise and bias, control delay, initial offsets, a drawn disturbance."""
+distributions in the scenario, sensor noise and bias, control delay, initial offsets, a drawn
+disturbance."""
 
 from __future__ import annotations
 

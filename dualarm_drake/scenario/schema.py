@@ -302,7 +302,8 @@ class Scenario:
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
     model_backend: str = "fast"
     """The controller model's evaluation: ``fast`` (compiled Newton-Euler,
-    ``model.model_kernel``) or ``drake`` (MultibodyPlant queries, the reference; same model, results equal to ~1e-15)."""
+    ``model.model_kernel``) or ``drake`` (MultibodyPlant queries, the reference; same model,
+    results equal to ~1e-15)."""
     disturbance: DisturbanceConfig = dc.field(default_factory=DisturbanceConfig)
     guards: GuardConfig = dc.field(default_factory=GuardConfig)
     random_seed: int = 0
