@@ -3,6 +3,7 @@ with the package (``base/resources.py``), nothing is read from the checkout."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -15,9 +16,17 @@ from tests.conftest import ROOT
 
 
 def test_wheel_installed_in_a_fresh_venv_runs_from_another_folder(tmp_path):
+    # Built from a copy of what the wheel is made of: setuptools writes build/ next to the
+    # sources, and a build/ left in the checkout would leak stale modules into the wheel.
+    source = tmp_path / "source"
+    ignore = shutil.ignore_patterns("__pycache__", "*.egg-info", "build")
+    for name in ("dualarm_drake", "models", "diagrams"):
+        shutil.copytree(ROOT / name, source / name, ignore=ignore)
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source / name)
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels),
-                    str(ROOT)], check=True, capture_output=True, timeout=600)
+                    str(source)], check=True, capture_output=True, timeout=600)
     (wheel,) = wheels.glob("dualarm_drake-*.whl")
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)

@@ -1,1 +1,0 @@
-"""Package data: the scenario files and their Graphviz exports (``dualarm_drake.base.resources``)."""

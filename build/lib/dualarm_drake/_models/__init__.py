@@ -1,1 +1,0 @@
-"""Package data: the iiwa14 robot description (``dualarm_drake.base.resources``)."""

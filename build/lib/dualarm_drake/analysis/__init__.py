@@ -1,1 +1,0 @@
-"""Layer 7: metrics, stability (eq. 37) and grasp scores from the logs."""

@@ -1,1 +1,0 @@
-"""Layer 0: what every layer uses: output files, exit codes, signals, package data."""

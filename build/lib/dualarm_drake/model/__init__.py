@@ -1,1 +1,0 @@
-"""Layer 3: the controller's model: dynamics, grasp map, path, feasibility."""

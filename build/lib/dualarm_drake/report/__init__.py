@@ -1,1 +1,0 @@
-"""Layer 8: figures, pictures, Graphviz exports."""

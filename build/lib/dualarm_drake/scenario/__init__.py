@@ -1,1 +1,0 @@
-"""Layer 2: the scenario as pure data: schema, YAML reading, checks, stochastic draws."""
