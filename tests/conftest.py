@@ -34,3 +34,12 @@ def station():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20210707)
+
+
+def run_simulation(scenario, **kwargs):
+    """``simulate`` with the derived arrays added (``analysis.logs.derive_logs``): the arrays
+    ``dualarm run`` writes to log.npz."""
+    from dualarm_drake.analysis.logs import derive_logs
+    from dualarm_drake.simulation.simulate import simulate
+
+    return derive_logs(simulate(scenario, **kwargs))

@@ -17,8 +17,7 @@ from dualarm_drake.app.run import compute_metrics, stability_analysis
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.robot import iiwa as P
-from dualarm_drake.simulation.simulate import simulate
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_simulation
 
 CIRCLE = ROOT / "diagrams" / "circle_transport.yaml"
 DISTURBANCE = ROOT / "diagrams" / "disturbance.yaml"
@@ -32,7 +31,7 @@ def run(path, name, text="{}"):
     key = (str(path), name, text)
     if key not in _cache:
         scenario = load_scenario(path, name, text)
-        logs = simulate(scenario)
+        logs = run_simulation(scenario)
         assert logs.complete, logs.stop_reason
         _cache[key] = (scenario, logs, compute_metrics(scenario, logs))
     return _cache[key]

@@ -23,8 +23,7 @@ from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.robot import iiwa as P
 from dualarm_drake.robot.kinematics import damped_pinv, rotation_exp, rotation_log
 from dualarm_drake.scenario.schema import ModelErrorConfig, StationConfig
-from dualarm_drake.simulation.simulate import simulate
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_simulation
 
 N_STATES = 50
 REL = 1e-9
@@ -69,7 +68,7 @@ def test_fast_model_equals_drake_model(name: str) -> None:
 def _circle(controller: str, backend: str, duration: float):
     scenario = load_scenario(CIRCLE, controller,
                              f"{{duration: {duration}, model_backend: {backend}}}")
-    logs = simulate(scenario, validate=False)
+    logs = run_simulation(scenario, validate=False)
     assert logs.complete, logs.stop_reason
     return scenario, logs
 

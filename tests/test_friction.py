@@ -18,8 +18,7 @@ from dualarm_drake.model import friction
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.scenario.schema import ScenarioError, StationConfig
 from dualarm_drake.simulation.diagram import make_diagram
-from dualarm_drake.simulation.simulate import simulate
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_simulation
 
 FRICTION = ROOT / "diagrams/friction_grasp.yaml"
 G = 9.8
@@ -32,13 +31,13 @@ def scenario(name: str, text: str = "{}"):
 @pytest.fixture(scope="module")
 def hold():
     s = scenario("hold")
-    return s, simulate(s)
+    return s, run_simulation(s)
 
 
 @pytest.fixture(scope="module")
 def below():
     s = scenario("below_threshold")
-    return s, simulate(s)
+    return s, run_simulation(s)
 
 
 def test_pads_start_the_cube_at_the_desired_squeeze():
@@ -49,7 +48,7 @@ def test_pads_start_the_cube_at_the_desired_squeeze():
         built = make_diagram(scenario(name))
         assert built.station.pads.squeeze_N == squeeze
         context = built.diagram.CreateDefaultContext()
-        sg = built.diagram.GetSubsystemByName("scene_graph")
+        sg = built.station.diagram.GetSubsystemByName("scene_graph")
         query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(context))
         surfaces = query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon)
         assert len(surfaces) == 2
@@ -124,7 +123,7 @@ def test_coulomb_threshold_brackets_hold_and_drop(factor):
     n = factor * n_min
     w = friction.face_grasp_internal_wrench(base.station, n)
     s = scenario("hold", f"{{duration: 0.5, impedance: {{F_eId: {list(map(float, w))}}}}}")
-    logs = simulate(s)
+    logs = run_simulation(s)
     mu = s.station.friction.mu_dynamic
     if factor > 1:
         assert logs.complete, logs.stop_reason
@@ -155,7 +154,7 @@ def test_msmic_circle_start_on_the_friction_grasp():
     """The first 1.5 s of the MSMIC(tanh) circle: slip under 2 mm, the squeeze inside
     +-5 % after 1 s (the full circle: test_msmic_full_circle_on_the_friction_grasp)."""
     s = scenario("msmic_tanh", "{duration: 1.5}")
-    logs = simulate(s)
+    logs = run_simulation(s)
     assert logs.complete, logs.stop_reason
     m = compute_metrics(s, logs)
     assert m["slip_tangential_max_mm"] < 2.0
@@ -166,7 +165,7 @@ def test_msmic_circle_start_on_the_friction_grasp():
 @pytest.mark.experiment
 def test_msmic_full_circle_on_the_friction_grasp():
     s = scenario("msmic_tanh")
-    logs = simulate(s)
+    logs = run_simulation(s)
     assert logs.complete, logs.stop_reason
     m = compute_metrics(s, logs)
     assert m["slip_tangential_max_mm"] < 2.0
@@ -192,7 +191,7 @@ def test_zero_internal_moment_tips_the_pads(hold):
     cube (the docs' 14 mrad in 0.5 s), against 0.07 mrad over the 2 s hold with it."""
     s = scenario("hold", "{duration: 0.5, impedance: {F_eId: [0, 15, 0, 0, 0, 0, 0, -15, 0, "
                  "0, 0, 0]}}")
-    logs = simulate(s)
+    logs = run_simulation(s)
     for arm in "AB":
         assert gm.rotational_slip(logs.arrays, arm).max() > 5e-3
         assert gm.rotational_slip(hold[1].arrays, arm).max() < 5e-4

@@ -16,8 +16,8 @@ from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.simulation import simulate as simulate_module
 from dualarm_drake.simulation.diagram import make_diagram
 from dualarm_drake.simulation.guards import GuardMonitor
-from dualarm_drake.simulation.simulate import IncompleteRunError, Logs, simulate
-from tests.conftest import ROOT
+from dualarm_drake.simulation.simulate import IncompleteRunError, Logs
+from tests.conftest import ROOT, run_simulation
 
 CIRCLE = ROOT / "diagrams/circle_transport.yaml"
 STATION = ROOT / "diagrams/station.yaml"
@@ -54,7 +54,7 @@ def test_diverging_run_stops_with_reason_and_partial_folder(tmp_path, capsys):
 
 
 def test_object_error_guard_keeps_the_log_up_to_the_stop():
-    logs = simulate(circle(f"{{duration: 0.5, {DIVERGING}, guards: {{{NO_FORCE_GUARDS}}}}}"),
+    logs = run_simulation(circle(f"{{duration: 0.5, {DIVERGING}, guards: {{{NO_FORCE_GUARDS}}}}}"),
                     allow_unstable=True)
     assert not logs.complete and logs.stopped_by == "object_error"
     assert logs.stop_reason.startswith("object_error: the cube is ")
@@ -68,21 +68,21 @@ def test_object_error_guard_keeps_the_log_up_to_the_stop():
 def test_joint_limit_guard_and_margin():
     text = ("{duration: 1.0, station: {with_object: false}, "
             "model_error: {link_mass_scale: 0.1}%s}")
-    logs = simulate(load_scenario(STATION, "hold", text % ""))  # the arms sag onto a limit
+    logs = run_simulation(load_scenario(STATION, "hold", text % ""))  # the arms sag onto a limit
     assert logs.stopped_by == "joint_limit", logs.stop_reason
     assert logs.stop_reason.startswith("joint_limit: joint A4 at -2.0944 rad reached its limit "
                                        "(limits [-2.0944, 2.0944] rad) at t = ")
-    early = simulate(load_scenario(STATION, "hold",
+    early = run_simulation(load_scenario(STATION, "hold",
                                    text % ", guards: {joint_limit_margin_rad: 0.2}"))
     assert early.stopped_by == "joint_limit" and early.stop_time_s < logs.stop_time_s
     assert "came within guards.joint_limit_margin_rad = 0.2 of its limit" in early.stop_reason
 
 
 def test_grasp_lost_guards():
-    weld = simulate(load_scenario(STATION, "hold", "{guards: {max_weld_force_N: 10}}"))
+    weld = run_simulation(load_scenario(STATION, "hold", "{guards: {max_weld_force_N: 10}}"))
     assert weld.stopped_by == "grasp_lost"
     assert "arm A's wrist (weld) force is " in weld.stop_reason
-    slip = simulate(circle("{duration: 0.2, guards: {max_grasp_slip_m: 1.0e-7}}"))
+    slip = run_simulation(circle("{duration: 0.2, guards: {max_grasp_slip_m: 1.0e-7}}"))
     assert slip.stopped_by == "grasp_lost"
     assert "the cube slipped " in slip.stop_reason and "max_grasp_slip_m = 1e-07" in \
         slip.stop_reason
@@ -91,7 +91,7 @@ def test_grasp_lost_guards():
 def test_non_finite_state_or_torque_stops_the_run():
     s = circle("{duration: 0.1}")
     s.station.gravity = [0.0, 0.0, float("nan")]  # validation would refuse this
-    logs = simulate(s, validate=False)
+    logs = run_simulation(s, validate=False)
     assert not logs.complete and logs.stopped_by == "non_finite"
     assert logs.stop_reason == "non_finite: torque[A1] is nan at t = 0 s"
     # The state check, on a context poisoned by hand.
@@ -106,7 +106,7 @@ def test_non_finite_state_or_torque_stops_the_run():
 
 
 def test_guards_disabled_run_to_the_end():
-    logs = simulate(circle(f"{{duration: 0.03, {DIVERGING}, guards: {{enabled: false}}}}"),
+    logs = run_simulation(circle(f"{{duration: 0.03, {DIVERGING}, guards: {{enabled: false}}}}"),
                     allow_unstable=True)
     assert logs.complete and logs.stop_reason == "" and len(logs.t) == 31
 
@@ -143,7 +143,7 @@ class _FailingSimulator:
 
 def test_solver_error_ends_an_incomplete_run(monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(simulate_module, "Simulator", _FailingSimulator)
-    logs = simulate(circle("{duration: 0.2}"))
+    logs = run_simulation(circle("{duration: 0.2}"))
     assert not logs.complete and logs.stopped_by == "solver"
     assert logs.stop_reason == ("solver: RuntimeError: SAP solver failed to converge (details) "
                                 "at t = 0.05 s")
@@ -158,7 +158,7 @@ def test_solver_error_ends_an_incomplete_run(monkeypatch, tmp_path, capsys):
 @pytest.mark.parametrize("n", [0, 1, 2, 3, 5])
 def test_metrics_of_a_few_samples_do_not_crash(n):
     s = circle("{duration: 0.01}")
-    full = simulate(s)
+    full = run_simulation(s)
     arrays = {k: v[:n].copy() for k, v in full.arrays.items()}
     if n:
         arrays["tau"][-1, 0] = np.nan
@@ -182,14 +182,14 @@ def test_reproduce_refuses_to_report_on_stopped_runs(monkeypatch, tmp_path):
 def test_stop_request_ends_the_run_with_a_prefix_of_the_full_log():
     """``should_stop`` stops at the step it first answers, keeping an unchanged log prefix."""
     scenario = circle("{duration: 0.05}")
-    full = simulate(scenario)
+    full = run_simulation(scenario)
     calls = []
 
     def should_stop():
         calls.append(1)
         return "SIGINT" if len(calls) >= 20 else None
 
-    logs = simulate(scenario, should_stop=should_stop)
+    logs = run_simulation(scenario, should_stop=should_stop)
     assert not logs.complete and logs.stopped_by == "interrupted"
     assert logs.stop_reason.startswith("interrupted: SIGINT at t = ")
     assert 0 < logs.stop_time_s < 0.05
@@ -197,4 +197,4 @@ def test_stop_request_ends_the_run_with_a_prefix_of_the_full_log():
     assert 3 <= n < len(full.t)
     for key in ("q", "v", "tau", "F_eI"):
         np.testing.assert_array_equal(logs[key], full[key][:n])
-    assert simulate(scenario, should_stop=lambda: False).complete
+    assert run_simulation(scenario, should_stop=lambda: False).complete

@@ -289,8 +289,8 @@ def test_damped_pinv_blocks_regular_and_singular(model: DualArmModel,
 
 
 def test_object_orientation_error_from_quaternions():
-    """diagram.orientation_error: a quaternion turned by 0.3 rad about z reads -0.3 z."""
-    from dualarm_drake.simulation.diagram import orientation_error
+    """logs.orientation_error: a quaternion turned by 0.3 rad about z reads -0.3 z."""
+    from dualarm_drake.analysis.logs import orientation_error
 
     a = 0.3
     quat = np.array([[1.0, 0, 0, 0], [np.cos(a / 2), 0, 0, np.sin(a / 2)]])

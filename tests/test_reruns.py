@@ -11,6 +11,7 @@ from importlib import metadata
 import numpy as np
 import pytest
 
+from dualarm_drake.analysis.logs import derive_logs
 from dualarm_drake.app.run import run_to_folder
 from dualarm_drake.base import files
 from dualarm_drake.base.files import load_logs
@@ -70,7 +71,7 @@ def test_rerun_from_the_written_scenario_yaml_is_bit_identical(tmp_path):
     assert (first / "log.npz").read_bytes() == (again / "log.npz").read_bytes()
     # And the same as this process's run of the same scenario.
     s = load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.2}")
-    assert_bit_identical(load_logs(first / "log.npz"), simulate(s).arrays)
+    assert_bit_identical(load_logs(first / "log.npz"), derive_logs(simulate(s)).arrays)
 
 
 def test_failed_write_leaves_no_output_folder(tmp_path, monkeypatch):

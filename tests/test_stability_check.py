@@ -8,8 +8,7 @@ import pytest
 from dualarm_drake.app.cli import main
 from dualarm_drake.model import feasibility
 from dualarm_drake.model.feasibility import load_scenario
-from dualarm_drake.simulation.simulate import simulate
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_simulation
 
 CIRCLE = ROOT / "diagrams/circle_transport.yaml"
 
@@ -32,15 +31,15 @@ def test_limit_separates_measured_stable_and_diverging_runs():
     """M_m = 24 (r = 1.99) is accepted and settles; M_m = 20 (r = 2.39) is refused, and run
     anyway it diverges (the guard stops it at 20 ms)."""
     ok = load_scenario(CIRCLE, "msmic_tanh", _m_m(24).replace("}}", "}, duration: 0.3}"))
-    logs = simulate(ok)
+    logs = run_simulation(ok)
     assert logs.complete and abs(logs["F_eI"][-1, 1] - 15.0) < 0.1
     with pytest.raises(feasibility.UnstableScenarioError, match=r"impedance.M_m\[1\]: the squeeze"):
         load_scenario(CIRCLE, "msmic_tanh", _m_m(20))
     bad = load_scenario(CIRCLE, "msmic_tanh", _m_m(20).replace("}}", "}, duration: 0.3}"),
                         allow_unstable=True)
     with pytest.raises(feasibility.UnstableScenarioError):
-        simulate(bad)
-    logs = simulate(bad, allow_unstable=True)
+        run_simulation(bad)
+    logs = run_simulation(bad, allow_unstable=True)
     assert not logs.complete and logs.stopped_by == "internal_force"
 
 

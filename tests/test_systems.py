@@ -289,7 +289,7 @@ def test_known_disturbance_is_routed_to_the_impedance():
         built = make_diagram(load_scenario(circle, "msmic_tanh", text % known))
         ctx = built.diagram.CreateDefaultContext()
         ctx.SetTime(0.3)
-        imp = built.diagram.GetSubsystemByName("impedance")
+        imp = built.controller.diagram.GetSubsystemByName("impedance")
         F_d = imp.F_d.Eval(imp.GetMyContextFromRoot(ctx))
         expected = np.zeros(12)
         if known == "true":

@@ -11,14 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm_drake.model.feasibility import load_scenario
-from dualarm_drake.simulation.simulate import simulate
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_simulation
 
 
 def test_logged_sliding_variable_belongs_to_the_logged_state():
     scenario = load_scenario(ROOT / "diagrams/disturbance.yaml", "msmic_tanh",
                              "{duration: 0.2}")
-    logs = simulate(scenario)
+    logs = run_simulation(scenario)
     lam = np.asarray(scenario.sliding_mode.Lambda)
     s = (logs["v_d"] - logs["v"]) + lam * (logs["q_d"] - logs["q"])
     # From the first tick on (sample 0 is the initial state, before any tick).
@@ -31,7 +30,7 @@ def test_logged_sliding_variable_belongs_to_the_logged_state():
 def test_object_orientation_error_is_logged_and_small():
     scenario = load_scenario(ROOT / "diagrams/circle_transport.yaml", "msmic_tanh",
                              "{duration: 0.3}")
-    logs = simulate(scenario)
+    logs = run_simulation(scenario)
     assert logs["rot_err"].shape == (len(logs.t), 3)
     np.testing.assert_allclose(logs["rot_err"][0], 0, atol=1e-12)  # starts at R_d
     assert np.abs(logs["rot_err"]).max() < 1e-3  # the cube keeps its orientation
@@ -40,7 +39,7 @@ def test_object_orientation_error_is_logged_and_small():
 def test_logs_stay_paired_with_a_slower_control_period():
     scenario = load_scenario(ROOT / "diagrams/disturbance.yaml", "msmic_tanh",
                              "{duration: 0.2, control_period: 0.002}")
-    logs = simulate(scenario)
+    logs = run_simulation(scenario)
     assert logs.t[1] - logs.t[0] == 0.002
     lam = np.asarray(scenario.sliding_mode.Lambda)
     s = (logs["v_d"] - logs["v"]) + lam * (logs["q_d"] - logs["q"])

@@ -14,8 +14,8 @@ from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.scenario.loading import dump_scenario
 from dualarm_drake.scenario.schema import ScenarioError
 from dualarm_drake.scenario.stochastic import draw_scenarios, is_distribution, resolve
-from dualarm_drake.simulation.simulate import simulate
 from dualarm_drake.station.initial import offset_start
+from tests.conftest import run_simulation
 
 CIRCLE = "diagrams/circle_transport.yaml"
 STATION = "diagrams/station.yaml"
@@ -111,13 +111,13 @@ def test_zero_noise_zero_delay_zero_offset_is_the_plain_run():
 
     names = {s.get_name() for s in make_diagram(zero).diagram.GetSystems()}
     assert names == {s.get_name() for s in make_diagram(plain).diagram.GetSystems()}
-    assert _same_logs(simulate(plain), simulate(zero))
+    assert _same_logs(run_simulation(plain), run_simulation(zero))
 
 
 def _hold(text: str):
     # Gravity compensation ignores the sensors: the motion is the same with or without noise,
     # so the reading's difference is the sensor error alone.
-    return simulate(_load("{duration: 0.4, " + text + "}", STATION, "hold"))
+    return run_simulation(_load("{duration: 0.4, " + text + "}", STATION, "hold"))
 
 
 def test_sensor_bias_enters_in_the_sensor_frame_force_then_moment():
@@ -158,7 +158,7 @@ def test_white_noise_level_seed_and_independence_from_other_diagrams():
 
 @pytest.mark.parametrize("ticks,period", [(1, 0.001), (2, 0.001), (1, 0.002)])
 def test_control_delay_is_whole_ticks(ticks, period):
-    logs = simulate(_load(f"{{duration: 0.1, control_period: {period}, "
+    logs = run_simulation(_load(f"{{duration: 0.1, control_period: {period}, "
                           f"control_delay_ticks: {ticks}}}"))
     tau, applied = logs["tau"], logs["tau_applied"]
     # Without a delay the plant applies the torque logged one sample before (the log's
@@ -172,7 +172,7 @@ def test_initial_offset_keeps_the_grasp_and_the_error_decays():
     text = "{duration: 0.6, initial_offset: {q_a: [0.01, -0.01, 0.01, 0.01, 0, 0, 0]}}"
     s = _load(text)
     qa, qb, X_WO = offset_start(s)
-    logs = simulate(s)
+    logs = run_simulation(s)
     assert logs.complete, logs.stop_reason
     np.testing.assert_allclose(logs["q"][0, :7], qa, atol=1e-3)  # first sample: 1 ms later
     np.testing.assert_allclose(logs["p_obj"][0], X_WO[:3, 3], atol=1e-3)
@@ -189,7 +189,7 @@ def test_disturbance_amplitude_and_direction_are_drawn():
               "direction: !UniformVector {min: [-1, -1, -1], max: [1, 1, 1]}}}")
     drawn: dict = {}
     r = resolve(s, drawn)
-    logs = simulate(s)
+    logs = run_simulation(s)
     f = logs["f_d"]
     direction = np.asarray(drawn["disturbance.direction"])
     # f_d = A sin(omega t) d / |d|: one full period in the log reaches A along d.

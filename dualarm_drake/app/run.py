@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_drake.analysis import grasp_metrics, metrics, stability
+from dualarm_drake.analysis.logs import derive_logs
 from dualarm_drake.base import files
 from dualarm_drake.control.sliding_mode import switching_gains
 from dualarm_drake.model import friction
@@ -312,8 +313,8 @@ def run_to_folder(
     scenario = resolve(scenario)
     with files.output_folder(output, force=force) as tmp:
         files.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
-        logs = simulate(scenario, progress=progress_bar if progress else None,
-                        allow_unstable=allow_unstable, should_stop=should_stop)
+        logs = derive_logs(simulate(scenario, progress=progress_bar if progress else None,
+                                    allow_unstable=allow_unstable, should_stop=should_stop))
         if progress and not logs.complete:
             sys.stderr.write("\n")
         with quiet_if(not logs.complete):

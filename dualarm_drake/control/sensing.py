@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import Value
-from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import BasicVector, Context
 
 from dualarm_drake.base.systems import TickSystem
@@ -12,23 +10,38 @@ from dualarm_drake.control import kernels as K
 from dualarm_drake.control.model import model_value
 from dualarm_drake.robot.iiwa import ARMS
 from dualarm_drake.station.station import Station
+from dualarm_drake.station.wrist import WRENCH_SIZE
 
 
 class WristSensing(TickSystem):
-    """Inputs ``reaction_forces`` (plant) and ``model``; outputs F_A, F_B (6 each: the
-    wrench each end-effector applies on the object, referred to its COM, world frame,
-    eq. 13-14), F_e (12), F_eI (12, eq. 16), p_obj_est (3), and ``bundle`` (27: all of them,
-    [F_A, F_B, F_eI, p_obj_est], so a single logger records them).
+    """Inputs ``wrist_wrench`` (12: the station's wrist readings, each sensor joint's reaction
+    [n; f] on the tool in the tool frame, arm A then B) and ``model``; outputs F_A, F_B (6
+    each: the wrench each end-effector applies on the object, referred to its COM, world
+    frame, eq. 13-14), F_e (12), F_eI (12, eq. 16), p_obj_est (3), and ``bundle`` (27: all
+    of them, [F_A, F_B, F_eI, p_obj_est], so a single logger records them).
 
     The object's COM is estimated from the tool poses and the grasp offsets at q_start
     (the rigid grasp of eq. 17), not read from the simulator. ``bundle`` is computed once per
-    tick by ``kernels.sensing_eval``; the other outputs are slices of it.
+    tick by ``kernels.sensing_eval``; the other outputs are slices of it. A sensor error is
+    the station's (``station.wrist``): it is already in ``wrist_wrench``.
+
+    .. pydrake_system::
+
+        name: WristSensing
+        input_ports:
+        - wrist_wrench
+        - model
+        output_ports:
+        - bundle
+        - F_A
+        - F_B
+        - F_e
+        - F_eI
+        - p_obj_est
     """
 
-    def __init__(self, station: Station, tool_mass: float | None = None,
-                 noise_input: bool = False) -> None:
+    def __init__(self, station: Station, tool_mass: float | None = None) -> None:
         super().__init__()
-        self._joints = [station.sensor_joint_index[a] for a in ARMS]
         # The tool body's mass from the model (the sensor reads its weight too).
         tool_mass = station.tools["iiwa_a"].default_mass() if tool_mass is None else tool_mass
         plant = station.plant
@@ -40,22 +53,12 @@ class WristSensing(TickSystem):
         ])
         self._params = np.concatenate(
             [p_TO.ravel(), [tool_mass], np.asarray(station.config.gravity, float)])
-        self._reaction = np.zeros(12)
-        self.reaction_forces = self.DeclareAbstractInputPort(
-            "reaction_forces", Value([SpatialForce()] * plant.num_joints())
-        )
+        self.wrist_wrench = self.DeclareVectorInputPort("wrist_wrench", WRENCH_SIZE)
         self.model = self.DeclareAbstractInputPort("model", model_value())
-        tickets = {self.input_port_ticket(self.reaction_forces.get_index()),
+        tickets = {self.input_port_ticket(self.wrist_wrench.get_index()),
                    self.input_port_ticket(self.model.get_index())}
-        # Optional sensor error (uncertainty.py): 12 = per arm [f; n] in the sensor (tool)
-        # frame, added to the reading before anything is computed from it. Declared only
-        # when asked for, so the noiseless diagram is exactly the one without the feature.
-        self.wrench_noise = None
-        if noise_input:
-            self.wrench_noise = self.DeclareVectorInputPort("wrench_noise", 12)
-            tickets.add(self.input_port_ticket(self.wrench_noise.get_index()))
         # Bound once: these run every control tick.
-        self._forces_of, self._model_of = self.reaction_forces.Eval, self.model.Eval
+        self._wrench_of, self._model_of = self.wrist_wrench.Eval, self.model.Eval
         self._eval = K.sensing_eval
         self.bundle = self.DeclareVectorOutputPort(
             "bundle", K.SENSING_SIZE, self._calc, tickets)
@@ -74,11 +77,5 @@ class WristSensing(TickSystem):
         return calc
 
     def _calc(self, context: Context, out: BasicVector) -> None:
-        forces = self._forces_of(context)
-        ja, jb = self._joints
-        r = self._reaction  # [n; f] on each tool, tool frame: add sensor-frame terms here
-        r[0:6] = forces[ja].get_coeffs()
-        r[6:12] = forces[jb].get_coeffs()
-        if self.wrench_noise is not None:  # the port is [f; n] per arm, Drake's [n; f]
-            r += self.wrench_noise.Eval(context).reshape(2, 2, 3)[:, ::-1].ravel()
-        self._eval(r, self._model_of(context), self._params, out.get_mutable_value())
+        self._eval(self._wrench_of(context), self._model_of(context), self._params,
+                   out.get_mutable_value())

@@ -1,7 +1,7 @@
 """Pictures of a run from its ``log.npz``: the paper's Fig. 10 snapshots and an animation.
 
 Nothing is simulated again. The station's own MultibodyPlant + SceneGraph
-(``station.add_station``: the generated URDF's visual primitives, the blue cube), a floor and
+(``station.make_station``: the generated URDF's visual primitives, the blue cube), a floor and
 the cameras make a render-only diagram, whose plant context is posed at each logged
 state (joint angles ``q``, the cube's ``p_obj`` and ``quat_obj``) and Drake's VTK renderer
 draws it through one ``RgbdSensor`` per scenario camera (``Scenario.cameras``, Drake's
@@ -44,7 +44,7 @@ from dualarm_drake.base import files
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.robot.kinematics import rotation_exp
 from dualarm_drake.scenario.schema import LABELS, Scenario, ScenarioError, StationConfig
-from dualarm_drake.station.station import add_station
+from dualarm_drake.station.station import make_station
 
 STRIP = "snapshots.png"
 ANIMATION = "animation.gif"
@@ -88,15 +88,19 @@ class View:
 
 
 class StationRenderer:
-    """The station as simulated (``station.add_station``: the same plant, its visuals, the
-    cube) plus a floor and the cameras, for posing only; ``set_state`` then ``image(name)``."""
+    """The station as simulated (``station.make_station``: the same plant, its visuals, the
+    cube) plus a floor and the cameras, for posing only; ``set_state`` then ``image(name)``.
+
+    The cameras read the station's exported ``query_object``; the floor and the render
+    engines are added to its SceneGraph before any context of it exists."""
 
     def __init__(self, station: StationConfig, cameras: dict[str, CameraConfig]) -> None:
         if not cameras:
             raise ScenarioError("cameras: no camera to render with")
         builder = DiagramBuilder()
-        self.station = add_station(builder, station)
-        scene_graph = builder.GetMutableSubsystemByName("scene_graph")
+        self.station = make_station(station)
+        scene_graph = self.station.scene_graph
+        query = builder.AddSystem(self.station.diagram).GetOutputPort("query_object")
         floor = PerceptionProperties()
         floor.AddProperty("phong", "diffuse", Rgba(*FLOOR_RGBA))
         floor.AddProperty("label", "id", RenderLabel.kDontCare)
@@ -117,7 +121,7 @@ class StationRenderer:
             sensor = builder.AddSystem(
                 RgbdSensor(scene_graph.world_frame_id(), X_WB, color, depth))
             sensor.set_name(f"camera_{name}")
-            builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+            builder.Connect(query, sensor.query_object_input_port())
             intrinsics = color.core().intrinsics()
             self.views[name] = View(
                 name, sensor, X_WB @ color.core().sensor_pose_in_camera_body(),

@@ -2,7 +2,8 @@
 
 ``GuardMonitor`` is installed by ``simulate`` with ``Simulator.set_monitor``. Drake calls it
 after ``Initialize`` and after every plant step; it reads the plant state, the applied
-actuation and the sensing outputs from the diagram context (nothing in the diagram changes)
+actuation and the sensing outputs from the diagram context, the subsystems' contexts found from
+the root with ``GetMyContextFromRoot`` (nothing in the diagram changes)
 and returns ``EventStatus.ReachedTermination`` when a guard trips, so ``AdvanceTo`` returns
 early with every logger holding its samples up to that moment.
 
@@ -88,9 +89,10 @@ class GuardMonitor:
         self._lower = plant.GetPositionLowerLimits()[self._qi]
         self._period = scenario.control_period
         self._tick = -1
-        # Signals are found by system and port name, so the guards do not depend on how
-        # the diagram is wired; ``armed`` lists the guards this diagram can evaluate.
-        d = built.diagram
+        # Signals are found by system and port name in the controller Diagram, so the
+        # guards do not depend on how it is wired; ``armed`` lists the guards this diagram
+        # can evaluate.
+        d = built.controller.diagram
         self._obj = station.object_body
         self._F = None
         if self._obj is not None and d.HasSubsystemNamed("sensing"):

@@ -1,4 +1,5 @@
-"""simulate(scenario) -> Logs. No file I/O here.
+"""simulate(scenario) -> Logs (the loggers' arrays; ``analysis.logs.derive_logs`` adds the
+arrays computed from them). No file I/O here.
 
 A run that goes wrong is not lost: a tripped guard (guards.py), a solver error from
 ``AdvanceTo`` or a stop request (``should_stop``: a signal, a cancelled sweep) ends it early
@@ -20,6 +21,7 @@ from dualarm_drake.model.feasibility import validate_scenario
 from dualarm_drake.scenario.schema import Scenario
 from dualarm_drake.simulation.diagram import DualArmDiagram, make_diagram
 from dualarm_drake.simulation.guards import GuardMonitor, Trip
+from dualarm_drake.station.station import Station
 
 RUN_ERRORS = (RuntimeError, ArithmeticError, ValueError)
 """Errors from ``AdvanceTo`` that end a run as incomplete (SAP not converging, a singular
@@ -44,6 +46,10 @@ class Logs:
     ``internal_force``, ``grasp_lost``), ``solver`` or ``interrupted`` (``should_stop``); empty
     for a complete run."""
     stop_time_s: float | None = None
+    station: Station | None = dc.field(default=None, repr=False, compare=False)
+    """The station that ran (``analysis.logs.derive_logs`` computes arrays with it)."""
+    object_motion: Callable | None = dc.field(default=None, repr=False, compare=False)
+    """t -> the desired object (p, v, a), for ``p_obj_d`` (None without an object path)."""
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.arrays[key]
@@ -58,13 +64,11 @@ class Logs:
 
 
 def collect_logs(built: DualArmDiagram, context) -> dict[str, np.ndarray]:
-    """Read every logger into N x k arrays with a shared time vector ``t``."""
+    """Read every logger into N x k arrays with a shared time vector ``t`` (the raw logs:
+    ``analysis.logs.derive_logs`` adds the arrays computed from them)."""
     arrays = built.read_logs(context)
     n = min(len(a) for a in arrays.values())
-    arrays = {k: v[:n] for k, v in arrays.items()}
-    if "s" in arrays:
-        arrays["V"] = 0.5 * np.einsum("ij,ij->i", arrays["s"], arrays["s"])  # eq. 33
-    return arrays
+    return {k: v[:n] for k, v in arrays.items()}
 
 
 StopRequest = Callable[[], "bool | str | None"]
@@ -148,7 +152,8 @@ def simulate(
     if stopped and progress is not None:
         progress(context.get_time(), scenario.duration)  # where it stopped
     arrays = collect_logs(built, simulator.get_context())
-    logs = Logs(arrays=arrays, wall_time_s=wall)
+    logs = Logs(arrays=arrays, wall_time_s=wall, station=built.station,
+                object_motion=built.object_motion)
     if monitor.trip is not None:
         trip = monitor.trip
         logs.complete, logs.stop_reason = False, trip.reason

@@ -39,7 +39,8 @@ def offset_start(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 def set_initial_offset(station, scenario: Scenario, root_context) -> None:
-    """Put the plant in ``root_context`` at the offset start (``offset_start``), at rest."""
+    """Put the plant in ``root_context`` (the context of any diagram that holds ``station``,
+    nested or not) at the offset start (``offset_start``), at rest."""
     if not offset_active(scenario):
         return
     from pydrake.math import RigidTransform

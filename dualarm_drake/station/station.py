@@ -1,10 +1,15 @@
-"""The paper's station as a Drake MultibodyPlant (section 5, Fig. 7).
+"""The paper's station (section 5, Fig. 7) as a Drake Diagram with named ports.
 
 Two iiwa14 arms (``iiwa_a`` at -y, ``iiwa_b`` at +y) start at the paper's q_start; the cube is
 placed at the midpoint of the two flanges and held by one weld constraint to each arm's tool
 body (``grasp: weld``), or only by the squeeze of a pad on each tool (``grasp: friction``,
 ``station.pads``). Each tool hangs from link 7 through a weld joint (``SENSOR_JOINT``) whose
 reaction force is the wrist force/torque reading (docs/DESIGN.md §1).
+
+``make_station`` builds the station the way Drake's ``examples/hardware_sim`` (and the
+manipulation course's ``MakeHardwareStation``) do: one Diagram with exported, named ports,
+connected to a controller from outside. ``add_station`` adds the bare plant to a caller's
+builder (benchmarks, tests that wire the plant themselves).
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
-from pydrake.geometry import Box
+from pydrake.geometry import Box, SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import (
@@ -21,7 +26,8 @@ from pydrake.multibody.tree import (
     SpatialInertia,
     UnitInertia,
 )
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, DiscreteTimeDelay
 
 from dualarm_drake.model import friction
 from dualarm_drake.robot.arms import (
@@ -31,9 +37,17 @@ from dualarm_drake.robot.arms import (
     object_pose_at_start,
 )
 from dualarm_drake.robot.iiwa import ARMS, SENSOR_JOINT, TOOL_BODY
-from dualarm_drake.scenario.schema import ImpedanceConfig, StationConfig
+from dualarm_drake.scenario.schema import (
+    DisturbanceConfig,
+    ImpedanceConfig,
+    SensorNoiseConfig,
+    StationConfig,
+)
 from dualarm_drake.station import pads
+from dualarm_drake.station.disturbance import EndEffectorDisturbance
+from dualarm_drake.station.noise import add_sensor_noise
 from dualarm_drake.station.pads import PadGeometry
+from dualarm_drake.station.wrist import WristWrenches
 
 CUBE_RGBA = np.array([0.1, 0.35, 0.95, 1.0])
 """The cube's colour: a blue no arm part has (the arms are orange and grey)."""
@@ -41,7 +55,8 @@ CUBE_RGBA = np.array([0.1, 0.35, 0.95, 1.0])
 
 @dc.dataclass
 class Station:
-    """Handles into the station plant; built by ``add_station``."""
+    """Handles into the station plant; built by ``add_station`` (``diagram`` None) or
+    ``make_station`` (``diagram`` the station Diagram that holds the plant)."""
 
     plant: MultibodyPlant
     config: StationConfig
@@ -58,6 +73,10 @@ class Station:
     """Initial pose of the object frame (COM, world-aligned)."""
     pads: PadGeometry | None = None
     """The friction grasp's pad and cube geometries (None for the weld grasp)."""
+    scene_graph: SceneGraph | None = None
+    diagram: Diagram | None = None
+    """The station Diagram (``make_station``); its subsystems' contexts are found from any
+    root context with ``GetMyContextFromRoot``."""
 
 
 def add_cube_visual(plant: MultibodyPlant, body: RigidBody, side: float) -> None:
@@ -75,7 +94,7 @@ def add_station(builder: DiagramBuilder, config: StationConfig,
     pad on each tool, pressed into the cube so that the contact's normal force is
     ``squeeze_N`` (default: the impedance's default desired internal force) at the start.
     """
-    plant, _scene_graph = AddMultibodyPlant(config.plant_config, builder)
+    plant, scene_graph = AddMultibodyPlant(config.plant_config, builder)
     plant.mutable_gravity_field().set_gravity_vector(np.asarray(config.gravity, float))
     arms = add_iiwa_arms(plant, config)
     tools = {arm: plant.GetBodyByName(TOOL_BODY, arms[arm]) for arm in ARMS}
@@ -131,6 +150,7 @@ def add_station(builder: DiagramBuilder, config: StationConfig,
         v_index=np.asarray(v_index),
         X_WO_start=X_WO,
         pads=pads,
+        scene_graph=scene_graph,
     )
 
 
@@ -154,3 +174,113 @@ def add_pads(plant: MultibodyPlant, config: StationConfig, tools: dict[str, Rigi
         pad_ids[arm] = plant.RegisterCollisionGeometry(
             tools[arm], X_TP, Box(*cfg.pad_size), f"pad_{arm}", pads.pad_properties(cfg))
     return PadGeometry(pads=pad_ids, cube=cube_id, depth_m=depth, squeeze_N=float(squeeze_N))
+
+
+def make_station(
+    config: StationConfig,
+    squeeze_N: float | None = None,
+    *,
+    control_period: float | None = None,
+    disturbance: DisturbanceConfig | None = None,
+    sensor_noise: SensorNoiseConfig | None = None,
+    control_delay_ticks: int = 0,
+    name: str = "station",
+) -> Station:
+    """The station Diagram (``Station.diagram``): the plant and what is physically part of it.
+
+    Besides the plant and its SceneGraph: the wrist readout (``wrist.WristWrenches``), the
+    pad contact sensing of the friction grasp (``pads.PadContactSensing``), the disturbance
+    source (``disturbance``, when enabled), the wrist sensors' error (``sensor_noise``, when
+    given: sampled every ``control_period``) and the actuation path's delay of
+    ``control_delay_ticks`` control periods. ``config`` and ``squeeze_N`` are
+    ``add_station``'s.
+
+    .. pydrake_system::
+
+        name: station
+        input_ports:
+        - actuation
+        output_ports:
+        - state
+        - wrist_wrench
+        - wrist_wrench_true (with sensor_noise)
+        - object_pose (with the cube)
+        - net_actuation
+        - contact_results
+        - pad_contact (friction grasp)
+        - f_d (with disturbance)
+        - F_d (with disturbance)
+        - body_poses
+        - query_object
+
+    ``actuation`` (14) is the arms' joint torques, arm A then B; ``state`` the plant's full
+    state [q; v]; ``wrist_wrench`` (12) each arm's sensor-joint reaction [n; f] on the tool,
+    tool frame, arm A then B, with the sensor error when there is one (the error-free reading
+    is then ``wrist_wrench_true``); ``object_pose`` (7) the cube's quaternion (w, x, y, z)
+    and position; ``net_actuation`` the torques the plant applies (after the delay);
+    ``pad_contact`` (12) ``pads.PadContactSensing``'s; ``f_d`` (3) and ``F_d`` (12)
+    ``disturbance.EndEffectorDisturbance``'s.
+    """
+    builder = DiagramBuilder()
+    station = add_station(builder, config, squeeze_N)
+    plant = station.plant
+    needs_period = sensor_noise is not None or control_delay_ticks > 0
+    if needs_period and control_period is None:
+        raise ValueError("make_station: the sensor noise and the control delay need "
+                         "control_period")
+
+    actuation = plant.get_actuation_input_port()
+    if control_delay_ticks > 0:
+        # The law's torque reaches the plant whole control periods late. The delay samples
+        # at multiples of the period. With P > h the law updates h before that (its offset
+        # P - h), so the sample is fresh and n buffered samples delay by n ticks; with P = h
+        # both update together, the sample is the previous tick's torque, already one tick
+        # late, so n - 1 more (measured in tests/test_uncertainty.py).
+        ticks = int(control_delay_ticks)
+        period = float(control_period)
+        fresh = abs(period - config.plant_config.time_step) > 1e-12 * period
+        delay = builder.AddNamedSystem("control_delay", DiscreteTimeDelay(
+            period, ticks if fresh else ticks - 1, plant.num_actuated_dofs()))
+        builder.Connect(delay.get_output_port(), actuation)
+        actuation = delay.get_input_port()
+    builder.ExportInput(actuation, "actuation")
+    builder.ExportOutput(plant.get_state_output_port(), "state")
+
+    wrist = builder.AddNamedSystem("wrist_wrench", WristWrenches(
+        tuple(station.sensor_joint_index[a] for a in ARMS), plant.num_joints(),
+        noise_input=sensor_noise is not None))
+    builder.Connect(plant.get_reaction_forces_output_port(), wrist.reaction_forces)
+    builder.ExportOutput(wrist.wrist_wrench, "wrist_wrench")
+    if sensor_noise is not None:
+        add_sensor_noise(builder, sensor_noise, float(control_period), wrist.wrench_noise)
+        builder.ExportOutput(wrist.wrist_wrench_true, "wrist_wrench_true")
+
+    if station.object_body is not None:
+        # The cube's 7 floating positions, picked from the state by a C++ Demultiplexer.
+        start = station.object_body.floating_positions_start()
+        nx = plant.num_multibody_states()
+        sizes = [n for n in (start, 7, nx - start - 7) if n > 0]
+        pick = builder.AddNamedSystem("object_pose", Demultiplexer(sizes))
+        builder.Connect(plant.get_state_output_port(), pick.get_input_port())
+        builder.ExportOutput(pick.get_output_port(1 if start > 0 else 0), "object_pose")
+    builder.ExportOutput(plant.get_net_actuation_output_port(), "net_actuation")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    if station.pads is not None:
+        pad_sensing = builder.AddNamedSystem(
+            "pad_contact", pads.PadContactSensing(station.pads, ARMS))
+        builder.Connect(plant.get_contact_results_output_port(), pad_sensing.contact_results)
+        builder.ExportOutput(pad_sensing.pad_contact, "pad_contact")
+
+    if disturbance is not None and disturbance.enabled:
+        if disturbance.arm not in ARMS:
+            raise ValueError(f"disturbance.arm: '{disturbance.arm}' is not one of {ARMS}")
+        dist = builder.AddNamedSystem("disturbance", EndEffectorDisturbance(
+            disturbance, station.tools[disturbance.arm], ARMS.index(disturbance.arm)))
+        builder.Connect(dist.spatial_force, plant.get_applied_spatial_force_input_port())
+        builder.ExportOutput(dist.f_d, "f_d")
+        builder.ExportOutput(dist.F_d, "F_d")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(station.scene_graph.get_query_output_port(), "query_object")
+    station.diagram = builder.Build()
+    station.diagram.set_name(name)
+    return station

@@ -1,0 +1,178 @@
+"""The controller: one Drake Diagram of the paper's blocks, wired to the station from outside."""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import typing
+
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer
+
+from dualarm_drake.base.systems import ConstantVector
+from dualarm_drake.control.impedance import ObjectImpedance
+from dualarm_drake.control.model import GravityCompensation, ModelEvaluator
+from dualarm_drake.control.sensing import WristSensing
+from dualarm_drake.control.sliding_mode import SlidingModeController
+from dualarm_drake.control.trajectory import JointSineTrajectory, ObjectTrajectory
+from dualarm_drake.model.dynamics import DualArmModel
+from dualarm_drake.robot.iiwa import ARMS
+from dualarm_drake.scenario.schema import (
+    CONTROLLERS,
+    ImpedanceConfig,
+    SlidingModeConfig,
+    TrajectoryConfig,
+)
+from dualarm_drake.station.station import Station
+
+
+@dc.dataclass
+class Controller:
+    """The built controller Diagram and what its callers read besides its ports."""
+
+    diagram: Diagram
+    object_motion: typing.Callable | None = None
+    """t -> desired object (p, v, a) of an object trajectory (None otherwise)."""
+    F_eId: np.ndarray | None = None
+    """The impedance's desired internal wrench (a parameter: constant), if it has one."""
+
+
+def make_controller(
+    station: Station,
+    model: DualArmModel,
+    controller: str,
+    control_period: float,
+    *,
+    trajectory: TrajectoryConfig | None = None,
+    impedance: ImpedanceConfig | None = None,
+    sliding_mode: SlidingModeConfig | None = None,
+    model_backend: str = "fast",
+    F_d_input: bool = False,
+    name: str = "controller",
+) -> Controller:
+    """The controller Diagram for ``controller`` (one of ``CONTROLLERS``) on ``station``.
+
+    ``gravity_compensation`` is the model's G(q); the tracking controllers are trajectory ->
+    object impedance (``ifc``: without the impedance) -> sliding-mode law, and a
+    ``joint_sine`` trajectory feeds joint references straight to the law. Every block reads
+    one shared model evaluation (``ModelEvaluator``) of ``state``. ``F_d_input`` exports the
+    impedance's external wrench F_d (eq. 21) as an input; without it F_d is zero.
+
+    .. pydrake_system::
+
+        name: controller
+        input_ports:
+        - state
+        - wrist_wrench (with the cube)
+        - F_d (optional)
+        output_ports:
+        - torque
+        - model
+        - bundle (with the cube)
+        - held (tracking controllers)
+
+    ``state`` is the station's plant state, ``wrist_wrench`` its 12 wrist readings
+    (``WristSensing``'s input); ``torque`` (14) the joint torques for the station's
+    ``actuation``; ``model`` the shared evaluation (``ModelEvaluator``); ``bundle`` (27) the
+    wrist sensing's [F_A, F_B, F_eI, p_obj_est]; ``held`` (56) the law's [s, tau_law, q_d,
+    v_d] of its last tick.
+    """
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller: unknown controller '{controller}' (known: {CONTROLLERS})")
+    trajectory = TrajectoryConfig() if trajectory is None else trajectory
+    impedance = ImpedanceConfig() if impedance is None else impedance
+    sliding_mode = SlidingModeConfig() if sliding_mode is None else sliding_mode
+    builder = DiagramBuilder()
+    evaluator = builder.AddNamedSystem("model", ModelEvaluator(
+        station, model, split=controller == "gravity_compensation", backend=model_backend))
+    builder.ExportInput(evaluator.plant_state, "state")
+    sensing = None
+    if station.object_body is not None:
+        sensing = builder.AddNamedSystem("sensing", WristSensing(station))
+        builder.ExportInput(sensing.wrist_wrench, "wrist_wrench")
+        builder.Connect(evaluator.model_port, sensing.model)
+    result = Controller(diagram=None)
+    if controller == "gravity_compensation":
+        law = builder.AddNamedSystem("controller", GravityCompensation())
+        builder.Connect(evaluator.model_port, law.model)
+        if F_d_input:
+            raise ValueError("make_controller: gravity_compensation has no F_d input")
+    else:
+        law = _add_tracking(builder, station, model, controller, control_period, trajectory,
+                            impedance, sliding_mode, evaluator, sensing, F_d_input, result)
+        builder.ExportOutput(law.held, "held")
+    builder.ExportOutput(law.torque, "torque")
+    builder.ExportOutput(evaluator.model_port, "model")
+    if sensing is not None:
+        builder.ExportOutput(sensing.bundle, "bundle")
+    result.diagram = builder.Build()
+    result.diagram.set_name(name)
+    return result
+
+
+def _add_tracking(builder: DiagramBuilder, station: Station, model: DualArmModel,
+                  controller: str, period: float, trajectory: TrajectoryConfig,
+                  impedance: ImpedanceConfig, sliding_mode: SlidingModeConfig,
+                  evaluator: ModelEvaluator, sensing: WristSensing | None, F_d_input: bool,
+                  result: Controller) -> SlidingModeController:
+    """Trajectory -> impedance -> sliding-mode law, for msmic_tanh, smic_sgn and ifc; fills
+    ``result``'s object motion and F_eId. Returns the law."""
+    config = station.config
+    # Drake steps the discrete plant before the controllers' updates at the same time, so a
+    # controller tick at t sees the plant state of t + time_step (tests/test_timing.py):
+    # the targets it tracks are those of that time, and its torque has no delay.
+    lookahead = config.plant_config.time_step
+    # Ticks at k P + (P - h) see the state of (k + 1) P, which is when the loggers (period P,
+    # offset 0) sample: every logged state is paired with the values computed from it, for
+    # any control period P that is a multiple of the plant step h.
+    offset = period - lookahead
+    plant = station.plant
+    q_start = np.concatenate([config.q_start_a, config.q_start_b])
+    law = "msmic_tanh" if controller == "ifc" else controller
+    ev0 = model.evaluate(q_start, np.zeros(14))
+    smc = builder.AddNamedSystem(
+        "sliding_mode",
+        SlidingModeController(sliding_mode, law, ev0.M, period, tau_start=ev0.G,
+                              q_start=q_start, offset=offset),
+    )
+    builder.Connect(evaluator.model_port, smc.model)
+    if trajectory.kind == "joint_sine":
+        if F_d_input:
+            raise ValueError("make_controller: a joint_sine trajectory has no impedance to "
+                             "take F_d")
+        refs = builder.AddNamedSystem(
+            "trajectory", JointSineTrajectory(trajectory, q_start, lookahead))
+        builder.Connect(refs.refs, smc.refs)
+        return smc
+    ctx = plant.CreateDefaultContext()
+    X_WT = [plant.EvalBodyPoseInWorld(ctx, station.tools[a]) for a in ARMS]
+    traj = builder.AddNamedSystem(
+        "trajectory", ObjectTrajectory(trajectory, station.X_WO_start, X_WT, lookahead))
+    imp = builder.AddNamedSystem(
+        "impedance",
+        ObjectImpedance(impedance, sliding_mode, q_start, period, controller != "ifc", offset),
+    )
+    builder.Connect(traj.ee_targets, imp.ee_targets)
+    builder.Connect(evaluator.model_port, imp.model)
+    if sensing is not None:
+        # F_eI reaches the impedance through Drake's C++ Demultiplexer of the sensing bundle
+        # [F_A, F_B | F_eI | p_obj_est] (the same numbers as sensing's F_eI port, which is a
+        # Python slice of the bundle: one Python callback a tick fewer).
+        split = builder.AddNamedSystem("F_eI", Demultiplexer([12, 12, 3]))
+        builder.Connect(sensing.bundle, split.get_input_port())
+        builder.Connect(split.get_output_port(1), imp.F_eI)
+    else:
+        zero = builder.AddNamedSystem("no_force", ConstantVector(np.zeros(12)))
+        builder.Connect(zero.y, imp.F_eI)
+    builder.Connect(imp.refs, smc.refs)
+    if F_d_input:
+        builder.ExportInput(imp.F_d, "F_d")  # the impedance knows f_d (eq. 21)
+    else:
+        # The impedance has no model of the disturbance: F_d = 0 (docs/DESIGN.md §5).
+        zero = builder.AddNamedSystem("F_d", ConstantVector(np.zeros(12)))
+        builder.Connect(zero.y, imp.F_d)
+    result.object_motion = traj.object_motion
+    # The desired internal wrench is a parameter of the impedance (its F_eId port depends on
+    # nothing), so it is not logged every tick.
+    result.F_eId = imp.F_eId
+    return smc
