@@ -43,3 +43,13 @@ def run_simulation(scenario, **kwargs):
     from dualarm_drake.simulation.simulate import simulate
 
     return derive_logs(simulate(scenario, **kwargs))
+
+
+def leaf_systems(diagram) -> list:
+    """Every system inside ``diagram``, through its nested Diagrams (these not included)."""
+    from pydrake.systems.framework import Diagram
+
+    out = []
+    for system in diagram.GetSystems():
+        out.extend(leaf_systems(system) if isinstance(system, Diagram) else [system])
+    return out

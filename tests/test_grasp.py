@@ -21,6 +21,7 @@ from dualarm_drake.model.dynamics import DualArmModel, ModelEval
 from dualarm_drake.robot.iiwa import ARMS
 from dualarm_drake.scenario.schema import StationConfig
 from dualarm_drake.station.station import add_station
+from dualarm_drake.station.wrist import WristWrenches
 
 TOOL_MASS = 0.01  # kg, the generated model's tool body (models/iiwa14_dh.urdf)
 
@@ -114,8 +115,12 @@ def _station_with_sensing(controller):
     plant = station.plant
     evaluator = builder.AddSystem(ModelEvaluator(station, DualArmModel(config), split=True))
     builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
+    # The station's wrist readout: the sensor joints' reactions as one 12-vector.
+    wrist = builder.AddSystem(WristWrenches(
+        tuple(station.sensor_joint_index[a] for a in ARMS), plant.num_joints()))
+    builder.Connect(plant.get_reaction_forces_output_port(), wrist.reaction_forces)
     sensing = builder.AddSystem(WristSensing(station, TOOL_MASS))
-    builder.Connect(plant.get_reaction_forces_output_port(), sensing.reaction_forces)
+    builder.Connect(wrist.wrist_wrench, sensing.wrist_wrench)
     builder.Connect(evaluator.model_port, sensing.model)
     builder.AddSystem(controller)
     builder.Connect(evaluator.model_port, controller.model)

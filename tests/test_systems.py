@@ -308,11 +308,11 @@ def test_python_systems_cost_no_attribute_lookups_per_step():
     from dualarm_drake.base.systems import TickSystem
     from dualarm_drake.model.feasibility import load_scenario
     from dualarm_drake.simulation.diagram import make_diagram
-    from tests.conftest import ROOT
+    from tests.conftest import ROOT, leaf_systems
 
     built = make_diagram(load_scenario(ROOT / "diagrams/circle_transport.yaml", "msmic_tanh",
                                        "{duration: 0.02}"))
-    python_systems = [s for s in built.diagram.GetSystems()
+    python_systems = [s for s in leaf_systems(built.diagram)
                       if type(s).__module__.startswith("dualarm_drake")]
     assert len(python_systems) >= 5
     assert all(isinstance(s, TickSystem) for s in python_systems)
@@ -348,3 +348,48 @@ def test_python_systems_cost_no_attribute_lookups_per_step():
     finally:
         del Plain.__getattr__
     assert "DoGetWitnessFunctions" in missing
+
+
+def _documented_ports(doc: str) -> dict[str, set[str]]:
+    """The port names of a ``.. pydrake_system::`` block (an "(optional)" note dropped)."""
+    ports: dict[str, set[str]] = {"input_ports": set(), "output_ports": set()}
+    section = None
+    for line in doc.split(".. pydrake_system::", 1)[1].splitlines():
+        text = line.strip()
+        if text.rstrip(":") in ports:
+            section = text.rstrip(":")
+        elif text.startswith("- ") and section is not None:
+            ports[section].add(text[2:].split(" (")[0])
+        elif text and not text.startswith("name:") and section is not None:
+            break
+    return ports
+
+
+def test_every_python_system_documents_its_ports():
+    """Each of the package's LeafSystems carries a ``.. pydrake_system::`` block naming its
+    ports (as Drake's own Python systems do): checked on the diagrams that use them all."""
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.simulation.diagram import make_diagram
+    from tests.conftest import ROOT, leaf_systems
+
+    runs = [("circle_transport", "msmic_tanh", "{sensor_noise: {bias: [1,0,0,0,0,0,0,0,0,0,0,0]}}"),
+            ("friction_grasp", "msmic_tanh", "{}"), ("disturbance", "msmic_tanh", "{}"),
+            ("station", "hold", "{}")]
+    seen = set()
+    for stem, name, text in runs:
+        built = make_diagram(load_scenario(ROOT / f"diagrams/{stem}.yaml", name, text))
+        for system in leaf_systems(built.diagram):
+            cls = type(system)
+            if not cls.__module__.startswith("dualarm_drake"):
+                continue
+            seen.add(cls.__name__)
+            documented = _documented_ports(cls.__doc__)
+            ins = {system.get_input_port(i).get_name() for i in range(system.num_input_ports())}
+            outs = {system.get_output_port(i).get_name()
+                    for i in range(system.num_output_ports())}
+            assert ins <= documented["input_ports"], (cls.__name__, ins)
+            assert outs <= documented["output_ports"], (cls.__name__, outs)
+    assert {"WristWrenches", "WristSensing", "ModelEvaluator", "ObjectImpedance",
+            "SlidingModeController", "ObjectTrajectory", "JointSineTrajectory",
+            "GravityCompensation", "EndEffectorDisturbance", "PadContactSensing",
+            "ConstantVector"} <= seen

@@ -15,7 +15,7 @@ from dualarm_drake.scenario.loading import dump_scenario
 from dualarm_drake.scenario.schema import ScenarioError
 from dualarm_drake.scenario.stochastic import draw_scenarios, is_distribution, resolve
 from dualarm_drake.station.initial import offset_start
-from tests.conftest import run_simulation
+from tests.conftest import leaf_systems, run_simulation
 
 CIRCLE = "diagrams/circle_transport.yaml"
 STATION = "diagrams/station.yaml"
@@ -109,8 +109,8 @@ def test_zero_noise_zero_delay_zero_offset_is_the_plain_run():
                  "initial_offset: {q_a: [0, 0, 0, 0, 0, 0, 0]}}")
     from dualarm_drake.simulation.diagram import make_diagram
 
-    names = {s.get_name() for s in make_diagram(zero).diagram.GetSystems()}
-    assert names == {s.get_name() for s in make_diagram(plain).diagram.GetSystems()}
+    names = {s.get_name() for s in leaf_systems(make_diagram(zero).diagram)}
+    assert names == {s.get_name() for s in leaf_systems(make_diagram(plain).diagram)}
     assert _same_logs(run_simulation(plain), run_simulation(zero))
 
 

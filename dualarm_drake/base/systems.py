@@ -22,7 +22,14 @@ class TickSystem(LeafSystem):
 
 
 class ConstantVector(TickSystem):
-    """Output ``y`` = a fixed vector, with no dependencies (never recomputed)."""
+    """Output ``y`` = a fixed vector, with no dependencies (never recomputed).
+
+    .. pydrake_system::
+
+        name: ConstantVector
+        output_ports:
+        - y
+    """
 
     def __init__(self, value: np.ndarray) -> None:
         super().__init__()

@@ -63,6 +63,23 @@ class ObjectImpedance(TickSystem):
 
     ``use_impedance=False`` is the IFC baseline: xi stays 0 and F_eI is ignored. The
     arithmetic is ``kernels.impedance_refs`` (eq. 7, 21-23) and ``kernels.xi_step`` (eq. 21).
+
+    .. pydrake_system::
+
+        name: ObjectImpedance
+        input_ports:
+        - ee_targets
+        - F_eI
+        - F_d
+        - model
+        output_ports:
+        - refs
+        - q_d
+        - v_d
+        - a_d
+        - tau_ff
+        - F_eId
+        - xi
     """
 
     def __init__(

@@ -25,6 +25,16 @@ class ModelEvaluator(TickSystem):
     is written in place and must be treated as read-only by consumers
     (``ModelEval.from_flat`` gives named copies). ``split`` also fills C qdot and G
     separately (the hold needs G). ``backend``: see ``MODEL_BACKENDS``.
+
+    .. pydrake_system::
+
+        name: ModelEvaluator
+        input_ports:
+        - plant_state
+        output_ports:
+        - model
+        - q
+        - v
     """
 
     def __init__(self, station: Station, model: DualArmModel, split: bool = False,
@@ -69,7 +79,16 @@ class ModelEvaluator(TickSystem):
 
 class GravityCompensation(TickSystem):
     """model -> torque = G(q): the hold used before any controller (arms + half payload).
-    Needs a ``split`` model evaluation."""
+    Needs a ``split`` model evaluation.
+
+    .. pydrake_system::
+
+        name: GravityCompensation
+        input_ports:
+        - model
+        output_ports:
+        - torque
+    """
 
     def __init__(self) -> None:
         super().__init__()

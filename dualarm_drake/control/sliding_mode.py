@@ -47,7 +47,22 @@ class SlidingModeController(TickSystem):
     alone) and ``q_d_used`` / ``v_d_used`` (the references of the last tick), and ``held``
     (56: those four stacked). ``torque`` and ``held`` are discrete-state groups that Drake
     serves without Python (the plant and the logger read them). The law is
-    ``kernels.sliding_mode_law``."""
+    ``kernels.sliding_mode_law``.
+
+    .. pydrake_system::
+
+        name: SlidingModeController
+        input_ports:
+        - refs
+        - model
+        output_ports:
+        - torque
+        - held
+        - s
+        - tau_law
+        - q_d_used
+        - v_d_used
+    """
 
     def __init__(
         self,

@@ -53,6 +53,18 @@ class ObjectTrajectory(TickSystem):
     steps the discrete plant before the controllers' updates at the same time, so a
     controller tick at t sees the plant state of t + time_step (measured; see diagram.py),
     and its targets must be those of that time.
+
+    .. pydrake_system::
+
+        name: ObjectTrajectory
+        output_ports:
+        - p_obj_d
+        - v_obj_d
+        - a_obj_d
+        - ee_pose_d
+        - ee_twist_d
+        - ee_accel_d
+        - ee_targets
     """
 
     LAYOUT = {"p_obj_d": 3, "v_obj_d": 3, "a_obj_d": 3, "ee_pose_d": 24, "ee_twist_d": 12,
@@ -113,6 +125,12 @@ class JointSineTrajectory(TickSystem):
 
     Output ``refs`` (56): [q_d, v_d, a_d, tau_ff = 0 (no internal force)], what the object
     impedance feeds to the sliding-mode law; ``lookahead`` as in ``ObjectTrajectory``.
+
+    .. pydrake_system::
+
+        name: JointSineTrajectory
+        output_ports:
+        - refs
     """
 
     def __init__(

@@ -19,6 +19,14 @@ class EndEffectorDisturbance(TickSystem):
     arm's force slot [f; n] of [arm A; arm B], zero elsewhere).
 
     f_d(t) = amplitude sin(omega t) * direction [N], world frame, applied at the tool origin.
+
+    .. pydrake_system::
+
+        name: EndEffectorDisturbance
+        output_ports:
+        - spatial_force
+        - f_d
+        - F_d
     """
 
     def __init__(self, config: DisturbanceConfig, body: RigidBody, arm_index: int = 0) -> None:

@@ -124,7 +124,16 @@ class PadGeometry:
 class PadContactSensing(TickSystem):
     """Input ``contact_results`` (plant); output ``pad_contact`` (12): per pad (A, B) the
     hydroelastic force on the cube [N, world] and the contact surface's mean unit normal
-    (pointing from the pad into the cube; zeros when the pad does not touch)."""
+    (pointing from the pad into the cube; zeros when the pad does not touch).
+
+    .. pydrake_system::
+
+        name: PadContactSensing
+        input_ports:
+        - contact_results
+        output_ports:
+        - pad_contact
+    """
 
     def __init__(self, geometry: PadGeometry, arms: tuple[str, str]) -> None:
         super().__init__()
