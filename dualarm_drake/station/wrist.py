@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import BasicVector, Context
@@ -56,15 +55,16 @@ class WristWrenches(TickSystem):
             self.wrist_wrench = self.DeclareVectorOutputPort(
                 "wrist_wrench", WRENCH_SIZE, self._calc, reaction)
 
-    def _read(self, context: Context, r: np.ndarray) -> None:
+    # Two calcs, not one with a flag: each runs every control tick.
+    def _calc(self, context: Context, out: BasicVector) -> None:
         forces = self._forces_of(context)
+        r = out.get_mutable_value()
         r[0:6] = forces[self._ja].get_coeffs()
         r[6:12] = forces[self._jb].get_coeffs()
 
-    def _calc(self, context: Context, out: BasicVector) -> None:
-        self._read(context, out.get_mutable_value())
-
     def _calc_noisy(self, context: Context, out: BasicVector) -> None:
+        forces = self._forces_of(context)
         r = out.get_mutable_value()
-        self._read(context, r)
+        r[0:6] = forces[self._ja].get_coeffs()
+        r[6:12] = forces[self._jb].get_coeffs()
         r += self._noise_of(context).reshape(2, 2, 3)[:, ::-1].ravel()  # [f; n] -> [n; f]
