@@ -34,3 +34,22 @@ def station():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20210707)
+
+
+def run_simulation(scenario, **kwargs):
+    """``simulate`` with the derived arrays added (``analysis.logs.derive_logs``): the arrays
+    ``dualarm run`` writes to log.npz."""
+    from dualarm_drake.analysis.logs import derive_logs
+    from dualarm_drake.simulation.simulate import simulate
+
+    return derive_logs(simulate(scenario, **kwargs))
+
+
+def leaf_systems(diagram) -> list:
+    """Every system inside ``diagram``, through its nested Diagrams (these not included)."""
+    from pydrake.systems.framework import Diagram
+
+    out = []
+    for system in diagram.GetSystems():
+        out.extend(leaf_systems(system) if isinstance(system, Diagram) else [system])
+    return out
