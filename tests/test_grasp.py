@@ -113,13 +113,15 @@ def _station_with_sensing(controller):
     builder = DiagramBuilder()
     station = add_station(builder, config)
     plant = station.plant
-    evaluator = builder.AddSystem(ModelEvaluator(station, DualArmModel(config), split=True))
+    evaluator = builder.AddSystem(ModelEvaluator(
+        DualArmModel(config), station.q_index, station.v_index, plant.num_positions(),
+        plant.num_velocities(), split=True))
     builder.Connect(plant.get_state_output_port(), evaluator.plant_state)
     # The station's wrist readout: the sensor joints' reactions as one 12-vector.
     wrist = builder.AddSystem(WristWrenches(
         tuple(station.sensor_joint_index[a] for a in ARMS), plant.num_joints()))
     builder.Connect(plant.get_reaction_forces_output_port(), wrist.reaction_forces)
-    sensing = builder.AddSystem(WristSensing(station, TOOL_MASS))
+    sensing = builder.AddSystem(WristSensing(station.grasp_offsets(), TOOL_MASS, config.gravity))
     builder.Connect(wrist.wrist_wrench, sensing.wrist_wrench)
     builder.Connect(evaluator.model_port, sensing.model)
     builder.AddSystem(controller)

@@ -37,6 +37,11 @@ class Controller:
     """The impedance's desired internal wrench (a parameter: constant), if it has one."""
 
 
+def wrist_sensing(station: Station) -> WristSensing:
+    """The wrist sensing (eq. 13-16) of ``station``'s rigid grasp."""
+    return WristSensing(station.grasp_offsets(), station.tool_mass, station.config.gravity)
+
+
 def make_controller(
     station: Station,
     model: DualArmModel,
@@ -83,12 +88,15 @@ def make_controller(
     impedance = ImpedanceConfig() if impedance is None else impedance
     sliding_mode = SlidingModeConfig() if sliding_mode is None else sliding_mode
     builder = DiagramBuilder()
+    plant = station.plant
     evaluator = builder.AddNamedSystem("model", ModelEvaluator(
-        station, model, split=controller == "gravity_compensation", backend=model_backend))
+        model, station.q_index, station.v_index, plant.num_positions(),
+        plant.num_velocities(), split=controller == "gravity_compensation",
+        backend=model_backend))
     builder.ExportInput(evaluator.plant_state, "state")
     sensing = None
     if station.object_body is not None:
-        sensing = builder.AddNamedSystem("sensing", WristSensing(station))
+        sensing = builder.AddNamedSystem("sensing", wrist_sensing(station))
         builder.ExportInput(sensing.wrist_wrench, "wrist_wrench")
         builder.Connect(evaluator.model_port, sensing.model)
     result = Controller(diagram=None)

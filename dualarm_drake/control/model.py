@@ -10,7 +10,6 @@ from dualarm_drake.base.systems import TickSystem
 from dualarm_drake.model import model_kernel as K
 from dualarm_drake.model.dynamics import DualArmModel, FastDualArmModel
 from dualarm_drake.scenario.schema import MODEL_BACKENDS
-from dualarm_drake.station.station import Station
 
 
 def model_value() -> AbstractValue:
@@ -37,8 +36,11 @@ class ModelEvaluator(TickSystem):
         - v
     """
 
-    def __init__(self, station: Station, model: DualArmModel, split: bool = False,
+    def __init__(self, model: DualArmModel, q_index: np.ndarray, v_index: np.ndarray,
+                 num_positions: int, num_velocities: int, split: bool = False,
                  backend: str = "fast") -> None:
+        """``q_index``, ``v_index``: the 14 arm positions' and velocities' indices in the
+        plant's q and v (``Station.q_index``, ``v_index``); the state is [q; v]."""
         super().__init__()
         if backend not in MODEL_BACKENDS:
             raise ValueError(f"model_backend: '{backend}' is not one of {MODEL_BACKENDS}")
@@ -46,13 +48,11 @@ class ModelEvaluator(TickSystem):
         self._split = split
         self._backend = backend
         self._fast = FastDualArmModel(model) if backend == "fast" else None
-        plant = station.plant
-        nq = plant.num_positions()
-        self._qi = np.asarray(station.q_index)
-        self._vi = nq + np.asarray(station.v_index)
+        self._qi = np.asarray(q_index)
+        self._vi = num_positions + np.asarray(v_index)
         self._index = np.concatenate([self._qi, self._vi]).astype(np.int64)
         self.plant_state = self.DeclareVectorInputPort(
-            "plant_state", plant.num_positions() + plant.num_velocities()
+            "plant_state", num_positions + num_velocities
         )
         self.model_port = self.DeclareAbstractOutputPort(
             "model", model_value, self._calc_model,

@@ -8,8 +8,6 @@ from pydrake.systems.framework import BasicVector, Context
 from dualarm_drake.base.systems import TickSystem
 from dualarm_drake.control import kernels as K
 from dualarm_drake.control.model import model_value
-from dualarm_drake.robot.iiwa import ARMS
-from dualarm_drake.station.station import Station
 from dualarm_drake.station.wrist import WRENCH_SIZE
 
 
@@ -40,19 +38,13 @@ class WristSensing(TickSystem):
         - p_obj_est
     """
 
-    def __init__(self, station: Station, tool_mass: float | None = None) -> None:
+    def __init__(self, p_TO: np.ndarray, tool_mass: float, gravity: np.ndarray) -> None:
+        """``p_TO`` (2 x 3): the object's COM in each tool frame at the start (the rigid
+        grasp, ``Station.grasp_offsets``); ``tool_mass``: the mass between the sensor and
+        the object, whose weight the sensor reads too; ``gravity`` (3) [m/s^2]."""
         super().__init__()
-        # The tool body's mass from the model (the sensor reads its weight too).
-        tool_mass = station.tools["iiwa_a"].default_mass() if tool_mass is None else tool_mass
-        plant = station.plant
-        ctx = plant.CreateDefaultContext()
-        X_WO = station.X_WO_start
-        p_TO = np.array([
-            (plant.EvalBodyPoseInWorld(ctx, station.tools[a]).inverse() @ X_WO).translation()
-            for a in ARMS
-        ])
         self._params = np.concatenate(
-            [p_TO.ravel(), [tool_mass], np.asarray(station.config.gravity, float)])
+            [np.asarray(p_TO, float).ravel(), [float(tool_mass)], np.asarray(gravity, float)])
         self.wrist_wrench = self.DeclareVectorInputPort("wrist_wrench", WRENCH_SIZE)
         self.model = self.DeclareAbstractInputPort("model", model_value())
         tickets = {self.input_port_ticket(self.wrist_wrench.get_index()),

@@ -16,8 +16,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from dualarm_drake.control import kernels
-from dualarm_drake.control.controller import Controller, make_controller
-from dualarm_drake.control.sensing import WristSensing
+from dualarm_drake.control.controller import Controller, make_controller, wrist_sensing
 from dualarm_drake.model import friction
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.scenario.schema import CONTROLLERS, Scenario
@@ -157,7 +156,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
         if noisy:
             # The squeeze the welds really carry (what the controller would read from a
             # perfect sensor), logged as F_eI_true so the metrics judge the force, not noise.
-            truth = builder.AddNamedSystem("sensing_true", WristSensing(station))
+            truth = builder.AddNamedSystem("sensing_true", wrist_sensing(station))
             builder.Connect(st.GetOutputPort("wrist_wrench_true"), truth.wrist_wrench)
             builder.Connect(ctrl.GetOutputPort("model"), truth.model)
             streams.append(("sensing_true", truth.F_eI, {"F_eI_true": np.arange(12)}))

@@ -78,6 +78,20 @@ class Station:
     """The station Diagram (``make_station``); its subsystems' contexts are found from any
     root context with ``GetMyContextFromRoot``."""
 
+    def grasp_offsets(self) -> np.ndarray:
+        """The object's COM in each tool frame at the start (2 x 3, arm A then B): the rigid
+        grasp of eq. 17 that the wrist sensing refers the wrenches to."""
+        plant = self.plant
+        ctx = plant.CreateDefaultContext()
+        return np.array([
+            (plant.EvalBodyPoseInWorld(ctx, self.tools[a]).inverse() @ self.X_WO_start)
+            .translation() for a in ARMS])
+
+    @property
+    def tool_mass(self) -> float:
+        """The tool body's mass: the sensor reads its weight too."""
+        return self.tools["iiwa_a"].default_mass()
+
 
 def add_cube_visual(plant: MultibodyPlant, body: RigidBody, side: float) -> None:
     """The cube's box as visual geometry, if ``plant`` has a SceneGraph (pictures only)."""
