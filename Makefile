@@ -52,7 +52,7 @@ graphs: setup
 	$(BIN)/python scripts/export_graphs.py
 
 bench: setup
-	$(BIN)/python scripts/bench.py
+	$(BIN)/dualarm bench
 
 figures: setup
 	$(BIN)/dualarm reproduce --output results/reproduce --force --docs docs

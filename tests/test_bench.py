@@ -1,4 +1,4 @@
-"""`make bench` keeps working: a quick smoke run writes every documented figure.
+"""`dualarm bench` (`make bench`) keeps working: a quick smoke run writes every documented figure.
 
 Timing targets are not asserted here (they live in bench.json and the README); this checks
 the benchmark measures what it says and that a Dask worker's memory stays flat.
@@ -12,13 +12,11 @@ import sys
 
 import pytest
 
-from tests.conftest import ROOT
-
 
 @pytest.mark.experiment
 def test_bench_quick_writes_every_figure(tmp_path):
     out = tmp_path / "bench.json"
-    subprocess.run([sys.executable, str(ROOT / "scripts" / "bench.py"), "--quick",
+    subprocess.run([sys.executable, "-m", "dualarm_drake.app.cli", "bench", "--quick",
                     "--output", str(out)], check=True, capture_output=True, text=True)
     bench = json.loads(out.read_text())
     for key in ("plant_only_s", "msmic_circle_s", "ratio", "controller_us_per_tick",

@@ -1,4 +1,4 @@
-"""Benchmarks (``make bench``, ``dualarm bench``): simulation speed, controller cost, memory,
+"""Benchmarks (``dualarm bench``, ``make bench``): simulation speed, controller cost, memory,
 and the sweep runner, all measured in one run on this machine. Writes ``bench.json``.
 
 Timing on a shared 2-core machine is noisy: every figure is the median of several
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import statistics
 import subprocess
@@ -17,10 +18,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from dualarm_drake.base.resources import diagrams_dir
 
-ROOT = Path(__file__).resolve().parents[1]
-CIRCLE = ROOT / "diagrams" / "circle_transport.yaml"
+CIRCLE = diagrams_dir() / "circle_transport.yaml"
+FRICTION = diagrams_dir() / "friction_grasp.yaml"
 TARGETS = {"ratio": 2.0, "controller_us_per_tick": 80.0, "msmic_circle_s": 2.5,
            "sweep_speedup": 1.7}
 """Acceptance targets (issue #11); the aim for the ratio is 1.35."""
@@ -40,6 +41,7 @@ PIECES = (
 
 def plant_only_s(duration: float) -> float:
     """The paper's station (arms, cube, welds, sensors) with zero torque, 1 ms step."""
+    import numpy as np
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
@@ -78,8 +80,7 @@ def friction_circle_s(duration: float) -> float:
     from dualarm_drake.model.feasibility import load_scenario
     from dualarm_drake.simulation.simulate import simulate
 
-    scenario = load_scenario(ROOT / "diagrams" / "friction_grasp.yaml", "msmic_tanh",
-                             f"{{duration: {duration}}}")
+    scenario = load_scenario(FRICTION, "msmic_tanh", f"{{duration: {duration}}}")
     logs = simulate(scenario)
     if not logs.complete:
         raise RuntimeError(f"friction circle stopped: {logs.stop_reason}")
@@ -94,7 +95,7 @@ def friction_only(args: argparse.Namespace) -> int:
     for k in range(args.repeats):
         print(f"[{k + 1}/{args.repeats}] weld and friction circles, {args.duration:g} s",
               file=sys.stderr, flush=True)
-        weld.append(msmic_circle(args.duration)[0])
+        weld.append(msmic_circle(args.duration))
         friction.append(friction_circle_s(args.duration))
     result = {"msmic_circle_s": stats(weld), "friction_circle_s": stats(friction),
               "friction_over_weld": stats([f / w for f, w in zip(friction, weld,
@@ -161,11 +162,11 @@ def compile_times() -> dict[str, float]:
     """Seconds to get every kernel ready in a fresh process (``kernels.warm_up``): with an
     empty numba cache (first run on a machine: compiling) and with that cache filled (every
     later process: loading), plus the import of numba and the kernels module."""
-    code = ("import time; t = time.perf_counter(); from dualarm_drake import kernels; "
+    code = ("import time; t = time.perf_counter(); from dualarm_drake.control import kernels; "
             "i = time.perf_counter() - t; w = kernels.warm_up(); print(i, w)")
     out = {}
     with tempfile.TemporaryDirectory() as cache:
-        env = {**__import__("os").environ, "NUMBA_CACHE_DIR": cache}
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
         for label in ("first_run", "cached"):
             res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                                  check=True, env=env)
@@ -178,8 +179,8 @@ def compile_times() -> dict[str, float]:
 def peak_rss_of_one_run(duration: float) -> float:
     """Peak RSS [MB] of a fresh process that runs the msmic_tanh circle once."""
     code = (
-        "import resource; from dualarm_drake.scenario import load_scenario;"
-        "from dualarm_drake.simulate import simulate;"
+        "import resource; from dualarm_drake.model.feasibility import load_scenario;"
+        "from dualarm_drake.simulation.simulate import simulate;"
         f"simulate(load_scenario(r'{CIRCLE}', 'msmic_tanh', '{{duration: {duration}}}'));"
         "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
     )
@@ -223,7 +224,7 @@ def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> 
 
 
 def _run_one(scenario_text: str, folder: str, figures: bool) -> None:
-    """One sweep job by ``run_to_folder`` (in this process, a pool worker or a forked child)."""
+    """One sweep job by ``run_to_folder`` (in this process or a pool's process)."""
     from dualarm_drake.app.run import run_to_folder
     from dualarm_drake.model.feasibility import load_scenario
 
@@ -249,38 +250,45 @@ def sweep_pool(n: int, duration: float, workers: int, figures: bool = False) -> 
         return time.perf_counter() - start
 
 
+def _warm_process() -> None:
+    """A pool initializer: warm the run path in this process (``app.preload``)."""
+    import importlib
+
+    importlib.import_module("dualarm_drake.app.preload")
+
+
 def parallel_ceiling(duration: float, repeats: int) -> dict:
-    """What two cores give without Dask: one figure run (the sweep's job) in a forked child
-    of a warm process, against two such children at once. ``ceiling`` = 2 t_one / t_two is
-    the best 2-worker sweep speedup this machine allows for these runs."""
-    import os
+    """What two cores give without Dask: one figure run (the sweep's job) in a warm process,
+    against two such runs at once in two. ``ceiling`` = 2 t_one / t_two is the best
+    2-worker sweep speedup this machine allows for these runs."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
-    from dualarm_drake.app.runner import _fork, _warm_up
-
-    _warm_up()
     text = _sweep_jobs(1, duration, True)[0].scenario_text
     one, two = [], []
-    with tempfile.TemporaryDirectory() as tmp:
-        def forked(n: int) -> float:
+    context = multiprocessing.get_context("forkserver")
+    with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(
+            2, mp_context=context, initializer=_warm_process) as pool:
+        list(pool.map(time.sleep, [0.5, 0.5]))  # both processes started and warm
+
+        def at_once(n: int) -> float:
             start = time.perf_counter()
-            pids = [_fork(lambda k=k: _run_one(text, str(Path(tmp) / f"r{k}"), True))
-                    for k in range(n)]
-            for pid in pids:
-                if os.waitpid(pid, 0)[1] != 0:
-                    raise RuntimeError("a forked ceiling run failed")
+            list(pool.map(_run_one, [text] * n, [str(Path(tmp) / f"r{k}") for k in range(n)],
+                          [True] * n))
             return time.perf_counter() - start
 
         for _ in range(repeats):
-            one.append(forked(1))
-            two.append(forked(2))
+            one.append(at_once(1))
+            two.append(at_once(2))
     return {"one_run_s": stats(one), "two_at_once_s": stats(two),
             "ceiling": stats([2 * a / b for a, b in zip(one, two, strict=True)])}
 
 
 def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
     """On one warm local worker: the Dask overhead per run, worker RSS over ``memory_runs``
-    runs with a forked child per run (the runner) and without (runs in the worker: leaks), and
-    what restarting a worker costs (the alternative mitigation)."""
+    runs with a fresh process per run (the runner) and without (runs in the worker: leaks),
+    and what restarting a worker costs (the alternative mitigation). ``fork_ipc_per_run_s``:
+    a run's task time less its time in its own process (the pool's hand-over)."""
     from dualarm_drake.app.runner import _run_many, open_client
 
     out: dict = {}
@@ -293,7 +301,7 @@ def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
                       client=client)
             return time.perf_counter() - start, results
 
-        batch("warm", _sweep_jobs(1, duration), True)  # start the worker's run helper
+        batch("warm", _sweep_jobs(1, duration), True)  # start the worker's run pool
         wall, results = batch("fork", _sweep_jobs(n, duration), True)
         out["dask_n_runs"] = n
         out["dask_warm_1worker_s"] = wall
@@ -327,18 +335,31 @@ def stats(values: list[float]) -> dict:
             "n": len(values)}
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run every benchmark and write ``--output`` (bench.json)."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--output", type=Path, default=ROOT / "bench.json")
-    parser.add_argument("--repeats", type=int, default=3)
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The benchmark's flags (``dualarm bench --help``); returns ``parser``."""
+    parser.add_argument("--output", type=Path, default=Path("bench.json"),
+                        help="where to write the results (default: ./bench.json)")
+    parser.add_argument("--repeats", type=int, default=3, help="repetitions of each figure")
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
-    parser.add_argument("--sweep-duration", type=float, default=2.0)
-    parser.add_argument("--memory-runs", type=int, default=50)
+    parser.add_argument("--sweep-duration", type=float, default=2.0,
+                        help="simulated seconds of each sweep run")
+    parser.add_argument("--memory-runs", type=int, default=50,
+                        help="runs of the worker memory measurement")
     parser.add_argument("--quick", action="store_true", help="1 repeat, short runs (smoke)")
     parser.add_argument("--friction-only", action="store_true",
                         help="only friction_circle_s against msmic_circle_s (the weld grasp)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run every benchmark and write ``--output`` (bench.json); ``argv`` as for
+    ``dualarm bench``."""
+    parser = argparse.ArgumentParser(prog="dualarm bench", description=__doc__.splitlines()[0])
+    return run(add_arguments(parser).parse_args(argv))
+
+
+def run(args: argparse.Namespace) -> int:
+    """``main`` on parsed arguments (``add_arguments``'s flags)."""
     if args.friction_only:
         return friction_only(args)
     if args.quick:
@@ -384,7 +405,7 @@ def main(argv: list[str] | None = None) -> int:
         par.append(sweep_dask(8, args.sweep_duration, workers=2, figures=True))
         pool.append(sweep_pool(8, args.sweep_duration, workers=2, figures=True))
         say(f"      one process {seq[-1]:.2f} s, dask {par[-1]:.2f} s, pool {pool[-1]:.2f} s")
-    say("parallel ceiling: one forked run against two at once, no Dask")
+    say("parallel ceiling: one run in a warm process against two at once, no Dask")
     ceiling = parallel_ceiling(args.sweep_duration, r)
     say(f"dask: overhead per run, worker memory over {args.memory_runs} runs, restart cost")
     costs = dask_costs(8, args.sweep_duration, args.memory_runs)
@@ -431,7 +452,7 @@ def main(argv: list[str] | None = None) -> int:
     print("per tick in simulation [us] (medians):", ", ".join(
         f"{k} {v:.1f}" for k, v in profile.items()))
     c = ceiling["ceiling"]
-    print(f"parallel ceiling (2 forked runs at once vs 1, no Dask): {c['min']:.2f} / "
+    print(f"parallel ceiling (2 runs at once vs 1, no Dask): {c['min']:.2f} / "
           f"{c['median']:.2f} / {c['max']:.2f}")
     print(f"kernels: compile {compile_s['first_run_s']:.1f} s on a first run, "
           f"load {compile_s['cached_s']:.2f} s from the cache "

@@ -1,0 +1,34 @@
+"""The run processes' warm start: importing this module runs the whole run path once.
+
+The runner's forkserver preloads it (``runner.PRELOAD``), so every run process forked from
+that server finds the compiled kernels loaded and matplotlib ready: a fresh process spends
+seconds loading numba's cached machine code on its first simulation, and matplotlib builds
+its font cache and mathtext parser on its first figure. Costs one leaked diagram, once per
+forkserver. Nothing else should import it.
+"""
+
+from __future__ import annotations
+
+import gc
+import sys
+import tempfile
+from pathlib import Path
+
+
+def warm_up() -> None:
+    """One 0.01 s run with its figures (``make_diagram`` loads every kernel, whichever
+    controller the later runs use); then ``gc.freeze`` so the forked children's collector
+    leaves the shared pages alone (fewer copies)."""
+    from dualarm_drake.app.run import run_to_folder
+    from dualarm_drake.model.feasibility import load_scenario
+
+    with tempfile.TemporaryDirectory(prefix="dualarm-warm-") as tmp:
+        try:  # the whole run path: simulation, metrics, stability analysis, figures
+            run_to_folder(load_scenario(None, None, "{duration: 0.01}"), Path(tmp) / "warm",
+                          progress=False, figures=True)
+        except Exception as err:  # a warm-up problem only makes the run processes slower
+            print(f"run forkserver: warm-up failed: {err}", file=sys.stderr)
+    gc.freeze()
+
+
+warm_up()
