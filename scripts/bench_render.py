@@ -1,6 +1,6 @@
 """Visual geometry vs simulation speed, and the render time per image, in one run.
 
-1. The plant-only station (10 s at 1 ms, zero torque, as in scripts/bench.py) with the
+1. The plant-only station (10 s at 1 ms, zero torque, as in `dualarm bench`) with the
    committed URDF and with the same URDF stripped of its ``<visual>`` elements, alternated
    (and without the cube's box) ``--reps`` times: the ratio of medians shows what the
    visual geometry costs the simulation (its plant has a SceneGraph, so the visuals are

@@ -504,7 +504,7 @@ def run_many(jobs: list[Job], output: Path, *, scheduler: str | None = None,
 def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: int | None,
               force: bool, progress: bool, isolate: bool = True,
               on_result: Callable[[dict], None] | None = None, client=None) -> list[dict]:
-    """``run_many`` with the measuring hooks of scripts/bench.py and the tests:
+    """``run_many`` with the measuring hooks of ``app.bench`` and the tests:
     ``isolate=False`` runs in the worker (leaks); ``on_result`` sees every raw result;
     ``client`` reuses a connected Client (no cluster start)."""
     _check_jobs(jobs)
