@@ -16,16 +16,20 @@ from pathlib import Path
 
 
 def warm_up() -> None:
-    """One 0.01 s run with its figures (``make_diagram`` loads every kernel, whichever
-    controller the later runs use); then ``gc.freeze`` so the forked children's collector
-    leaves the shared pages alone (fewer copies)."""
+    """A 0.01 s hold and a 0.01 s circle with their figures (``make_diagram`` loads every
+    kernel, whichever controller the later runs use); then ``gc.freeze`` so the forked
+    children's collector leaves the shared pages alone (fewer copies)."""
     from dualarm_drake.app.run import run_to_folder
+    from dualarm_drake.base.resources import diagrams_dir
     from dualarm_drake.model.feasibility import load_scenario
 
+    circle = diagrams_dir() / "circle_transport.yaml"
     with tempfile.TemporaryDirectory(prefix="dualarm-warm-") as tmp:
         try:  # the whole run path: simulation, metrics, stability analysis, figures
-            run_to_folder(load_scenario(None, None, "{duration: 0.01}"), Path(tmp) / "warm",
-                          progress=False, figures=True)
+            for k, scenario in enumerate((load_scenario(None, None, "{duration: 0.01}"),
+                                          load_scenario(circle, "msmic_tanh",
+                                                        "{duration: 0.01}"))):
+                run_to_folder(scenario, Path(tmp) / f"warm{k}", progress=False, figures=True)
         except Exception as err:  # a warm-up problem only makes the run processes slower
             print(f"run forkserver: warm-up failed: {err}", file=sys.stderr)
     gc.freeze()

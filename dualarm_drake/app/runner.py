@@ -20,8 +20,8 @@ reconnection, every N runs and lets memory grow N x 2.7 MB in between; ``dualarm
 measures both.)
 
 Stopping: a ``distributed.Event`` set by the client is polled by each running task a few times
-per wall second; the task then sets its pool's stop event, which the run process's
-``should_stop`` hook reads: the simulation ends and the partial result is written marked
+per wall second; the task then creates the run's stop file, which the run process's
+``should_stop`` hook looks for: the simulation ends and the partial result is written marked
 ``interrupted``. Queued tasks see the event before they start and return without running.
 """
 
@@ -129,21 +129,19 @@ def execute(request: dict, should_stop: Callable[[], str | None]) -> dict:
     return {"status": status, "message": metrics.get("stop_reason") or "", "metrics": metrics}
 
 
-_process_stop = None
-"""In a run process: its pool's stop event (``_init_run_process``)."""
 _process_watch = 0
 """In a run process: the pid of the Dask worker it runs for."""
 _process_busy = False
 """In a run process: whether its run has started."""
 
 
-def _init_run_process(stop, watch_pid: int) -> None:
+def _init_run_process(watch_pid: int) -> None:
     """The pool's initializer, in each fresh run process (its main thread): SIGINT ignored
     (the client decides, see the module docstring), and a thread that ends the process if
     its Dask worker is gone before a run started (a worker killed outright cannot shut its
     pool down; the process would wait for a run forever)."""
-    global _process_stop, _process_watch
-    _process_stop, _process_watch = stop, watch_pid
+    global _process_watch
+    _process_watch = watch_pid
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
@@ -167,7 +165,7 @@ def _pid_alive(pid: int) -> bool:
 
 def _run_in_process(request: dict) -> dict:
     """What the pool runs in a fresh run process: ``execute``, stopped by SIGTERM, by the
-    pool's stop event (a cancelled sweep) or when its Dask worker is gone (killed outright:
+    pool's stop file (a cancelled sweep) or when its Dask worker is gone (killed outright:
     the run must not go on alone); with the run's wall time and the process's peak RSS."""
     import resource
 
@@ -180,7 +178,7 @@ def _run_in_process(request: dict) -> dict:
         now = time.monotonic()
         if not reason and now - last[0] > _CHECK_S:
             last[0] = now
-            if _process_stop is not None and _process_stop.is_set():
+            if os.path.exists(request["stop_file"]):
                 reason.append("sweep cancelled")
             elif _process_watch and not _pid_alive(_process_watch):
                 reason.append("the Dask worker is gone")
@@ -230,29 +228,31 @@ class _RunPool:
         # start children from one (they could outlive it); ours watch it and stop.
         multiprocessing.current_process().daemon = False
         context = _forkserver_context()
-        self.stop = context.Event()
         self.executor = ProcessPoolExecutor(
             max_workers=1, mp_context=context, max_tasks_per_child=1,
-            initializer=_init_run_process, initargs=(self.stop, os.getpid()))
+            initializer=_init_run_process, initargs=(os.getpid(),))
         self.lock = threading.Lock()
         self.broken = False
 
     def run(self, request: dict, should_stop: Callable[[], bool]) -> dict:
-        """Run ``request`` in a fresh process (``_run_in_process``); set the stop event once
-        ``should_stop()``. A process that dies is a ``failed`` result (this pool is then
-        broken: ``_run_pool`` makes another)."""
+        """Run ``request`` in a fresh process (``_run_in_process``); create its stop file
+        once ``should_stop()`` (a file, not a multiprocessing Event: nothing named for a
+        process the pool starts while the worker exits to find gone). A process that dies is
+        a ``failed`` result (this pool is then broken: ``_run_pool`` makes another)."""
+        import tempfile
         from concurrent.futures.process import BrokenProcessPool
 
-        with self.lock:
-            self.stop.clear()
+        with self.lock, tempfile.TemporaryDirectory(prefix="dualarm-run-") as tmp:
+            stop_file = Path(tmp) / "stop"
             try:
-                future = self.executor.submit(_run_in_process, request)
+                future = self.executor.submit(_run_in_process,
+                                              dict(request, stop_file=str(stop_file)))
                 while True:
                     try:
                         return future.result(timeout=POLL_S)
                     except TimeoutError:
-                        if not self.stop.is_set() and should_stop():
-                            self.stop.set()
+                        if not stop_file.exists() and should_stop():
+                            stop_file.touch()
             except BrokenProcessPool as err:
                 self.broken = True
                 self.executor.shutdown(wait=False, cancel_futures=True)

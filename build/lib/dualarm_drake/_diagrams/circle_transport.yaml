@@ -7,16 +7,16 @@
 # Our choices (the paper printed them as figures that did not survive):
 # - Lambda = 60 1/s: with eta = 2 the joint servo's position gain is eta*Lambda*M; 60 keeps the
 #   object path error about a millimetre at a 1 ms control period (pole at 60 rad/s, far
-#   below the 1 kHz loop rate). Lambda = 200 measured worse here (1.35 mm RMS vs 1.10 mm).
+#   below the 1 kHz loop rate); docs/DESIGN.md §12 records the alternatives tried.
 # - switching gain k = 5 rad/s^2 per joint: SMIC applies K = diag(k) inside M (eq. 26); MSMIC
 #   applies K_i = k_i M_ii(q_start) N m outside (eq. 29), so both switch with the same torque
 #   size, and MSMIC's discrete loop (rate about k^2/epsilon = 2.5 1/s) is far from the
 #   1 ms stability limit (docs/DESIGN.md §8).
 # - Impedance (admittance reading of eq. 21): on the squeeze axis (y) M_m = 100 kg,
-#   B_m = 100 N s/m, K_m = 0. K_m = 0 gives zero steady-state force error; M_m must exceed
-#   the arm's task-space mass times K_eId (9.5 kg * 5) or the force loop, which feeds xi''
-#   into the joint acceleration reference, flips sign every tick (measured: it diverges in
-#   30 ms with M_m = 20). Other axes (no force reference, F_d = 0): M_m = 1, B_m = 40,
+#   B_m = 100 N s/m, K_m = 0. K_m = 0 gives zero steady-state force error; M_m must keep the
+#   squeeze loop's ratio K_eId M_X / M_m under its limit (docs/DESIGN.md §6; `dualarm run`
+#   prints the margin), or the force loop, which feeds xi'' into the joint acceleration
+#   reference, diverges. Other axes (no force reference, F_d = 0): M_m = 1, B_m = 40,
 #   K_m = 400, a critically damped 20 rad/s compliance for an external wrench F_d.
 
 msmic_tanh:
@@ -64,9 +64,8 @@ ifc:
     switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
 
 # MSMIC(tanh) without the J^T F_eId feed-forward: the squeeze comes only from the impedance
-# loop through servo error, closer to the paper's structure. Measured: internal force inside
-# +-5 % from 0.34 s (the paper: 1.74 s), but the anisotropic servo stiffness sags the object:
-# position error 2.8 mm RMS, 4.2 mm max (with the feed-forward: 1.1 mm, 2.7 mm).
+# loop through servo error, closer to the paper's structure: the force settles faster than the
+# paper's, but the anisotropic servo stiffness sags the object (docs/DESIGN.md §10).
 msmic_tanh_no_ff:
   controller: msmic_tanh
   duration: 10.0

@@ -15,9 +15,8 @@
 #   k = 5 rad/s^2 (its eta s term does the reaching; see smic_sgn below for SMIC's), and
 #   Lambda = 200 1/s instead of the circle's 60: f_d puts about 1.3 N m on the light wrist
 #   joints, more than their switching amplitude K_i = k M_ii, and through M^-1 that wrist
-#   error leaks into joint 2. Measured (MSMIC, joint-2 RMS error after 2.5 s): Lambda = 60
-#   gives 0.015 rad, Lambda = 200 gives 0.0022 rad; raising k to 15 instead makes MSMIC's
-#   tanh chatter (33 N m steps) and the error worse (0.027 rad).
+#   error leaks into joint 2; Lambda = 200 holds it (docs/DESIGN.md §8 gives Lambda = 60 and a
+#   larger k, both worse).
 # - 10 s, the paper's run length.
 
 msmic_tanh:
@@ -42,8 +41,8 @@ msmic_tanh:
 # it inside the paper's 2.5 s window: k_A2 >= 123 / 2.5 + 1.7 = 51. So
 #   k = [5, 55, 8, 8, 70, 87, 53] on arm A (1.5 x the bound, at least the circle's 5;
 #   A2: 55) and 5 on arm B (no disturbance, exact model: any K > 0 reaches).
-# Measured with the circle's k = 5 everywhere instead: s_A2 is still 81 rad/s at 10 s and the
-# wrists, whose K is below the disturbance they must reject, drift (A6 RMS error 0.61 rad).
+# With the circle's k = 5 everywhere instead, s_A2 does not reach its surface in the window and
+# the wrists, whose K is below the disturbance they must reject, drift (docs/DESIGN.md §8).
 smic_sgn:
   controller: smic_sgn
   duration: 10.0

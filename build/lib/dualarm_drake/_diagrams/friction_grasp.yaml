@@ -4,7 +4,7 @@
 #
 # The same controllers, gains, trajectory and wrist sensing as circle_transport.yaml; the
 # controller's model still carries half the cube on each arm. Only the station differs:
-# station.grasp: friction (dualarm_drake/friction.py).
+# station.grasp: friction (dualarm_drake/station/pads.py, dualarm_drake/model/friction.py).
 # - Pads: 60 x 10 x 60 mm boxes, compliant hydroelastic, modulus 5e6 Pa (a rubber's Young's
 #   modulus), resolution hint 0.01 m, against the rigid hydroelastic cube. Drake's compliant
 #   box has the pressure E d / (half-thickness), so a pad is 3.6e6 N/m stiff: the 15 N

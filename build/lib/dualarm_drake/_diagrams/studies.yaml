@@ -1,4 +1,4 @@
-# Studies beyond the paper (dualarm_drake/studies.py). Run one:
+# Studies beyond the paper (dualarm_drake/app/studies.py). Run one:
 #   dualarm study pareto [--workers N] [--scheduler tcp://host:8786] [--output DIR]
 #   dualarm study robustness --samples 200 --seed 1
 #   dualarm study sensitivity

@@ -10,7 +10,7 @@ stronger statement.
 The derivation of eq. 32-37 writes s' = e'' + Lambda e' with e = q_d - q and qdd_d, qd_d the
 derivatives of q_d. In the circle transport they are not: q_d = q + J^+ dX is re-made from the
 measured q every tick while qd_d = J^+ Xd_c and qdd_d = J^+ (Xdd_c - Jdot qdot) come from the
-Cartesian reference (systems/impedance.py), so the s of the log is not the s of the proof and
+Cartesian reference (``control.impedance``), so the s of the log is not the s of the proof and
 the law really tracks the tools' Cartesian pose (docs/DESIGN.md §7). This module's check is
 therefore applied to the disturbance test, whose joint references are the exact sin t, cos t,
 -sin t (there qdd_d is the second derivative of q_d).

@@ -50,7 +50,7 @@ def _load(args: argparse.Namespace):
 
 
 def _print_squeeze_margins(scenario) -> None:
-    """The squeeze loop's discrete stability margin per force axis (validate.py)."""
+    """The squeeze loop's discrete stability margin per force axis (``model.feasibility``)."""
     from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, squeeze_loop_margins
 
     for row in squeeze_loop_margins(scenario):
@@ -167,18 +167,16 @@ def _runner_error(err) -> int:
 
 def _interrupted(err) -> int:
     """The exit code of a stopped ``run_many`` (130 SIGINT, 143 SIGTERM), with a note."""
-    import signal
-
     kept = sum(1 for r in err.rows if r["status"] != "interrupted")
     print(f"dualarm: {err}; kept {kept} finished runs (rerun the same command to resume)",
           file=sys.stderr)
-    return 130 if err.signum == signal.SIGINT else 143
+    return exitcodes.for_signal(err.signum)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Every paper experiment on Dask workers, figures and RESULTS.md."""
     from dualarm_drake.app.reproduce import make_jobs, reproduce
-    from dualarm_drake.app.runner import Interrupted, RunnerError
+    from dualarm_drake.app.runner import RunnerError
     from dualarm_drake.scenario.schema import ScenarioError
 
     if args.duration is not None:
@@ -206,7 +204,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """A grid of overrides of one scenario, on Dask workers; exit 3 if any run did not
     complete (the count is printed), 130/143 when interrupted (finished rows kept)."""
-    from dualarm_drake.app.runner import Interrupted, RunnerError
+    from dualarm_drake.app.runner import RunnerError
     from dualarm_drake.app.sweep import parse_axis, run_sweep
     from dualarm_drake.scenario.schema import ScenarioError
 
@@ -234,16 +232,22 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    """One study of diagrams/studies.yaml (studies.py): runs, table.csv, figures."""
+    """One study of diagrams/studies.yaml (``app.studies``): runs, table.csv, figures."""
+    from dualarm_drake.app.runner import RunnerError
     from dualarm_drake.app.studies import run_study
     from dualarm_drake.scenario.schema import ScenarioError
 
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be 1 or more, got {args.workers}")
     output = args.output or Path("results") / "studies" / args.name
-    summary = run_study(args.name, output, studies_file=args.file, samples=args.samples,
-                        seed=args.seed, scenario_text=args.scenario_text,
-                        workers=args.workers, scheduler=args.scheduler, force=args.force)
+    try:
+        summary = run_study(args.name, output, studies_file=args.file, samples=args.samples,
+                            seed=args.seed, scenario_text=args.scenario_text,
+                            workers=args.workers, scheduler=args.scheduler, force=args.force)
+    except Interrupted as err:
+        return _interrupted(err)
+    except RunnerError as err:
+        return _runner_error(err)
     if args.docs is not None:
         from dualarm_drake.app.studies import copy_to_docs
 
@@ -258,11 +262,10 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """The benchmark suite (scripts/bench.py)."""
-    import runpy
+    """The benchmark suite (``app.bench``: ``bench.main`` on the parsed flags)."""
+    from dualarm_drake.app import bench
 
-    bench = runpy.run_path(str(Path(__file__).resolve().parents[1] / "scripts" / "bench.py"))
-    return bench["main"](args.bench_args)
+    return bench.run(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -331,9 +334,10 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--force", action="store_true", help="rerun runs already finished")
     st.add_argument("--docs", type=Path, help="also copy the summary and figures here")
     st.set_defaults(func=cmd_study)
-    bench = sub.add_parser("bench", help="benchmarks (scripts/bench.py), writes bench.json")
-    bench.add_argument("bench_args", nargs=argparse.REMAINDER,
-                       help="arguments for scripts/bench.py (--quick, --output, ...)")
+    from dualarm_drake.app.bench import add_arguments as add_bench_args
+
+    bench = sub.add_parser("bench", help="benchmarks of this machine, writes bench.json")
+    add_bench_args(bench)
     bench.set_defaults(func=cmd_bench)
     return parser
 

@@ -67,7 +67,7 @@ SNAPSHOTS = ("Fig. 10 (MSMIC): snapshots, oblique and top views",
              "circle_msmic_tanh/snapshots.png", "fig10_msmic_snapshots.png")
 """Drawn when reproduce renders (the default), listed first among the figures."""
 ANIMATION = ("circle_msmic_tanh/animation.gif", "fig10_msmic_animation.gif")
-"""With ``--docs``: the MSMIC circle's animation (render.py), copied for the README."""
+"""With ``--docs``: the MSMIC circle's animation (``report.render``), copied for the README."""
 HEADLINE = tuple(docs for _, _, docs in FIGURES)
 
 
@@ -429,7 +429,7 @@ def disturbance_figure(logs: dict[str, dict], path: Path) -> None:
 
 
 def beyond_the_paper(docs: bool) -> str:
-    """The studies' section (studies.py), from what `make studies` left under docs/."""
+    """The studies' section (``app.studies``), from what `make studies` left under docs/."""
     from dualarm_drake.app.studies import beyond_the_paper_section
 
     text = beyond_the_paper_section(DIAGRAMS.parent / "docs")
@@ -482,7 +482,7 @@ def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, comm
 
 
 def _render_circles(output: Path, jobs: list[Job], animation: bool) -> None:
-    """Fig. 10 strips of the circle runs (render.py); the MSMIC animation if asked."""
+    """Fig. 10 strips of the circle runs (``report.render``); the MSMIC animation if asked."""
     from dualarm_drake.app.run import write_snapshots
     from dualarm_drake.report.render import render_run
 

@@ -10,23 +10,23 @@ nothing that finished and the same call later runs only what is missing.
 
 Memory: Python LeafSystems are never freed (each built diagram keeps about 2.7 MB alive), so a
 Dask worker that ran the simulations itself would grow without bound. Instead every run is a
-fresh child forked from a warm single-threaded process: the child's leak dies with it, a fork
-costs milliseconds, and the Dask worker never builds a diagram. On a LocalCluster that process
-is one zygote forked from the client (``_Zygote``; the workers are forked too, Dask's ``fork``
-start method); on a cluster each worker keeps a helper that has imported pydrake once
-(``python -m dualarm_drake.app.runner --serve``). (Restarting workers after N runs with
-Dask's own lifetime machinery costs a worker restart, seconds of import and reconnection, every
-N runs and lets memory grow N x 2.7 MB in between; ``make bench`` measures both.)
+fresh process: each Dask worker process keeps a ``concurrent.futures.ProcessPoolExecutor`` of
+one process at a time, ``max_tasks_per_child=1``, on the standard library's ``forkserver``
+(``_RunPool``). The forkserver has imported and warmed the run path once (its preload,
+``PRELOAD``), so each run process is a fork of a warm single-threaded process: the run's leak
+dies with it, and the Dask worker never builds a diagram. (Restarting workers after N runs
+with Dask's own lifetime machinery costs a worker restart, seconds of import and
+reconnection, every N runs and lets memory grow N x 2.7 MB in between; ``dualarm bench``
+measures both.)
 
 Stopping: a ``distributed.Event`` set by the client is polled by each running task a few times
-per wall second; the task then signals its child, whose ``should_stop`` hook ends the
-simulation, and the partial result is written marked ``interrupted``. Queued tasks see the
-event before they start and return without running.
+per wall second; the task then sets its pool's stop event, which the run process's
+``should_stop`` hook reads: the simulation ends and the partial result is written marked
+``interrupted``. Queued tasks see the event before they start and return without running.
 """
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import csv
 import dataclasses as dc
@@ -34,19 +34,20 @@ import hashlib
 import io as _io
 import json
 import os
-import select
 import signal
-import socket
-import subprocess
 import sys
-import tempfile
 import threading
 import time
 import traceback
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TypeVar
+
+from dualarm_drake.base.interrupt import Interrupted
+
+__all__ = ["FINISHED", "HEADLINE_KEYS", "PRELOAD", "Interrupted", "Job", "Progress",
+           "RunnerError", "execute", "make_row", "open_client", "read_rows", "run_many",
+           "run_task", "write_rows"]
 
 HEADLINE_KEYS = (
     "complete", "stop_reason", "pos_err_rms_m", "pos_err_max_m", "fI_settling_time_s",
@@ -55,8 +56,6 @@ HEADLINE_KEYS = (
     "wall_time_s",
 )
 """metrics.json keys copied into each summary row."""
-
-_T = TypeVar("_T")
 
 FINISHED = ("complete", "stopped", "failed")
 """Row statuses a rerun skips (runs are deterministic: they would end the same way).
@@ -71,15 +70,6 @@ class RunnerError(ValueError):
     """Bad input to ``run_many`` (duplicate names, an output holding another sweep, a
     scheduler that does not answer): the CLI's exit 2. (Not a ScenarioError, whose module
     imports pydrake: a Dask worker imports this module and should stay small.)"""
-
-
-class Interrupted(Exception):
-    """SIGINT or SIGTERM stopped ``run_many``; ``rows`` are the rows kept so far."""
-
-    def __init__(self, signum: int, rows: list[dict]) -> None:
-        super().__init__(f"interrupted by {signal.Signals(signum).name}")
-        self.signum = signum
-        self.rows = rows
 
 
 @dc.dataclass
@@ -104,7 +94,65 @@ class Job:
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-# --------------------------------------------------------------------------- the child
+# --------------------------------------------------------------------------- the run process
+
+PRELOAD = ("dualarm_drake.app.run", "dualarm_drake.app.preload")
+"""What each worker's forkserver imports before it forks any run process: the run path, then
+``preload``, which warms it (every kernel, matplotlib's first figure)."""
+
+_CHECK_S = 0.05
+"""How often a run process reads its stop event and looks for its Dask worker."""
+
+
+def execute(request: dict, should_stop: Callable[[], str | None]) -> dict:
+    """One run by ``run_to_folder`` in this process; the result of its summary row: status,
+    message, metrics (a run that raises is ``failed``, with its traceback).
+
+    ``request``: ``folder``, ``scenario_text``, ``figures``, ``allow_unstable``.
+    """
+    from dualarm_drake.app.run import run_to_folder
+    from dualarm_drake.model.feasibility import load_scenario
+
+    try:
+        unstable = request.get("allow_unstable", False)
+        scenario = load_scenario(None, None, request["scenario_text"], allow_unstable=unstable)
+        folder = Path(request["folder"])
+        run_to_folder(scenario, folder, force=True, progress=False, figures=request["figures"],
+                      allow_unstable=unstable, should_stop=should_stop)
+        metrics = json.loads((folder / "metrics.json").read_text())
+    except Exception as err:  # recorded in the row; one failed run must not stop the others
+        message = " ".join(str(err).split())[:300]
+        return {"status": "failed", "message": f"{type(err).__name__}: {message}",
+                "traceback": traceback.format_exc(limit=4), "metrics": {}}
+    status = ("complete" if metrics.get("complete", True) else
+              "interrupted" if metrics.get("stopped_by") == "interrupted" else "stopped")
+    return {"status": status, "message": metrics.get("stop_reason") or "", "metrics": metrics}
+
+
+_process_stop = None
+"""In a run process: its pool's stop event (``_init_run_process``)."""
+_process_watch = 0
+"""In a run process: the pid of the Dask worker it runs for."""
+_process_busy = False
+"""In a run process: whether its run has started."""
+
+
+def _init_run_process(stop, watch_pid: int) -> None:
+    """The pool's initializer, in each fresh run process (its main thread): SIGINT ignored
+    (the client decides, see the module docstring), and a thread that ends the process if
+    its Dask worker is gone before a run started (a worker killed outright cannot shut its
+    pool down; the process would wait for a run forever)."""
+    global _process_stop, _process_watch
+    _process_stop, _process_watch = stop, watch_pid
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while _pid_alive(watch_pid):
+            time.sleep(POLL_S)
+        if not _process_busy:  # idle: nothing to keep; a run stops itself (should_stop)
+            os._exit(0)
+
+    threading.Thread(target=watch, name="dualarm-watch-worker", daemon=True).start()
 
 
 def _pid_alive(pid: int) -> bool:
@@ -117,306 +165,132 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def _child(request: dict) -> None:
-    """One run in a freshly forked process: run_to_folder, then a result file."""
-    from dualarm_drake.app.run import run_to_folder
-    from dualarm_drake.model.feasibility import load_scenario
-
-    stop: list[str] = []
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the client decides; see module docstring
-    signal.signal(signal.SIGUSR1, lambda *_: stop.append("sweep cancelled"))
-    signal.signal(signal.SIGTERM, lambda *_: stop.append("SIGTERM"))
-    watch, last = request["watch_pid"], [time.monotonic()]
-
-    def should_stop() -> str | None:
-        if stop:
-            return stop[0]
-        now = time.monotonic()
-        if now - last[0] > POLL_S:  # a worker killed outright must not leave us running
-            last[0] = now
-            if not _pid_alive(watch):
-                stop.append("the Dask worker is gone")
-                return stop[0]
-        return None
-
-    start = time.perf_counter()
-    result: dict = {}
-    try:
-        unstable = request.get("allow_unstable", False)
-        scenario = load_scenario(None, None, request["scenario_text"], allow_unstable=unstable)
-        folder = Path(request["folder"])
-        run_to_folder(scenario, folder, force=True, progress=False, figures=request["figures"],
-                      allow_unstable=unstable, should_stop=should_stop)
-        metrics = json.loads((folder / "metrics.json").read_text())
-        result = {"metrics": metrics, "message": metrics.get("stop_reason") or ""}
-        if metrics.get("complete", True):
-            result["status"] = "complete"
-        elif metrics.get("stopped_by") == "interrupted":
-            result["status"] = "interrupted"
-        else:
-            result["status"] = "stopped"
-    except Exception as err:  # recorded in the row; one failed run must not stop the others
-        message = " ".join(str(err).split())[:300]
-        result = {"status": "failed", "message": f"{type(err).__name__}: {message}",
-                  "traceback": traceback.format_exc(limit=4), "metrics": {}}
+def _run_in_process(request: dict) -> dict:
+    """What the pool runs in a fresh run process: ``execute``, stopped by SIGTERM, by the
+    pool's stop event (a cancelled sweep) or when its Dask worker is gone (killed outright:
+    the run must not go on alone); with the run's wall time and the process's peak RSS."""
     import resource
 
+    global _process_busy
+    _process_busy = True  # from now on the watch thread leaves the run to stop and finish
+    reason: list[str] = []
+    last = [time.monotonic()]
+
+    def should_stop() -> str | None:  # after every plant step: a list read, checks throttled
+        now = time.monotonic()
+        if not reason and now - last[0] > _CHECK_S:
+            last[0] = now
+            if _process_stop is not None and _process_stop.is_set():
+                reason.append("sweep cancelled")
+            elif _process_watch and not _pid_alive(_process_watch):
+                reason.append("the Dask worker is gone")
+        return reason[0] if reason else None
+
+    # SIGTERM during the run stops it (its partial result written); before, it ends the
+    # process (the default).
+    signal.signal(signal.SIGTERM, lambda *_: reason.append("SIGTERM"))
+    start = time.perf_counter()
+    result = execute(request, should_stop)
     result["run_wall_s"] = time.perf_counter() - start
     result["child_peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    tmp = request["result"] + ".tmp"
-    Path(tmp).write_text(json.dumps(result, default=str))
-    os.replace(tmp, request["result"])
+    return result
 
 
-_WARM = False
+_preload_set = False
 
 
-def _warm_up() -> None:
-    """Import the run path, load every compiled kernel and draw one set of figures, so each
-    forked child starts warm: a fresh process spends seconds loading numba's cached machine
-    code on its first simulation, and matplotlib builds its font cache and mathtext parser on
-    its first figure (measured: a forked child then took 4.5 s for a figure run that takes
-    3.6 s warm). Costs one leaked diagram here, once per process."""
-    global _WARM
-    if _WARM:
-        return
-    _WARM = True
-    from dualarm_drake.app.run import run_to_folder
-    from dualarm_drake.model.feasibility import load_scenario
+def _forkserver_context():
+    """The ``forkserver`` context, its preload (``PRELOAD``) set once in this process."""
+    import multiprocessing
 
-    # make_diagram loads every kernel (kernels.warm_up), whichever controller later runs use.
-    with tempfile.TemporaryDirectory(prefix="dualarm-warm-") as tmp:
-        try:  # the whole run path: simulation, metrics, stability analysis, figures
-            run_to_folder(load_scenario(None, None, "{duration: 0.01}"), Path(tmp) / "warm",
-                          progress=False, figures=True)
-        except Exception as err:  # a warm-up problem only makes the children slower
-            print(f"run helper: warm-up failed: {err}", file=sys.stderr)
+    global _preload_set
+    context = multiprocessing.get_context("forkserver")
+    if not _preload_set:  # effective if this process's forkserver has not started yet
+        context.set_forkserver_preload(list(PRELOAD))
+        _preload_set = True
+    return context
 
 
-def _fork(body: Callable[[], None]) -> int:
-    """Fork a child that runs ``body()`` and exits (1 if it raised, its traceback on
-    stderr); the parent gets the child's pid."""
-    pid = os.fork()
-    if pid == 0:  # pragma: no cover (the child; coverage cannot see it)
-        code = 1
-        try:
-            body()
-            code = 0
-        except BaseException:
-            traceback.print_exc()
-        finally:
-            os._exit(code)
-    return pid
+class _RunPool:
+    """One Dask worker process's run processes: a ``ProcessPoolExecutor`` of one process, a
+    fresh one per run (``max_tasks_per_child=1``), forked by the standard forkserver.
 
-
-def _await_end(readable, read_line: Callable[[], _T], pid: int,
-               should_stop: Callable[[], bool]) -> _T:
-    """Wait for the line ``read_line()`` gives once ``readable`` is ready (the end of run
-    ``pid``), sending the run SIGUSR1 once when ``should_stop()`` turns true."""
-    signalled = False
-    while True:
-        ready, _, _ = select.select([readable], [], [], POLL_S)
-        if ready:
-            return read_line()
-        if not signalled and should_stop():
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGUSR1)
-            signalled = True
-
-
-def _run_child(request: dict) -> None:
-    """A forked child's run: its stdout is not its own to write (the protocol pipe, or the
-    client's terminal), so it goes to stderr."""
-    os.dup2(2, 1)
-    _child(request)
-
-
-def serve() -> int:
-    """The per-worker helper: import pydrake once, then fork one child per request.
-
-    Protocol on stdin/stdout, one JSON object per line: a request
-    ``{folder, scenario_text, figures, result, watch_pid}`` is answered ``{"pid": child}`` at
-    once and ``{"exit": status}`` when the child ends. End of stdin ends the helper.
+    Why the forkserver: a Dask worker has threads (its event loop, its task threads), and a
+    fork of a threaded process may inherit a lock some other thread held, forever (Python
+    3.12 warns about such forks). The forkserver is a fresh interpreter started by fork+exec,
+    single-threaded, that imports and warms the run path once (``PRELOAD``): each run
+    process is a fork of it, safe and warm. Runs of one worker go one at a time (``lock``).
     """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _warm_up()
-
-    out = sys.stdout.buffer
-    for line in sys.stdin.buffer:
-        request = json.loads(line)
-        pid = _fork(lambda request=request: _run_child(request))
-        try:
-            out.write(json.dumps({"pid": pid}).encode() + b"\n")
-            out.flush()
-            _, status = os.waitpid(pid, 0)
-            out.write(json.dumps({"exit": os.waitstatus_to_exitcode(status)}).encode() + b"\n")
-            out.flush()
-        except BrokenPipeError:  # the worker is gone; its child has stopped (watch_pid)
-            return 0
-    return 0
-
-
-def _zygote_loop(listener: socket.socket, parent: int) -> None:
-    """The LocalCluster's run zygote: a warm, single-threaded process that forks one child
-    per connection on ``listener`` (a Unix socket) and runs the request it reads there. It
-    ends when its parent (the client) is gone or sends SIGTERM."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.signal(signal.SIGCHLD, signal.SIG_IGN)  # the kernel reaps the children
-    import gc
-
-    gc.freeze()  # the children's collector leaves the shared pages alone: fewer copies
-    listener.settimeout(1.0)
-    while os.getppid() == parent:
-        try:
-            conn, _ = listener.accept()
-        except (TimeoutError, InterruptedError):
-            continue
-        _fork(lambda conn=conn: _serve_connection(listener, conn))
-        conn.close()
-
-
-def _serve_connection(listener: socket.socket, conn: socket.socket) -> None:
-    """One run on a zygote connection, in the zygote's child: read the request line, answer
-    ``{"pid": ...}``, run it, answer ``{"exit": 0}``."""
-    listener.close()
-    signal.signal(signal.SIGCHLD, signal.SIG_DFL)  # graphviz runs as a subprocess
-    stream = conn.makefile("rwb", buffering=0)
-    request = json.loads(stream.readline())
-    stream.write(json.dumps({"pid": os.getpid()}).encode() + b"\n")
-    _run_child(request)
-    stream.write(b'{"exit": 0}\n')
-
-
-class _Zygote:
-    """The client's side of ``_zygote_loop`` (LocalCluster only: the workers share this
-    machine). Forked from the client, already warm, when the client is single-threaded;
-    otherwise started as ``python -m dualarm_drake.app.runner --zygote FD``."""
 
     def __init__(self) -> None:
-        self._dir = tempfile.TemporaryDirectory(prefix="dualarm-zygote-")
-        self.path = str(Path(self._dir.name) / "run.sock")
-        listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        listener.bind(self.path)
-        listener.listen(64)
-        self._proc = None
-        self._closed = False
-        if threading.active_count() == 1:
-            _warm_up()
-            parent = os.getpid()
-            self.pid = _fork(lambda: _zygote_loop(listener, parent))
-        else:  # forking a threaded process is not safe: a fresh interpreter instead
-            self._proc = subprocess.Popen(
-                [sys.executable, "-m", "dualarm_drake.app.runner", "--zygote",
-                 str(listener.fileno())], pass_fds=[listener.fileno()], env=_helper_env())
-            self.pid = self._proc.pid
-        listener.close()
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
 
-    def alive(self) -> bool:
-        """Whether the zygote still serves. It is this process's child: one found dead is
-        reaped here and marked closed, so ``close`` never signals its pid, which the system
-        may have given to another process."""
-        if not self._closed:
-            try:
-                running = os.waitpid(self.pid, os.WNOHANG) == (0, 0)
-            except ChildProcessError:
-                running = False
-            if not running:
-                self._closed = True
-                self._dir.cleanup()
-        return not self._closed
-
-    def close(self) -> None:
-        """Stop the zygote (runs still going end on their own: they watch their worker)."""
-        if self._closed:
-            return
-        self._closed = True
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(self.pid, signal.SIGTERM)
-        with contextlib.suppress(ChildProcessError):
-            os.waitpid(self.pid, 0)
-        self._dir.cleanup()
-
-
-_ZYGOTE: _Zygote | None = None
-
-
-def _zygote() -> _Zygote:
-    """This process's zygote: started by its first LocalCluster and kept for the later ones
-    (closed at exit). A zygote started once the process has threads (any earlier Dask client
-    leaves some) is a fresh interpreter that spends about 2 s importing and drawing its warm-up
-    figures before the first run can start; measured on a sweep of 8 runs of 2 s, that was
-    an eighth of its wall time."""
-    global _ZYGOTE
-    if _ZYGOTE is None or not _ZYGOTE.alive():
-        _ZYGOTE = _Zygote()
-        atexit.register(_ZYGOTE.close)
-    return _ZYGOTE
-
-
-def _run_in_zygote(path: str, request: dict, should_stop: Callable[[], bool]) -> int | None:
-    """Run one request in a fresh child of the zygote at ``path``; signal it to stop when
-    ``should_stop()``. 0 when the child reported its end, None when it died first."""
-    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn:
-        conn.connect(path)
-        stream = conn.makefile("rwb", buffering=0)
-        stream.write(json.dumps(request).encode() + b"\n")
-        line = stream.readline()
-        if not line:
-            return None
-        line = _await_end(conn, stream.readline, json.loads(line)["pid"], should_stop)
-        return json.loads(line)["exit"] if line else None
-
-
-def _helper_env() -> dict:
-    """The environment of a helper interpreter: the package importable as the worker has it."""
-    env = dict(os.environ)
-    root = str(Path(__file__).resolve().parents[2])
-    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [env.get("PYTHONPATH")] if p])
-    return env
-
-
-class _Helper:
-    """The Dask worker's side of ``serve``: one helper process per worker process."""
-
-    def __init__(self) -> None:
-        env = _helper_env()
-        # Own session: a terminal's Ctrl-C reaches the client, which stops runs cleanly.
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "dualarm_drake.app.runner", "--serve"], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, bufsize=0, start_new_session=True, env=env)
+        # A worker under a Dask Nanny is a daemonic process, and multiprocessing refuses to
+        # start children from one (they could outlive it); ours watch it and stop.
+        multiprocessing.current_process().daemon = False
+        context = _forkserver_context()
+        self.stop = context.Event()
+        self.executor = ProcessPoolExecutor(
+            max_workers=1, mp_context=context, max_tasks_per_child=1,
+            initializer=_init_run_process, initargs=(self.stop, os.getpid()))
         self.lock = threading.Lock()
+        self.broken = False
 
-    def _line(self) -> dict:
-        line = self.proc.stdout.readline()  # raw pipe: reads to the newline, never past it
-        if not line:
-            raise RuntimeError(f"run helper process ended (exit {self.proc.wait()})")
-        return json.loads(line)
+    def run(self, request: dict, should_stop: Callable[[], bool]) -> dict:
+        """Run ``request`` in a fresh process (``_run_in_process``); set the stop event once
+        ``should_stop()``. A process that dies is a ``failed`` result (this pool is then
+        broken: ``_run_pool`` makes another)."""
+        from concurrent.futures.process import BrokenProcessPool
 
-    def run(self, request: dict, should_stop: Callable[[], bool]) -> int:
-        """Run one request; signal the child to stop when ``should_stop()``. Exit code."""
         with self.lock:
-            self.proc.stdin.write(json.dumps(request).encode() + b"\n")
-            pid = self._line()["pid"]
-            return _await_end(self.proc.stdout, self._line, pid, should_stop)["exit"]
+            self.stop.clear()
+            try:
+                future = self.executor.submit(_run_in_process, request)
+                while True:
+                    try:
+                        return future.result(timeout=POLL_S)
+                    except TimeoutError:
+                        if not self.stop.is_set() and should_stop():
+                            self.stop.set()
+            except BrokenProcessPool as err:
+                self.broken = True
+                self.executor.shutdown(wait=False, cancel_futures=True)
+                why = f"run process ended abruptly ({err})"
+            except Exception as err:  # the request or the result did not cross the pipe
+                why = f"run process: {type(err).__name__}: {err}"
+        return {"status": "failed", "message": why, "metrics": {}}
 
 
-_helper: _Helper | None = None
-_helper_lock = threading.Lock()
+_pool: _RunPool | None = None
+_pool_lock = threading.Lock()
 
 
-def _get_helper() -> _Helper:
-    global _helper
-    with _helper_lock:
-        if _helper is None or _helper.proc.poll() is not None:
-            _helper = _Helper()
-        return _helper
+def _run_pool() -> _RunPool:
+    """This worker process's ``_RunPool`` (a new one after a run process died)."""
+    global _pool
+    with _pool_lock:
+        if _pool is None or _pool.broken:
+            _pool = _RunPool()
+        return _pool
 
 
 def _worker_rss_mb() -> float:
     import psutil
 
     return psutil.Process().memory_info().rss / 2**20
+
+
+def _worker_closing() -> Callable[[], bool]:
+    """Whether the Dask worker running this task is closing (its runs must stop: nobody will
+    read their results); never, outside a worker."""
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except ValueError:
+        return lambda: False
+    return lambda: worker.status.name in ("closing", "closed", "failed")
 
 
 def run_task(spec: dict, stop_event: str, isolate: bool = True) -> dict:
@@ -428,56 +302,24 @@ def run_task(spec: dict, stop_event: str, isolate: bool = True) -> dict:
     if event.is_set():
         return {"status": "cancelled"}
     last = [0.0, False]
+    closing = _worker_closing()
 
     def should_stop() -> bool:  # throttled: each check is a round trip to the scheduler
         now = time.monotonic()
         if not last[1] and now - last[0] > POLL_S:
             last[0] = now
-            last[1] = event.is_set()
+            last[1] = closing() or event.is_set()
         return last[1]
 
     start = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="dualarm-run-") as tmp:
-        result_path = Path(tmp) / "result.json"
-        request = dict(spec, watch_pid=os.getpid(), result=str(result_path))
-        if isolate and spec.get("zygote"):
-            code = _run_in_zygote(spec["zygote"], request, should_stop)
-        elif isolate:
-            code = _get_helper().run(request, should_stop)
-        else:
-            _child_inline(request, should_stop)
-            code = 0
-        result = json.loads(result_path.read_text()) if result_path.exists() else None
-    if result is None:
-        why = ("no report" if code is None else f"signal {-code}" if code < 0
-               else f"exit code {code}")
-        result = {"status": "failed", "message": f"run process ended with {why}", "metrics": {}}
+    if isolate:
+        result = _run_pool().run(spec, should_stop)
+    else:
+        result = execute(spec, lambda: "sweep cancelled" if should_stop() else None)
     result["task_wall_s"] = time.perf_counter() - start
     result["worker_pid"] = os.getpid()
     result["worker_rss_mb"] = _worker_rss_mb()
     return result
-
-
-def _child_inline(request: dict, should_stop: Callable[[], bool]) -> None:
-    """``_child`` in the calling process (no fork, no signal handlers)."""
-    from dualarm_drake.app.run import run_to_folder
-    from dualarm_drake.model.feasibility import load_scenario
-
-    try:
-        folder = Path(request["folder"])
-        unstable = request.get("allow_unstable", False)
-        run_to_folder(load_scenario(None, None, request["scenario_text"],
-                                    allow_unstable=unstable), folder, force=True,
-                      progress=False, figures=request["figures"], allow_unstable=unstable,
-                      should_stop=should_stop)
-        metrics = json.loads((folder / "metrics.json").read_text())
-        status = ("complete" if metrics.get("complete", True) else
-                  "interrupted" if metrics.get("stopped_by") == "interrupted" else "stopped")
-        result = {"status": status, "message": metrics.get("stop_reason") or "",
-                  "metrics": metrics}
-    except Exception as err:
-        result = {"status": "failed", "message": f"{type(err).__name__}: {err}", "metrics": {}}
-    Path(request["result"]).write_text(json.dumps(result, default=str))
 
 
 # --------------------------------------------------------------------------- the client
@@ -599,8 +441,8 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
 
     On a LocalCluster the workers are forked from this process (Dask's ``fork`` start
     method: no second import of Dask, measured 0.1 s to start and close two workers against
-    4.1 s spawned) and every run is a child of one warm zygote process (``_Zygote``, one per
-    process: ``_zygote``), whose socket the client carries as ``client.dualarm_zygote``.
+    4.1 s spawned); each worker runs its jobs in processes of its own forkserver
+    (``_RunPool``).
     """
     import logging
 
@@ -619,7 +461,6 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     if n < 1:
         raise RunnerError(f"--workers: must be 1 or more, got {n}")
     main = threading.current_thread() is threading.main_thread()
-    zygote = _zygote()  # before the cluster: its threads must not be forked
     # Worker processes start with SIGINT ignored: a terminal's Ctrl-C goes to the whole
     # process group, and only the client must see it, to stop runs cleanly.
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
@@ -631,7 +472,6 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
         if main:
             signal.signal(signal.SIGINT, previous)
     with cluster, Client(cluster) as client:
-        client.dualarm_zygote = zygote.path
         yield client
 
 
@@ -664,7 +504,7 @@ def run_many(jobs: list[Job], output: Path, *, scheduler: str | None = None,
 def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: int | None,
               force: bool, progress: bool, isolate: bool = True,
               on_result: Callable[[dict], None] | None = None, client=None) -> list[dict]:
-    """``run_many`` with the measuring hooks of scripts/bench.py and the tests:
+    """``run_many`` with the measuring hooks of ``app.bench`` and the tests:
     ``isolate=False`` runs in the worker (leaks); ``on_result`` sees every raw result;
     ``client`` reuses a connected Client (no cluster start)."""
     _check_jobs(jobs)
@@ -698,8 +538,7 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
         for job in todo:
             spec = {"folder": str((output / job.name).resolve()),
                     "scenario_text": job.scenario_text, "figures": job.figures,
-                    "allow_unstable": job.allow_unstable,
-                    "zygote": getattr(client, "dualarm_zygote", None)}
+                    "allow_unstable": job.allow_unstable}
             future = client.submit(run_task, spec, stop.name, isolate, pure=False,
                                    key=f"dualarm-{job.name}-{uuid.uuid4().hex[:8]}")
             futures[future] = job
@@ -763,21 +602,3 @@ def _cancel_queued(client, pending: set) -> None:
     queued = [f for f in pending if f.key not in processing]
     if queued:
         client.cancel(queued)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m dualarm_drake.app.runner --serve``: the per-worker run helper (a cluster's
-    workers); ``--zygote FD``: the LocalCluster's run zygote on the listening socket FD."""
-    args = sys.argv[1:] if argv is None else argv
-    if args == ["--serve"]:
-        return serve()
-    if len(args) == 2 and args[0] == "--zygote" and args[1].isdigit():
-        _warm_up()
-        _zygote_loop(socket.socket(fileno=int(args[1])), os.getppid())
-        return 0
-    print("usage: python -m dualarm_drake.app.runner --serve | --zygote FD", file=sys.stderr)
-    return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -5,15 +5,16 @@ A study file (``diagrams/studies.yaml``) holds named studies, loaded with Drake'
 values are errors naming the field). Three kinds:
 
 - ``pareto``: SMIC(sgn) and MSMIC(tanh) at matched switching amplitude (the same k gives
-  about the same switching torque, systems/sliding_mode.py) across the switching gain k and,
+  about the same switching torque, control/sliding_mode.py) across the switching gain k and,
   for MSMIC, the tanh boundary epsilon; chattering (largest torque step, share of torque power
   above 10 Hz) against object tracking error, one Pareto front per law. SMIC's sgn has no
   epsilon (eq. 26), so it gets its own, denser k axis.
-- ``monte_carlo``: seeded draws of the scenario's uncertainty (uncertainty.py) per controller,
-  the success rate and the empirical CDFs of the metrics.
+- ``monte_carlo``: seeded draws of the scenario's uncertainty (``scenario.stochastic``) per
+  controller, the success rate and the empirical CDFs of the metrics.
 - ``sensitivity``: internal-force settling time and path error against K_eId, M_m and B_m on
   the squeeze axis, one at a time and as a K_eId x M_m map, with the stability boundary found
-  and compared with M_m > K_eId x the arm's task-space mass along the squeeze.
+  and compared with the project's stability rule (``model.feasibility.SQUEEZE_RATIO_LIMIT``):
+  M_m > K_eId x the arm's task-space mass along the squeeze / the limit.
 
 Every run is a fully resolved scenario (every distribution replaced by its draw) handed to
 the runner (``runner.run_many``); its folder ``runs/<name>/scenario.yaml`` replays it with
@@ -40,7 +41,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from dualarm_drake.base import files
 from dualarm_drake.base.resources import diagrams_dir
-from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, load_scenario
 from dualarm_drake.model.friction import SQUEEZE_AXIS
 from dualarm_drake.scenario.loading import dump_scenario
 from dualarm_drake.scenario.schema import IMPEDANCE_CONTROLLERS, LABELS, ScenarioError
@@ -529,10 +530,13 @@ def _stable(row: dict) -> bool:
 
 def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
                         mass: dict[str, float]) -> dict:
-    """One-at-a-time curves, the K_eId x M_m map and the boundary vs M_m = K_eId m."""
+    """One-at-a-time curves, the K_eId x M_m map and the boundary against the project's
+    stability rule r = K_eId m / M_m < ``SQUEEZE_RATIO_LIMIT`` (docs/DESIGN.md §6)."""
     from dualarm_drake.report import plotting
 
     m = mass["held"]
+    limit = SQUEEZE_RATIO_LIMIT
+    rule = f"K_eId m / {limit:g}"
     groups = [g for g in ("K_eId", "M_m", "B_m") if any(r["group"] == g for r in rows)]
     figures = []
     headline = []
@@ -554,11 +558,11 @@ def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
                 ax.set_xlabel(f"{g} (squeeze axis)")
                 ax.grid(alpha=0.3)
                 if g == "M_m":
-                    ax.axvline(study.nominal[0] * m, color="k", ls=":", lw=1,
-                               label="K_eId m")
+                    ax.axvline(study.nominal[0] * m / limit, color="k", ls=":", lw=1,
+                               label=rule)
                 if g == "K_eId":
-                    ax.axvline(study.nominal[1] / m, color="k", ls=":", lw=1,
-                               label="M_m / m")
+                    ax.axvline(limit * study.nominal[1] / m, color="k", ls=":", lw=1,
+                               label=f"{limit:g} M_m / m")
             axs[0, j].set_ylabel("squeeze settling time [s]")
             axs[1, j].set_ylabel("object path error RMS [mm]")
             axs[0, j].legend(fontsize=7)
@@ -589,11 +593,12 @@ def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
                 if np.isnan(Z[a, b]):
                     ax.text(b + 0.5, a + 0.5, "×", ha="center", va="center", color="red")
         fig.colorbar(im, ax=ax, label="squeeze settling time [s] (× unstable)")
-        # The predicted boundary M_m = K_eId m, drawn in the grid's index coordinates.
+        # The predicted boundary M_m = K_eId m / limit, in the grid's index coordinates.
         kk = np.linspace(Ks[0], Ks[-1], 200)
         ax.plot(np.interp(kk, Ks, np.arange(len(Ks)) + 0.5),
-                np.interp(kk * m, Ms, np.arange(len(Ms)) + 0.5, left=np.nan, right=np.nan),
-                "w--", label=f"M_m = K_eId × {m:.2f} kg")
+                np.interp(kk * m / limit, Ms, np.arange(len(Ms)) + 0.5, left=np.nan,
+                          right=np.nan),
+                "w--", label=f"M_m = K_eId × {m:.2f} kg / {limit:g}")
         ax.set_xticks(np.arange(len(Ks)) + 0.5, [_g(k) for k in Ks])
         ax.set_yticks(np.arange(len(Ms)) + 0.5, [_g(x) for x in Ms])
         ax.set_xlabel("K_eId (squeeze axis)")
@@ -611,10 +616,10 @@ def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
             hi = min([M for M in stable if lo is None or M > lo], default=None)
             inconsistent = any(ok for M, ok in col.items() if lo is not None and M < lo)
             boundary.append({
-                "K_eId": _g(K), "predicted M_m > K_eId m": _g(K * m),
+                "K_eId": _g(K), f"predicted M_m > {rule}": _g(K * m / limit),
                 "largest unstable M_m": _g(lo), "smallest stable M_m above it": _g(hi),
-                "agrees": ("yes" if (lo is None or lo <= K * m * 1.0001) and
-                           (hi is None or hi >= K * m * 0.9999) else "no")
+                "agrees": ("yes" if (lo is None or lo <= K * m / limit * 1.0001) and
+                           (hi is None or hi >= K * m / limit * 0.9999) else "no")
                 + (" (stable below an unstable point)" if inconsistent else ""),
             })
     return {"headline": boundary or headline, "points": headline, "figures": figures,

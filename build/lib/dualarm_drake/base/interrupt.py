@@ -27,11 +27,16 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 class Interrupted(BaseException):  # noqa: N818 (like KeyboardInterrupt: not an error)
     """A signal that must stop the command now. A BaseException, so ``except Exception``
-    blocks in run code do not swallow it."""
+    blocks in run code do not swallow it.
 
-    def __init__(self, signum: int) -> None:
+    ``rows``: when a sweep (``app.runner.run_many``) was stopped, the summary rows it kept
+    (finished runs, and the interrupted ones marked so); empty otherwise.
+    """
+
+    def __init__(self, signum: int, rows: list[dict] | None = None) -> None:
         super().__init__(f"interrupted by {signal_name(signum)}")
         self.signum = signum
+        self.rows: list[dict] = list(rows or [])
 
     @property
     def exit_code(self) -> int:

@@ -15,7 +15,7 @@ class TickSystem(LeafSystem):
     the lookup raises and clears an ``AttributeError`` each time, and pybind11 caches only
     overrides it finds to be C++ functions. Naming a bound C++ method here makes pybind11
     cache "not overridden" on the first step, and Drake's own (empty) implementation runs.
-    Measured: 6 Python systems' failed lookups cost about 4 us a step (scripts/bench.py).
+    The saving is measured by ``make bench`` (docs/performance.md).
     """
 
     DoGetWitnessFunctions = LeafSystem.GetWitnessFunctions

@@ -84,10 +84,8 @@ class UnstableScenarioError(ScenarioError):
 
 
 SQUEEZE_RATIO_LIMIT = 2.0
-"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m (docs/DESIGN.md §6).
-Measured on the circle (1 ms, Lambda = 60, B_m = 100): r = 2.17 (M_m = 22) settles, r = 2.27
-(M_m = 21) diverges in 44 ms. The limit 2 is that measurement, a few per cent on the safe side
-(it matches a one-tick model e+ = (1 - r) e, which is not derived here)."""
+"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m: a measured limit, a few
+per cent on the safe side of the measured boundary (docs/DESIGN.md §6, its home)."""
 
 
 @dc.dataclass
@@ -121,9 +119,9 @@ def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
 
     The admittance (eq. 21) feeds xi'' = K_eId (F_eId - F_eI) / M_m into the acceleration
     reference; on a rigid grasp that acceleration becomes force through the arm's task-space
-    mass M_X within a tick: the loop gain per tick is r = K_eId M_X / M_m, and the measured
-    limit is r ~ 2.2 (``SQUEEZE_RATIO_LIMIT``). Empty when the loop is not run (no cube, IFC,
-    joint references, gravity compensation).
+    mass M_X within a tick: the loop gain per tick is r = K_eId M_X / M_m, and the
+    limit is ``SQUEEZE_RATIO_LIMIT`` (docs/DESIGN.md §6). Empty when the loop is not run (no
+    cube, IFC, joint references, gravity compensation).
     """
     if (scenario.controller not in IMPEDANCE_CONTROLLERS or not scenario.station.with_object
             or scenario.trajectory.kind not in ("circle", "hold")):

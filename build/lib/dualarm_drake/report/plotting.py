@@ -27,8 +27,7 @@ PANELS = ((0, 1, 2), (3, 4, 5, 6))  # the paper's (a) joints 1-2-3 and (b) joint
 JOINT_COLORS = plt.rcParams["axes.prop_cycle"].by_key()["color"]
 DPI = 120
 """Figures are made and saved at this resolution: the layout pass and the PNG's draw then
-share one renderer, so matplotlib measures each text once (measured: about 7 % of the
-figures' time)."""
+share one renderer, so matplotlib lays out each text once (docs/performance.md)."""
 OUTSIDE = "dualarm-outside-legend"
 """The gid that marks a legend drawn outside its axes, on the right (``_finish`` makes
 room for it)."""
@@ -78,8 +77,8 @@ def _finish(fig: Figure, title: str, *, left: float = 1.0, right: float = 0.2,
             bottom: float = 0.55, top: float | None = None, hspace: float = 0.5,
             wspace: float = 0.9) -> Figure:
     """Title the figure and place its axes with fixed margins, in inches (in place of
-    ``tight_layout``, which measured about a quarter of a run's figure time: it lays out
-    every tick label once more before the PNG's draw lays them out again).
+    ``tight_layout``, which lays out every tick label once more before the PNG's draw lays
+    them out again; its cost is in docs/performance.md).
 
     The margins hold tick labels of up to about eight characters (matplotlib's formatters
     move larger magnitudes to an offset text) and one axis label; ``top`` defaults to room

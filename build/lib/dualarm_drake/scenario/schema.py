@@ -55,7 +55,7 @@ Scalar = typing.Union[  # noqa: UP007 (Drake's yaml_load_typed reads typing.Unio
 
 """A number or one of Drake's scalar distributions (``!Uniform {min, max}``, ``!Gaussian
 {mean, stddev}``, ``!UniformDiscrete {values}``, ``!Deterministic {value}``), drawn with the
-scenario's ``random_seed`` (uncertainty.py) before anything is built."""
+scenario's ``random_seed`` (``scenario.stochastic``) before anything is built."""
 
 
 Vector = typing.Union[  # noqa: UP007
@@ -259,7 +259,8 @@ class InitialOffsetConfig:
 
 @dc.dataclass
 class GuardConfig:
-    """Run-time guards (simulate.py, guards.py): the run stops, keeping its log, when one trips.
+    """Run-time guards (``simulation.simulate``, ``simulation.guards``): the run stops,
+    keeping its log, when one trips.
 
     The state and torque are checked for non-finite values every plant step; the bounds below
     every control tick. A tripped guard ends the run as incomplete (``metrics.json``:
@@ -286,7 +287,7 @@ class Scenario:
 
     Runs are deterministic: the same scenario (and the same versions.json) gives a
     bit-identical log.npz. Random quantities (distributions in the fields typed ``Scalar`` /
-    ``Vector``, the sensor noise) are drawn from ``random_seed`` only (uncertainty.py).
+    ``Vector``, the sensor noise) are drawn from ``random_seed`` only (``scenario.stochastic``).
     """
 
     station: StationConfig = dc.field(default_factory=StationConfig)
@@ -300,8 +301,9 @@ class Scenario:
     sliding_mode: SlidingModeConfig = dc.field(default_factory=SlidingModeConfig)
     model_error: ModelErrorConfig = dc.field(default_factory=ModelErrorConfig)
     model_backend: str = "fast"
-    """The controller model's evaluation: ``fast`` (compiled Newton-Euler, kernels.py) or
-    ``drake`` (MultibodyPlant queries, the reference; same model, results equal to ~1e-15)."""
+    """The controller model's evaluation: ``fast`` (compiled Newton-Euler,
+    ``model.model_kernel``) or ``drake`` (MultibodyPlant queries, the reference; same model,
+    results equal to ~1e-15)."""
     disturbance: DisturbanceConfig = dc.field(default_factory=DisturbanceConfig)
     guards: GuardConfig = dc.field(default_factory=GuardConfig)
     random_seed: int = 0
