@@ -48,6 +48,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
+from dualarm_drake.base.interrupt import Interrupted
+
 HEADLINE_KEYS = (
     "complete", "stop_reason", "pos_err_rms_m", "pos_err_max_m", "fI_settling_time_s",
     "fI_err_rms_after_settling_N", "dtau_max_Nm_max", "tau_hf_frac_max", "tau_peak_Nm_max",
@@ -71,15 +73,6 @@ class RunnerError(ValueError):
     """Bad input to ``run_many`` (duplicate names, an output holding another sweep, a
     scheduler that does not answer): the CLI's exit 2. (Not a ScenarioError, whose module
     imports pydrake: a Dask worker imports this module and should stay small.)"""
-
-
-class Interrupted(Exception):
-    """SIGINT or SIGTERM stopped ``run_many``; ``rows`` are the rows kept so far."""
-
-    def __init__(self, signum: int, rows: list[dict]) -> None:
-        super().__init__(f"interrupted by {signal.Signals(signum).name}")
-        self.signum = signum
-        self.rows = rows
 
 
 @dc.dataclass
