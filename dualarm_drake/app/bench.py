@@ -18,7 +18,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from dualarm_drake.app.run import run_to_folder
+from dualarm_drake.app.runner import Job, _run_many, open_client, run_many
 from dualarm_drake.base.resources import diagrams_dir
+from dualarm_drake.control import kernels
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.scenario.loading import dump_scenario
+from dualarm_drake.scenario.schema import StationConfig
+from dualarm_drake.simulation.simulate import simulate
+from dualarm_drake.station.station import add_station
 
 CIRCLE = diagrams_dir() / "circle_transport.yaml"
 FRICTION = diagrams_dir() / "friction_grasp.yaml"
@@ -46,8 +54,6 @@ def plant_only_s(duration: float) -> float:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from dualarm_drake.scenario.schema import StationConfig
-    from dualarm_drake.station.station import add_station
 
     builder = DiagramBuilder()
     station = add_station(builder, StationConfig())
@@ -62,8 +68,6 @@ def plant_only_s(duration: float) -> float:
 
 def msmic_circle(duration: float) -> float:
     """Wall seconds of the msmic_tanh circle (AdvanceTo only), logging and guards on."""
-    from dualarm_drake.model.feasibility import load_scenario
-    from dualarm_drake.simulation.simulate import simulate
 
     scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
     return simulate(scenario).wall_time_s
@@ -77,8 +81,6 @@ CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impeda
 def friction_circle_s(duration: float) -> float:
     """Wall time of the msmic_tanh circle on the friction grasp (diagrams/friction_grasp.yaml:
     hydroelastic pads, contact sensing and slip logs), logging and guards on."""
-    from dualarm_drake.model.feasibility import load_scenario
-    from dualarm_drake.simulation.simulate import simulate
 
     scenario = load_scenario(FRICTION, "msmic_tanh", f"{{duration: {duration}}}")
     logs = simulate(scenario)
@@ -120,8 +122,6 @@ def pieces(duration: float) -> dict[str, float]:
     """
     import importlib
 
-    from dualarm_drake.model.feasibility import load_scenario
-    from dualarm_drake.simulation.simulate import simulate
 
     spent: dict[str, float] = {}
     stack: list[float] = []
@@ -190,9 +190,6 @@ def peak_rss_of_one_run(duration: float) -> float:
 
 
 def _sweep_jobs(n: int, duration: float, figures: bool = False) -> list:
-    from dualarm_drake.app.runner import Job
-    from dualarm_drake.model.feasibility import load_scenario
-    from dualarm_drake.scenario.loading import dump_scenario
 
     text = dump_scenario(load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}"))
     return [Job(f"run{k:03d}", text, {"k": k}, figures=figures) for k in range(n)]
@@ -210,7 +207,6 @@ def sweep_sequential(n: int, duration: float, figures: bool = False) -> float:
 def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> float:
     """Wall time of ``n`` circle runs through ``run_many`` on a fresh LocalCluster of
     ``workers`` processes, the cluster's start included (what ``dualarm sweep`` costs)."""
-    from dualarm_drake.app.runner import run_many
 
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
@@ -225,8 +221,6 @@ def sweep_dask(n: int, duration: float, workers: int, figures: bool = False) -> 
 
 def _run_one(scenario_text: str, folder: str, figures: bool) -> None:
     """One sweep job by ``run_to_folder`` (in this process or a pool's process)."""
-    from dualarm_drake.app.run import run_to_folder
-    from dualarm_drake.model.feasibility import load_scenario
 
     run_to_folder(load_scenario(None, None, scenario_text), folder, progress=False,
                   figures=figures, force=True)
@@ -289,7 +283,6 @@ def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
     runs with a fresh process per run (the runner) and without (runs in the worker: leaks),
     and what restarting a worker costs (the alternative mitigation). ``fork_ipc_per_run_s``:
     a run's task time less its time in its own process (the pool's hand-over)."""
-    from dualarm_drake.app.runner import _run_many, open_client
 
     out: dict = {}
     with tempfile.TemporaryDirectory() as tmp, open_client(None, 1) as client:
@@ -366,7 +359,6 @@ def run(args: argparse.Namespace) -> int:
         args.repeats, args.duration, args.sweep_duration, args.memory_runs = 1, 1.0, 0.3, 4
     r = args.repeats
     say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
-    from dualarm_drake.control import kernels
 
     kernels.warm_up()
     plant, circle = [], []

@@ -39,12 +39,16 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
+from dualarm_drake.app.runner import Job, run_many
 from dualarm_drake.base import files
 from dualarm_drake.base.resources import diagrams_dir
+from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, load_scenario
 from dualarm_drake.model.friction import SQUEEZE_AXIS
+from dualarm_drake.report import plotting
 from dualarm_drake.scenario.loading import dump_scenario
 from dualarm_drake.scenario.schema import IMPEDANCE_CONTROLLERS, LABELS, ScenarioError
+from dualarm_drake.scenario.stochastic import draw_scenarios
 from dualarm_drake.scenario.yaml_io import yaml_dump_tagged, yaml_load_tagged
 
 DIAGRAMS = diagrams_dir()
@@ -226,7 +230,6 @@ def plan(study: StudyConfig, samples: int | None = None, seed: int | None = None
     ``samples``/``seed`` override a Monte Carlo study's; ``scenario_text`` is applied after
     the study's own overrides (e.g. ``{duration: 1.0}``).
     """
-    from dualarm_drake.scenario.stochastic import draw_scenarios
 
     def scenario(label: str, *texts: str | dict):
         text = override(study.scenario_text, *texts, scenario_text)
@@ -296,7 +299,6 @@ def _compact(value):
 def run_planned(runs: list[PlannedRun], output: Path, *, workers: int | None,
                 scheduler: str | None, force: bool, progress: bool) -> list[dict]:
     """Hand the runs to the runner; each row gets the run's full metrics.json."""
-    from dualarm_drake.app.runner import Job, run_many
 
     jobs = [Job(r.name, r.scenario_text, r.params, allow_unstable=r.allow_unstable)
             for r in runs]
@@ -364,7 +366,6 @@ def task_space_mass(scenario_text: str) -> dict[str, float]:
     model (which carries half the cube): Lambda_yy of Lambda = (J M^-1 J^T)^-1 (the force
     needed per unit acceleration with the other five directions held), and 1 / (J M^-1
     J^T)_yy (the other directions free)."""
-    from dualarm_drake.model.dynamics import DualArmModel
 
     s = load_scenario(None, None, scenario_text, allow_unstable=True)  # any M_m: only M_X
     model = DualArmModel(s.station, s.model_error)
@@ -393,7 +394,6 @@ def _g(x, digits: int = 3) -> str:
 
 def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path) -> dict:
     """Pareto fronts per law, the figure and the headline table."""
-    from dualarm_drake.report import plotting
 
     fig, axs = plotting.subplots(1, 2, figsize=(11, 4.2))
     headline = []
@@ -464,7 +464,6 @@ CDF_METRICS = (
 
 def analyze_monte_carlo(study: StudyConfig, rows: list[dict], folder: Path) -> dict:
     """Success rates per controller, empirical CDFs of the metrics."""
-    from dualarm_drake.report import plotting
 
     crit = study.success
     headline = []
@@ -532,7 +531,6 @@ def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
                         mass: dict[str, float]) -> dict:
     """One-at-a-time curves, the K_eId x M_m map and the boundary against the project's
     stability rule r = K_eId m / M_m < ``SQUEEZE_RATIO_LIMIT`` (docs/DESIGN.md §6)."""
-    from dualarm_drake.report import plotting
 
     m = mass["held"]
     limit = SQUEEZE_RATIO_LIMIT

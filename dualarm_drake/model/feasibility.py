@@ -14,9 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from dualarm_drake.model.dynamics import DualArmModel, task_space_dynamics
+from dualarm_drake.model.path import circle_point, quintic
 from dualarm_drake.robot import iiwa as P
 from dualarm_drake.robot.iiwa import ARMS, JOINT_NAMES
 from dualarm_drake.robot.ik import ik_dls
+from dualarm_drake.robot.kinematics import damped_pinv
 from dualarm_drake.scenario.checks import (
     AXIS_NAMES,
     Where,
@@ -130,8 +133,6 @@ def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
     M_m = np.asarray(scenario.impedance.M_m, float)
     if not np.any(K_eId > 0):
         return []
-    from dualarm_drake.model.dynamics import DualArmModel, task_space_dynamics
-    from dualarm_drake.robot.kinematics import damped_pinv
 
     st = scenario.station
     model = DualArmModel(st, scenario.model_error)
@@ -171,7 +172,6 @@ def _check_reach(s: Scenario, c: _Checker) -> None:
 
 def circle_sample_times(s: Scenario) -> np.ndarray:
     """IK sample times: every 0.1 s and every 0.1 rad of circle angle, over the motion."""
-    from dualarm_drake.model.path import quintic
 
     end = min(s.duration, s.trajectory.period)
     angle = 2 * np.pi * quintic(end, s.trajectory.period)[0]
@@ -181,7 +181,6 @@ def circle_sample_times(s: Scenario) -> np.ndarray:
 
 def circle_reach_failure(s: Scenario, margin: float = 0.0) -> str | None:
     """None if both tools can follow the circle within the joint limits, else why not."""
-    from dualarm_drake.model.path import circle_point
 
     st = s.station
     bases = [np.asarray(st.base_a, float), np.asarray(st.base_b, float)]

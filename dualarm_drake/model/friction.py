@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualarm_drake.model.path import circle_point
+from dualarm_drake.robot.arms import flange_poses_at_start
 from dualarm_drake.scenario.schema import Scenario, StationConfig
 
 SQUEEZE_AXIS = 1
@@ -46,7 +48,6 @@ def face_grasp_internal_wrench(config: StationConfig, squeeze: float) -> np.ndar
 
 def station_flanges(config: StationConfig) -> list[np.ndarray]:
     """Both flange (tool) positions at q_start."""
-    from dualarm_drake.robot.arms import flange_poses_at_start
 
     X = flange_poses_at_start(config)
     return [X["iiwa_a"].translation(), X["iiwa_b"].translation()]
@@ -60,7 +61,6 @@ def min_squeeze(mass: float, g: float, mu: float, a_max: float = 0.0) -> float:
 
 def path_max_acceleration(scenario: Scenario, samples: int = 2001) -> float:
     """The worst |a| [m/s^2] of the desired object path (0 for a hold)."""
-    from dualarm_drake.model.path import circle_point
 
     tr = scenario.trajectory
     if tr.kind != "circle" or scenario.controller == "gravity_compensation":
