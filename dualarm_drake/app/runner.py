@@ -48,6 +48,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
+from dualarm_drake.base import files
 from dualarm_drake.base.interrupt import Interrupted
 
 HEADLINE_KEYS = (
@@ -112,6 +113,7 @@ def _pid_alive(pid: int) -> bool:
 
 def _child(request: dict) -> None:
     """One run in a freshly forked process: run_to_folder, then a result file."""
+    # Lazy: Dask workers import this module, and Drake must load only where runs happen.
     from dualarm_drake.app.run import run_to_folder
     from dualarm_drake.model.feasibility import load_scenario
 
@@ -174,6 +176,7 @@ def _warm_up() -> None:
     if _WARM:
         return
     _WARM = True
+    # Lazy: Dask workers import this module, and Drake must load only where runs happen.
     from dualarm_drake.app.run import run_to_folder
     from dualarm_drake.model.feasibility import load_scenario
 
@@ -453,6 +456,7 @@ def run_task(spec: dict, stop_event: str, isolate: bool = True) -> dict:
 
 def _child_inline(request: dict, should_stop: Callable[[], bool]) -> None:
     """``_child`` in the calling process (no fork, no signal handlers)."""
+    # Lazy: Dask workers import this module, and Drake must load only where runs happen.
     from dualarm_drake.app.run import run_to_folder
     from dualarm_drake.model.feasibility import load_scenario
 
@@ -489,8 +493,6 @@ def read_rows(output: Path) -> list[dict]:
 
 def write_rows(output: Path, rows: list[dict]) -> None:
     """summary.json (typed) and summary.csv, each replaced atomically."""
-    from dualarm_drake.base import files
-
     files.save_json(output / "summary.json", {"rows": rows})
     fields: list[str] = []
     for row in rows:
