@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualarm_drake.robot.kinematics import rotation_log_batch
+
 
 def slip_arrays(station, q: np.ndarray, x_obj: np.ndarray) -> dict[str, np.ndarray]:
     """Cube motion relative to each pad from the logged states: ``slip_A``/``slip_B`` the
@@ -13,7 +15,6 @@ def slip_arrays(station, q: np.ndarray, x_obj: np.ndarray) -> dict[str, np.ndarr
 
     ``q`` (N x 14) arm joints; ``x_obj`` (N x 7) the cube's [quaternion wxyz, position].
     """
-    from dualarm_drake.robot.kinematics import rotation_log_batch
 
     plant = station.plant
     context = plant.CreateDefaultContext()

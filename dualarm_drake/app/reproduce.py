@@ -18,11 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_drake.analysis import stability
+from dualarm_drake.app.run import write_snapshots
 from dualarm_drake.app.runner import Job, run_many
+from dualarm_drake.app.studies import beyond_the_paper_section
 from dualarm_drake.base import files
 from dualarm_drake.base.resources import diagrams_dir
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.report import plotting
+from dualarm_drake.report.render import render_run
 from dualarm_drake.robot.iiwa import JOINT_NAMES
 from dualarm_drake.scenario.loading import dump_scenario
 from dualarm_drake.simulation.simulate import IncompleteRunError
@@ -430,7 +433,6 @@ def disturbance_figure(logs: dict[str, dict], path: Path) -> None:
 
 def beyond_the_paper(docs: bool) -> str:
     """The studies' section (``app.studies``), from what `make studies` left under docs/."""
-    from dualarm_drake.app.studies import beyond_the_paper_section
 
     text = beyond_the_paper_section(DIAGRAMS.parent / "docs")
     if not docs:  # RESULTS.md in the output folder: point at the docs/ copies
@@ -483,8 +485,6 @@ def write_results_md(claim_rows: list[Claim], jobs: list[Job], wall: float, comm
 
 def _render_circles(output: Path, jobs: list[Job], animation: bool) -> None:
     """Fig. 10 strips of the circle runs (``report.render``); the MSMIC animation if asked."""
-    from dualarm_drake.app.run import write_snapshots
-    from dualarm_drake.report.render import render_run
 
     for job in jobs:
         if job.name.startswith("circle_"):

@@ -18,6 +18,7 @@ from dualarm_drake.model import friction
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.report import plotting
 from dualarm_drake.report.graph import write_graph
+from dualarm_drake.report.render import render_run
 from dualarm_drake.scenario.loading import dump_scenario
 from dualarm_drake.scenario.schema import LABELS, Scenario
 from dualarm_drake.scenario.stochastic import resolve
@@ -237,7 +238,6 @@ def write_figures(
 def write_snapshots(folder: Path) -> Path | None:
     """The Fig. 10 strip of the run in ``folder`` (``render.render_run``). A picture that
     cannot be drawn does not lose the run: the reason is printed and None returned."""
-    from dualarm_drake.report.render import render_run
 
     try:
         return render_run(folder).paths[0]

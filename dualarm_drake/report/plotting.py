@@ -19,7 +19,8 @@ import numpy as np  # noqa: E402
 from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from dualarm_drake.analysis import metrics
+from dualarm_drake.analysis import grasp_metrics as gm
+from dualarm_drake.analysis import metrics, stability
 
 AXES = ("x", "y", "z")
 WIDTH_IN = 7.0
@@ -412,7 +413,6 @@ def lyapunov(
 
     ``series``: ``t``, ``V``, ``assumption_holds`` as returned by ``stability.analyze``.
     """
-    from dualarm_drake.analysis import stability
 
     t = np.asarray(series["t"], float)
     V = np.asarray(series["V"], float)
@@ -442,7 +442,6 @@ def grasp_slip(arrays: Mapping[str, np.ndarray], mu: float, title: str = "") -> 
     """Friction grasp: (a) slip of the cube relative to each pad, tangential [mm] and
     rotational [mrad]; (b) the squeeze F_eI (arm A, y) against F_eId; (c) the friction use
     |f_t| / (mu f_n) of each pad (1: Coulomb's limit)."""
-    from dualarm_drake.analysis import grasp_metrics as gm
 
     t = metrics.time_vector(arrays)
     fig, axes = subplots(3, 1, figsize=(WIDTH_IN, 7.5), sharex=True)
@@ -472,7 +471,6 @@ def grasp_comparison(runs: Mapping[str, Mapping[str, np.ndarray]], mu: float,
                      title: str = "") -> Figure:
     """The friction grasp under several controllers: the larger tangential slip of the two
     pads [mm], the squeeze F_eI (arm A, y) [N] and the larger friction use of the two."""
-    from dualarm_drake.analysis import grasp_metrics as gm
 
     fig, axes = subplots(3, 1, figsize=(WIDTH_IN, 7.5), sharex=True)
     for (label, arrays), color in zip(runs.items(), JOINT_COLORS, strict=False):

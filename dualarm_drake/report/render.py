@@ -43,7 +43,9 @@ from pydrake.systems.sensors import CameraConfig, RgbdSensor
 from dualarm_drake.base import files
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.robot.kinematics import rotation_exp
+from dualarm_drake.scenario.checks import check_yaml_types, validate_cameras
 from dualarm_drake.scenario.schema import LABELS, Scenario, ScenarioError, StationConfig
+from dualarm_drake.scenario.yaml_io import yaml_load
 from dualarm_drake.station.station import make_station
 
 STRIP = "snapshots.png"
@@ -192,15 +194,12 @@ def load_run(folder: str | Path, scenario_text: str = "{}") -> Run:
     scenario = load_scenario(scenario_text=(folder / "scenario.yaml").read_text(),
                              validate=False)
     if scenario_text.strip() not in ("", "{}"):
-        from dualarm_drake.scenario.checks import check_yaml_types
-        from dualarm_drake.scenario.yaml_io import yaml_load
 
         check_yaml_types(yaml_load(scenario_text) or {}, "--scenario_text")
         try:
             scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
         except Exception as err:  # Drake raises plain Runtime/Type/ValueErrors here
             raise ScenarioError(f"--scenario_text: {err}") from err
-    from dualarm_drake.scenario.checks import validate_cameras
 
     validate_cameras(scenario, "--scenario_text" if scenario_text.strip() not in ("", "{}")
                      else str(folder / "scenario.yaml"))

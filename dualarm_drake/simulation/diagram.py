@@ -21,6 +21,8 @@ from dualarm_drake.model import friction
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.scenario.schema import CONTROLLERS, Scenario
 from dualarm_drake.scenario.stochastic import noise_active, resolve
+from dualarm_drake.station.initial import set_initial_offset
+from dualarm_drake.station.noise import set_random_state
 from dualarm_drake.station.station import Station, make_station
 
 
@@ -61,8 +63,6 @@ class DualArmDiagram:
 
     def prepare_context(self, root_context) -> None:
         """Seeded random state and offset start (uncertainty.py); no-op without them."""
-        from dualarm_drake.station.initial import set_initial_offset
-        from dualarm_drake.station.noise import set_random_state
 
         if self.scenario is not None:
             set_random_state(self.station.diagram, self.scenario, root_context)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualarm_drake.robot import iiwa as P
+from dualarm_drake.robot.ik import ik_dls
 from dualarm_drake.scenario.schema import Scenario, ScenarioError
 from dualarm_drake.scenario.stochastic import offset_active
 
@@ -16,8 +18,6 @@ def offset_start(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray
     q_start_b + q_b puts it there (the 7th, redundant direction keeps the offset), and the
     cube moves rigidly with arm A's flange. Without the cube arm B starts at q_start_b + q_b.
     """
-    from dualarm_drake.robot import iiwa as P
-    from dualarm_drake.robot.ik import ik_dls
 
     st, o = scenario.station, scenario.initial_offset
     base_a, base_b = np.asarray(st.base_a, float), np.asarray(st.base_b, float)
