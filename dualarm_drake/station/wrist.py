@@ -55,7 +55,7 @@ class WristWrenches(TickSystem):
             self.wrist_wrench = self.DeclareVectorOutputPort(
                 "wrist_wrench", WRENCH_SIZE, self._calc, reaction)
 
-    # Two calcs, not one with a flag: each runs every control tick.
+    # Two calcs, not one with a flag: the noiseless one runs every control tick.
     def _calc(self, context: Context, out: BasicVector) -> None:
         forces = self._forces_of(context)
         r = out.get_mutable_value()
@@ -63,8 +63,6 @@ class WristWrenches(TickSystem):
         r[6:12] = forces[self._jb].get_coeffs()
 
     def _calc_noisy(self, context: Context, out: BasicVector) -> None:
-        forces = self._forces_of(context)
+        self._calc(context, out)
         r = out.get_mutable_value()
-        r[0:6] = forces[self._ja].get_coeffs()
-        r[6:12] = forces[self._jb].get_coeffs()
         r += self._noise_of(context).reshape(2, 2, 3)[:, ::-1].ravel()  # [f; n] -> [n; f]
