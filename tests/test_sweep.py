@@ -176,15 +176,17 @@ def test_a_run_that_raises_is_recorded_and_the_others_finish(tmp_path):
 def test_a_worker_serving_100_runs_keeps_its_memory_flat(tmp_path):
     """One Dask worker, 100 runs. Each run builds a diagram whose Python LeafSystems are never
     freed (about 2.7 MB a run, measured in-process by `make bench`: 90 runs would add about
-    240 MB). The worker forks a child per run, so its RSS must not grow by more than 15 MB
-    from run 10 to run 100 (allocator noise; fewer than 6 leaked runs' worth)."""
+    240 MB). The local worker is a thread of this process, which also holds the scheduler's
+    bookkeeping of every task (a fraction of a MB a run); runs are forked children of the
+    zygote, so this process must grow by less than 45 MB from run 10 to run 100 (a sixth of
+    what the runs themselves would leak)."""
     results: list[dict] = []
     rows = _run_many(_jobs(100, duration=0.01), tmp_path / "mem", scheduler=None, workers=1,
                      force=False, progress=False, on_result=results.append)
     assert all(r["status"] == "complete" for r in rows) and len(rows) == 100
     rss = [r["worker_rss_mb"] for r in results]
     assert len({r["worker_pid"] for r in results}) == 1  # the same worker served every run
-    assert max(rss[10:]) - rss[10] < 15.0, rss
+    assert max(rss[10:]) - rss[10] < 45.0, rss
     # Each run's own process starts from the same preloaded image: no growth there either.
     child = [r["child_peak_rss_mb"] for r in results]
     assert max(child[10:]) - min(child[10:]) < 15.0, child

@@ -285,7 +285,7 @@ def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
     a run's task time less its time in its own process (the pool's hand-over)."""
 
     out: dict = {}
-    with tempfile.TemporaryDirectory() as tmp, open_client(None, 1) as client:
+    with tempfile.TemporaryDirectory() as tmp, open_client(None, 1, processes=True) as client:
         def batch(tag: str, jobs: list, isolate: bool) -> tuple[float, list[dict]]:
             results: list[dict] = []
             start = time.perf_counter()

@@ -12,11 +12,12 @@ Memory: Python LeafSystems are never freed (each built diagram keeps about 2.7 M
 Dask worker that ran the simulations itself would grow without bound. Instead every run is a
 fresh child forked from a warm single-threaded process: the child's leak dies with it, a fork
 costs milliseconds, and the Dask worker never builds a diagram. On a LocalCluster that process
-is one zygote forked from the client (``_Zygote``; the workers are forked too, Dask's ``fork``
-start method); on a cluster each worker keeps a helper that has imported pydrake once
-(``python -m dualarm_drake.app.runner --serve``). (Restarting workers after N runs with
-Dask's own lifetime machinery costs a worker restart, seconds of import and reconnection, every
-N runs and lets memory grow N x 2.7 MB in between; ``make bench`` measures both.)
+is one zygote forked from the client (``_Zygote``) before it has threads, and the workers are
+threads of the client (nothing is forked from a threaded process); on a cluster each worker
+keeps a helper that has imported pydrake once (``python -m dualarm_drake.app.runner --serve``).
+(Restarting workers after N runs with Dask's own lifetime machinery costs a worker restart,
+seconds of import and reconnection, every N runs and lets memory grow in between; ``make
+bench`` measures both.)
 
 Stopping: a ``distributed.Event`` set by the client is polled by each running task a few times
 per wall second; the task then signals its child, whose ``should_stop`` hook ends the
@@ -588,14 +589,17 @@ class _Signals:
 
 
 @contextlib.contextmanager
-def open_client(scheduler: str | None = None, workers: int | None = None):
-    """A Client on ``scheduler``, or on a LocalCluster of ``workers`` single-threaded worker
-    processes (default: one per core).
+def open_client(scheduler: str | None = None, workers: int | None = None, *,
+                processes: bool = False):
+    """A Client on ``scheduler``, or on a LocalCluster of ``workers`` single-threaded workers
+    (default: one per core).
 
-    On a LocalCluster the workers are forked from this process (Dask's ``fork`` start
-    method: no second import of Dask, measured 0.1 s to start and close two workers against
-    4.1 s spawned) and every run is a child of one warm zygote process (``_Zygote``, one per
-    process: ``_zygote``), whose socket the client carries as ``client.dualarm_zygote``.
+    A local worker only relays its run to a fresh child of this process's warm zygote
+    (``_Zygote``, one per process: ``_zygote``, whose socket the client carries as
+    ``client.dualarm_zygote``), so by default the workers are threads of this process: no
+    process is forked while this one has threads (a forked child of a threaded process can
+    deadlock: a Nanny forked by Dask's ``fork`` method once hung a CI run for 15 minutes).
+    ``processes=True`` (``dualarm bench``'s worker-restart measurement) spawns Nanny workers.
     """
     import logging
 
@@ -613,18 +617,14 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     n = workers if workers is not None else (os.cpu_count() or 1)
     if n < 1:
         raise RunnerError(f"--workers: must be 1 or more, got {n}")
-    main = threading.current_thread() is threading.main_thread()
-    zygote = _zygote()  # before the cluster: its threads must not be forked
-    # Worker processes start with SIGINT ignored: a terminal's Ctrl-C goes to the whole
-    # process group, and only the client must see it, to stop runs cleanly.
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-    try:
-        with dask.config.set({"distributed.worker.multiprocessing-method": "fork"}):
+    zygote = _zygote()  # before the cluster: the zygote is forked only while single-threaded
+    if processes:
+        with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=":0", silence_logs=logging.ERROR)
-    finally:
-        if main:
-            signal.signal(signal.SIGINT, previous)
+    else:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=False,
+                               dashboard_address=":0", silence_logs=logging.ERROR)
     with cluster, Client(cluster) as client:
         client.dualarm_zygote = zygote.path
         yield client
