@@ -305,7 +305,7 @@ def test_python_systems_cost_no_attribute_lookups_per_step():
     finds pybind11's cached "not overridden" instead of a failing getattr on each system."""
     from pydrake.systems.analysis import Simulator
 
-    from dualarm_drake.base.systems import TickSystem
+    from dualarm_drake.base.systems import PYBIND11_BINDINGS, TickSystem
     from dualarm_drake.model.feasibility import load_scenario
     from dualarm_drake.simulation.diagram import make_diagram
     from tests.conftest import ROOT, leaf_systems
@@ -330,7 +330,12 @@ def test_python_systems_cost_no_attribute_lookups_per_step():
         simulator.AdvanceTo(0.02)
     finally:
         del TickSystem.__getattr__
-    assert missing == []
+    if PYBIND11_BINDINGS:
+        assert missing == []
+    else:  # nanobind: the shortcut would recurse; the lookups stay (and the run completes)
+        assert "DoGetWitnessFunctions" not in vars(TickSystem)
+        assert set(missing) == {"DoGetWitnessFunctions"}
+    assert simulator.get_context().get_time() == pytest.approx(0.02)
     # The same probe sees the lookups on a plain LeafSystem subclass (the probe works).
     class Plain(LeafSystem):
         def __init__(self):

@@ -18,6 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from dualarm_drake.app.bench_flags import add_arguments
 from dualarm_drake.app.run import run_to_folder
 from dualarm_drake.app.runner import Job, _run_many, open_client, run_many
 from dualarm_drake.base.resources import diagrams_dir
@@ -326,22 +327,6 @@ def stats(values: list[float]) -> dict:
     """min / median / max of repeated measurements."""
     return {"min": min(values), "median": statistics.median(values), "max": max(values),
             "n": len(values)}
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The benchmark's flags (``dualarm bench --help``); returns ``parser``."""
-    parser.add_argument("--output", type=Path, default=Path("bench.json"),
-                        help="where to write the results (default: ./bench.json)")
-    parser.add_argument("--repeats", type=int, default=3, help="repetitions of each figure")
-    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
-    parser.add_argument("--sweep-duration", type=float, default=2.0,
-                        help="simulated seconds of each sweep run")
-    parser.add_argument("--memory-runs", type=int, default=50,
-                        help="runs of the worker memory measurement")
-    parser.add_argument("--quick", action="store_true", help="1 repeat, short runs (smoke)")
-    parser.add_argument("--friction-only", action="store_true",
-                        help="only friction_circle_s against msmic_circle_s (the weld grasp)")
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:

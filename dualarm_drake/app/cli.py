@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
 from pathlib import Path
 
+from dualarm_drake.app.entry import sanitize_std_fds
 from dualarm_drake.base import exitcodes
 from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
 from dualarm_drake.base.resources import diagrams_dir, scenario_path
@@ -28,12 +30,10 @@ def add_scenario_args(parser: argparse.ArgumentParser) -> None:
 
 
 def say(text: str) -> None:
-    """Print to stdout; a closed stdout (``dualarm run ... | head -0``) is not an error: the
-    result is written and the exit code still tells how the run went."""
-    try:
-        print(text, flush=True)
-    except BrokenPipeError:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    """Print to stdout at once; a closed stdout (``dualarm run ... | head -0``) is not an
+    error (``_SurvivesClosedReader``): the result is written and the exit code still tells
+    how the run went."""
+    print(text, flush=True)
 
 
 def _load(args: argparse.Namespace):
@@ -224,10 +224,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except RunnerError as err:
         return _runner_error(err)
     bad = [r for r in rows if r["status"] != "complete"]
-    counts = {s: sum(r["status"] == s for r in rows) for s in ("stopped", "failed", "lost")}
-    print(f"wrote {args.output / 'summary.csv'} ({len(rows)} runs: "
-          f"{len(rows) - len(bad)} complete, {counts['stopped']} stopped early, "
-          f"{counts['failed'] + counts['lost']} failed)")
+    counts = {s: sum(r["status"] == s for r in rows) for s in ("stopped", "failed",
+                                                                  "transient")}
+    retry = (f", {counts['transient']} to retry (rerun the same command)"
+             if counts["transient"] else "")
+    say(f"wrote {args.output / 'summary.csv'} ({len(rows)} runs: "
+        f"{len(rows) - len(bad)} complete, {counts['stopped']} stopped early, "
+        f"{counts['failed']} failed{retry})")
     return 0 if not bad else EXIT_INCOMPLETE
 
 
@@ -334,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--force", action="store_true", help="rerun runs already finished")
     st.add_argument("--docs", type=Path, help="also copy the summary and figures here")
     st.set_defaults(func=cmd_study)
-    from dualarm_drake.app.bench import add_arguments as add_bench_args
+    from dualarm_drake.app.bench_flags import add_arguments as add_bench_args
 
     bench = sub.add_parser("bench", help="benchmarks of this machine, writes bench.json")
     add_bench_args(bench)
@@ -365,23 +368,78 @@ def error_message(err: BaseException) -> str:
     return " ".join("; ".join([text, *notes]).split())
 
 
+class _SurvivesClosedReader:
+    """A standard stream whose reader went away (``dualarm run ... | head -1``) without
+    turning the command into a failure or a silent success: the first write that meets a
+    broken pipe points the descriptor at ``/dev/null`` and the work goes on, so the result is
+    written and the exit code says how the work went."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def _drop(self) -> None:
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, self._stream.fileno())
+        finally:
+            os.close(null)
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._drop()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._drop()
+            self._stream.flush()
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def _guarded_streams():
+    """``sys.stdout`` and ``sys.stderr`` as ``_SurvivesClosedReader`` for the block."""
+    saved = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = (_SurvivesClosedReader(s) if hasattr(s, "fileno") else s
+                              for s in saved)
+    try:
+        yield
+    finally:
+        for s in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError):
+                s.flush()
+        sys.stdout, sys.stderr = saved
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; the exit codes are ``exitcodes``' rule (README, "Exit codes"): 0 done and
     complete; 2 bad input or an OS error (one line, ``--debug`` for the traceback); 3 a run
     stopped early or failed (its partial result written, marked ``complete: false``); 130 /
     143 interrupted by SIGINT / SIGTERM (partial results kept and marked)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    sanitize_std_fds()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    # Outside a command's own handling a signal stops the command at once (Interrupted);
+    # ``run`` turns the first one into a stop request instead (cmd_run). The handlers are in
+    # place before the parser is built, so no Ctrl-C meets Python's default handler.
+    guard = StopOnSignal("raise")
     try:
-        # Outside a command's own handling a signal stops the command at once (Interrupted);
-        # ``run`` turns the first one into a stop request instead (cmd_run).
-        with StopOnSignal("raise"):
+        with _guarded_streams(), guard:
+            args = build_parser().parse_args(argv)
             return _dispatch(args)
-    except (Interrupted, KeyboardInterrupt) as err:
-        if args.debug:
+    except BaseException as err:
+        # A signal can surface as another exception: pydrake's module initialisation turns
+        # an exception raised inside it into "ImportError: initialization failed".
+        signum = (err.signum if isinstance(err, Interrupted) else 2
+                  if isinstance(err, KeyboardInterrupt) else guard.signum)
+        if signum is None or debug:
             raise
-        # KeyboardInterrupt: a Ctrl-C that came before the handlers were in place.
-        signum = err.signum if isinstance(err, Interrupted) else 2
         notes = getattr(err, "__notes__", [])
         text = "; ".join([f"interrupted by {exitcodes.signal_name(signum)}", *notes])
         print(f"dualarm: {text}", file=sys.stderr)
@@ -394,11 +452,6 @@ def _dispatch(args: argparse.Namespace) -> int:
 
     try:
         return args.func(args)
-    except BrokenPipeError:
-        # stdout closed early (``dualarm run ... | head -1``): what was written stands; no
-        # traceback at exit either.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return exitcodes.OK
     except (ScenarioError, OSError) as err:
         if args.debug:
             raise

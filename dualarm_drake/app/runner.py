@@ -31,11 +31,13 @@ import atexit
 import contextlib
 import csv
 import dataclasses as dc
+import errno
 import hashlib
 import io as _io
 import json
 import os
 import select
+import shutil
 import signal
 import socket
 import subprocess
@@ -46,6 +48,7 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable, Iterator
+from glob import escape as glob_escape
 from pathlib import Path
 from typing import TypeVar
 
@@ -64,8 +67,13 @@ _T = TypeVar("_T")
 
 FINISHED = ("complete", "stopped", "failed")
 """Row statuses a rerun skips (runs are deterministic: they would end the same way).
-``interrupted`` rows, and ``lost`` ones (the worker died, the result never came back), are
-run again."""
+``interrupted`` rows, and ``transient`` ones (``TRANSIENT_ERRNOS``, another writer busy on the
+point, the run's process killed, its worker lost), are run again."""
+
+TRANSIENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.ENOMEM,
+                              errno.EAGAIN, errno.EMFILE, errno.ENFILE})
+"""OS errors that say nothing about the run itself (a full disk, a file-size limit, memory or
+descriptors exhausted): a run that meets one is ``transient``, not ``failed``."""
 
 POLL_S = 0.25
 """How often a running task asks the scheduler whether to stop (a few times per second)."""
@@ -112,6 +120,26 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def is_transient(err: BaseException) -> bool:
+    """Whether a run's error says nothing about the run (``TRANSIENT_ERRNOS``, another
+    process writing the same point, memory exhausted): a resume runs it again."""
+    return (isinstance(err, (files.OutputBusyError, MemoryError))
+            or (isinstance(err, OSError) and err.errno in TRANSIENT_ERRNOS))
+
+
+def _drop_leftovers(folder: Path) -> None:
+    """Remove what an earlier attempt at this point left beside it: ``<name>.partial`` (and
+    ``.partial.N``) folders this tool wrote (``replace_refusal`` says so); a user's folder of
+    that name is left alone. The hidden work folder is taken over by ``run_to_folder``."""
+    for old in folder.parent.glob(glob_escape(folder.name) + ".partial*"):
+        if old.name != folder.name + ".partial" and not old.name.startswith(
+                folder.name + ".partial."):
+            continue
+        if (not old.is_symlink() and files.read_marker(old) is not None
+                and files.replace_refusal(old) is None):
+            shutil.rmtree(old)
+
+
 def _child(request: dict) -> None:
     """One run in a freshly forked process: run_to_folder, then a result file."""
     # Lazy: Dask workers import this module, and Drake must load only where runs happen.
@@ -141,6 +169,7 @@ def _child(request: dict) -> None:
         unstable = request.get("allow_unstable", False)
         scenario = load_scenario(None, None, request["scenario_text"], allow_unstable=unstable)
         folder = Path(request["folder"])
+        _drop_leftovers(folder)
         run_to_folder(scenario, folder, force=True, progress=False, figures=request["figures"],
                       allow_unstable=unstable, should_stop=should_stop)
         metrics = json.loads((folder / "metrics.json").read_text())
@@ -153,7 +182,8 @@ def _child(request: dict) -> None:
             result["status"] = "stopped"
     except Exception as err:  # recorded in the row; one failed run must not stop the others
         message = " ".join(str(err).split())[:300]
-        result = {"status": "failed", "message": f"{type(err).__name__}: {message}",
+        result = {"status": "transient" if is_transient(err) else "failed",
+                  "message": f"{type(err).__name__}: {message}",
                   "traceback": traceback.format_exc(limit=4), "metrics": {}}
     import resource
 
@@ -448,7 +478,9 @@ def run_task(spec: dict, stop_event: str, isolate: bool = True) -> dict:
     if result is None:
         why = ("no report" if code is None else f"signal {-code}" if code < 0
                else f"exit code {code}")
-        result = {"status": "failed", "message": f"run process ended with {why}", "metrics": {}}
+        # Killed from outside (the OOM killer, a kill -9): nothing the run itself did.
+        result = {"status": "transient", "message": f"run process ended with {why}",
+                  "metrics": {}}
     result["task_wall_s"] = time.perf_counter() - start
     result["worker_pid"] = os.getpid()
     result["worker_rss_mb"] = _worker_rss_mb()
@@ -522,7 +554,8 @@ class Progress:
 
     def __init__(self, total: int, skipped: int, enabled: bool = True) -> None:
         self.total, self.skipped, self.enabled = total, skipped, enabled
-        self.counts = {"complete": 0, "stopped": 0, "failed": 0, "interrupted": 0}
+        self.counts = {"complete": 0, "stopped": 0, "failed": 0, "transient": 0,
+                       "interrupted": 0}
         self.start = self.first = time.perf_counter()
         self.tty = sys.stderr.isatty()
         if enabled and skipped:
@@ -531,7 +564,6 @@ class Progress:
 
     def update(self, name: str, status: str) -> None:
         """Count one finished run and show the state."""
-        status = "failed" if status == "lost" else status
         self.counts[status] = self.counts.get(status, 0) + 1
         if not self.enabled:
             return
@@ -545,7 +577,8 @@ class Progress:
         eta = rate * (self.total - done)
         c = self.counts
         text = (f"[{done}/{self.total}] {c['complete']} complete, {c['stopped']} stopped, "
-                f"{c['failed']} failed, {c['interrupted']} interrupted; elapsed {elapsed:.0f} s,"
+                f"{c['failed']} failed, {c['transient']} to retry, {c['interrupted']} "
+                f"interrupted; elapsed {elapsed:.0f} s,"
                 f" about {eta:.0f} s left")
         if self.tty:
             end = "\n" if done == self.total else ""
@@ -588,11 +621,19 @@ class _Signals:
                 signal.signal(s, h)
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, else the machine's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 @contextlib.contextmanager
 def open_client(scheduler: str | None = None, workers: int | None = None, *,
                 processes: bool = False):
     """A Client on ``scheduler``, or on a LocalCluster of ``workers`` single-threaded workers
-    (default: one per core).
+    (default, and at most: one per usable core, ``usable_cores``).
 
     A local worker only relays its run to a fresh child of this process's warm zygote
     (``_Zygote``, one per process: ``_zygote``, whose socket the client carries as
@@ -614,9 +655,16 @@ def open_client(scheduler: str | None = None, workers: int | None = None, *,
         with client:
             yield client
         return
-    n = workers if workers is not None else (os.cpu_count() or 1)
+    cores = usable_cores()
+    n = workers if workers is not None else cores
     if n < 1:
         raise RunnerError(f"--workers: must be 1 or more, got {n}")
+    if n > cores:
+        # Each worker's run is a simulation process of its own: more of them than cores only
+        # share the cores (and multiply the memory: each run holds a few hundred MB).
+        print(f"dualarm: --workers {n}: this machine runs {cores} at once (its usable cores); "
+              f"using {cores}", file=sys.stderr)
+        n = cores
     zygote = _zygote()  # before the cluster: the zygote is forked only while single-threaded
     if processes:
         with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
@@ -741,11 +789,12 @@ def _outcome(future, stopping: bool) -> dict | None:
             return future.result(timeout=30)
         if future.status == "error":  # outside the run: a worker lost, a helper killed
             err = future.exception(timeout=30)
-            return {"status": "lost", "message": f"{type(err).__name__}: {err}"}
+            return {"status": "transient", "message": f"{type(err).__name__}: {err}"}
     except Exception as err:  # the scheduler no longer has it
         if stopping:
             return None
-        return {"status": "lost", "message": f"result lost: {type(err).__name__}: {err}"}
+        return {"status": "transient",
+                "message": f"result lost: {type(err).__name__}: {err}"}
     return None
 
 
