@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-experiments test-all lint model graphs bench figures studies clean
+.PHONY: setup demo test test-newest test-experiments test-all lint model graphs bench figures studies clean
 
 setup: $(STAMP)
 	@command -v dot >/dev/null 2>&1 || { \
@@ -32,6 +32,22 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m pytest -q
+
+# The same suite on the newest Python here (scripts/newest_python.sh: 3.13, else 3.12) with
+# the newest Drake the requirement admits (pyproject.toml), beside `make test` on 3.11 with the
+# oldest. A fork while the process has threads (Python >= 3.12 warns: a deadlock risk) fails.
+NEWEST_VENV := .venv-newest
+NEWEST_PY ?= $(shell scripts/newest_python.sh)
+FORK_WARNING := error:This process:DeprecationWarning
+test-newest:
+	@if [ -z "$(NEWEST_PY)" ]; then \
+	  echo "test-newest: no Python 3.12 or 3.13 found; set NEWEST_PY=/path/to/python"; exit 1; fi
+	test -x $(NEWEST_VENV)/bin/python || $(NEWEST_PY) -m venv $(NEWEST_VENV)
+	$(NEWEST_VENV)/bin/python -m pip install -q --upgrade pip
+	$(NEWEST_VENV)/bin/python -m pip install -q --upgrade -e ".[dev]"
+	@$(NEWEST_VENV)/bin/python -c "import sys; from importlib.metadata import version; \
+	  print('test-newest: Python', sys.version.split()[0], '+ Drake', version('drake'))"
+	PYTHONWARNINGS="$(FORK_WARNING)" $(NEWEST_VENV)/bin/python -m pytest -q -W "$(FORK_WARNING)"
 
 test-experiments: setup
 	$(BIN)/python -m pytest -q -m experiment
@@ -67,4 +83,4 @@ studies: setup
 	$(BIN)/dualarm study sensitivity --output results/studies/sensitivity --docs docs $(STUDY_FLAGS)
 
 clean:
-	rm -rf $(VENV) results .pytest_cache
+	rm -rf $(VENV) $(NEWEST_VENV) results .pytest_cache

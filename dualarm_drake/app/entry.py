@@ -13,7 +13,7 @@ import os
 import sys
 
 from dualarm_drake.base import exitcodes
-from dualarm_drake.base.interrupt import Interrupted
+from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
 
 
 def sanitize_std_fds() -> None:
@@ -37,11 +37,16 @@ def main() -> int:
     """Run ``dualarm`` (``cli.main``) on ``sys.argv``."""
     sanitize_std_fds()
     try:
-        from dualarm_drake.app.cli import main as cli_main
-    except KeyboardInterrupt:
-        print(f"dualarm: {Interrupted(2)}", file=sys.stderr)
-        return exitcodes.for_signal(2)
-    return cli_main()
+        # SIGINT and SIGTERM raise Interrupted from here on; cli.main installs its own
+        # handlers inside this block, so no moment of the start is left to Python's defaults.
+        with StopOnSignal("raise"):
+            from dualarm_drake.app.cli import main as cli_main
+
+            return cli_main()
+    except (Interrupted, KeyboardInterrupt) as err:
+        signum = err.signum if isinstance(err, Interrupted) else 2
+        print(f"dualarm: interrupted by {exitcodes.signal_name(signum)}", file=sys.stderr)
+        return exitcodes.for_signal(signum)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,222 @@
+"""Faults around the work rather than in it, through real ``dualarm`` processes: standard
+streams closed or broken, a signal while Drake is still loading, more workers than cores, and
+sweep points that failed for a reason outside the run (resumed, nothing left behind)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from dualarm_drake.app import runner
+from dualarm_drake.app.runner import Job, _run_many, open_client, read_rows, usable_cores
+from dualarm_drake.base.files import output_folder
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.scenario.loading import dump_scenario
+from tests.conftest import ROOT
+
+CIRCLE = str(ROOT / "diagrams/circle_transport.yaml")
+DUALARM = [sys.executable, "-m", "dualarm_drake.app.entry"]
+RUN = ["run", "--scenario_file", CIRCLE, "--scenario_name", "msmic_tanh", "--no-render"]
+
+
+def _shell(command: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", "-c", command], capture_output=True, text=True,
+                          timeout=300, cwd=ROOT, **kw)
+
+
+def _cmd(args: list[str]) -> str:
+    import shlex
+
+    return " ".join(shlex.quote(a) for a in DUALARM + args)
+
+
+@pytest.mark.parametrize("redirect", ["| true", ">&-", "2>&- >/dev/null", ">&- 2>&-"])
+def test_closed_or_broken_streams_neither_fail_nor_fake_the_run(redirect, tmp_path):
+    """``| true`` (the reader gone before the first line, unbuffered output), stdout closed,
+    stderr closed, both closed: the run is simulated and written, and the exit code is the
+    run's (0), not 0 for nothing simulated or 1 before starting."""
+    out = tmp_path / "out"
+    args = RUN + ["--scenario_text", "{duration: 0.05}", "--output", str(out)]
+    done = _shell(f"{_cmd(args)} {redirect}; exit ${{PIPESTATUS[0]}}",
+                  env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    assert done.returncode == 0, done.stderr
+    assert (out / "log.npz").is_file() and (out / "metrics.json").is_file()
+    assert "Traceback" not in done.stderr
+
+
+def test_a_closed_stderr_does_not_become_a_result_file(tmp_path):
+    """With descriptor 2 closed the first file the run opens would get it, and every warning
+    would land in that file; /dev/null is opened there first."""
+    out = tmp_path / "out"
+    args = RUN + ["--scenario_text", "{duration: 0.05}", "--output", str(out)]
+    # The child writes to fd 2 after the run: that must reach /dev/null, not a run's file.
+    script = tmp_path / "child.py"
+    script.write_text(
+        "import os, sys\n"
+        "from dualarm_drake.app.entry import main\n"
+        f"sys.argv = ['dualarm'] + {args!r}\n"
+        "rc = main()\n"
+        "os.write(2, b'STRAY-STDERR-TEXT')\n"
+        "sys.exit(rc)\n")
+    done = _shell(f"{sys.executable} {script} 2>&-")
+    assert done.returncode == 0, done.stdout
+    for path in out.rglob("*"):
+        if path.is_file():
+            assert b"STRAY-STDERR-TEXT" not in path.read_bytes(), path
+
+
+@pytest.mark.parametrize("delay", [0.15, 0.6, 1.5, 3.0])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_at_any_moment_of_start_up_is_one_line(delay, sig, tmp_path):
+    """A signal while Python imports the command, while pydrake initialises (which turns an
+    exception inside it into ``ImportError: initialization failed``), while the parser is
+    built, or while the run starts: exit 128 + N, one line, no traceback."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen(DUALARM + RUN + ["--scenario_text", "{duration: 3.0}",
+                                             "--output", str(out)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=300)
+    if proc.returncode == -sig:  # before Python ran a line of ours: killed, nothing said
+        assert stderr == "" and not out.exists()
+        return
+    assert proc.returncode == 128 + sig, stderr
+    assert "Traceback" not in stderr and "Error" not in stderr, stderr
+    assert f"dualarm: {signal.Signals(sig).name}" in stderr or \
+        f"interrupted by {signal.Signals(sig).name}" in stderr, stderr
+
+
+def test_more_workers_than_cores_are_capped_with_a_message(capsys):
+    cores = usable_cores()
+    with open_client(None, cores + 7) as client:
+        workers = client.scheduler_info()["workers"]
+    assert len(workers) == cores
+    err = capsys.readouterr().err
+    assert f"--workers {cores + 7}: this machine runs {cores} at once" in err
+
+
+def _jobs(n: int, duration: float) -> list[Job]:
+    scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
+    text = dump_scenario(scenario)
+    return [Job(f"point{k}", text, {"k": k}) for k in range(n)]
+
+
+def test_a_killed_run_is_transient_and_the_resume_runs_it(tmp_path):
+    """A run process killed from outside (the OOM killer, kill -9) is no property of the run:
+    its row says ``transient`` and the same call later runs it again to completion."""
+    out = tmp_path / "sweep"
+    jobs = _jobs(1, 3.0)
+    killed: list[int] = []
+
+    def kill_the_run() -> None:  # the run is a child of this process's zygote
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            zygote = runner._ZYGOTE
+            children = psutil.Process(zygote.pid).children() if zygote is not None else []
+            if children and (out / "summary.json").exists():
+                time.sleep(0.5)  # well inside the 3 s run
+                children[0].kill()
+                killed.append(children[0].pid)
+                return
+            time.sleep(0.05)
+
+    import threading
+
+    killer = threading.Thread(target=kill_the_run)
+    killer.start()
+    rows = _run_many(jobs, out, scheduler=None, workers=1, force=False, progress=False)
+    killer.join()
+    assert killed, "the run's process was never seen"
+    assert rows[0]["status"] == "transient", rows[0]
+    assert rows[0]["message"].startswith("run process ended with")
+    rows = _run_many(_jobs(1, 0.05), out, scheduler=None, workers=1, force=True,
+                     progress=False)
+    assert rows[0]["status"] == "complete"
+
+
+class _Abandoned(Exception):
+    pass
+
+
+def test_a_busy_point_is_transient_and_rerun_once_free(tmp_path):
+    """Another process writing the same point (its work folder locked) makes that point
+    ``transient``; the other points complete; the resume runs only the busy one."""
+    out = tmp_path / "sweep"
+    jobs = _jobs(2, 0.05)
+    _run_many(jobs[:1], out, scheduler=None, workers=1, force=False, progress=False)
+    with pytest.raises(_Abandoned), output_folder(out / "point1"):  # holds point1's lock
+        rows = _run_many(jobs, out, scheduler=None, workers=1, force=False, progress=False)
+        assert [r["status"] for r in rows] == ["complete", "transient"], rows
+        assert "another dualarm process is writing it" in rows[1]["message"]
+        raise _Abandoned  # the other writer gives up: its work is kept as point1.partial
+    assert (out / "point1.partial").is_dir()
+    first = (out / "point0" / "log.npz").stat().st_mtime_ns
+    rows = _run_many(jobs, out, scheduler=None, workers=1, force=False, progress=False)
+    assert [r["status"] for r in rows] == ["complete", "complete"]
+    assert (out / "point0" / "log.npz").stat().st_mtime_ns == first  # not rerun
+    assert read_rows(out) == rows
+    assert not list(out.glob("*.partial*"))  # the rerun point's leftover is gone
+
+
+def test_a_full_disk_is_transient_and_the_rerun_leaves_no_partial(tmp_path):
+    """A file-size limit (``ulimit -f``, what a full file system looks like to the run: the
+    write fails with EFBIG) makes the point ``transient`` with its partial folder kept; the
+    rerun without the limit completes it and removes that ``.partial``."""
+    out = tmp_path / "sweep"
+    script = tmp_path / "sweep.py"
+    script.write_text(
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from tests.test_robust_cli import _jobs\n"
+        "from dualarm_drake.app.runner import _run_many\n"
+        "rows = _run_many(_jobs(1, 1.0), Path(sys.argv[1]), scheduler=None, workers=1,\n"
+        "                 force=False, progress=False)\n"
+        "print(rows[0]['status'], rows[0]['message'])\n")
+    # 400 blocks of 512 bytes: the summary fits, the 1 s log.npz (several MB) does not.
+    done = _shell(f"ulimit -f 400; {sys.executable} {script} {out}",
+                  env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert done.returncode == 0, done.stderr[-2000:]
+    status, message = done.stdout.strip().splitlines()[-1].split(" ", 1)
+    assert status == "transient", done.stdout
+    assert "File too large" in message
+    assert (out / "point0.partial").is_dir()
+    assert not (out / "point0").exists()
+    rows = _run_many(_jobs(1, 1.0), out, scheduler=None, workers=1, force=False,
+                     progress=False)
+    assert rows[0]["status"] == "complete"
+    assert (out / "point0" / "log.npz").is_file()
+    assert not list(out.glob("*.partial*")) and not list(out.glob(".*dualarm-tmp"))
+
+
+def test_a_users_partial_folder_is_left_alone(tmp_path):
+    """Only a ``.partial`` folder this tool wrote is removed before a point is rerun: a
+    user's folder of that name survives the resume (which may also refuse the folder)."""
+    out = tmp_path / "sweep"
+    jobs = _jobs(2, 0.05)
+    _run_many(jobs[:1], out, scheduler=None, workers=1, force=False, progress=False)
+    mine = out / "point1.partial"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("a user's notes")
+    try:
+        rows = _run_many(jobs, out, scheduler=None, workers=1, force=False, progress=False)
+    except (OSError, ValueError):  # refused: it holds what dualarm did not write
+        rows = None
+    if rows is not None:
+        assert [r["status"] for r in rows] == ["complete", "complete"]
+    assert (mine / "notes.txt").read_text() == "a user's notes"
+
+
+def test_entry_point_is_the_console_script():
+    """``dualarm`` (the installed script) goes through ``app.entry``, where the streams are
+    made safe before the command's module is imported."""
+    text = (ROOT / "pyproject.toml").read_text()
+    assert 'dualarm = "dualarm_drake.app.entry:main"' in text
+    assert Path(sys.executable).with_name("dualarm").read_text().count("app.entry") == 1
