@@ -4,7 +4,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-newest test-experiments test-all lint model graphs bench figures studies clean
+.PHONY: setup demo test test-newest test-experiments test-all lint model graphs bench figures \
+  studies clean
 
 setup: $(STAMP)
 	@command -v dot >/dev/null 2>&1 || { \
