@@ -15,7 +15,7 @@ from pathlib import Path
 import yaml
 
 from dualarm_drake.model.feasibility import load_scenario
-from dualarm_drake.report.graph import graphviz_string, write_graph
+from dualarm_drake.report.graph import dot_text, write_graph
 from dualarm_drake.simulation.diagram import make_diagram
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
@@ -36,8 +36,8 @@ def graph_targets() -> list[tuple[Path, str, Path]]:
 
 
 def expected_dot(path: Path, name: str) -> str:
-    """The Graphviz text the committed ``.dot`` for this scenario must hold."""
-    return graphviz_string(make_diagram(load_scenario(path, name)).diagram)
+    """The text the committed ``.dot`` for this scenario must hold (``DOT_HEADER`` first)."""
+    return dot_text(make_diagram(load_scenario(path, name)).diagram)
 
 
 def main() -> int:

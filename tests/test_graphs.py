@@ -13,6 +13,7 @@ from importlib import metadata
 
 import pytest
 
+from dualarm_drake.report.graph import DOT_HEADER
 from tests.conftest import load_script
 
 export = load_script("export_graphs")
@@ -46,7 +47,7 @@ def test_committed_graphs_are_current():
 def test_every_graph_builds_on_the_running_drake():
     for path, name, _ in export.graph_targets():
         text = export.expected_dot(path, name)
-        assert text.startswith("digraph"), path
+        assert text.startswith(DOT_HEADER + "digraph"), path
         assert "name=plant" in text, path
         if "circle" in path.name:
             for system in ("trajectory", "impedance", "sliding_mode", "sensing"):

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from dualarm_drake.app.run import run_to_folder
 from dualarm_drake.app.runner import Job, _run_many, open_client, run_many
+from dualarm_drake.base import files
 from dualarm_drake.base.resources import diagrams_dir
 from dualarm_drake.control import kernels
 from dualarm_drake.model.feasibility import load_scenario
@@ -91,6 +92,7 @@ def friction_circle_s(duration: float) -> float:
 
 def friction_only(args: argparse.Namespace) -> int:
     """``--friction-only``: the friction circle and the weld circle, alternated, one run."""
+    files.check_own_file(args.output, is_bench_output)  # before minutes of measuring
     if args.quick:
         args.repeats, args.duration = 1, 1.0
     weld, friction = [], []
@@ -103,7 +105,7 @@ def friction_only(args: argparse.Namespace) -> int:
               "friction_over_weld": stats([f / w for f, w in zip(friction, weld,
                                                                  strict=True)]),
               "simulated_s": args.duration}
-    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    write_result(args.output, result)
     for key in ("msmic_circle_s", "friction_circle_s", "friction_over_weld"):
         v = result[key]
         print(f"{key:20s} {v['min']:8.3f} {v['median']:8.3f} {v['max']:8.3f}")
@@ -322,6 +324,27 @@ def dask_costs(n: int, duration: float, memory_runs: int) -> dict:
     return out
 
 
+BENCH_MARKER = {"kind": "bench"}
+"""``bench.json``'s ``files.MARKER_KEY`` entry: how ``dualarm bench`` recognises its own
+output, the only file of that name it replaces."""
+
+
+def is_bench_output(head: bytes) -> bool:
+    """Whether a file starting with ``head`` is a ``bench.json`` this tool wrote."""
+    try:
+        data = json.loads(head)
+    except ValueError:  # not JSON, or longer than what was read: not a bench.json
+        return False
+    return isinstance(data, dict) and data.get(files.MARKER_KEY) == BENCH_MARKER
+
+
+def write_result(path: Path, result: dict) -> None:
+    """Write ``result`` (with the marker) to ``path``, atomically, over nothing the tool did
+    not write (``files.replace_own_file``)."""
+    result = {files.MARKER_KEY: BENCH_MARKER, **result}
+    files.replace_own_file(path, json.dumps(result, indent=2) + "\n", is_bench_output)
+
+
 def stats(values: list[float]) -> dict:
     """min / median / max of repeated measurements."""
     return {"min": min(values), "median": statistics.median(values), "max": max(values),
@@ -331,7 +354,8 @@ def stats(values: list[float]) -> dict:
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The benchmark's flags (``dualarm bench --help``); returns ``parser``."""
     parser.add_argument("--output", type=Path, default=Path("bench.json"),
-                        help="where to write the results (default: ./bench.json)")
+                        help="where to write the results (default: ./bench.json); an existing "
+                        "file is replaced only if dualarm bench wrote it")
     parser.add_argument("--repeats", type=int, default=3, help="repetitions of each figure")
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
     parser.add_argument("--sweep-duration", type=float, default=2.0,
@@ -353,6 +377,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """``main`` on parsed arguments (``add_arguments``'s flags)."""
+    files.check_own_file(args.output, is_bench_output)  # before minutes of measuring
     if args.friction_only:
         return friction_only(args)
     if args.quick:
@@ -431,7 +456,7 @@ def run(args: argparse.Namespace) -> int:
         "simulated_s": args.duration,
         "targets": TARGETS,
     }
-    args.output.write_text(json.dumps(result, indent=2) + "\n")
+    write_result(args.output, result)
     print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
     for key in ("plant_only_s", "msmic_circle_s", "friction_circle_s", "friction_over_weld",
                 "ratio", "controller_us_per_tick",

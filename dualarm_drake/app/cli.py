@@ -129,13 +129,14 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 def cmd_graph(args: argparse.Namespace) -> int:
     """Write the scenario's diagram as Graphviz to ``--output`` (default diagrams/)."""
-    from dualarm_drake.report.graph import write_graph
+    from dualarm_drake.report.graph import check_graph_targets, write_graph
     from dualarm_drake.simulation.diagram import make_diagram
 
     scenario = _load(args)
     # Named after the scenario file (diagrams/circle_transport.dot), as `make graphs` does.
     name = Path(args.scenario_file).stem if args.scenario_file else "default"
     stem = Path(args.output) / (args.stem or name)
+    check_graph_targets(stem)  # a .dot/.svg dualarm did not write is refused before the build
     for path in write_graph(make_diagram(scenario).diagram, stem):
         say(f"wrote {path}")
     return 0

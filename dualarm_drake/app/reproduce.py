@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses as dc
 import json
 import platform
-import shutil
 import time
 from pathlib import Path
 
@@ -72,6 +71,9 @@ SNAPSHOTS = ("Fig. 10 (MSMIC): snapshots, oblique and top views",
 ANIMATION = ("circle_msmic_tanh/animation.gif", "fig10_msmic_animation.gif")
 """With ``--docs``: the MSMIC circle's animation (``report.render``), copied for the README."""
 HEADLINE = tuple(docs for _, _, docs in FIGURES)
+REPRODUCE_FILES = ("summary.csv", "summary.json", "fig17_19_disturbance.png",
+                   "disturbance_all_joints.png", "claims.json", "RESULTS.md")
+"""What ``reproduce`` writes at the top of its folder, besides one folder per run."""
 
 
 VERDICTS = ("agree", "partly", "differs (better)", "differs (worse)", "differs")
@@ -508,32 +510,36 @@ def reproduce(output: Path, force: bool = False, workers: int | None = None,
     command = "make figures" if docs is not None else "dualarm reproduce --output " + str(output)
     start = time.perf_counter()
     jobs = make_jobs(duration)
-    rows = run_many(jobs, output, scheduler=scheduler, workers=workers, force=force,
-                    progress=progress)
-    bad = [r for r in rows if r["status"] != "complete"]
-    if bad:  # the claims need whole runs; each run's folder says what happened
-        raise IncompleteRunError(f"{len(bad)} runs did not complete: " + "; ".join(
-            f"{r['name']}: {r['status']}: {r['message']}" for r in bad))
-    figures = ((SNAPSHOTS,) if render else ()) + FIGURES
-    if render:
-        _render_circles(output, jobs, animation=docs is not None)
-    m = {j.name: json.loads((output / j.name / "metrics.json").read_text()) for j in jobs}
-    logs = {j.name: files.load_logs(output / j.name / "log.npz") for j in jobs}
-    disturbance_figure(logs, output / "fig17_19_disturbance.png")
-    all_joints_figure(logs, output / "disturbance_all_joints.png",
-                      m["disturbance_msmic_tanh"]["after_s"])
-    rows = claims(m, logs)
-    files.save_json(output / "claims.json", {"claims": [dc.asdict(c) for c in rows]})
-    wall = time.perf_counter() - start
-    files.write_text_atomic(output / "RESULTS.md",
-                         write_results_md(rows, jobs, wall, command, figures=figures))
-    docs_text = write_results_md(rows, jobs, wall, command, docs=True, figures=figures)
-    if docs is not None:
-        docs = Path(docs)
-        docs.mkdir(parents=True, exist_ok=True)
-        copies = [(rel, copy) for _, rel, copy in figures] + ([ANIMATION] if render else [])
-        for rel, copy in copies:
-            shutil.copyfile(output / rel, docs / copy)
-        files.write_text_atomic(docs / "RESULTS.md", docs_text)
-        files.save_json(docs / "claims.json", {"claims": [dc.asdict(c) for c in rows]})
+    # The folder is claimed before any run (files.claim_folder): created with the marker,
+    # or resumed (--force: rerun) only if dualarm made it, holds nothing else and no
+    # RESULTS.md, claims.json or figure of the user's; locked for the whole command.
+    with files.claim_folder(output, "reproduce", names=REPRODUCE_FILES):
+        rows = run_many(jobs, output, scheduler=scheduler, workers=workers, force=force,
+                        progress=progress)
+        bad = [r for r in rows if r["status"] != "complete"]
+        if bad:  # the claims need whole runs; each run's folder says what happened
+            raise IncompleteRunError(f"{len(bad)} runs did not complete: " + "; ".join(
+                f"{r['name']}: {r['status']}: {r['message']}" for r in bad))
+        figures = ((SNAPSHOTS,) if render else ()) + FIGURES
+        if render:
+            _render_circles(output, jobs, animation=docs is not None)
+        m = {j.name: json.loads((output / j.name / "metrics.json").read_text()) for j in jobs}
+        logs = {j.name: files.load_logs(output / j.name / "log.npz") for j in jobs}
+        disturbance_figure(logs, output / "fig17_19_disturbance.png")
+        all_joints_figure(logs, output / "disturbance_all_joints.png",
+                          m["disturbance_msmic_tanh"]["after_s"])
+        rows = claims(m, logs)
+        files.save_json(output / "claims.json", {"claims": [dc.asdict(c) for c in rows]})
+        wall = time.perf_counter() - start
+        files.write_text_atomic(output / "RESULTS.md",
+                             write_results_md(rows, jobs, wall, command, figures=figures))
+        docs_text = write_results_md(rows, jobs, wall, command, docs=True, figures=figures)
+        if docs is not None:
+            docs = Path(docs)
+            docs.mkdir(parents=True, exist_ok=True)
+            copies = [(rel, copy) for _, rel, copy in figures] + ([ANIMATION] if render else [])
+            for rel, copy in copies:  # atomic: a link at docs/COPY is replaced, not followed
+                files.write_bytes_atomic(docs / copy, (output / rel).read_bytes())
+            files.write_text_atomic(docs / "RESULTS.md", docs_text)
+            files.save_json(docs / "claims.json", {"claims": [dc.asdict(c) for c in rows]})
     return output

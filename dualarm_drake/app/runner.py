@@ -31,6 +31,7 @@ import atexit
 import contextlib
 import csv
 import dataclasses as dc
+import functools
 import hashlib
 import io as _io
 import json
@@ -493,8 +494,10 @@ def read_rows(output: Path) -> list[dict]:
 
 
 def write_rows(output: Path, rows: list[dict]) -> None:
-    """summary.json (typed) and summary.csv, each replaced atomically."""
-    files.save_json(output / "summary.json", {"rows": rows})
+    """summary.json (typed) and summary.csv, each replaced atomically, only in a folder
+    dualarm made and only over the summaries it wrote (``files.guarded_write``)."""
+    files.guarded_write(output, "summary.json",
+                        json.dumps({"rows": rows}, indent=2, sort_keys=True) + "\n")
     fields: list[str] = []
     for row in rows:
         fields += [k for k in row if k not in fields]
@@ -503,7 +506,7 @@ def write_rows(output: Path, rows: list[dict]) -> None:
         writer = csv.DictWriter(buf, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
-    files.write_text_atomic(output / "summary.csv", buf.getvalue())
+    files.guarded_write(output, "summary.csv", buf.getvalue())
 
 
 def make_row(job: Job, result: dict) -> dict:
@@ -656,6 +659,27 @@ def run_many(jobs: list[Job], output: Path, *, scheduler: str | None = None,
                      progress=progress)
 
 
+SUMMARY_FILES = ("summary.csv", "summary.json")
+
+
+def _in_claimed_folder(run: Callable[..., list[dict]]) -> Callable[..., list[dict]]:
+    """``run(jobs, output, ...)`` inside ``files.claim_folder(output, "sweep")``: created with
+    the marker or, when resumed (or rerun with ``--force``), only a folder dualarm made that
+    holds nothing else and no summary it did not write; locked for the whole call (a second
+    command on it is refused at its start); removed again if the call fails before any run
+    wrote a result (an unreachable ``--scheduler``). A caller that holds the folder already
+    (``dualarm reproduce``, a study's ``runs/``) shares its claim."""
+
+    @functools.wraps(run)
+    def claimed(jobs: list[Job], output: Path, *args, **kwargs) -> list[dict]:
+        _check_jobs(jobs)  # bad names are refused before anything is created
+        with files.claim_folder(output, "sweep", names=SUMMARY_FILES):
+            return run(jobs, output, *args, **kwargs)
+
+    return claimed
+
+
+@_in_claimed_folder
 def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: int | None,
               force: bool, progress: bool, isolate: bool = True,
               on_result: Callable[[dict], None] | None = None, client=None) -> list[dict]:
@@ -671,13 +695,8 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
             raise RunnerError(
                 f"{output}: holds results of other runs ({row.get('name')!r} differs from "
                 "this sweep); pass --force to replace them, or choose another --output")
-    if (not force and output.exists() and not (output / "summary.json").exists()
-            and any(output.iterdir())):
-        raise RunnerError(f"{output}: exists and is not a sweep's folder (no summary.json); "
-                          "pass --force to replace it, or choose another --output")
     rows = {r["name"]: r for r in old if r["status"] in FINISHED}
     todo = [j for j in jobs if j.name not in rows]
-    output.mkdir(parents=True, exist_ok=True)
     ordered = lambda: [rows[j.name] for j in jobs if j.name in rows]  # noqa: E731
     bar = Progress(len(todo), len(jobs) - len(todo), enabled=progress)
     if not todo:

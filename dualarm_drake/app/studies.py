@@ -627,6 +627,13 @@ def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
 # --------------------------------------------------------------------------- the command
 
 
+STUDY_FILES = ("table.csv", "summary.md", "study.json", "runs/")
+"""What ``run_study`` writes at the top of a study folder, besides the figures."""
+STUDY_FIGURES = {"pareto": ("pareto.png",), "monte_carlo": ("robustness_cdf.png",),
+                 "sensitivity": ("sensitivity_oat.png", "sensitivity_map.png")}
+"""The figures each kind's ``analyze_*`` may draw into the study folder."""
+
+
 def write_table(rows: list[dict], path: Path) -> None:
     """table.csv: the parameter columns, status, and every scalar metric."""
     flat = []
@@ -663,29 +670,34 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
     output = Path(output)
     if progress:
         sys.stderr.write(f"study {name}: {len(runs)} runs into {output}\n")
-    output.mkdir(parents=True, exist_ok=True)
-    rows = run_planned(runs, output / "runs", workers=workers, scheduler=scheduler,
-                       force=force, progress=progress)
-    if study.kind == "pareto":
-        result = analyze_pareto(study, rows, output)
-    elif study.kind == "monte_carlo":
-        result = analyze_monte_carlo(study, rows, output)
-    else:
-        result = analyze_sensitivity(study, rows, output, task_space_mass(runs[0].scenario_text))
-    write_table(rows, output / "table.csv")
-    summary = {
-        "study": name, "kind": study.kind, "description": study.description,
-        "runs": len(rows), "complete": sum(completed(r) for r in rows),
-        "failed": sum(r.get("status") in ("failed", "missing") for r in rows),
-        "wall_time_s": time.perf_counter() - start, "workers": workers,
-        "scheduler": scheduler, "duration_s": load_scenario(
-            None, None, runs[0].scenario_text, validate=False).duration, **result,
-    }
-    if study.kind == "monte_carlo":
-        summary["samples"] = samples or study.samples
-        summary["seed"] = study.seed if seed is None else seed
-    files.save_json(output / "study.json", summary)
-    files.write_text_atomic(output / "summary.md", summary_markdown(summary))
+    # The study folder is claimed before any run (files.claim_folder): created with the
+    # marker, or resumed only if dualarm made it, and never over a table.csv, summary.md,
+    # study.json or figure of the user's; locked while the study works in it.
+    with files.claim_folder(output, "study", names=STUDY_FILES + STUDY_FIGURES[study.kind]):
+        rows = run_planned(runs, output / "runs", workers=workers, scheduler=scheduler,
+                           force=force, progress=progress)
+        if study.kind == "pareto":
+            result = analyze_pareto(study, rows, output)
+        elif study.kind == "monte_carlo":
+            result = analyze_monte_carlo(study, rows, output)
+        else:
+            result = analyze_sensitivity(study, rows, output,
+                                         task_space_mass(runs[0].scenario_text))
+        write_table(rows, output / "table.csv")
+        summary = {
+            "study": name, "kind": study.kind, "description": study.description,
+            "runs": len(rows), "complete": sum(completed(r) for r in rows),
+            "failed": sum(r.get("status") in ("failed", "missing") for r in rows),
+            "wall_time_s": time.perf_counter() - start, "workers": workers,
+            "scheduler": scheduler, "duration_s": load_scenario(
+                None, None, runs[0].scenario_text, validate=False).duration, **result,
+        }
+        if study.kind == "monte_carlo":
+            summary["samples"] = samples or study.samples
+            summary["seed"] = study.seed if seed is None else seed
+        files.record_in_marker(output, result["figures"])  # (listed above already)
+        files.save_json(output / "study.json", summary)
+        files.write_text_atomic(output / "summary.md", summary_markdown(summary))
     return summary
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import fcntl
 import functools
@@ -11,7 +12,8 @@ import platform
 import shutil
 import stat
 import tempfile
-from collections.abc import Iterator
+import threading
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -117,16 +119,31 @@ def read_marker(folder: Path) -> dict | None:
     return entry
 
 
-def record_in_marker(folder: Path, paths: list[Path]) -> None:
-    """Add files written into a finished result folder later (``dualarm render``'s
-    pictures) to its marker, so ``--force`` still recognises the folder as this tool's.
-    A folder without the marker is left alone."""
+def _marker_name(folder: Path, path: str | Path) -> str:
+    """``path`` as the marker lists it: relative to ``folder``, a folder with a trailing
+    ``/`` when given so. Only the parent is resolved: a final symbolic link is not followed."""
+    text = str(path)
+    slash = "/" if text.endswith("/") else ""
+    path = Path(text.rstrip("/"))
+    if not path.is_absolute():
+        return str(path) + slash
+    rel = (path.parent.resolve() / path.name).relative_to(folder.resolve())
+    return str(rel) + slash
+
+
+def record_in_marker(folder: Path, paths: Iterable[str | Path]) -> None:
+    """Add files written into a result folder (``dualarm render``'s pictures, a sweep's or a
+    study's top-level files) to its marker: ``--force`` still recognises the folder as this
+    tool's, and a later command may replace them. Names are relative to ``folder`` (or
+    absolute paths inside it). A folder without the marker is left alone."""
     folder = Path(folder)
     entry = read_marker(folder)
     if entry is None:
         return
+    names = {_marker_name(folder, p) for p in paths}
+    if names <= set(entry["files"]):
+        return
     data = json.loads((folder / MARKER_FILE).read_text(encoding="utf-8"))
-    names = {str(Path(p).resolve().relative_to(folder.resolve())) for p in paths}
     entry["files"] = sorted(set(entry["files"]) | names)
     data[MARKER_KEY] = entry
     save_json(folder / MARKER_FILE, data)
@@ -167,6 +184,8 @@ def replace_refusal(path: str | Path) -> str | None:
         return None
     if not stat.S_ISDIR(st.st_mode):
         return f"it is a {_kind_of(st.st_mode)}, not a result folder"
+    if st.st_uid != os.geteuid():  # a marker proves nothing: anyone can write one
+        return f"it belongs to another user (uid {st.st_uid})"
     real = path.resolve()
     cwd = Path.cwd().resolve()
     if real == cwd or real in cwd.parents:
@@ -219,12 +238,103 @@ def _check_parent(parent: Path, shown: Path) -> None:
             return
 
 
+_LOCK_FDS: set[int] = set()
+"""Descriptors this process holds a folder lock on (``_lock``)."""
+
+
+def _drop_inherited_locks() -> None:
+    """In a forked child: close its copies of the parent's lock descriptors. An ``flock`` is
+    shared by every copy of a descriptor, so a child that outlives the command (the runner's
+    zygote) would otherwise keep the folder busy; closing a copy (never ``LOCK_UN``) leaves
+    the parent's lock in place."""
+    for fd in list(_LOCK_FDS):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _LOCK_FDS.clear()
+    _HELD.clear()
+
+
+os.register_at_fork(after_in_child=_drop_inherited_locks)
+
+
 def _lock(fd: int) -> bool:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         return False
+    _LOCK_FDS.add(fd)
     return True
+
+
+def _close(fd: int) -> None:
+    """Close ``fd`` (and with it a lock held on it)."""
+    _LOCK_FDS.discard(fd)
+    os.close(fd)
+
+
+_DIR_FLAGS = os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC
+
+
+def _open_dir(path: Path, dir_fd: int | None = None) -> int:
+    """A descriptor of the folder ``path`` itself: a symbolic link there is refused (ELOOP),
+    never followed."""
+    return os.open(path, _DIR_FLAGS, dir_fd=dir_fd)
+
+
+def _clear(fd: int) -> None:
+    """Delete everything in the folder open as ``fd``, relative to it: a symbolic link is
+    removed, never followed, and nothing outside the folder can be reached."""
+    for name in os.listdir(fd):
+        st = os.lstat(name, dir_fd=fd)
+        if stat.S_ISDIR(st.st_mode):
+            sub = _open_dir(Path(name), dir_fd=fd)
+            try:
+                _clear(sub)
+            finally:
+                os.close(sub)
+            os.rmdir(name, dir_fd=fd)
+        else:
+            os.unlink(name, dir_fd=fd)
+
+
+def _not_mine(st: os.stat_result, private: bool) -> str | None:
+    """Why a folder with status ``st`` is not this user's to write into (None: it is).
+    ``private``: a work folder, which nobody else may write into at all."""
+    if st.st_uid != os.geteuid():
+        return f"it belongs to another user (uid {st.st_uid})"
+    open_to = st.st_mode & ((stat.S_IWGRP | stat.S_IWOTH) if private else stat.S_IWOTH)
+    if open_to:
+        who = "others" if open_to & stat.S_IWOTH else "its group"
+        return f"{who} can write into it (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where Linux allows (setting it to read
+    it, even briefly, would let another thread create a file with the wrong mode)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return _umask_once()
+
+
+@functools.cache
+def _umask_once() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _dir_mode() -> int:
+    """A published folder's mode: what ``mkdir`` would give under the umask, but never
+    writable by others (a result another user can rewrite is not a result)."""
+    return 0o777 & ~_umask() & ~stat.S_IWOTH
 
 
 def _reserve(work: Path, shown: Path) -> int:
@@ -232,11 +342,18 @@ def _reserve(work: Path, shown: Path) -> int:
 
     The lock is held until the result is in place, so a second writer of the same output is
     refused at its start (``OutputBusyError``) instead of racing at the final rename.
+
+    The work folder is made 0o700. An existing one (a killed run's) is taken over only if it
+    is a real folder (not a link), owned by this user, writable by nobody else, and empty or
+    marked; anything else (another user's folder, planted in a shared ``/tmp`` to redirect
+    the run's writes) is refused and left alone. The fixed name is kept, rather than a fresh
+    ``mkdtemp`` name, because it is what makes a second writer of the same output find the
+    first one's lock, and what lets a killed run's leftovers be found and reused.
     """
     busy = OutputBusyError(f"{shown}: another dualarm process is writing it now (its work "
                            f"folder {work} is locked); wait for it or choose another --output")
     try:
-        os.mkdir(work)
+        os.mkdir(work, 0o700)
         created = True
     except FileExistsError:
         created = False
@@ -244,19 +361,25 @@ def _reserve(work: Path, shown: Path) -> int:
         raise OSError(err.errno, f"cannot write into {work.parent}: {err.strerror}",
                       str(shown)) from err
     try:
-        fd = os.open(work, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+        fd = _open_dir(work)
     except OSError as err:
         raise OutputExistsError(f"{work}: exists and is not a dualarm work folder; remove "
                                 "it") from err
-    if not _lock(fd):
-        os.close(fd)
-        raise busy
-    if not created:  # left by a run that was killed (SIGKILL): reuse it, if it is ours
-        if read_marker(work) is None and any(os.scandir(work)):
-            os.close(fd)
-            raise OutputExistsError(f"{work}: exists and was not written by dualarm; remove it")
-        for entry in _entries(work)[::-1]:
-            (os.rmdir if entry.endswith("/") else os.unlink)(work / entry)
+    try:
+        why = _not_mine(os.fstat(fd), private=True)
+        if why is not None:
+            raise OutputExistsError(f"{work}: exists and is not used: {why}; remove it, or "
+                                    "choose another --output")
+        if not _lock(fd):
+            raise busy
+        if not created:  # left by a run that was killed (SIGKILL): reuse it, if it is ours
+            if read_marker(work) is None and os.listdir(fd):
+                raise OutputExistsError(f"{work}: exists and was not written by dualarm; "
+                                        "remove it")
+            _clear(fd)
+    except BaseException:
+        _close(fd)
+        raise
     return fd
 
 
@@ -351,6 +474,7 @@ def output_folder(path: str | Path, force: bool = False, kind: str = "run") -> I
             except OSError:
                 pass  # a full disk: the marker lists nothing, the folder is still kept
             try:
+                os.fchmod(fd, _dir_mode())  # published for the user to read, like a result
                 partial = _free_partial(path)
                 os.rename(work, partial)
             except OSError:
@@ -359,9 +483,10 @@ def output_folder(path: str | Path, force: bool = False, kind: str = "run") -> I
                 err.filename = str(partial) + str(err.filename)[len(str(work)):]
             err.add_note(f"what was written is kept in {partial}")
             raise
+        os.fchmod(fd, _dir_mode())  # built private (0o700), published readable
         _finish(work, path, shown, force)
     finally:
-        os.close(fd)
+        _close(fd)
 
 
 def _finish(work: Path, path: Path, shown: Path, force: bool) -> None:
@@ -383,22 +508,316 @@ def _finish(work: Path, path: Path, shown: Path, force: bool) -> None:
         if _exchange(work, path):
             shutil.rmtree(work)
             return
-        old = path.with_name(f".{path.name}.dualarm-old")
-        if os.path.lexists(old):
-            shutil.rmtree(old)
-        os.rename(path, old)
+        # A fresh name: an existing ``.NAME.dualarm-old`` may be anyone's (a shared /tmp).
+        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.dualarm-old.", dir=path.parent))
+        os.rename(path, old)  # onto the empty folder just made
         os.rename(work, path)
         shutil.rmtree(old)
     finally:
-        os.close(old_fd)
+        _close(old_fd)
 
 
-@functools.cache
+# ------------------------------------------------------------ folders commands work in
+
+
+@dataclasses.dataclass
+class _Held:
+    fd: int
+    thread: int
+    path: Path
+
+
+_HELD: dict[tuple[int, int], _Held] = {}
+"""Folders this process has claimed (``claim_folder``), by (device, inode)."""
+_HELD_GUARD = threading.Lock()
+
+
+def _is_tool_entry(folder: Path, name: str, recorded: set[str]) -> bool:
+    """Whether the top-level entry ``name`` of a claimed folder is something dualarm wrote:
+    listed in the marker; a folder with a marker of its own (a run, a ``.partial``, a study's
+    ``runs/``) or a run's work folder (``.NAME.dualarm-tmp``, checked again by the run that
+    takes it over), this user's; or the temporary file of an atomic write of a listed file
+    that was killed."""
+    if name in recorded or name + "/" in recorded:
+        return True
+    try:
+        st = os.lstat(folder / name)
+    except FileNotFoundError:
+        return True  # gone meanwhile: nothing to lose
+    if st.st_uid != os.geteuid():
+        return False
+    if stat.S_ISDIR(st.st_mode):
+        if name.startswith(".") and (name.endswith(WORK_SUFFIX) or ".dualarm-old" in name):
+            return True
+        return read_marker(folder / name) is not None
+    return stat.S_ISREG(st.st_mode) and any(name.startswith(f".{r}.") for r in recorded)
+
+
+def _names_refusal(folder: Path, names: Iterable[str], recorded: set[str]) -> str | None:
+    """Why one of ``names`` (top-level entries a command will write, folders with a trailing
+    ``/``) must not be written in ``folder``: it exists and the marker does not list it, or
+    it is not the kind of entry the command writes."""
+    for name in names:
+        bare = name.rstrip("/")
+        try:
+            st = os.lstat(folder / bare)
+        except FileNotFoundError:
+            continue
+        if name not in recorded:
+            return (f"it holds {bare}, which dualarm did not write ({MARKER_FILE} does not "
+                    "list it) and which this command would replace")
+        want = stat.S_ISDIR if name.endswith("/") else stat.S_ISREG
+        if not want(st.st_mode) or st.st_uid != os.geteuid():
+            return f"its {bare} is a {_kind_of(st.st_mode)} or not this user's"
+    return None
+
+
+def _claim_refusal(folder: Path, kind: str | None, names: Iterable[str],
+                   whole: bool) -> str | None:
+    """Why a command of ``kind`` must not write ``names`` into the existing ``folder`` (None:
+    it may). ``whole``: the command works in the whole folder (a sweep resuming), so nothing
+    in it may be foreign."""
+    marker = read_marker(folder)
+    if marker is None:
+        return (f"it has no {MARKER_FILE} with the '{MARKER_KEY}' key that dualarm writes "
+                "into every folder it makes, so dualarm did not make it")
+    if kind is not None and marker.get("kind") != kind:
+        return f"it holds a dualarm {marker.get('kind')} output, not a {kind}"
+    recorded = set(marker["files"])
+    if whole:
+        foreign = [n for n in sorted(os.listdir(folder))
+                   if not _is_tool_entry(folder, n, recorded)]
+        if foreign:
+            more = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
+            return f"it holds {foreign[0]}{more}, which dualarm did not write"
+    return _names_refusal(folder, names, recorded)
+
+
+def _refuse(shown: Path, why: str) -> OutputExistsError:
+    return OutputExistsError(f"{shown}: will not write into it: {why}; move it away, or "
+                             "choose another --output")
+
+
+def claim_names(folder: str | Path, names: Iterable[str], kind: str | None = None) -> None:
+    """Check that ``names`` may be written into the finished result ``folder`` and list them
+    in its marker (before they are written: a command killed halfway leaves nothing the next
+    one would call foreign). ``dualarm render``'s pictures, one atomic write's file.
+
+    Raises ``OutputExistsError`` unless ``folder`` is a real folder (not a link) of this user,
+    marked by dualarm (of ``kind`` if given), and each name is absent or a file it lists.
+    """
+    folder = Path(folder)
+    names = list(names)
+    try:
+        st = os.lstat(folder)
+    except FileNotFoundError as err:
+        raise FileNotFoundError(errno.ENOENT, "no such folder", str(folder)) from err
+    if not stat.S_ISDIR(st.st_mode):
+        raise _refuse(folder, f"it is a {_kind_of(st.st_mode)}, not a folder dualarm made")
+    why = _not_mine(st, private=False) or _claim_refusal(folder, kind, names, whole=False)
+    if why is not None:
+        raise _refuse(folder, why)
+    record_in_marker(folder, names)
+
+
+def guarded_write(folder: str | Path, name: str, data: bytes | str | None = None,
+                  writer: Callable | None = None) -> Path:
+    """Write ``folder/name`` atomically (``write_bytes_atomic``), only into a folder dualarm
+    made and never over a file it did not write (``claim_names``); the path written."""
+    claim_names(folder, [name])
+    path = Path(folder) / name
+    write_bytes_atomic(path, data.encode("utf-8") if isinstance(data, str) else data, writer)
+    return path
+
+
+def _remove_if_empty_result(folder: Path, fd: int, rmdir: bool) -> None:
+    """Empty ``folder`` (made, or found empty, by this command), and remove it if ``rmdir``,
+    when it holds nothing but files its marker lists: the command failed before any result
+    was written (an unreachable scheduler), and exit 2 promises that nothing is left."""
+    marker = read_marker(folder)
+    names = os.listdir(fd)
+    if marker is None:  # refused before the marker was written
+        if not names and rmdir:
+            os.rmdir(folder)
+        return
+    recorded = set(marker["files"])
+    for name in names:
+        st = os.lstat(name, dir_fd=fd)
+        if name not in recorded or not stat.S_ISREG(st.st_mode):
+            return  # a result (a run's folder) or something else: kept
+    for name in names:
+        os.unlink(name, dir_fd=fd)
+    if rmdir:
+        os.rmdir(folder)
+
+
+def _make_parents(parent: Path, shown: Path) -> list[Path]:
+    """Create the missing folders up to ``parent``; the ones made, deepest first."""
+    made = []
+    p = parent
+    while not os.path.lexists(p):
+        made.append(p)
+        p = p.parent
+    try:
+        for p in reversed(made):
+            os.mkdir(p, 0o775)
+    except FileExistsError:
+        pass
+    except OSError as err:
+        raise OSError(err.errno, f"cannot create the folder {p}: {err.strerror}",
+                      str(shown)) from err
+    return made
+
+
+def _remove_parents(made: list[Path]) -> None:
+    for p in made:
+        try:
+            os.rmdir(p)
+        except OSError:
+            return  # not empty (someone else's now) or gone
+
+
+@contextmanager
+def claim_folder(path: str | Path, kind: str, names: Iterable[str] = ()) -> Iterator[Path]:
+    """Work in the folder ``path`` (a sweep, a study, ``dualarm reproduce``), locked.
+
+    A missing folder is created (with the marker ``versions.json`` of ``kind``), an empty one
+    is taken. An existing one is used (a resumed command, or ``--force``, which reruns into
+    it) only if it is a real folder (not a link), this user's, not writable by others,
+    marked of the same ``kind`` and holding nothing dualarm did not write
+    (``_is_tool_entry``), and if each of ``names`` (the top-level files this command will
+    write: ``summary.csv``, ``RESULTS.md``, ...; folders with a trailing ``/``) is absent or
+    listed in the marker. Otherwise ``OutputExistsError``, before any work. ``names`` are
+    then listed in the marker, so the next command may replace them.
+
+    The folder is locked (``flock`` on its descriptor) for the block: another command on it is
+    refused at its start (``OutputBusyError``). A claim of a folder this thread already holds
+    (``dualarm reproduce`` calling the runner) shares the lock. If the block raises and the
+    claim created the folder, the folder is removed again when it holds no result yet
+    (``_remove_if_empty_result``).
+    """
+    shown = Path(path)
+    path = Path(os.path.abspath(shown))
+    names = list(names)
+    if path == path.parent:
+        raise OutputExistsError(f"{shown}: cannot be an output folder (the file system root)")
+    _check_parent(path.parent, shown)
+    made = _make_parents(path.parent, shown)
+    try:
+        os.mkdir(path, 0o775)
+        created = True
+    except FileExistsError:
+        created = False
+    except OSError as err:
+        _remove_parents(made)
+        raise OSError(err.errno, f"cannot create {shown}: {err.strerror}", str(shown)) from err
+    try:
+        fd = _open_dir(path)
+    except OSError as err:
+        st = os.lstat(path)
+        raise _refuse(shown, f"it is a {_kind_of(st.st_mode)}, not a folder") from err
+    st = os.fstat(fd)
+    key = (st.st_dev, st.st_ino)
+    with _HELD_GUARD:
+        held = _HELD.get(key)
+    if held is not None and held.thread == threading.get_ident():
+        os.close(fd)  # nested: the outer claim holds the lock
+        why = _claim_refusal(path, None, names, whole=False)
+        if why is not None:
+            raise _refuse(shown, why)
+        record_in_marker(path, names)
+        yield path
+        return
+    try:
+        why = _not_mine(st, private=False)
+        if why is not None:
+            raise _refuse(shown, why)
+        if not _lock(fd):
+            raise OutputBusyError(f"{shown}: another dualarm command is working in it now "
+                                  "(it is locked); wait for it to end, or choose another "
+                                  "--output")
+        fresh = created or not os.listdir(fd)
+        if fresh:
+            _write_marker(path, kind, [MARKER_FILE], provenance())
+        else:
+            why = _claim_refusal(path, kind, names, whole=True)
+            if why is not None:
+                raise _refuse(shown, why)
+        record_in_marker(path, names)
+    except BaseException:
+        if created:  # (a refusal of an existing folder leaves it as it was)
+            _remove_if_empty_result(path, fd, rmdir=True)
+            _remove_parents(made)
+        _close(fd)
+        raise
+    with _HELD_GUARD:
+        _HELD[key] = _Held(fd, threading.get_ident(), path)
+    try:
+        yield path
+    except BaseException:
+        if fresh:
+            try:
+                _remove_if_empty_result(path, fd, rmdir=created)
+                if created:
+                    _remove_parents(made)
+            except OSError:
+                pass  # the error that got here is the one to report
+        raise
+    finally:
+        with _HELD_GUARD:
+            _HELD.pop(key, None)
+        _close(fd)
+
+
+# ------------------------------------------------------- single files that mark themselves
+
+OWN_FILE_HEAD = 1 << 20
+"""How much of an existing file ``own_file_refusal`` reads to recognise it."""
+
+
+def own_file_refusal(path: str | Path, recognise: Callable[[bytes], bool]) -> str | None:
+    """Why the single-file output ``path`` must not be replaced (None: it is absent, or a
+    regular file of this user whose first ``OWN_FILE_HEAD`` bytes ``recognise`` says dualarm
+    wrote: ``dualarm graph``'s header comment, ``bench.json``'s marker key)."""
+    path = Path(path)
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if not stat.S_ISREG(st.st_mode):
+        return f"it is a {_kind_of(st.st_mode)}"
+    if st.st_uid != os.geteuid():
+        return f"it belongs to another user (uid {st.st_uid})"
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as err:
+        return f"it cannot be read ({err.strerror})"
+    with os.fdopen(fd, "rb") as f:
+        head = f.read(OWN_FILE_HEAD)
+    if not recognise(head):
+        return "dualarm did not write it"
+    return None
+
+
+def check_own_file(path: str | Path, recognise: Callable[[bytes], bool]) -> None:
+    """Raise ``OutputExistsError`` if ``own_file_refusal`` refuses ``path``."""
+    why = own_file_refusal(path, recognise)
+    if why is not None:
+        raise OutputExistsError(f"{path}: will not replace it: {why}; move it away, or "
+                                "choose another --output")
+
+
+def replace_own_file(path: str | Path, data: bytes | str,
+                     recognise: Callable[[bytes], bool]) -> None:
+    """Write ``path`` atomically, unless it exists and ``check_own_file`` refuses it."""
+    check_own_file(path, recognise)
+    write_bytes_atomic(path, data.encode("utf-8") if isinstance(data, str) else data)
+
+
 def _create_mode() -> int:
-    """0o666 less the umask: what ``open()`` would give (mkstemp makes 0o600 files)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
+    """0o666 less the umask: what ``open()`` would give (mkstemp makes 0o600 files), but
+    never writable by others."""
+    return 0o666 & ~_umask() & ~stat.S_IWOTH
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:

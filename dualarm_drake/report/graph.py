@@ -9,9 +9,19 @@ from pathlib import Path
 
 from pydrake.systems.framework import Diagram
 
-from dualarm_drake.base.files import write_text_atomic
+from dualarm_drake.base import files
 
 _ID = re.compile(r"\b(_|s|cluster|clusters)(\d+)")
+
+DOT_HEADER = "// Written by `dualarm graph` (dualarm_drake); the next export replaces it.\n"
+"""The first line of every ``.dot`` ``write_graph`` writes. It is how ``dualarm graph``
+recognises its own files in ``--output``, a folder that is not the tool's (the package's
+diagrams/ holds the scenario files too) and so cannot carry a folder marker: a file with
+this line is replaced, any other file of the same name is refused. A comment, so Graphviz
+ignores it; inside the file, so it travels with a copy."""
+SVG_HEADER = ("<!-- Written by `dualarm graph` (dualarm_drake); the next export replaces "
+              "it. -->\n")
+"""The same for the ``.svg``: an XML comment right after the XML declaration."""
 
 
 def graphviz_string(diagram: Diagram) -> str:
@@ -42,13 +52,40 @@ def graphviz_string(diagram: Diagram) -> str:
     return "\n".join(out[:-1]) + "\n"
 
 
+def dot_text(diagram: Diagram) -> str:
+    """The ``.dot`` file ``write_graph`` writes: ``DOT_HEADER`` and ``graphviz_string``."""
+    return DOT_HEADER + graphviz_string(diagram)
+
+
+def is_graph_output(head: bytes) -> bool:
+    """Whether a file starting with ``head`` is a ``.dot`` or ``.svg`` ``write_graph`` wrote."""
+    return head.startswith(DOT_HEADER.encode()) or SVG_HEADER.encode() in head[:1024]
+
+
+def _with_svg_header(svg: str) -> str:
+    first, nl, rest = svg.partition("\n")
+    if first.startswith("<?xml"):  # nothing may come before the XML declaration
+        return first + nl + SVG_HEADER + rest
+    return SVG_HEADER + svg
+
+
+def check_graph_targets(stem: Path) -> None:
+    """Refuse (``OutputExistsError``) if ``stem.dot`` or ``stem.svg`` exists and is not a
+    graph this tool wrote (``is_graph_output``): before anything is built or written."""
+    for suffix in (".dot", ".svg"):
+        files.check_own_file(Path(stem).with_suffix(suffix), is_graph_output)
+
+
 def write_graph(diagram: Diagram, stem: Path) -> list[Path]:
-    """Write ``stem.dot``, and ``stem.svg`` when Graphviz's ``dot`` program is installed."""
+    """Write ``stem.dot``, and ``stem.svg`` when Graphviz's ``dot`` program is installed;
+    an existing file of either name is replaced only if this tool wrote it
+    (``check_graph_targets``)."""
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
+    check_graph_targets(stem)
     dot_path = stem.with_suffix(".dot")
-    text = graphviz_string(diagram)
-    write_text_atomic(dot_path, text)
+    text = dot_text(diagram)
+    files.replace_own_file(dot_path, text, is_graph_output)
     written = [dot_path]
     dot = shutil.which("dot")
     if dot is None:
@@ -56,6 +93,6 @@ def write_graph(diagram: Diagram, stem: Path) -> list[Path]:
         return written
     svg_path = stem.with_suffix(".svg")
     svg = subprocess.run([dot, "-Tsvg"], input=text, capture_output=True, text=True, check=True)
-    write_text_atomic(svg_path, svg.stdout)
+    files.replace_own_file(svg_path, _with_svg_header(svg.stdout), is_graph_output)
     written.append(svg_path)
     return written

@@ -21,6 +21,7 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from dualarm_drake.analysis import grasp_metrics as gm
 from dualarm_drake.analysis import metrics, stability
+from dualarm_drake.base import files
 
 AXES = ("x", "y", "z")
 WIDTH_IN = 7.0
@@ -433,9 +434,13 @@ def lyapunov(
 
 
 def save(fig: Figure, path) -> None:
-    """Save a figure as PNG (``DPI``) and close it."""
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    """Save a figure as PNG (``DPI``) and close it. Atomic (``files.write_bytes_atomic``): a
+    reader never sees half a picture, and a link at ``path`` is replaced, not written
+    through."""
+    try:
+        files.write_bytes_atomic(path, writer=lambda f: fig.savefig(f, dpi=DPI, format="png"))
+    finally:
+        plt.close(fig)
 
 
 def grasp_slip(arrays: Mapping[str, np.ndarray], mu: float, title: str = "") -> Figure:

@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
-import os
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -317,17 +315,9 @@ class _Timer:
 
 
 def _save_atomic(path: Path, save) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        save(tmp)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 is not what a picture should have
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """``save(file)`` into a temporary file renamed to ``path`` (``files.write_bytes_atomic``:
+    a link at ``path`` is replaced, never written through)."""
+    files.write_bytes_atomic(path, writer=save)
 
 
 def snapshot_strip(run: Run, renderer: StationRenderer, times: Sequence[float],
@@ -397,6 +387,10 @@ def render_run(folder: str | Path, times: str | Sequence[float] | None = None,
     if camera not in run.scenario.cameras:
         raise ScenarioError(f"--camera: no camera '{camera}' (cameras: "
                             f"{', '.join(run.scenario.cameras)})")
+    # Only into a result folder dualarm wrote, never over a picture it did not write; the
+    # pictures join its marker first (--force still replaces the folder). Before VTK starts.
+    files.claim_names(folder, ([STRIP] if strip else []) + ([ANIMATION] if gif else []),
+                      kind="run")
     start = time.perf_counter()
     renderer = StationRenderer(run.scenario.station, run.scenario.cameras)
     renderer.set_state(*run.state(0))
@@ -420,6 +414,5 @@ def render_run(folder: str | Path, times: str | Sequence[float] | None = None,
             p, format="GIF", save_all=True, append_images=frames[1:],
             duration=1000 // fps, loop=0))
         paths.append(path)
-    files.record_in_marker(folder, paths)  # a rendered run folder stays replaceable (--force)
     n = max(timer.count, 1)
     return RenderReport(paths, timer.count, timer.total / n, timer.cpu / n, setup)
