@@ -668,12 +668,12 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
     start = time.perf_counter()
     runs = plan(study, samples, seed, scenario_text)  # every run validated: nothing written
     output = Path(output)
-    if progress:
-        sys.stderr.write(f"study {name}: {len(runs)} runs into {output}\n")
     # The study folder is claimed before any run (files.claim_folder): created with the
     # marker, or resumed only if dualarm made it, and never over a table.csv, summary.md,
     # study.json or figure of the user's; locked while the study works in it.
     with files.claim_folder(output, "study", names=STUDY_FILES + STUDY_FIGURES[study.kind]):
+        if progress:
+            sys.stderr.write(f"study {name}: {len(runs)} runs into {output}\n")
         rows = run_planned(runs, output / "runs", workers=workers, scheduler=scheduler,
                            force=force, progress=progress)
         if study.kind == "pareto":
