@@ -11,6 +11,7 @@ import pytest
 from dualarm_drake.app.cli import main
 from dualarm_drake.base.files import load_logs
 from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.report.graph import DOT_HEADER
 from tests.conftest import ROOT
 
 SHORT = "{duration: 0.3}"
@@ -36,7 +37,7 @@ def test_run_circle_scenarios(tmp_path, name):
     for png in ("internal_force", "torques_A", "torques_B", "positions_A", "positions_B",
                 "object_path", "wrist_forces"):
         assert (out / f"{png}.png").stat().st_size > 10_000, png
-    assert (out / "diagram.dot").read_text().startswith("digraph")
+    assert (out / "diagram.dot").read_text().startswith(DOT_HEADER + "digraph")
     assert (out / "versions.json").exists()
 
 
