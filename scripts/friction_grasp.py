@@ -21,12 +21,14 @@ ROOT = Path(__file__).resolve().parents[1]
 FILE = ROOT / "diagrams" / "friction_grasp.yaml"
 CIRCLES = ("msmic_tanh", "smic_sgn", "ifc")
 OTHERS = ("hold", "below_threshold")
+OWN_FILES = ("friction_summary.json", "comparison.png")
+"""What this script writes beside the runner's summary."""
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the scenarios on Dask workers (``runner.run_many``), then draw the comparison."""
     from dualarm_drake.app.run import LABELS
-    from dualarm_drake.app.runner import Job, run_many
+    from dualarm_drake.app.runner import SUMMARY_FILES, Job, run_many
     from dualarm_drake.base import files
     from dualarm_drake.model.feasibility import load_scenario
     from dualarm_drake.report import plotting
@@ -46,20 +48,23 @@ def main(argv: list[str] | None = None) -> int:
                  for n in CIRCLES + OTHERS}
     jobs = [Job(n, dump_scenario(s), {"scenario": n}, figures=True)
             for n, s in scenarios.items()]
-    rows = run_many(jobs, args.output, scheduler=args.scheduler, workers=args.workers,
-                    force=args.force)
-    failed = [r["name"] for r in rows if r["status"] == "failed"]
-    if failed:
-        print(f"failed: {failed}", file=sys.stderr)
-        return 3
-    out = args.output
-    summary = {n: json.loads((out / n / "metrics.json").read_text()) for n in scenarios}
-    files.save_json(out / "friction_summary.json", summary)
-    runs = {LABELS[n]: files.load_logs(out / n / "log.npz") for n in CIRCLES}
-    mu = scenarios["msmic_tanh"].station.friction.mu_dynamic
-    plotting.save(plotting.grasp_comparison(
-        runs, mu, "Friction grasp, circle: MSMIC(tanh) vs SMIC(sgn) vs IFC"),
-        out / "comparison.png")
+    # The sweep folder is claimed with the two files written beside the runs, so a rerun
+    # finds them listed in its marker (files.claim_folder).
+    with files.claim_folder(args.output, "sweep", names=SUMMARY_FILES + OWN_FILES):
+        rows = run_many(jobs, args.output, scheduler=args.scheduler, workers=args.workers,
+                        force=args.force)
+        failed = [r["name"] for r in rows if r["status"] == "failed"]
+        if failed:
+            print(f"failed: {failed}", file=sys.stderr)
+            return 3
+        out = args.output
+        summary = {n: json.loads((out / n / "metrics.json").read_text()) for n in scenarios}
+        files.save_json(out / "friction_summary.json", summary)
+        runs = {LABELS[n]: files.load_logs(out / n / "log.npz") for n in CIRCLES}
+        mu = scenarios["msmic_tanh"].station.friction.mu_dynamic
+        plotting.save(plotting.grasp_comparison(
+            runs, mu, "Friction grasp, circle: MSMIC(tanh) vs SMIC(sgn) vs IFC"),
+            out / "comparison.png")
     keys = ("complete", "stop_reason", "slip_tangential_max_mm", "slip_rot_max_mrad_A",
             "friction_ratio_max_A", "friction_ratio_max_B", "squeeze_deviation_after_1s",
             "cube_lost_s", "wall_time_s")

@@ -222,6 +222,21 @@ def test_force_does_not_replace_a_marked_folder_of_another_user(shared, capsys):
     assert tree(out) == before
 
 
+def test_a_sweep_folder_made_by_another_user_is_not_resumed(shared, capsys):
+    out = shared / "sweep"
+
+    def forge() -> None:  # a marked, world-writable sweep folder, ready to be "resumed"
+        marked(out, "sweep", ("summary.csv", "summary.json"))
+        (out / "summary.json").write_text('{"rows": []}')
+        os.chmod(out, 0o777)
+
+    as_other_user(forge)
+    before = tree(out)
+    assert main(SWEEP + ["--output", str(out)]) == 2
+    one_line(capsys, "will not write into it: it belongs to another user (uid 65534)")
+    assert tree(out) == before
+
+
 # ------------------------------------------------------- a user's files are never replaced
 
 
