@@ -10,7 +10,8 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The benchmark's flags (``dualarm bench --help``); returns ``parser``."""
     parser.add_argument("--output", type=Path, default=Path("bench.json"),
-                        help="where to write the results (default: ./bench.json)")
+                        help="where to write the results (default: ./bench.json); an existing "
+                        "file is replaced only if dualarm bench wrote it")
     parser.add_argument("--repeats", type=int, default=3, help="repetitions of each figure")
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
     parser.add_argument("--sweep-duration", type=float, default=2.0,
