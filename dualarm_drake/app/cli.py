@@ -352,8 +352,14 @@ def run_script(default_file: Path, argv: list[str] | None = None) -> int:
 
 
 def error_message(err: BaseException) -> str:
-    """One line for the user: an OSError as ``<path>: <problem>``, plus the notes added on
-    the way up (where a partial result was kept)."""
+    """One readable line for the user: an OSError as ``<path>: <problem>``, plus the notes
+    added on the way up (where a partial result was kept).
+
+    Messages echo the user's input (a key, a value, a path), so the line is bounded: over
+    500 characters its middle is cut to " … " (the start names the file and field, the end
+    holds the hint and the notes), and characters a terminal would act on (escapes, control
+    characters, undecodable bytes) are shown as Python escapes."""
+    limit, tail = 500, 120
     if isinstance(err, OSError) and err.strerror is not None:
         where = err.filename if err.filename is not None else ""
         if err.filename2 is not None:
@@ -362,7 +368,13 @@ def error_message(err: BaseException) -> str:
     else:
         text = str(err) or type(err).__name__
     notes = getattr(err, "__notes__", None) or []
-    return " ".join("; ".join([text, *notes]).split())
+    line = " ".join("; ".join([str(t) for t in (text, *notes)]).split())
+    if len(line) > 4 * limit:  # only its two ends can be shown: escape no more than those
+        line = line[: 2 * limit] + line[-2 * limit:]
+    line = "".join(c if c.isprintable() else repr(c)[1:-1] for c in line)
+    if len(line) > limit:
+        line = f"{line[: limit - tail - 3]} … {line[-tail:]}"
+    return line
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -517,8 +517,10 @@ def reproduce(output: Path, force: bool = False, workers: int | None = None,
     figures = ((SNAPSHOTS,) if render else ()) + FIGURES
     if render:
         _render_circles(output, jobs, animation=docs is not None)
-    m = {j.name: json.loads((output / j.name / "metrics.json").read_text()) for j in jobs}
-    logs = {j.name: files.load_logs(output / j.name / "log.npz") for j in jobs}
+    # Reused runs' files are read bounded and checked: a damaged one is one line naming it.
+    m = {j.name: files.read_json_limited(output / j.name / "metrics.json", files.MAX_TEXT_BYTES,
+                                         "metrics file") for j in jobs}
+    logs = {j.name: files.read_logs(output / j.name / "log.npz") for j in jobs}
     disturbance_figure(logs, output / "fig17_19_disturbance.png")
     all_joints_figure(logs, output / "disturbance_all_joints.png",
                       m["disturbance_msmic_tanh"]["after_s"])

@@ -482,14 +482,35 @@ def _child_inline(request: dict, should_stop: Callable[[], bool]) -> None:
 
 
 def read_rows(output: Path) -> list[dict]:
-    """The rows of ``<output>/summary.json`` (empty if there is none)."""
+    """The rows of ``<output>/summary.json`` (empty if there is none).
+
+    A damaged one (not a regular file, over ``files.MAX_SUMMARY_BYTES``, not UTF-8 or JSON,
+    rows that are not the ones ``write_rows`` writes) is a one-line RunnerError that refuses
+    the folder: its finished runs cannot be told, so nothing is run or written."""
     path = Path(output) / "summary.json"
-    if not path.exists():
+    if not os.path.lexists(path):
         return []
+
+    def damaged(why: str) -> RunnerError:
+        return RunnerError(f"{path}: damaged summary ({why}), so the finished runs beside "
+                           "it cannot be reused: pass --force to rerun every run (--force "
+                           "replaces only what dualarm wrote), or choose another --output")
+
     try:
-        return json.loads(path.read_text())["rows"]
-    except (json.JSONDecodeError, KeyError, TypeError) as err:
-        raise RunnerError(f"{path}: not a summary written by dualarm ({err})") from err
+        data = files.read_json_limited(path, files.MAX_SUMMARY_BYTES, "summary file")
+    except files.InputFileError as err:
+        why = str(err).removeprefix(f"{path}: ").removeprefix("damaged summary file: ")
+        raise damaged(why.split(": give a ")[0]) from err
+    rows = data.get("rows") if isinstance(data, dict) else None
+    if not isinstance(rows, list):
+        raise damaged('not a JSON object with a list of "rows"')
+    for k, row in enumerate(rows):
+        name = row.get("name") if isinstance(row, dict) else None
+        if not (isinstance(name, str) and 0 < len(name) <= 255
+                and isinstance(row.get("status"), str)
+                and isinstance(row.get("sha", ""), str)):
+            raise damaged(f"row {k} is not a mapping with a run's name and status")
+    return rows
 
 
 def write_rows(output: Path, rows: list[dict]) -> None:

@@ -31,6 +31,7 @@ import dataclasses as dc
 import io as _io
 import json
 import math
+import os
 import sys
 import time
 import typing
@@ -46,10 +47,10 @@ from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, load_scenario
 from dualarm_drake.model.friction import SQUEEZE_AXIS
 from dualarm_drake.report import plotting
-from dualarm_drake.scenario.loading import dump_scenario
+from dualarm_drake.scenario.loading import dump_scenario, parse_yaml
 from dualarm_drake.scenario.schema import IMPEDANCE_CONTROLLERS, LABELS, ScenarioError
 from dualarm_drake.scenario.stochastic import draw_scenarios
-from dualarm_drake.scenario.yaml_io import yaml_dump_tagged, yaml_load_tagged
+from dualarm_drake.scenario.yaml_io import yaml_dump_tagged
 
 DIAGRAMS = diagrams_dir()
 STUDIES_FILE = DIAGRAMS / "studies.yaml"
@@ -109,14 +110,14 @@ class StudyConfig:
 def load_study(name: str, path: str | Path = STUDIES_FILE) -> StudyConfig:
     """``name`` from the studies file, checked: ScenarioError naming file[name] and field."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
-    root = yaml_load_tagged(text) or {}
+    try:  # bounded: a regular file, UTF-8, at most MAX_TEXT_BYTES (not /dev/zero, a FIFO)
+        text = files.read_text_limited(path, files.MAX_TEXT_BYTES, "studies file")
+    except files.InputFileError as err:
+        raise ScenarioError(str(err)) from err
+    root = parse_yaml(text, str(path)) or {}
     if not isinstance(root, dict) or name not in root:
-        names = ", ".join(sorted(root)) if isinstance(root, dict) else "none"
-        raise ScenarioError(f"{path}: no study named '{name}' (has: {names})")
+        names = ", ".join(sorted(map(str, root))) if isinstance(root, dict) else "none"
+        raise ScenarioError(f"{path}: no study named '{name}' (has: {names or 'none'})")
     label = f"{path}[{name}]"
     data = root[name]
     if not isinstance(data, dict):
@@ -131,6 +132,7 @@ def load_study(name: str, path: str | Path = STUDIES_FILE) -> StudyConfig:
     except Exception as err:  # Drake raises plain Runtime/Type/ValueErrors here
         raise ScenarioError(f"{label}: {err}") from err
     _check_study(study, label)
+    override(study.scenario_text, label=f"{label}: scenario_text")  # YAML, a mapping
     study.scenario_file = str((path.parent / study.scenario_file).resolve())
     return study
 
@@ -195,11 +197,15 @@ def _merge(a: dict, b: dict) -> dict:
     return a
 
 
-def override(*texts: str | dict) -> str:
-    """Deep-merge YAML mappings (texts or dicts; distributions' tags kept) into one text."""
+def override(*texts: str | dict, label: str = "scenario_text") -> str:
+    """Deep-merge YAML mappings (texts or dicts; distributions' tags kept) into one text;
+    a text that is not a mapping is a one-line ScenarioError naming ``label``."""
     root: dict = {}
     for t in texts:
-        data = yaml_load_tagged(t) if isinstance(t, str) else copy.deepcopy(t)
+        data = parse_yaml(t, label) if isinstance(t, str) else copy.deepcopy(t)
+        if not isinstance(data, dict | None):
+            raise ScenarioError(f"{label}: must be a mapping of keys, got a "
+                                f"{type(data).__name__}")
         _merge(root, data or {})
     return yaml_dump_tagged(root)
 
@@ -230,6 +236,8 @@ def plan(study: StudyConfig, samples: int | None = None, seed: int | None = None
     ``samples``/``seed`` override a Monte Carlo study's; ``scenario_text`` is applied after
     the study's own overrides (e.g. ``{duration: 1.0}``).
     """
+
+    override(scenario_text, label="--scenario_text")  # one line before any run is planned
 
     def scenario(label: str, *texts: str | dict):
         text = override(study.scenario_text, *texts, scenario_text)
@@ -309,10 +317,53 @@ def run_planned(runs: list[PlannedRun], output: Path, *, workers: int | None,
     for r in runs:
         row = dict(by_name.get(r.name, {"name": r.name, "status": "missing"}))
         row.update(r.params)
-        path = output / r.name / "metrics.json"
-        row["metrics"] = json.loads(path.read_text()) if path.exists() else {}
+        row["metrics"] = _read_metrics(output / r.name / "metrics.json")
         out.append(row)
     return out
+
+
+def _read_metrics(path: Path) -> dict:
+    """A run's metrics.json ({} if there is none); a damaged one is a one-line error saying
+    ``--force`` reruns the study's runs (it replaces only the folders dualarm wrote)."""
+    if not os.path.lexists(path):
+        return {}
+    try:
+        metrics = files.read_json_limited(path, files.MAX_TEXT_BYTES, "metrics file")
+        if not isinstance(metrics, dict):
+            raise files.InputFileError(f"{path}: damaged metrics file: a JSON "
+                                       f"{type(metrics).__name__}, not an object")
+    except files.InputFileError as err:
+        raise files.InputFileError(f"{err}; pass --force to rerun the study's runs (it "
+                                   "replaces only what dualarm wrote)") from err
+    return metrics
+
+
+def _read_summary(path: Path) -> dict:
+    """A ``study.json`` / ``study_<name>.json``, bounded and checked: one line if damaged."""
+    data = files.read_json_limited(path, files.MAX_SUMMARY_BYTES, "study summary")
+
+    def plain(name) -> bool:  # names a file beside it: no folder, nothing hidden
+        return isinstance(name, str) and name != "" and "/" not in name and name[0] != "."
+
+    def number(x) -> bool:
+        return isinstance(x, int | float) and not isinstance(x, bool)
+
+    mass = data.get("task_space_mass_kg") if isinstance(data, dict) else None
+    ok = (isinstance(data, dict) and plain(data.get("study"))
+          and isinstance(data.get("kind"), str)
+          and isinstance(data.get("description", ""), str)
+          and (mass is None or isinstance(mass, dict)
+               and all(number(mass.get(k)) for k in ("held", "free")))
+          and all(number(data.get(k)) for k in ("runs", "complete", "duration_s",
+                                                 "wall_time_s"))
+          and isinstance(data.get("headline"), list)
+          and all(isinstance(r, dict) for r in data["headline"])
+          and isinstance(data.get("figures"), list) and all(map(plain, data["figures"])))
+    if not ok:  # a figure named "../x" would be copied from (and study "a/b" written) anywhere
+        raise files.InputFileError(f"{path}: damaged study summary: not one dualarm wrote "
+                                   "(study, kind, runs, complete, duration_s, wall_time_s, "
+                                   "headline, figures)")
+    return data
 
 
 # --------------------------------------------------------------------------- analysis
@@ -715,7 +766,7 @@ DOC_STUDIES = ("pareto", "robustness", "sensitivity")
 
 def copy_to_docs(output: Path, docs: Path) -> list[Path]:
     """Copy a finished study's summary and figures to ``docs`` as ``study_<name>*``."""
-    summary = json.loads((Path(output) / "study.json").read_text())
+    summary = _read_summary(Path(output) / "study.json")
     name = summary["study"]
     docs = Path(docs)
     docs.mkdir(parents=True, exist_ok=True)
@@ -738,7 +789,7 @@ def beyond_the_paper_section(studies: Path, names: tuple[str, ...] = DOC_STUDIES
     for name in names:
         path = Path(studies) / f"{prefix}{name}.json"
         if path.exists():
-            parts.append(summary_markdown(json.loads(path.read_text())))
+            parts.append(summary_markdown(_read_summary(path)))
     if not parts:
         return ""
     head = ["## Beyond the paper", "",

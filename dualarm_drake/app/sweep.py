@@ -21,7 +21,7 @@ import yaml
 
 from dualarm_drake.app.runner import Job, run_many
 from dualarm_drake.model.feasibility import load_scenario
-from dualarm_drake.scenario.loading import dump_scenario
+from dualarm_drake.scenario.loading import dump_scenario, parse_yaml
 from dualarm_drake.scenario.schema import ScenarioError
 from dualarm_drake.scenario.yaml_io import yaml_dump, yaml_load
 
@@ -43,10 +43,8 @@ def parse_axis(text: str) -> Axis:
     if not key or any(not part for part in key.split(".")):
         raise ScenarioError(f"--set {text!r}: empty field name")
     parts = raw.split(";") if ";" in raw else raw.split(",")
-    try:
-        values = [yaml.safe_load(p) for p in parts]
-    except yaml.YAMLError as err:
-        raise ScenarioError(f"--set {key}: malformed value: {err}".splitlines()[0]) from err
+    # Bounded like every YAML the tool reads (depth, aliases): one line naming the axis.
+    values = [parse_yaml(p, f"--set {key}", tagged=False) for p in parts]
     if not values or any(v is None for v in values):
         raise ScenarioError(f"--set {key}: every value must be non-empty")
     return Axis(key, values)

@@ -72,11 +72,13 @@ def load_scenario(
     scenario_text: str = "{}",
     validate: bool = True,
     allow_unstable: bool = False,
+    text_label: str = "--scenario_text",
 ) -> Scenario:
     """Read a scenario (``scenario.loading.read_scenario``) and check it whole
     (``validate_scenario``; ``validate=False`` skips that, for tools that inspect a bad
-    scenario; ``allow_unstable`` skips only the squeeze loop's stability check)."""
-    scenario, where = read_scenario(scenario_file, scenario_name, scenario_text)
+    scenario; ``allow_unstable`` skips only the squeeze loop's stability check).
+    ``text_label`` names ``scenario_text`` in errors (a run folder's scenario.yaml)."""
+    scenario, where = read_scenario(scenario_file, scenario_name, scenario_text, text_label)
     if validate:
         validate_scenario(scenario, where, allow_unstable=allow_unstable)
     return scenario

@@ -16,7 +16,6 @@ and, with ``gif=True``, ``animation.gif`` at real-time speed.
 from __future__ import annotations
 
 import dataclasses as dc
-import json
 import os
 import tempfile
 import time
@@ -44,8 +43,8 @@ from dualarm_drake.base import files
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.robot.kinematics import rotation_exp
 from dualarm_drake.scenario.checks import check_yaml_types, validate_cameras
+from dualarm_drake.scenario.loading import parse_yaml
 from dualarm_drake.scenario.schema import LABELS, Scenario, ScenarioError, StationConfig
-from dualarm_drake.scenario.yaml_io import yaml_load
 from dualarm_drake.station.station import make_station
 
 STRIP = "snapshots.png"
@@ -184,30 +183,66 @@ class Run:
         return logs["q"][k], logs["p_obj"][k], quat
 
 
+LOG_COLUMNS = {"t": 0, "q": 14, "p_obj": 3, "quat_obj": 4, "rot_err": 3, "p_obj_d": 3}
+"""The log arrays drawing reads, with their columns (0: one value a sample)."""
+
+
+def _check_logs(logs: dict[str, np.ndarray], path: Path) -> None:
+    """The arrays drawing reads are numeric, one row per sample of ``t``: one line naming
+    the log and the array otherwise (a damaged or foreign log.npz)."""
+    if len(logs.get("t", ())) == 0 or "q" not in logs:
+        raise ScenarioError(f"{path}: no logged states to render")
+    n = len(logs["t"])
+    for key, cols in LOG_COLUMNS.items():
+        if key not in logs:
+            continue
+        a = logs[key]
+        shape = (n,) if cols == 0 else (n, cols)
+        if a.shape != shape or not np.issubdtype(a.dtype, np.number):
+            want = f"{n} numbers" if cols == 0 else f"{n} x {cols} numbers"
+            raise files.InputFileError(f"{path}: damaged log: {key} holds {a.dtype} of shape "
+                                       f"{a.shape}, not {want} (one row per sample of t)")
+    if not np.all(np.isfinite(logs["t"])):
+        raise files.InputFileError(f"{path}: damaged log: t holds non-finite times")
+
+
 def load_run(folder: str | Path, scenario_text: str = "{}") -> Run:
     """Read ``scenario.yaml``, ``log.npz`` and ``metrics.json`` of a run folder;
-    ``scenario_text`` overrides fields of the run's scenario (e.g. its cameras)."""
+    ``scenario_text`` overrides fields of the run's scenario (e.g. its cameras).
+
+    A damaged folder (a file missing, not a regular file, too big, not UTF-8, not YAML /
+    JSON / an npz archive, a log without the arrays drawing needs) is one line naming the
+    file (ScenarioError or ``files.InputFileError``), before anything is drawn."""
     folder = Path(folder)
     for name in ("scenario.yaml", "log.npz"):
-        if not (folder / name).is_file():
+        if not os.path.lexists(folder / name):
             raise FileNotFoundError(f"{folder}: not a run folder (no {name})")
-    scenario = load_scenario(scenario_text=(folder / "scenario.yaml").read_text(),
-                             validate=False)
+    scenario_path = folder / "scenario.yaml"
+    text = files.read_text_limited(scenario_path, files.MAX_TEXT_BYTES, "scenario file")
+    scenario = load_scenario(scenario_text=text, validate=False, text_label=str(scenario_path))
     if scenario_text.strip() not in ("", "{}"):
-
-        check_yaml_types(yaml_load(scenario_text) or {}, "--scenario_text")
+        overrides = parse_yaml(scenario_text, "--scenario_text")
+        if not isinstance(overrides, dict | None):
+            raise ScenarioError(f"--scenario_text: must be a mapping of keys, got a "
+                                f"{type(overrides).__name__}")
+        check_yaml_types(overrides or {}, "--scenario_text")
         try:
             scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
         except Exception as err:  # Drake raises plain Runtime/Type/ValueErrors here
             raise ScenarioError(f"--scenario_text: {err}") from err
 
     validate_cameras(scenario, "--scenario_text" if scenario_text.strip() not in ("", "{}")
-                     else str(folder / "scenario.yaml"))
-    logs = files.load_logs(folder / "log.npz")
-    if len(logs.get("t", ())) == 0 or "q" not in logs:
-        raise ScenarioError(f"{folder / 'log.npz'}: no logged states to render")
+                     else str(scenario_path))
+    log_path = folder / "log.npz"
+    logs = files.read_logs(log_path)
+    _check_logs(logs, log_path)
     metrics_path = folder / "metrics.json"
-    metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else {}
+    metrics = {}
+    if os.path.lexists(metrics_path):  # optional (a log copied alone); damaged is an error
+        metrics = files.read_json_limited(metrics_path, files.MAX_TEXT_BYTES, "metrics file")
+        if not isinstance(metrics, dict):
+            raise files.InputFileError(f"{metrics_path}: damaged metrics file: a JSON "
+                                       f"{type(metrics).__name__}, not an object")
     return Run(folder, scenario, logs, metrics)
 
 

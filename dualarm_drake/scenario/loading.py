@@ -17,9 +17,15 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from dualarm_drake.base import files
 from dualarm_drake.scenario.checks import Where, check_yaml_types
 from dualarm_drake.scenario.schema import Scenario, ScenarioError
-from dualarm_drake.scenario.yaml_io import yaml_dump_tagged, yaml_load_tagged
+from dualarm_drake.scenario.yaml_io import (
+    YamlLimitError,
+    yaml_dump_tagged,
+    yaml_load_tagged,
+    yaml_safe_load,
+)
 
 
 def _yaml_error(label: str, err: yaml.YAMLError) -> ScenarioError:
@@ -29,45 +35,33 @@ def _yaml_error(label: str, err: yaml.YAMLError) -> ScenarioError:
     if problem.startswith("duplicate key"):
         return ScenarioError(f"{label}: {problem}")
     at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    if isinstance(err, YamlLimitError):
+        return ScenarioError(f"{label}: refused YAML{at}: {problem}")
     return ScenarioError(f"{label}: malformed YAML{at}: {problem}")
 
 
-MAX_SCENARIO_BYTES = 1_000_000
-"""A scenario file is a few kB; a bigger one is the wrong file (and is not read whole)."""
+def parse_yaml(text: str, label: str, tagged: bool = True):
+    """The YAML ``text`` loaded (``tagged``: Drake's ``!Tag`` mappings kept as ``Tagged``),
+    bounded in size, depth and alias expansion before anything is built from it; a
+    one-line ScenarioError naming ``label`` (a file or ``--scenario_text``) and the line."""
+    try:
+        files.check_text_size(text, label)
+    except files.InputFileError as err:
+        raise ScenarioError(str(err)) from err
+    try:
+        return yaml_load_tagged(text) if tagged else yaml_safe_load(text)
+    except yaml.YAMLError as err:
+        raise _yaml_error(label, err) from err
 
 
 def read_scenario_file(path: str | Path) -> str:
     """The UTF-8 text of a scenario file; ScenarioError (one line naming the path) for a
     missing or unreadable file, a folder, a device or FIFO (which could block or never
-    end), a file over ``MAX_SCENARIO_BYTES`` or one that is not UTF-8 text."""
-    import os
-    import stat
-
+    end), a file over ``files.MAX_TEXT_BYTES`` or one that is not UTF-8 text."""
     try:
-        st = os.stat(path)
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
-    if stat.S_ISDIR(st.st_mode):
-        raise ScenarioError(f"{path}: is a folder, not a scenario file")
-    if not stat.S_ISREG(st.st_mode):
-        kind = "a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else (
-            "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else
-            "a special file")
-        raise ScenarioError(f"{path}: is {kind}, not a regular file: give a scenario file")
-    try:
-        with open(path, "rb") as f:
-            data = f.read(MAX_SCENARIO_BYTES + 1)
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot read: {err.strerror}") from err
-    if len(data) > MAX_SCENARIO_BYTES:
-        raise ScenarioError(f"{path}: is over {MAX_SCENARIO_BYTES // 1000} kB, not a scenario "
-                            "file")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as err:
-        line = data[: err.start].count(b"\n") + 1
-        raise ScenarioError(f"{path}: is not UTF-8 text (byte 0x{data[err.start]:02x} at "
-                            f"line {line}, offset {err.start})") from err
+        return files.read_text_limited(path, files.MAX_TEXT_BYTES, "scenario file")
+    except files.InputFileError as err:
+        raise ScenarioError(str(err)) from err
 
 
 def _key_paths(data, prefix: str = "") -> set[str]:
@@ -84,26 +78,25 @@ def read_scenario(
     scenario_file: str | Path | None = None,
     scenario_name: str | None = None,
     scenario_text: str = "{}",
+    text_label: str = "--scenario_text",
 ) -> tuple[Scenario, Where]:
     """Read ``scenario_name`` from ``scenario_file`` then apply the YAML ``scenario_text``.
 
     Every key is checked against the schema and every value's type before Drake parses it.
     Returns the scenario (distributions not yet drawn) and a ``Where``: the source label of a
-    dotted field (``file[name]``, or ``--scenario_text`` for an overridden one), which the
-    value checks use to blame the right place. Errors are one-line ScenarioErrors.
+    dotted field (``file[name]``, or ``text_label`` for an overridden one, by default
+    ``--scenario_text``), which the value checks use to blame the right place. Errors are
+    one-line ScenarioErrors; every text is bounded (``parse_yaml``) before Drake sees it.
     """
     scenario = Scenario()
     sources: list[tuple[str, str, str | None]] = []
     if scenario_file is not None:
         sources.append((str(scenario_file), read_scenario_file(scenario_file), scenario_name))
-    sources.append(("--scenario_text", scenario_text, None))
+    sources.append((text_label, scenario_text, None))
     overridden: set[str] = set()
-    file_label = "--scenario_text"
+    file_label = text_label
     for label, text, child in sources:
-        try:
-            root = yaml_load_tagged(text)
-        except yaml.YAMLError as err:
-            raise _yaml_error(label, err) from err
+        root = parse_yaml(text, label)
         if root is None:
             if child is not None:
                 raise ScenarioError(f"{label}: the file holds no scenarios (it is empty)")
@@ -138,7 +131,7 @@ def read_scenario(
     def where(path: str) -> str:
         hit = any(p == path or p.startswith(path + ".") or path.startswith(p + ".")
                   or path.startswith(p + "[") for p in overridden)
-        return "--scenario_text" if hit else file_label
+        return text_label if hit else file_label
 
     return scenario, where
 

@@ -1,12 +1,62 @@
 """Scenario YAML with Drake's tags: a loader that keeps ``!Tag {...}`` mappings (``Tagged``)
-and refuses duplicate keys, and its matching dumper."""
+and refuses duplicate keys, and its matching dumper.
+
+Every loader here is bounded while it composes the document, before anything is built from it
+(and before Drake's ``yaml_load_typed`` sees the text): nesting deeper than
+``MAX_YAML_DEPTH`` and more than ``MAX_YAML_NODES`` values with the aliases expanded (an
+alias bomb: 300 bytes that expand to a billion values) are refused with ``YamlLimitError``.
+"""
 
 from __future__ import annotations
 
 import yaml
 
+from dualarm_drake.base.files import MAX_YAML_DEPTH, MAX_YAML_NODES
 
-class _UniqueKeyLoader(yaml.SafeLoader):
+
+class YamlLimitError(yaml.composer.ComposerError):
+    """A YAML document nested too deeply or too big once its aliases are expanded."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """yaml.SafeLoader that counts, while composing, the nesting depth and the values the
+    document holds with every alias expanded (what a walk of the loaded data, a dump of it
+    or Drake's parse of it would visit), and stops at the bounds."""
+
+    def __init__(self, stream) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._total = 0  # values composed so far, an alias counting as its anchor's size
+        self._sizes: dict[yaml.Node, int] = {}  # expanded size of each finished node
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        if self._depth >= MAX_YAML_DEPTH:
+            raise YamlLimitError(None, None, f"nested more than {MAX_YAML_DEPTH} levels deep",
+                                 event.start_mark)
+        alias = isinstance(event, yaml.AliasEvent)
+        start = self._total
+        self._depth += 1
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        if alias:
+            size = self._sizes.get(node)
+            if size is None:  # the anchor is still open: the alias is inside it
+                raise YamlLimitError(None, None, f"the alias *{event.anchor} is inside its "
+                                     "own anchor (a recursive structure)", event.start_mark)
+            self._total += size
+        else:
+            self._total += 1
+            self._sizes[node] = self._total - start
+        if self._total > MAX_YAML_NODES:
+            raise YamlLimitError(None, None, f"holds over {MAX_YAML_NODES} values (aliases "
+                                 "counted expanded)", event.start_mark)
+        return node
+
+
+class _UniqueKeyLoader(_BoundedLoader):
     """yaml.SafeLoader that refuses a mapping with the same key twice (PyYAML keeps the
     last silently, so a duplicated block would override the first without a word)."""
 
@@ -62,8 +112,14 @@ _TagDumper.add_representer(
 
 
 def yaml_load_tagged(text: str):
-    """``yaml.safe_load`` that keeps ``!Tag {...}`` mappings as ``Tagged`` dicts."""
+    """``yaml.safe_load`` that keeps ``!Tag {...}`` mappings as ``Tagged`` dicts (bounded:
+    ``YamlLimitError``, a yaml.YAMLError)."""
     return yaml.load(text, Loader=_TagLoader)  # noqa: S506 (a SafeLoader subclass)
+
+
+def yaml_safe_load(text: str):
+    """``yaml.safe_load``, bounded like ``yaml_load_tagged`` (``YamlLimitError``)."""
+    return yaml.load(text, Loader=_BoundedLoader)  # noqa: S506 (a SafeLoader subclass)
 
 
 def yaml_dump_tagged(data, **kwargs) -> str:
