@@ -473,8 +473,10 @@ class InputFileError(OSError, ValueError):
 
 
 def _size_text(n: int) -> str:
-    return f"{n / 1e9:g} GB" if n >= 1_000_000_000 else (
-        f"{n / 1e6:g} MB" if n >= 1_000_000 else f"{n / 1e3:g} kB")
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:g} {unit}"
+    return f"{n} bytes"
 
 
 def check_regular_file(path: str | Path, what: str = "file") -> os.stat_result:
