@@ -454,7 +454,7 @@ def save_json(path: str | Path, data: dict) -> None:
 
 MAX_TEXT_BYTES = 1_000_000
 """YAML and JSON text: scenario files, ``--scenario_text``, studies files, a run folder's
-``scenario.yaml`` and ``metrics.json`` (each a few kB; PyYAML, pure Python, parses about
+``scenario.yaml`` and ``metrics.json`` (each a few kB; PyYAML, pure Python, parses 0.5 to
 1 MB/s, so a bigger bound only makes a wrong file slower to refuse)."""
 MAX_SUMMARY_BYTES = 100_000_000
 """``summary.json`` / ``study.json``: grow with the runs (under 1 kB a row: 100 000+ runs)."""
@@ -464,7 +464,7 @@ MAX_YAML_DEPTH = 100
 """Nesting of a YAML document (a scenario nests 5 deep)."""
 MAX_YAML_NODES = 20_000
 """Values of a YAML document with every alias expanded (a resolved scenario has ~500, the
-paper's biggest scenario file ~900; PyYAML composes ~10 000 a second)."""
+paper's biggest scenario file ~900; PyYAML composes 5 000 to 10 000 a second)."""
 
 
 class InputFileError(OSError, ValueError):
