@@ -373,24 +373,42 @@ SWEEP = ["sweep", *HOLD, "--scenario_text", "{duration: 0.01}", "--set", "durati
          "--workers", "1", "--no-progress"]
 
 
+@pytest.fixture(scope="module")
+def made_sweep(tmp_path_factory) -> Path:
+    """A real, finished sweep folder (its marker lists summary.json), made once."""
+    out = tmp_path_factory.mktemp("made") / "sw"
+    assert main([str(a) for a in (*SWEEP, "--output", out)]) == 0
+    return out
+
+
+def _copy_of(made: Path, where: Path) -> Path:
+    out = where / made.name
+    shutil.copytree(made, out, symlinks=True)
+    (out / "summary.json").unlink()
+    return out
+
+
 @pytest.mark.parametrize("case", list(SUMMARIES))
-def test_resuming_a_sweep_with_a_damaged_summary_is_refused(case, tmp_path, cli):
-    out = tmp_path / "sw"
+def test_resuming_a_sweep_with_a_damaged_summary_is_refused(case, made_sweep, tmp_path, cli):
+    out = _copy_of(made_sweep, tmp_path)
     _damage_summary(out / "summary.json", case)
     before = sorted(p.name for p in out.iterdir())
     code, err, seconds = cli(*SWEEP, "--output", out)
-    _refused(one_line(code, err), out / "summary.json", SUMMARIES[case][1])
+    line = one_line(code, err)
+    if case == "folder":  # a folder where the marker lists a file: not what dualarm wrote
+        assert f"{out}: will not write into it: its summary.json is a folder" in line, line
+    else:
+        _refused(line, out / "summary.json", SUMMARIES[case][1])
     assert seconds < 10, seconds
     assert sorted(p.name for p in out.iterdir()) == before, "nothing run or written"
 
 
-def test_resuming_a_sweep_whose_summary_is_a_fifo_does_not_hang(tmp_path):
-    out = tmp_path / "sw"
-    out.mkdir()
+def test_resuming_a_sweep_whose_summary_is_a_fifo_does_not_hang(made_sweep, tmp_path):
+    out = _copy_of(made_sweep, tmp_path)
     os.mkfifo(out / "summary.json")
     code, err, seconds = dualarm(*SWEEP, "--output", out, timeout=60)
-    _refused(one_line(code, err), out / "summary.json", "is a FIFO (named pipe), not a "
-             "regular file")
+    line = one_line(code, err)  # refused by the folder's claim, before anything reads it
+    assert f"{out}: will not write into it: its summary.json is a FIFO (named pipe)" in line
     assert seconds < 20, seconds
 
 
@@ -409,10 +427,13 @@ def test_resuming_a_study_with_a_damaged_summary_is_refused(tmp_path, cli):
     studies = tmp_path / "studies.yaml"
     studies.write_text(MINI)
     out = tmp_path / "study"
+    args = ("study", "tiny", "--file", studies, "--output", out, "--workers", "1")
+    assert cli(*args)[0] == 0  # a real study folder, then its runs' summary damaged
     _damage_summary(out / "runs" / "summary.json", "not_utf8")
-    code, err, _ = cli("study", "tiny", "--file", studies, "--output", out, "--workers", "1")
+    before = sorted(p.name for p in (out / "runs").iterdir())
+    code, err, _ = cli(*args)
     _refused(one_line(code, err), out / "runs" / "summary.json", "is not UTF-8 text")
-    assert sorted(p.name for p in (out / "runs").iterdir()) == ["summary.json"]
+    assert sorted(p.name for p in (out / "runs").iterdir()) == before
 
 
 def test_a_damaged_study_summary_is_not_copied_to_docs(tmp_path):
@@ -455,3 +476,16 @@ def test_read_text_limited_reads_at_most_the_limit(tmp_path):
         files.read_text_limited(tmp_path / "missing.txt")  # an OSError: the CLI's exit 2
     with pytest.raises(ValueError, match="small.txt: damaged JSON file: not JSON"):
         files.read_json_limited(small)
+
+
+def test_force_on_a_folder_with_a_deeply_nested_marker_is_one_line(cli, tmp_path):
+    """A ``versions.json`` nested past the JSON parser's recursion limit is no marker of
+    dualarm's: ``--force`` refuses the folder with one line, not a RecursionError."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "versions.json").write_text("[" * 100_000 + "]" * 100_000)
+    code, err, _ = cli("run", "--scenario_file", ROOT / "diagrams/circle_transport.yaml",
+                       "--scenario_name", "msmic_tanh", "--scenario_text", "{duration: 0.01}",
+                       "--output", out, "--force", "--no-render")
+    one_line(code, err, "--force will not replace it")
+    assert (out / "versions.json").stat().st_size == 200_000

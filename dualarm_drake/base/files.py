@@ -95,7 +95,8 @@ def provenance() -> dict[str, str]:
 
 
 def _kind_of(mode: int) -> str:
-    for test, name in ((stat.S_ISREG, "file"), (stat.S_ISCHR, "character device"),
+    for test, name in ((stat.S_ISREG, "file"), (stat.S_ISDIR, "folder"),
+                       (stat.S_ISCHR, "character device"),
                        (stat.S_ISBLK, "block device"), (stat.S_ISFIFO, "FIFO (named pipe)"),
                        (stat.S_ISSOCK, "socket"), (stat.S_ISLNK, "symbolic link")):
         if test(mode):
