@@ -9,10 +9,10 @@ import os
 import sys
 from pathlib import Path
 
-from dualarm_drake.app.entry import sanitize_std_fds
 from dualarm_drake.base import exitcodes
 from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
 from dualarm_drake.base.resources import diagrams_dir, scenario_path
+from dualarm_drake.base.streams import sanitize_std_fds
 
 # Heavy imports (pydrake) happen inside the commands, after the signal handlers are in
 # place, so a Ctrl-C while Drake loads still ends with one line and no traceback.
