@@ -53,3 +53,16 @@ def leaf_systems(diagram) -> list:
     for system in diagram.GetSystems():
         out.extend(leaf_systems(system) if isinstance(system, Diagram) else [system])
     return out
+
+
+TINY_STUDY = f"""
+tiny:
+  kind: pareto
+  scenario_file: {ROOT / "diagrams/circle_transport.yaml"}
+  scenario_text: "{{duration: 0.01}}"
+  controllers: [msmic_tanh]
+  switching_gain: [5]
+  epsilon: [10]
+"""
+"""A studies file of one 0.01 s run (``dualarm study tiny --file ...``), for tests of the
+study command's folder handling."""

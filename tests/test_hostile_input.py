@@ -23,7 +23,7 @@ import pytest
 
 from dualarm_drake.app.cli import main
 from dualarm_drake.base import files
-from tests.conftest import ROOT
+from tests.conftest import ROOT, TINY_STUDY
 
 STATION = str(ROOT / "diagrams/station.yaml")
 CIRCLE = str(ROOT / "diagrams/circle_transport.yaml")
@@ -412,20 +412,11 @@ def test_resuming_a_sweep_whose_summary_is_a_fifo_does_not_hang(made_sweep, tmp_
     assert seconds < 20, seconds
 
 
-MINI = f"""
-tiny:
-  kind: pareto
-  scenario_file: {CIRCLE}
-  scenario_text: "{{duration: 0.01}}"
-  controllers: [msmic_tanh]
-  switching_gain: [5]
-  epsilon: [10]
-"""
 
 
 def test_resuming_a_study_with_a_damaged_summary_is_refused(tmp_path, cli):
     studies = tmp_path / "studies.yaml"
-    studies.write_text(MINI)
+    studies.write_text(TINY_STUDY)
     out = tmp_path / "study"
     args = ("study", "tiny", "--file", studies, "--output", out, "--workers", "1")
     assert cli(*args)[0] == 0  # a real study folder, then its runs' summary damaged

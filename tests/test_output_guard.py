@@ -25,7 +25,7 @@ import pytest
 from dualarm_drake.app import bench
 from dualarm_drake.app.cli import main
 from dualarm_drake.base import files
-from tests.conftest import ROOT
+from tests.conftest import ROOT, TINY_STUDY
 
 STATION = str(ROOT / "diagrams/station.yaml")
 CIRCLE = str(ROOT / "diagrams/circle_transport.yaml")
@@ -34,15 +34,6 @@ HOLD = ["--scenario_file", STATION, "--scenario_name", "hold",
 SWEEP = ["sweep", "--scenario_file", CIRCLE, "--scenario_name", "msmic_tanh",
          "--scenario_text", "{duration: 0.01}", "--set", "sliding_mode.eta=1",
          "--workers", "1", "--no-progress"]
-TINY_STUDY = f"""
-tiny:
-  kind: pareto
-  scenario_file: {CIRCLE}
-  scenario_text: "{{duration: 0.01}}"
-  controllers: [msmic_tanh]
-  switching_gain: [5]
-  epsilon: [10]
-"""
 OTHER = 65534
 """The other user (nobody)."""
 
