@@ -36,10 +36,10 @@ test: setup
 
 # The same suite on the newest Python here (scripts/newest_python.sh: 3.13, else 3.12) with
 # the newest Drake the requirement admits (pyproject.toml), beside `make test` on 3.11 with the
-# oldest. A fork while the process has threads (Python >= 3.12 warns: a deadlock risk) fails.
+# oldest. In both, a fork the package makes while its process has other threads (a deadlock
+# risk Python >= 3.12 warns of) fails the session (tests/conftest.py).
 NEWEST_VENV := .venv-newest
 NEWEST_PY ?= $(shell scripts/newest_python.sh)
-FORK_WARNING := error:This process:DeprecationWarning
 test-newest:
 	@if [ -z "$(NEWEST_PY)" ]; then \
 	  echo "test-newest: no Python 3.12 or 3.13 found; set NEWEST_PY=/path/to/python"; exit 1; fi
@@ -48,7 +48,7 @@ test-newest:
 	$(NEWEST_VENV)/bin/python -m pip install -q --upgrade -e ".[dev]"
 	@$(NEWEST_VENV)/bin/python -c "import sys; from importlib.metadata import version; \
 	  print('test-newest: Python', sys.version.split()[0], '+ Drake', version('drake'))"
-	PYTHONWARNINGS="$(FORK_WARNING)" $(NEWEST_VENV)/bin/python -m pytest -q -W "$(FORK_WARNING)"
+	$(NEWEST_VENV)/bin/python -m pytest -q
 
 test-experiments: setup
 	$(BIN)/python -m pytest -q -m experiment

@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     with files.claim_folder(args.output, "sweep", names=SUMMARY_FILES + OWN_FILES):
         rows = run_many(jobs, args.output, scheduler=args.scheduler, workers=args.workers,
                         force=args.force)
-        failed = [r["name"] for r in rows if r["status"] == "failed"]
+        failed = [r["name"] for r in rows if r["status"] not in ("complete", "stopped")]
         if failed:
             print(f"failed: {failed}", file=sys.stderr)
             return 3

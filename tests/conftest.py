@@ -3,17 +3,59 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
+import tempfile
 from pathlib import Path
 
-import numpy as np
-import pytest
-from pydrake.systems.framework import DiagramBuilder
+from dualarm_drake.base.process import keep_single_threaded, thread_count
 
-from dualarm_drake.scenario.schema import StationConfig
-from dualarm_drake.station.station import add_station
+keep_single_threaded()  # as the `dualarm` script does, before numpy loads
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from pydrake.systems.framework import DiagramBuilder  # noqa: E402
+
+from dualarm_drake.scenario.schema import StationConfig  # noqa: E402
+from dualarm_drake.station.station import add_station  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+
+THREADED_FORKS = Path(tempfile.gettempdir()) / f"dualarm-threaded-forks-{os.getpid()}.log"
+"""Every fork the package makes while its process has other threads, in this test process or
+one forked from it (the runner's zygote and its runs), is written here; the session fails if
+any was. (The tests' own forks, a child that drops to a second user, are not counted.)"""
+PACKAGE = str(ROOT / "dualarm_drake")
+
+
+def _forked_by_the_package() -> bool:
+    frame = sys._getframe(1)
+    while frame is not None:
+        if frame.f_code.co_filename.startswith(PACKAGE):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _note_threaded_fork() -> None:
+    threads = thread_count()
+    if threads > 1 and _forked_by_the_package():
+        with open(THREADED_FORKS, "a", encoding="utf-8") as f:
+            f.write(f"pid {os.getpid()} forked with {threads} threads\n")
+
+
+os.register_at_fork(before=_note_threaded_fork)
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """Fail the run if anything forked while it had other threads (a deadlock risk)."""
+    if THREADED_FORKS.exists():
+        lines = THREADED_FORKS.read_text(encoding="utf-8").splitlines()
+        THREADED_FORKS.unlink()
+        if lines and os.getpid() == int(THREADED_FORKS.stem.rsplit("-", 1)[1]):
+            print(f"\n{len(lines)} forks of a threaded process, e.g. {lines[0]}",
+                  file=sys.stderr)
+            session.exitstatus = 1
 
 
 def load_script(name: str):

@@ -19,7 +19,7 @@ from dualarm_drake.app.runner import Job, _run_many, open_client, read_rows, usa
 from dualarm_drake.base.files import output_folder
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.scenario.loading import dump_scenario
-from tests.conftest import ROOT
+from tests.conftest import ROOT, TINY_STUDY
 
 CIRCLE = str(ROOT / "diagrams/circle_transport.yaml")
 DUALARM = [sys.executable, "-m", "dualarm_drake.app.entry"]
@@ -94,6 +94,25 @@ def test_a_signal_at_any_moment_of_start_up_is_one_line(delay, sig, tmp_path):
         f"interrupted by {signal.Signals(sig).name}" in stderr, stderr
 
 
+@pytest.mark.parametrize("delay", [0.6, 2.0, 5.0])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_a_study_starts_or_runs_is_one_line(delay, sig, tmp_path):
+    """``dualarm study``: a signal while Drake loads, while the cluster starts, or while the
+    first runs go: exit 128 + N, one line, no traceback."""
+    studies = tmp_path / "studies.yaml"
+    studies.write_text(TINY_STUDY.replace("switching_gain: [5]", "switching_gain: [5, 10, 20]"
+                                          ).replace("duration: 0.01", "duration: 2.0"))
+    proc = subprocess.Popen(DUALARM + ["study", "tiny", "--file", str(studies), "--output",
+                                       str(tmp_path / "study"), "--workers", "1"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 128 + sig, stderr
+    assert "Traceback" not in stderr, stderr
+    assert f"interrupted by {signal.Signals(sig).name}" in stderr, stderr
+
+
 def test_more_workers_than_cores_are_capped_with_a_message(capsys):
     cores = usable_cores()
     with open_client(None, cores + 7) as client:
@@ -120,12 +139,16 @@ def test_a_killed_run_is_transient_and_the_resume_runs_it(tmp_path):
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             zygote = runner._ZYGOTE
-            children = psutil.Process(zygote.pid).children() if zygote is not None else []
-            if children and (out / "summary.json").exists():
-                time.sleep(0.5)  # well inside the 3 s run
-                children[0].kill()
-                killed.append(children[0].pid)
-                return
+            try:  # the run: a python child of the zygote (not a short-lived git call)
+                children = [c for c in psutil.Process(zygote.pid).children()
+                            if c.name().startswith("python")] if zygote is not None else []
+                if children and (out / "summary.json").exists():
+                    time.sleep(0.5)  # well inside the 3 s run
+                    children[0].kill()
+                    killed.append(children[0].pid)
+                    return
+            except (psutil.Error, ProcessLookupError):
+                pass  # a process gone meanwhile: look again
             time.sleep(0.05)
 
     import threading
@@ -137,9 +160,9 @@ def test_a_killed_run_is_transient_and_the_resume_runs_it(tmp_path):
     assert killed, "the run's process was never seen"
     assert rows[0]["status"] == "transient", rows[0]
     assert rows[0]["message"].startswith("run process ended with")
-    rows = _run_many(_jobs(1, 0.05), out, scheduler=None, workers=1, force=True,
-                     progress=False)
-    assert rows[0]["status"] == "complete"
+    rows = _run_many(jobs, out, scheduler=None, workers=1, force=False, progress=False)
+    assert rows[0]["status"] == "complete"  # the resume (no --force) ran it again
+    assert read_rows(out) == rows
 
 
 class _Abandoned(Exception):
@@ -196,22 +219,24 @@ def test_a_full_disk_is_transient_and_the_rerun_leaves_no_partial(tmp_path):
     assert not list(out.glob("*.partial*")) and not list(out.glob(".*dualarm-tmp"))
 
 
-def test_a_users_partial_folder_is_left_alone(tmp_path):
-    """Only a ``.partial`` folder this tool wrote is removed before a point is rerun: a
-    user's folder of that name survives the resume (which may also refuse the folder)."""
+def test_a_partial_folder_holding_a_users_file_is_left_alone(tmp_path):
+    """Only a ``.partial`` folder that dualarm wrote and that holds nothing else is removed
+    before a point is rerun: one the user put a file into stays, with the file."""
     out = tmp_path / "sweep"
     jobs = _jobs(2, 0.05)
     _run_many(jobs[:1], out, scheduler=None, workers=1, force=False, progress=False)
-    mine = out / "point1.partial"
-    mine.mkdir()
-    (mine / "notes.txt").write_text("a user's notes")
-    try:
-        rows = _run_many(jobs, out, scheduler=None, workers=1, force=False, progress=False)
-    except (OSError, ValueError):  # refused: it holds what dualarm did not write
-        rows = None
-    if rows is not None:
-        assert [r["status"] for r in rows] == ["complete", "complete"]
-    assert (mine / "notes.txt").read_text() == "a user's notes"
+    partial = out / "point1.partial"
+    partial.mkdir()
+    (partial / "versions.json").write_text(
+        '{"dualarm_drake_output": {"kind": "run", "files": ["versions.json"]}}')
+    (partial / "notes.txt").write_text("a user's notes")
+    rows = _run_many(jobs, out, scheduler=None, workers=1, force=False, progress=False)
+    assert [r["status"] for r in rows] == ["complete", "complete"]
+    assert (partial / "notes.txt").read_text() == "a user's notes"
+    # The same folder without the user's file is dualarm's own leftover: removed on a rerun.
+    (partial / "notes.txt").unlink()
+    rows = _run_many(jobs, out, scheduler=None, workers=1, force=True, progress=False)
+    assert not partial.exists()
 
 
 def test_entry_point_is_the_console_script():

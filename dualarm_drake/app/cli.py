@@ -145,7 +145,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
 def add_dask_args(parser: argparse.ArgumentParser) -> None:
     """Where the runs go: a LocalCluster here (``--workers``) or a cluster (``--scheduler``)."""
     parser.add_argument("--workers", type=int,
-                        help="local single-threaded Dask worker processes (default: one per core)")
+                        help="local Dask workers (default and at most: one per usable core)")
     parser.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                         help="run on this existing Dask scheduler instead of a local cluster")
     parser.add_argument("--no-progress", dest="progress", action="store_false",
@@ -332,7 +332,8 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--seed", type=int, help="Monte Carlo seed (sample i uses seed + i)")
     st.add_argument("--scenario_text", default="{}",
                     help="YAML overrides for every run, e.g. '{duration: 1.0}'")
-    st.add_argument("--workers", type=int, help="local worker processes (default: cores)")
+    st.add_argument("--workers", type=int,
+                    help="local Dask workers (default and at most: one per usable core)")
     st.add_argument("--scheduler", help="address of a running Dask scheduler")
     st.add_argument("--output", type=Path, help="default results/studies/NAME")
     st.add_argument("--force", action="store_true", help="rerun runs already finished")

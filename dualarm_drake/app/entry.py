@@ -9,12 +9,14 @@ import sys
 
 from dualarm_drake.base import exitcodes
 from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
+from dualarm_drake.base.process import keep_single_threaded
 from dualarm_drake.base.streams import sanitize_std_fds
 
 
 def main() -> int:
     """Run ``dualarm`` (``cli.main``) on ``sys.argv``."""
     sanitize_std_fds()
+    keep_single_threaded()  # before anything imports numpy
     try:
         # SIGINT and SIGTERM raise Interrupted from here on; cli.main installs its own
         # handlers inside this block, so no moment of the start is left to Python's defaults.

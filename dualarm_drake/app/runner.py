@@ -55,6 +55,7 @@ from typing import TypeVar
 
 from dualarm_drake.base import files
 from dualarm_drake.base.interrupt import Interrupted
+from dualarm_drake.base.process import keep_single_threaded, thread_count
 
 HEADLINE_KEYS = (
     "complete", "stop_reason", "pos_err_rms_m", "pos_err_max_m", "fI_settling_time_s",
@@ -123,8 +124,11 @@ def _pid_alive(pid: int) -> bool:
 
 def is_transient(err: BaseException) -> bool:
     """Whether a run's error says nothing about the run (``TRANSIENT_ERRNOS``, another
-    process writing the same point, memory exhausted): a resume runs it again."""
-    return (isinstance(err, (files.OutputBusyError, MemoryError))
+    process writing the same point or a file in its folder, memory exhausted): a resume runs
+    it again."""
+    # OutputExistsError (busy included): a point's folder held by something else, which
+    # may be gone at the next resume; nothing about the run itself.
+    return (isinstance(err, (files.OutputExistsError, MemoryError))
             or (isinstance(err, OSError) and err.errno in TRANSIENT_ERRNOS))
 
 
@@ -191,8 +195,13 @@ def _child(request: dict) -> None:
     result["run_wall_s"] = time.perf_counter() - start
     result["child_peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     tmp = request["result"] + ".tmp"
-    Path(tmp).write_text(json.dumps(result, default=str))
-    os.replace(tmp, request["result"])
+    try:
+        Path(tmp).write_text(json.dumps(result, default=str))
+        os.replace(tmp, request["result"])
+    except FileNotFoundError:
+        # The task that asked has gone (its command ended, e.g. stopped by a signal, and its
+        # temporary folder with it); the run's own folder holds what it wrote.
+        return
 
 
 _WARM = False
@@ -329,8 +338,9 @@ class _Zygote:
         listener.listen(64)
         self._proc = None
         self._closed = False
-        if threading.active_count() == 1:
+        if thread_count() == 1:
             _warm_up()
+        if thread_count() == 1:
             parent = os.getpid()
             self.pid = _fork(lambda: _zygote_loop(listener, parent))
         else:  # forking a threaded process is not safe: a fresh interpreter instead
@@ -397,7 +407,9 @@ def _run_in_zygote(path: str, request: dict, should_stop: Callable[[], bool]) ->
 
 
 def _helper_env() -> dict:
-    """The environment of a helper interpreter: the package importable as the worker has it."""
+    """The environment of a helper interpreter: the package importable as the worker has it,
+    and single-threaded (``keep_single_threaded``: it forks its runs)."""
+    keep_single_threaded()
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parents[2])
     env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in [env.get("PYTHONPATH")] if p])
@@ -697,9 +709,19 @@ def open_client(scheduler: str | None = None, workers: int | None = None, *,
     else:
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=False,
                                dashboard_address=":0", silence_logs=logging.ERROR)
-    with cluster, Client(cluster) as client:
-        client.dualarm_zygote = zygote.path
-        yield client
+    log = logging.getLogger("distributed")
+    level = log.level
+    try:
+        with cluster, Client(cluster) as client:
+            client.dualarm_zygote = zygote.path
+            try:
+                yield client
+            finally:
+                # What Dask logs while its comms shut down after the work is done or stopped
+                # (a scheduler gone before a client's read) is no news to the user.
+                log.setLevel(logging.CRITICAL)
+    finally:
+        log.setLevel(level)
 
 
 def _check_jobs(jobs: list[Job]) -> None:
@@ -791,8 +813,10 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
         while pending:
             if signals.received is not None and stopping_since is None:
                 stopping_since = time.monotonic()
+                # Queued tasks are not cancelled: each sees the event when it starts and returns
+                # at once, so every task is still waited for (cancelling "queued" ones raced
+                # with their start, and a run left untracked outlived the command).
                 stop.set()
-                _cancel_queued(client, pending)
             if signals.count >= 2 or (stopping_since is not None
                                       and time.monotonic() - stopping_since > 60):
                 client.cancel(list(pending), force=True)
@@ -836,17 +860,6 @@ def _outcome(future, stopping: bool) -> dict | None:
         return {"status": "transient",
                 "message": f"result lost: {type(err).__name__}: {err}"}
     return None
-
-
-def _cancel_queued(client, pending: set) -> None:
-    """Cancel the futures no worker has started (running ones stop through the event)."""
-    try:
-        processing = {k for keys in client.processing().values() for k in keys}
-    except Exception:  # the scheduler is unreachable: the event and the timeout remain
-        return
-    queued = [f for f in pending if f.key not in processing]
-    if queued:
-        client.cancel(queued)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -738,7 +738,8 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
         summary = {
             "study": name, "kind": study.kind, "description": study.description,
             "runs": len(rows), "complete": sum(completed(r) for r in rows),
-            "failed": sum(r.get("status") in ("failed", "missing") for r in rows),
+            "failed": sum(r.get("status") in ("failed", "missing", "transient", "interrupted")
+                          for r in rows),
             "wall_time_s": time.perf_counter() - start, "workers": workers,
             "scheduler": scheduler, "duration_s": load_scenario(
                 None, None, runs[0].scenario_text, validate=False).duration, **result,

@@ -227,6 +227,24 @@ def _check_target(path: Path, shown: Path, force: bool) -> None:
     if why is not None:
         raise OutputExistsError(f"{shown}: --force will not replace it: {why}; choose another "
                                 "--output, or move it away yourself")
+    if _locked_by_another(path):
+        raise OutputBusyError(f"{shown}: another dualarm command is working in it now (it is "
+                              "locked); wait for it to end, or choose another --output")
+
+
+def _locked_by_another(folder: Path) -> bool:
+    """Whether another command holds ``folder``'s lock (a sweep claims its folder so)."""
+    try:
+        fd = _open_dir(folder)
+    except OSError:
+        return False
+    try:
+        if not _lock(fd):
+            return True
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        _close(fd)
 
 
 def _check_parent(parent: Path, shown: Path) -> None:
@@ -504,8 +522,12 @@ def _finish(work: Path, path: Path, shown: Path, force: bool) -> None:
     old_fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
     try:
         # Lock the old result too: after the swap it sits at the work name, and no other
-        # writer may take that over while it is being deleted.
-        _lock(old_fd)
+        # writer may take that over while it is being deleted; a command working in it wins.
+        if not _lock(old_fd):
+            partial = _free_partial(path)
+            os.rename(work, partial)
+            raise OutputBusyError(f"{shown}: another dualarm command is working in it now; "
+                                  f"it is not replaced, and this result is in {partial}")
         if _exchange(work, path):
             shutil.rmtree(work)
             return
@@ -716,6 +738,9 @@ def claim_folder(path: str | Path, kind: str, names: Iterable[str] = ()) -> Iter
         fd = _open_dir(path)
     except OSError as err:
         st = os.lstat(path)
+        if stat.S_ISDIR(st.st_mode):  # a real folder that cannot be opened (permissions)
+            raise OSError(err.errno, f"cannot open the folder: {err.strerror}",
+                          str(shown)) from err
         raise _refuse(shown, f"it is a {_kind_of(st.st_mode)}, not a folder") from err
     st = os.fstat(fd)
     key = (st.st_dev, st.st_ino)

@@ -7,7 +7,8 @@ and the run ends at the next plant step, its partial log, metrics and figures ar
 marked ``complete: false`` with ``stop_reason: "interrupted: SIGINT at t = ... s"``. A second
 signal raises ``Interrupted`` at once (the user insists: the output folder is then kept as
 ``<output>.partial``). In ``raise`` mode the first signal raises ``Interrupted``, like Python's
-KeyboardInterrupt but for SIGTERM too.
+KeyboardInterrupt but for SIGTERM too; a signal that arrives during an import is raised as soon
+as the import is done (polled with ``SIGALRM``).
 
 Sweep workers use the same class: each worker wraps its ``run_to_folder`` in
 ``StopOnSignal()`` and passes it as ``should_stop``.
@@ -23,6 +24,19 @@ from types import FrameType
 from dualarm_drake.base.exitcodes import for_signal, signal_name
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+RETRY_S = 0.02
+"""How often a signal held back during an import checks whether the import is done [s]."""
+
+
+def _in_import(frame: FrameType | None) -> bool:
+    """Whether ``frame`` runs inside an import (Python's import machinery is on its stack)."""
+    while frame is not None:
+        if frame.f_code.co_filename.startswith("<frozen importlib"):
+            return True
+        frame = frame.f_back
+    return False
 
 
 class Interrupted(BaseException):  # noqa: N818 (like KeyboardInterrupt: not an error)
@@ -62,6 +76,7 @@ class StopOnSignal:
         # The "stopping..." line is for a person at a terminal; logs get the final line only.
         self._notice = sys.stderr.isatty() if notice is None else notice
         self._previous: dict[int, object] = {}
+        self._pending: int | None = None  # a signal held back until an import is done
 
     def __call__(self) -> str | None:
         return None if self.signum is None else signal_name(self.signum)
@@ -74,12 +89,33 @@ class StopOnSignal:
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.mode == "raise" or self.signum is not None:
             self.signum = self.signum or signum
+            if _in_import(frame):
+                # An exception raised inside an import that a C extension runs (pydrake's
+                # module initialisation) comes out as "ImportError: initialization failed",
+                # and Drake 1.58 prints its own traceback first: raise it once out of there.
+                self._pending = signum
+                self._retry_soon()
+                return
             raise Interrupted(signum)
         self.signum = signum
         if self._notice:
             sys.stderr.write(f"\ndualarm: {signal_name(signum)}: stopping at the current step "
                              "and writing the partial result (again to stop at once)\n")
             sys.stderr.flush()
+
+    def _retry_soon(self) -> None:
+        if signal.SIGALRM not in self._previous:
+            self._previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, self._retry)
+        signal.setitimer(signal.ITIMER_REAL, RETRY_S)
+
+    def _retry(self, _signum: int, frame: FrameType | None) -> None:
+        if self._pending is None:
+            return
+        if _in_import(frame):
+            self._retry_soon()
+            return
+        pending, self._pending = self._pending, None
+        raise Interrupted(pending)
 
     def __enter__(self) -> StopOnSignal:
         if threading.current_thread() is threading.main_thread():
@@ -88,6 +124,9 @@ class StopOnSignal:
         return self
 
     def __exit__(self, *exc) -> None:
+        if signal.SIGALRM in self._previous:
+            signal.setitimer(signal.ITIMER_REAL, 0)
         for s, old in self._previous.items():
             signal.signal(s, old)
         self._previous.clear()
+        self._pending = None
