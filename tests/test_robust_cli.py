@@ -37,18 +37,21 @@ def _cmd(args: list[str]) -> str:
     return " ".join(shlex.quote(a) for a in DUALARM + args)
 
 
-@pytest.mark.parametrize("redirect", ["| true", ">&-", "2>&- >/dev/null", ">&- 2>&-"])
+@pytest.mark.parametrize("redirect", ["| true", ">&-", "2>&- >/dev/null", ">&- 2>&-",
+                                      ">/dev/full"])
 def test_closed_or_broken_streams_neither_fail_nor_fake_the_run(redirect, tmp_path):
     """``| true`` (the reader gone before the first line, unbuffered output), stdout closed,
-    stderr closed, both closed: the run is simulated and written, and the exit code is the
-    run's (0), not 0 for nothing simulated or 1 before starting."""
+    stderr closed, both closed, stdout a full device: the run is simulated and written, and
+    the exit code is the run's (0), not 0 for nothing simulated, 1 before starting or 120."""
     out = tmp_path / "out"
     args = RUN + ["--scenario_text", "{duration: 0.05}", "--output", str(out)]
     done = _shell(f"{_cmd(args)} {redirect}; exit ${{PIPESTATUS[0]}}",
                   env=dict(os.environ, PYTHONUNBUFFERED="1"))
     assert done.returncode == 0, done.stderr
     assert (out / "log.npz").is_file() and (out / "metrics.json").is_file()
-    assert "Traceback" not in done.stderr
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr
+    if "full" in redirect:  # a full disk behind stdout is said, once
+        assert done.stderr.count("standard output: No space left on device") == 1
 
 
 def test_a_closed_stderr_does_not_become_a_result_file(tmp_path):

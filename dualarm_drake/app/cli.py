@@ -383,34 +383,41 @@ def error_message(err: BaseException) -> str:
 
 
 class _SurvivesClosedReader:
-    """A standard stream whose reader went away (``dualarm run ... | head -1``) without
-    turning the command into a failure or a silent success: the first write that meets a
-    broken pipe points the descriptor at ``/dev/null`` and the work goes on, so the result is
-    written and the exit code says how the work went."""
+    """A standard stream whose reader went away (``dualarm run ... | head -1``) or whose file
+    cannot take more (``> /dev/full``), without turning the command into a failure or a
+    silent success: the first write that fails points the descriptor at ``/dev/null`` (a full
+    disk is said once on stderr) and the work goes on, so the result is written and the exit
+    code says how the work went."""
 
-    def __init__(self, stream) -> None:
+    def __init__(self, stream, name: str) -> None:
         self._stream = stream
+        self._name = name
 
-    def _drop(self) -> None:
+    def _drop(self, err: OSError) -> None:
         null = os.open(os.devnull, os.O_WRONLY)
         try:
             os.dup2(null, self._stream.fileno())
         finally:
             os.close(null)
+        if not isinstance(err, BrokenPipeError) and self._name == "stdout":
+            with contextlib.suppress(OSError, ValueError):
+                sys.stderr.write(f"dualarm: standard output: {err.strerror}; the rest of "
+                                 "what it would print is dropped\n")
 
     def write(self, text: str) -> int:
         try:
             return self._stream.write(text)
-        except BrokenPipeError:
-            self._drop()
+        except OSError as err:
+            self._drop(err)
             return len(text)
 
     def flush(self) -> None:
         try:
             self._stream.flush()
-        except BrokenPipeError:
-            self._drop()
-            self._stream.flush()
+        except OSError as err:
+            self._drop(err)
+            with contextlib.suppress(OSError, ValueError):
+                self._stream.flush()
 
     def __getattr__(self, name: str):
         return getattr(self._stream, name)
@@ -420,8 +427,8 @@ class _SurvivesClosedReader:
 def _guarded_streams():
     """``sys.stdout`` and ``sys.stderr`` as ``_SurvivesClosedReader`` for the block."""
     saved = sys.stdout, sys.stderr
-    sys.stdout, sys.stderr = (_SurvivesClosedReader(s) if hasattr(s, "fileno") else s
-                              for s in saved)
+    sys.stdout, sys.stderr = (_SurvivesClosedReader(s, name) if hasattr(s, "fileno") else s
+                              for s, name in zip(saved, ("stdout", "stderr"), strict=True))
     try:
         yield
     finally:
@@ -446,7 +453,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with _guarded_streams(), guard:
             args = build_parser().parse_args(argv)
-            return _dispatch(args)
+            code = _dispatch(args)
+            if guard.signum is not None:  # raised where it was lost: the exit code still says
+                raise Interrupted(guard.signum)
+            return code
     except BaseException as err:
         # A signal can surface as another exception: pydrake's module initialisation turns
         # an exception raised inside it into "ImportError: initialization failed".

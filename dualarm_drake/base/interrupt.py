@@ -8,7 +8,8 @@ marked ``complete: false`` with ``stop_reason: "interrupted: SIGINT at t = ... s
 signal raises ``Interrupted`` at once (the user insists: the output folder is then kept as
 ``<output>.partial``). In ``raise`` mode the first signal raises ``Interrupted``, like Python's
 KeyboardInterrupt but for SIGTERM too; a signal that arrives during an import is raised as soon
-as the import is done (polled with ``SIGALRM``).
+as the import is done (polled with ``SIGALRM``), and one raised where Python would ignore it (a
+weakref callback) is raised again.
 
 Sweep workers use the same class: each worker wraps its ``run_to_folder`` in
 ``StopOnSignal()`` and passes it as ``should_stop``.
@@ -77,6 +78,7 @@ class StopOnSignal:
         self._notice = sys.stderr.isatty() if notice is None else notice
         self._previous: dict[int, object] = {}
         self._pending: int | None = None  # a signal held back until an import is done
+        self._previous_hook = None
 
     def __call__(self) -> str | None:
         return None if self.signum is None else signal_name(self.signum)
@@ -117,10 +119,21 @@ class StopOnSignal:
         pending, self._pending = self._pending, None
         raise Interrupted(pending)
 
+    def _unraisable(self, info) -> None:
+        """An ``Interrupted`` raised where Python ignores exceptions (a weakref callback, a
+        ``__del__``) is raised again as soon as possible, instead of being lost."""
+        if isinstance(info.exc_value, Interrupted):
+            self._pending = info.exc_value.signum
+            self._retry_soon()
+            return
+        self._previous_hook(info)
+
     def __enter__(self) -> StopOnSignal:
         if threading.current_thread() is threading.main_thread():
             for s in self.signals:
                 self._previous[s] = signal.signal(s, self._handle)
+            self._previous_hook = sys.unraisablehook
+            sys.unraisablehook = self._unraisable
         return self
 
     def __exit__(self, *exc) -> None:
@@ -128,5 +141,8 @@ class StopOnSignal:
             signal.setitimer(signal.ITIMER_REAL, 0)
         for s, old in self._previous.items():
             signal.signal(s, old)
+        if self._previous_hook is not None:
+            sys.unraisablehook = self._previous_hook
+            self._previous_hook = None
         self._previous.clear()
         self._pending = None
