@@ -774,10 +774,10 @@ def _in_claimed_folder(run: Callable[..., list[dict]]) -> Callable[..., list[dic
 def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: int | None,
               force: bool, progress: bool, isolate: bool = True,
               on_result: Callable[[dict], None] | None = None, client=None) -> list[dict]:
-    """``run_many`` with the measuring hooks of scripts/bench.py and the tests:
+    """``run_many`` with the measuring hooks of ``dualarm bench`` and the tests:
     ``isolate=False`` runs in the worker (leaks); ``on_result`` sees every raw result;
-    ``client`` reuses a connected Client (no cluster start)."""
-    _check_jobs(jobs)
+    ``client`` reuses a connected Client (no cluster start). The jobs were checked by
+    ``_in_claimed_folder``, before the folder was claimed."""
     by_name = {j.name: j for j in jobs}
     old = [] if force else read_rows(output)
     for row in old:
