@@ -244,6 +244,11 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be 1 or more, got {args.workers}")
     output = args.output or Path("results") / "studies" / args.name
+    if args.docs is not None:  # before any run: a refusal there is exit 2 with nothing written
+        from dualarm_drake.app.studies import doc_names
+        from dualarm_drake.base.docs_folder import check_copies
+
+        check_copies(args.docs, doc_names(args.name))
     try:
         summary = run_study(args.name, output, studies_file=args.file, samples=args.samples,
                             seed=args.seed, scenario_text=args.scenario_text,

@@ -20,7 +20,7 @@ from dualarm_drake.analysis import stability
 from dualarm_drake.app.run import write_snapshots
 from dualarm_drake.app.runner import Job, run_many
 from dualarm_drake.app.studies import beyond_the_paper_section
-from dualarm_drake.base import files
+from dualarm_drake.base import docs_folder, files
 from dualarm_drake.base.resources import diagrams_dir
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.report import plotting
@@ -510,6 +510,10 @@ def reproduce(output: Path, force: bool = False, workers: int | None = None,
     command = "make figures" if docs is not None else "dualarm reproduce --output " + str(output)
     start = time.perf_counter()
     jobs = make_jobs(duration)
+    figures = ((SNAPSHOTS,) if render else ()) + FIGURES
+    copies = [(rel, copy) for _, rel, copy in figures] + ([ANIMATION] if render else [])
+    if docs is not None:  # before any run: a refusal there is exit 2 with nothing written
+        docs_folder.check_copies(docs, [c for _, c in copies] + ["RESULTS.md", "claims.json"])
     # The folder is claimed before any run (files.claim_folder): created with the marker,
     # or resumed (--force: rerun) only if dualarm made it, holds nothing else and no
     # RESULTS.md, claims.json or figure of the user's; locked for the whole command.
@@ -520,7 +524,6 @@ def reproduce(output: Path, force: bool = False, workers: int | None = None,
         if bad:  # the claims need whole runs; each run's folder says what happened
             raise IncompleteRunError(f"{len(bad)} runs did not complete: " + "; ".join(
                 f"{r['name']}: {r['status']}: {r['message']}" for r in bad))
-        figures = ((SNAPSHOTS,) if render else ()) + FIGURES
         if render:
             _render_circles(output, jobs, animation=docs is not None)
         # Reused runs' files are read bounded and checked: a damaged one is one line naming it.
@@ -537,12 +540,9 @@ def reproduce(output: Path, force: bool = False, workers: int | None = None,
         files.write_text_atomic(output / "RESULTS.md",
                              write_results_md(rows, jobs, wall, command, figures=figures))
         docs_text = write_results_md(rows, jobs, wall, command, docs=True, figures=figures)
-        if docs is not None:
-            docs = Path(docs)
-            docs.mkdir(parents=True, exist_ok=True)
-            copies = [(rel, copy) for _, rel, copy in figures] + ([ANIMATION] if render else [])
-            for rel, copy in copies:  # atomic: a link at docs/COPY is replaced, not followed
-                files.write_bytes_atomic(docs / copy, (output / rel).read_bytes())
-            files.write_text_atomic(docs / "RESULTS.md", docs_text)
-            files.save_json(docs / "claims.json", {"claims": [dc.asdict(c) for c in rows]})
+        if docs is not None:  # only over copies dualarm wrote there (base.docs_folder)
+            contents = {copy: (output / rel).read_bytes() for rel, copy in copies}
+            contents["RESULTS.md"] = docs_text.encode("utf-8")
+            contents["claims.json"] = files.json_bytes({"claims": [dc.asdict(c) for c in rows]})
+            docs_folder.write_copies(docs, contents, command)
     return output

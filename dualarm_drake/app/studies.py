@@ -41,7 +41,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
 from dualarm_drake.app.runner import Job, run_many
-from dualarm_drake.base import files
+from dualarm_drake.base import docs_folder, files
 from dualarm_drake.base.resources import diagrams_dir
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, load_scenario
@@ -777,21 +777,25 @@ DOC_STUDIES = ("pareto", "robustness", "sensitivity")
 """The studies `make studies` runs and whose headline tables and figures go to docs/."""
 
 
+def doc_names(name: str) -> list[str]:
+    """The names ``copy_to_docs`` may write for the study ``name`` (its figures depend on its
+    kind and what it found: every figure a study can make is listed)."""
+    figures = sorted({f for names in STUDY_FIGURES.values() for f in names})
+    return [f"study_{name}.json"] + [f"study_{name}_{f}" for f in figures]
+
+
 def copy_to_docs(output: Path, docs: Path) -> list[Path]:
-    """Copy a finished study's summary and figures to ``docs`` as ``study_<name>*``."""
+    """Copy a finished study's summary and figures to ``docs`` as ``study_<name>*``, only over
+    copies dualarm wrote there (``base.docs_folder``)."""
     summary = _read_summary(Path(output) / "study.json")
     name = summary["study"]
-    docs = Path(docs)
-    docs.mkdir(parents=True, exist_ok=True)
-    written = []
     renamed = dict(summary, figures=[f"study_{name}_{f}" for f in summary["figures"]])
-    for src, dst in zip(summary["figures"], renamed["figures"], strict=True):
-        (docs / dst).write_bytes((Path(output) / src).read_bytes())
-        written.append(docs / dst)
-    files.save_json(docs / f"study_{name}.json", {k: v for k, v in renamed.items()
-                                                if k != "points"})
-    written.append(docs / f"study_{name}.json")
-    return written
+    contents = {dst: (Path(output) / src).read_bytes()
+                for src, dst in zip(summary["figures"], renamed["figures"], strict=True)}
+    contents[f"study_{name}.json"] = files.json_bytes(
+        {k: v for k, v in renamed.items() if k != "points"})
+    command = f"dualarm study {name} --output {output} --docs {docs}"
+    return docs_folder.write_copies(docs, contents, command)
 
 
 def beyond_the_paper_section(studies: Path, names: tuple[str, ...] = DOC_STUDIES,

@@ -888,9 +888,14 @@ def load_logs(path: str | Path) -> dict[str, np.ndarray]:
         return {k: data[k] for k in data.files}
 
 
+def json_bytes(data: dict) -> bytes:
+    """``data`` as the indented, key-sorted JSON every file of the tool is written in."""
+    return (json.dumps(data, indent=2, sort_keys=True) + "\n").encode("utf-8")
+
+
 def save_json(path: str | Path, data: dict) -> None:
     """Write ``data`` as indented JSON (atomic)."""
-    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+    write_bytes_atomic(path, json_bytes(data))
 
 
 # ----------------------------------------------------------------- input limits
