@@ -69,3 +69,21 @@ smic_sgn_k5:
     epsilon: 10.0
     Lambda: [200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200]
     switching_gain: [5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5]
+
+# MSMIC(tanh) tuned by its own condition, as smic_sgn is by its reaching condition: the
+# assumption under eq. 36, -||s^T M^-1 K|| + s^T M^-1 tau* <= 0, holds when each K_i exceeds
+# the disturbance torque it must reject, |M^-1 tau*|_i < k_i; the eta s term does the reaching,
+# so A2 needs no more than that. The same 1.5 x the bound as smic_sgn's, at least the
+# circle's 5: k = [5, 5, 8, 8, 70, 87, 53] on arm A, 5 on arm B. Fig. 17a compares it with
+# smic_sgn (each law by its own condition), and msmic_tanh with smic_sgn_k5 (the same k).
+msmic_tanh_eq36:
+  controller: msmic_tanh
+  duration: 10.0
+  station: {with_object: false}
+  trajectory: {kind: joint_sine, joint: 1, amplitude: 1.0, omega: 1.0, offset: zero}
+  disturbance: {enabled: true, arm: iiwa_a, amplitude: 10.0, omega: 1.0, direction: [0, 0, 1]}
+  sliding_mode:
+    eta: 2.0
+    epsilon: 10.0
+    Lambda: [200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200, 200]
+    switching_gain: [5, 5, 8, 8, 70, 87, 53, 5, 5, 5, 5, 5, 5, 5]

@@ -27,12 +27,12 @@ def test_reproduce_short(tmp_path):
                 continue  # eq. 32-37 are derived for the tanh law only
             assert (out / name / f).exists(), (name, f)
     rows = json.loads((out / "claims.json").read_text())["claims"]
-    assert len(rows) == 14
+    assert len(rows) == 15
     for row in rows:
         assert row["measured"].strip() and row["verdict"] in VERDICTS
         assert row["rule"].count(";") >= 1 and "(" in row["rule"], row["rule"]
     text = (out / "RESULTS.md").read_text()
-    assert text.count("\n| §") == 14
+    assert text.count("\n| §") == 15
     for rel in ("circle_msmic_tanh/object_path.png", "fig17_19_disturbance.png"):
         assert f"]({rel})" in text and (out / rel).exists()
     assert "drake" in text and "dualarm reproduce" in text
@@ -119,10 +119,22 @@ def test_rule_fig16():
 
 
 def test_rule_fig17a():
-    assert R.claim_fig17a(0.5, 0.002, None, 10.0).verdict == "agree"
-    fair = R.claim_fig17a(7e-5, 2e-3, 0.49, 225.0)
-    assert fair.verdict == "differs" and "225 N·m" in fair.reason and "0.49" in fair.reason
-    assert R.claim_fig17a(3e-3, 2e-3, None, 10.0).verdict == "partly"
+    for claim in (lambda a, b: R.claim_fig17a_same_k(a, b, 5.0),
+                  lambda a, b: R.claim_fig17a_own_tuning(a, b, 9.0, 1.0)):
+        assert claim(0.5, 0.002).verdict == "agree"  # ratio 250
+        assert claim(0.0051, 0.001).verdict == "agree" and claim(0.0049, 0.001).verdict == (
+            "partly")  # the printed threshold, 5
+        assert claim(7e-5, 2e-3).verdict == "differs"  # ratio 1/29
+        assert claim(3e-3, 2e-3).verdict == "partly"
+    assert "paper's reading" in R.claim_fig17a_same_k(0.5, 0.002, 5.0).measured
+    assert "225 N·m" in R.claim_fig17a_own_tuning(7e-5, 2e-3, 225.0, 2.0).reason
+
+
+def test_fig17a_same_k_row_compares_equal_gains():
+    """The same-k row's two scenarios really share one k (read from disturbance.yaml)."""
+    assert R._common_gain("smic_sgn_k5", "msmic_tanh") == 5.0
+    with pytest.raises(ValueError, match="do not share one switching gain"):
+        R._common_gain("smic_sgn", "msmic_tanh")
 
 
 def test_rule_fig17b():
@@ -173,14 +185,17 @@ def test_rule_theorem1():
 def _lyap(frac=0.25, checked=0.25, viol=0, V=7.0, limit=0.7):
     return {"lyapunov_assumption_holds_fraction": frac, "lyapunov_bound_checked_fraction": checked,
             "lyapunov_bound_violations_where_assumption_holds": viol,
-            "lyapunov_bound_max_ratio_where_assumption_holds": 0.9,
+            "lyapunov_bound_max_ratio_after_restart": 0.9,
             "lyapunov_V_final": V, "lyapunov_V_limit_rho_eps_over_2eta": limit}
 
 
 def test_rule_eq37():
     assert R.claim_eq37_bound(_lyap(frac=1.0, checked=1.0)).verdict == "agree"
     assert R.claim_eq37_bound(_lyap()).verdict == "partly"
-    assert R.claim_eq37_bound(_lyap(checked=0.05)).verdict == "partly"
+    # The rule's thresholds as printed: >= 10 % of the run checked is "partly", less "differs".
+    assert R.claim_eq37_bound(_lyap(checked=0.11)).verdict == "partly"
+    assert R.claim_eq37_bound(_lyap(checked=0.09)).verdict == "differs"
+    assert "≥ 10 %" in R.claim_eq37_bound(_lyap()).rule
     assert R.claim_eq37_bound(_lyap(viol=3)).verdict == "differs"
     assert R.claim_eq37_limit(_lyap(V=0.5)).verdict == "agree"
     above = R.claim_eq37_limit(_lyap(V=7.0))

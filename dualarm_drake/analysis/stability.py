@@ -111,8 +111,10 @@ def analyze(
     The comparison lemma (Theorem 2) only applies on an interval where the differential
     inequality holds, so on every interval of at least ``min_run_s`` where the assumption
     under eq. 36 holds, the bound of eq. 37 is restarted at the interval's start and V is
-    checked against it there. Returns (summary, series) where series has ``t``, ``V``,
-    ``assumption_holds`` and ``margin`` per state (the last sample has no qdd, so N - 1).
+    checked against it there (``bound_max_ratio_after_restart``: the largest V/bound after
+    each interval's first sample, where it is 1 by construction). Returns (summary, series)
+    where series has ``t``, ``V``, ``assumption_holds`` and ``margin`` per state (the last
+    sample has no qdd, so N - 1).
     """
     t = np.asarray(arrays["t"], float)
     s = np.asarray(arrays["s"], float)
@@ -131,7 +133,9 @@ def analyze(
             continue
         bound = lyapunov_bound(tk[a:b], V[a], eta, epsilon, tk[a])
         ratio = V[a:b] / np.maximum(bound, 1e-300)
-        worst = max(worst, float(ratio.max()))
+        # ratio[0] is 1 by construction (the bound restarts at V(t_a)): only later samples
+        # can tell V's decay from the bound's.
+        worst = max(worst, float(ratio[1:].max()))
         checked += b - a
         violations += int(np.count_nonzero(ratio > 1.0 + 1e-6))
     fails = tk[~holds]
@@ -140,7 +144,7 @@ def analyze(
         "assumption_first_failure_s": float(fails[0]) if len(fails) else None,
         "assumption_max_margin": float(margin.max()),
         "bound_checked_fraction": checked / n,
-        "bound_max_ratio_where_assumption_holds": worst,
+        "bound_max_ratio_after_restart": worst,
         "bound_violations_where_assumption_holds": violations,
         "V_limit_rho_eps_over_2eta": RHO * epsilon / (2 * eta),
         "V_final": float(V[-1]),

@@ -38,6 +38,7 @@ RUNS = (
     ("disturbance_smic_sgn", "disturbance.yaml", "smic_sgn"),
     ("disturbance_smic_sgn_k5", "disturbance.yaml", "smic_sgn_k5"),
     ("disturbance_msmic_tanh", "disturbance.yaml", "msmic_tanh"),
+    ("disturbance_msmic_tanh_eq36", "disturbance.yaml", "msmic_tanh_eq36"),
 )
 FIGURES = (  # (caption, figure in the output folder, name of its copy under docs/)
     ("Fig. 8 (IFC): internal force", "circle_ifc/internal_force.png",
@@ -239,28 +240,45 @@ def claim_fig16(settle_s: float | None, err_after: float | None,
               "1.74 s printed in the paper's §5"))
 
 
-def claim_fig17a(smic_rms: float, msmic_rms: float, smic_k5_rms: float | None,
-                 smic_step: float) -> Claim:
-    """Fig. 17a: SMIC(sgn) tracks joint 2 poorly under f_d (compared with MSMIC)."""
-    ratio = smic_rms / max(msmic_rms, 1e-12)
+def _fig17a_verdict(ratio: float) -> tuple[str, str]:
+    """Fig. 17a's rule on the ratio of SMIC's to MSMIC's joint-2 RMS error: one-sided on
+    each side of [1/5, 5] (a ratio inside is "no clear gap")."""
     if ratio > 5:
-        verdict, reason = "agree", f"SMIC's error is {ratio:.0f}x MSMIC's"
-    elif ratio < 1 / 5:
-        verdict = "differs"
-        reason = (f"with K set by the reaching condition SMIC tracks {1 / ratio:.0f}x better than "
-                  f"MSMIC, at the price of {smic_step:.0f} N·m torque steps (Fig. 19)")
-        if smic_k5_rms is not None:
-            reason += f"; with k = 5 (below it) its error was {smic_k5_rms:.2g} rad"
-    else:
-        verdict, reason = "partly", f"SMIC's error is {ratio:.2g}x MSMIC's: no clear gap"
-    k5 = "" if smic_k5_rms is None else f" (k = 5: {smic_k5_rms:.3g} rad)"
+        return "agree", f"SMIC's error is {ratio:.0f}x MSMIC's"
+    if ratio < 1 / 5:
+        return "differs", f"SMIC tracks {1 / ratio:.0f}x better than MSMIC"
+    return "partly", f"SMIC's error is {ratio:.2g}x MSMIC's: no clear gap"
+
+
+_FIG17A_RULE = _rule("ratio of SMIC's to MSMIC's joint-2 RMS error after 2.5 s",
+                     "agree if > 5, differs if < 1/5, partly between",
+                     "'poorly' read as visibly worse than MSMIC on the paper's Fig. 17; 5x is "
+                     "visible")
+
+
+def claim_fig17a_same_k(smic_rms: float, msmic_rms: float, k: float) -> Claim:
+    """Fig. 17a, the paper's reading: SMIC(sgn) and MSMIC(tanh) with the same switching gain
+    (the laws differ only in sgn against tanh, eq. 29 against eq. 31)."""
+    verdict, reason = _fig17a_verdict(smic_rms / max(msmic_rms, 1e-12))
     return Claim(
-        "§5, Fig. 17a", "SMIC(sgn) tracks joint 2 poorly under f_d",
-        f"joint-2 RMS error after 2.5 s: SMIC {smic_rms:.3g} rad{k5}, MSMIC {msmic_rms:.3g} rad",
-        verdict, reason,
-        _rule("ratio of SMIC's to MSMIC's joint-2 RMS error after 2.5 s",
-              "agree if > 5, differs if < 1/5, partly between",
-              "'poorly' read as visibly worse than MSMIC on the paper's Fig. 17; 5x is visible"))
+        "§5, Fig. 17a (same k)", "SMIC(sgn) tracks joint 2 poorly under f_d",
+        f"the same k = {k:g} rad/s² on every joint (the paper's reading: the laws differ only "
+        f"in sgn/tanh); joint-2 RMS error after 2.5 s: SMIC {smic_rms:.3g} rad, MSMIC "
+        f"{msmic_rms:.3g} rad", verdict, reason, _FIG17A_RULE)
+
+
+def claim_fig17a_own_tuning(smic_rms: float, msmic_rms: float, smic_step: float,
+                            msmic_step: float) -> Claim:
+    """Fig. 17a, each law tuned by its own condition: SMIC's k by its reaching condition,
+    MSMIC's by the assumption under eq. 36 (diagrams/disturbance.yaml)."""
+    verdict, reason = _fig17a_verdict(smic_rms / max(msmic_rms, 1e-12))
+    if verdict == "differs":
+        reason += f", at the price of {smic_step:.0f} N·m torque steps (Fig. 19)"
+    return Claim(
+        "§5, Fig. 17a (own tuning)", "SMIC(sgn) tracks joint 2 poorly under f_d",
+        f"SMIC's k by its reaching condition, MSMIC's by the eq. 36 assumption; joint-2 RMS "
+        f"error after 2.5 s: SMIC {smic_rms:.3g} rad, MSMIC {msmic_rms:.3g} rad (largest "
+        f"torque step {smic_step:.3g} vs {msmic_step:.2g} N·m)", verdict, reason, _FIG17A_RULE)
 
 
 def claim_fig17b(rms: float, max_: float) -> Claim:
@@ -360,10 +378,12 @@ def claim_eq37_bound(m: dict) -> Claim:
     frac = m["lyapunov_assumption_holds_fraction"]
     checked = m["lyapunov_bound_checked_fraction"]
     viol = m["lyapunov_bound_violations_where_assumption_holds"]
+    worst = m["lyapunov_bound_max_ratio_after_restart"]
     if viol > 0:
         verdict, reason = "differs", f"V exceeds the bound {viol} times where the assumption holds"
     elif checked < 0.1:
-        verdict, reason = "partly", "the assumption holds too rarely to test the bound"
+        verdict, reason = "differs", ("the assumption holds on too little of the run "
+                                      f"({checked:.0%}) for the bound to say anything")
     else:
         verdict = "agree" if frac == 1.0 else "partly"
         reason = ("the assumption holds throughout and V stays under the bound" if frac == 1.0
@@ -372,13 +392,14 @@ def claim_eq37_bound(m: dict) -> Claim:
     return Claim(
         "§4.3, eq. 37 (bound)", "V ≤ e^(-2η t) V(0) + ρε/(2η)(1 - e^(-2η t)) under eq. 36",
         f"MSMIC disturbance run: eq. 36 assumption holds {frac:.0%} of the time; on intervals "
-        f"≥ 50 ms where it holds ({checked:.0%} of the run) max V/bound "
-        f"{m['lyapunov_bound_max_ratio_where_assumption_holds']:.3f}, {viol} violations",
+        f"≥ 50 ms where it holds ({checked:.0%} of the run) max V/bound after each restart "
+        f"{worst:.3g}, {viol} violations",
         verdict, reason,
         _rule("V = ½ sᵀs against eq. 37 restarted on each interval ≥ 50 ms where the eq. 36 "
-              "assumption holds", "agree if no violation and the assumption always holds; "
-              "partly if it holds on ≥ 10 % only", "Theorem 2 (comparison lemma) needs the "
-              "inequality on the whole interval"))
+              "assumption holds (V/bound is 1 at each restart, so only later samples count)",
+              "agree if no violation and the assumption always holds; partly if no violation "
+              "on intervals covering ≥ 10 % of the run; differs otherwise",
+              "Theorem 2 (comparison lemma) needs the inequality on the whole interval"))
 
 
 def claim_eq37_limit(m: dict) -> Claim:
@@ -395,12 +416,23 @@ def claim_eq37_limit(m: dict) -> Claim:
               "the limit of eq. 37 as t → ∞"))
 
 
+def _common_gain(*names: str) -> float:
+    """The one switching gain k that the disturbance scenarios ``names`` all use on every
+    joint (read from diagrams/disturbance.yaml, where it is set)."""
+    gains = {float(k) for n in names
+             for k in load_scenario(DIAGRAMS / "disturbance.yaml", n).sliding_mode.switching_gain}
+    if len(gains) != 1:
+        raise ValueError(f"disturbance.yaml: {', '.join(names)} do not share one switching "
+                         f"gain (found {sorted(gains)}); Fig. 17a's same-k row compares them")
+    return gains.pop()
+
+
 def claims(m: dict[str, dict], logs: dict[str, dict]) -> list[Claim]:
     """Each of the paper's claims against the measured numbers (rules in each Claim)."""
     ifc, smic, msmic = m["circle_ifc"], m["circle_smic_sgn"], m["circle_msmic_tanh"]
     no_ff = m.get("circle_msmic_tanh_no_ff", {})
     dsm, dms = m["disturbance_smic_sgn"], m["disturbance_msmic_tanh"]
-    dk5 = m.get("disturbance_smic_sgn_k5")
+    dk5, d36 = m["disturbance_smic_sgn_k5"], m["disturbance_msmic_tanh_eq36"]
     lg = logs["circle_msmic_tanh"]
     tool_err = msmic.get("tool_pos_err_max_mm")
     return [
@@ -413,8 +445,10 @@ def claims(m: dict[str, dict], logs: dict[str, dict]) -> list[Claim]:
         claim_fig15(msmic["pos_err_rms_m"], msmic["pos_err_max_m"], smic["pos_err_rms_m"]),
         claim_fig16(msmic.get("fI_settling_time_s"), msmic.get("fI_err_rms_after_settling_N"),
                     no_ff.get("fI_settling_time_s")),
-        claim_fig17a(dsm["q_err_rms_after_rad"], dms["q_err_rms_after_rad"],
-                     None if dk5 is None else dk5["q_err_rms_after_rad"], dsm["dtau_max_Nm"]),
+        claim_fig17a_same_k(dk5["q_err_rms_after_rad"], dms["q_err_rms_after_rad"],
+                            _common_gain("smic_sgn_k5", "msmic_tanh")),
+        claim_fig17a_own_tuning(dsm["q_err_rms_after_rad"], d36["q_err_rms_after_rad"],
+                                dsm["dtau_max_Nm"], d36["dtau_max_Nm"]),
         claim_fig17b(dms["q_err_rms_after_rad"], dms["q_err_max_after_rad"]),
         claim_all_joints(dms, dsm),
         claim_fig18(dsm["v_err_rms_after_rad_s"], dms["v_err_rms_after_rad_s"]),

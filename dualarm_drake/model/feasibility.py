@@ -32,6 +32,7 @@ from dualarm_drake.scenario.schema import (
     Scenario,
     ScenarioError,
 )
+from dualarm_drake.scenario.stochastic import resolve
 
 IK_SAMPLE_S = 0.1
 
@@ -126,8 +127,10 @@ def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
     reference; on a rigid grasp that acceleration becomes force through the arm's task-space
     mass M_X within a tick: the loop gain per tick is r = K_eId M_X / M_m, and the
     limit is ``SQUEEZE_RATIO_LIMIT`` (docs/DESIGN.md §6). Empty when the loop is not run (no
-    cube, IFC, joint references, gravity compensation).
+    cube, IFC, joint references, gravity compensation). Distributions (a ``!Uniform`` payload
+    scale) are drawn first, as the run draws them (``stochastic.resolve``, same seed).
     """
+    scenario = resolve(scenario)
     if (scenario.controller not in IMPEDANCE_CONTROLLERS or not scenario.station.with_object
             or scenario.trajectory.kind not in ("circle", "hold")):
         return []
