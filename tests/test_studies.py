@@ -200,3 +200,24 @@ def test_results_md_gets_the_beyond_the_paper_section():
     assert "## Beyond the paper" in text and "](study_pareto_pareto.png)" in text
     # The output folder's RESULTS.md points at the docs/ copies.
     assert "](../../docs/study_pareto_pareto.png)" in write_results_md([], [], 0.0, "x")
+
+
+def test_run_with_a_distribution_in_model_error(tmp_path, capsys):
+    """`dualarm run` with a !Uniform payload scale (as docs/studies.md shows) draws it before
+    the squeeze-margin print, and the margin is the drawn model's: M_X grows with the payload
+    the controller believes, so two seeds that draw different scales print different M_X."""
+    printed = {}
+    for seed in (1, 2):
+        out = tmp_path / f"run{seed}"
+        text = ("{duration: 0.01, random_seed: %d, model_error: {payload_scale: !Uniform "
+                "{min: 0.5, max: 1.5}}}" % seed)
+        rc = cli.main(["run", "--scenario_file", str(ROOT / "diagrams/circle_transport.yaml"),
+                       "--scenario_name", "msmic_tanh", "--scenario_text", text,
+                       "--output", str(out), "--no-render"])
+        assert rc == 0
+        scale = float(re.search(r"payload_scale: ([0-9.e-]+)",
+                                (out / "scenario.yaml").read_text()).group(1))
+        assert 0.5 <= scale <= 1.5
+        lines = [x for x in capsys.readouterr().out.splitlines() if "squeeze loop A.y" in x]
+        printed[scale] = re.search(r"x ([0-9.]+) kg", lines[0]).group(1)
+    assert len(printed) == 2 and len(set(printed.values())) == 2, printed
