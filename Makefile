@@ -74,12 +74,14 @@ bench: setup
 figures: setup
 	$(BIN)/dualarm reproduce --output results/reproduce --force --docs docs
 
-# The three studies beyond the paper (diagrams/studies.yaml) into results/studies/, their
+# The four studies beyond the paper (diagrams/studies.yaml) into results/studies/, their
 # headline tables and figures copied to docs/ (the README's Pareto plot and CDFs), resumable:
 # an interrupted `make studies` reruns only what did not finish. WORKERS=n, SCHEDULER=addr.
 STUDY_FLAGS = $(if $(WORKERS),--workers $(WORKERS)) $(if $(SCHEDULER),--scheduler $(SCHEDULER))
 studies: setup
 	$(BIN)/dualarm study pareto --output results/studies/pareto --docs docs $(STUDY_FLAGS)
+	$(BIN)/dualarm study pareto_disturbance --output results/studies/pareto_disturbance \
+	  --docs docs $(STUDY_FLAGS)
 	$(BIN)/dualarm study robustness --output results/studies/robustness --docs docs $(STUDY_FLAGS)
 	$(BIN)/dualarm study sensitivity --output results/studies/sensitivity --docs docs $(STUDY_FLAGS)
 

@@ -4,13 +4,9 @@
 #   dualarm study sensitivity
 # `make studies` runs all three into results/studies/.
 #
-# Duration: every study runs the first 2 s of the paper's 10 s circle (trajectory period
-# unchanged: the paper's motion, cut short), not the whole circle, so that the ~720 runs of
-# the three studies fit on a shared 2-core machine. 2 s holds the squeeze transient and its
-# settling, the switching behaviour from the first ticks, and the static effect of a wrong
-# model (a wrong payload sags the cube at once); it is the circle's slow start (speed up to
-# 40 % of its peak), so path errors are smaller than over the whole circle. Give
-# `--scenario_text '{duration: 10.0}'` for whole circles.
+# Duration: every study runs the paper's whole 10 s (the circle, or the disturbance test),
+# so its numbers compare with the paper's figures and with docs/RESULTS.md. For a quick
+# look give a shorter one, e.g. `--scenario_text '{duration: 2.0}'`.
 
 pareto:
   kind: pareto
@@ -21,12 +17,28 @@ pareto:
     of k over the same range.
   scenario_file: circle_transport.yaml
   scenario_name: msmic_tanh
-  scenario_text: "{duration: 2.0}"
   controllers: [smic_sgn, msmic_tanh]
   switching_gain: [1, 2, 5, 10, 20]
   epsilon: [2, 5, 10, 30]
   smic_switching_gain: [1.0, 1.17, 1.37, 1.6, 1.88, 2.2, 2.57, 3.01, 3.52, 4.12, 4.83, 5.65,
                         6.61, 7.74, 9.06, 10.6, 12.4, 14.5, 17.0, 20.0]
+
+pareto_disturbance:
+  kind: pareto
+  axes: disturbance
+  description: >
+    The paper's own test of its claim (Figs. 17-19): joint 2 of arm A tracking sin t under
+    f_d = 10 sin t N, SMIC(sgn) and MSMIC(tanh) at matched switching amplitude with the same
+    k on every joint: joint-2 error after 2.5 s against its torque chatter. MSMIC over k x
+    epsilon (6 x 4), SMIC over 20 values of k up to past its reaching condition (87 rad/s^2
+    on A6, docs/DESIGN.md section 8).
+  scenario_file: disturbance.yaml
+  scenario_name: msmic_tanh
+  controllers: [smic_sgn, msmic_tanh]
+  switching_gain: [1, 2, 5, 10, 20, 50]
+  epsilon: [2, 5, 10, 30]
+  smic_switching_gain: [1.0, 1.27, 1.62, 2.07, 2.64, 3.36, 4.28, 5.46, 6.95, 8.86, 11.3, 14.4,
+                        18.3, 23.4, 29.8, 37.9, 48.3, 61.6, 78.5, 100.0]
 
 robustness:
   kind: monte_carlo
@@ -35,15 +47,17 @@ robustness:
     mass and inertia by U(0.8, 1.2); wrist sensors with white noise (0.3 N, 0.015 N m per axis
     per tick) and a bias drawn per run (Gaussian, 0.5 N, 0.025 N m); the torque one control
     tick late; the arms starting off q_start by Gaussian joint offsets (0.005 rad), the grasp
-    kept. Success: completes, path RMS after 0.5 s <= 2 mm, the true squeeze inside +-5 % of
-    15 N from 1 s on, no joint at its effort limit.
+    kept. Success (absolute): completes, path RMS after 0.5 s <= 2 mm, the true squeeze inside
+    +-5 % of 15 N from 1 s on (not asked of IFC, which has no squeeze by design), no joint at
+    its effort limit. Relative: each controller against its own nominal run (the same scenario
+    without the uncertainty): path error and largest torque step at most 2x the nominal's, the
+    squeeze error at most the nominal's + 5 % of 15 N.
   scenario_file: circle_transport.yaml
   scenario_name: msmic_tanh
   controllers: [msmic_tanh, smic_sgn, ifc]
   samples: 200
   seed: 1
   scenario_text: |
-    duration: 2.0
     model_error:
       payload_scale: !Uniform {min: 0.7, max: 1.3}
       link_mass_scale: !Uniform {min: 0.8, max: 1.2}
@@ -67,7 +81,6 @@ sensitivity:
     run completes (no guard trips) and ends with the squeeze within 50 % of 15 N; the settling time is the first time after which it stays inside +-5 %.
   scenario_file: circle_transport.yaml
   scenario_name: msmic_tanh_no_ff
-  scenario_text: "{duration: 2.0}"
   nominal: [5.0, 100.0, 100.0]
   K_eId: [1, 2, 5, 8, 10, 12, 15]
   M_m: [20, 30, 40, 45, 50, 60, 100, 200, 400]

@@ -40,15 +40,26 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 
+from dualarm_drake.analysis import study_stats
 from dualarm_drake.app.runner import Job, run_many
 from dualarm_drake.base import docs_folder, files
 from dualarm_drake.base.resources import diagrams_dir
+from dualarm_drake.control.sliding_mode import (
+    TANH_SWITCHING_LIMIT,
+    switching_gains,
+    tanh_switching_ratio,
+)
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, load_scenario
 from dualarm_drake.model.friction import SQUEEZE_AXIS
 from dualarm_drake.report import plotting
 from dualarm_drake.scenario.loading import dump_scenario, parse_yaml
-from dualarm_drake.scenario.schema import IMPEDANCE_CONTROLLERS, LABELS, ScenarioError
+from dualarm_drake.scenario.schema import (
+    IMPEDANCE_CONTROLLERS,
+    LABELS,
+    Scenario,
+    ScenarioError,
+)
 from dualarm_drake.scenario.stochastic import draw_scenarios
 from dualarm_drake.scenario.yaml_io import yaml_dump_tagged
 
@@ -57,6 +68,10 @@ STUDIES_FILE = DIAGRAMS / "studies.yaml"
 KINDS = ("pareto", "monte_carlo", "sensitivity")
 SQUEEZE_AXES = (SQUEEZE_AXIS, 6 + SQUEEZE_AXIS)
 """Arm A's and arm B's force along the squeeze axis in the impedance 12-vectors."""
+
+
+UNCERTAIN_KEYS = ("model_error", "sensor_noise", "control_delay_ticks", "initial_offset")
+"""Scenario keys a Monte Carlo study's uncertainty lives in (``StudyConfig.uncertain``)."""
 
 
 @dc.dataclass
@@ -71,6 +86,10 @@ class SuccessConfig:
     """... from this time to the end (its settling time is at most this)."""
     max_saturation_s: float = 0.0
     """Seconds any joint may spend at its effort limit (0: none)."""
+    degradation_max: float = 2.0
+    """Relative score: a run keeps its controller's nominal performance when its path error
+    and its largest torque step are at most this many times the nominal run's, and its
+    squeeze error after ``force_after_s`` at most the nominal's plus ``force_band`` F_eId."""
 
 
 @dc.dataclass
@@ -93,10 +112,16 @@ class StudyConfig:
     """MSMIC's tanh boundary axis."""
     smic_switching_gain: list[float] = dc.field(default_factory=list)
     """SMIC's k axis (sgn has no epsilon)."""
+    axes: str = "circle"
+    """Which metrics a pareto study plots (``PARETO_AXES``): ``circle`` (object path error
+    against chattering) or ``disturbance`` (joint-2 error under f_d against chattering)."""
     # monte_carlo
     samples: int = 200
     seed: int = 0
     success: SuccessConfig = dc.field(default_factory=SuccessConfig)
+    uncertain: list[str] = dc.field(default_factory=lambda: list(UNCERTAIN_KEYS))
+    """The scenario_text keys that hold the uncertainty: the nominal run of each controller
+    (its own reference for the degradation scores) is the study without them."""
     # sensitivity (squeeze axis of both arms; the others keep the base scenario's values)
     K_eId: list[float] = dc.field(default_factory=list)
     M_m: list[float] = dc.field(default_factory=list)
@@ -157,6 +182,8 @@ def _check_study(s: StudyConfig, label: str) -> None:
                 fail(field, f"every value must be positive, got {v:g}")
 
     if s.kind == "pareto":
+        if s.axes not in PARETO_AXES:
+            fail("axes", f"unknown axes '{s.axes}' (known: {', '.join(PARETO_AXES)})")
         if "msmic_tanh" in s.controllers:
             positive_list("switching_gain", s.switching_gain)
             positive_list("epsilon", s.epsilon)
@@ -171,6 +198,11 @@ def _check_study(s: StudyConfig, label: str) -> None:
             fail("seed", f"must be in 0..{2**32 - 1}, got {s.seed}")
         if not s.success.path_rms_max_m > 0 or not 0 < s.success.force_band < 1:
             fail("success", "path_rms_max_m must be positive and force_band in (0, 1)")
+        if not s.success.degradation_max >= 1:
+            fail("success", "degradation_max must be at least 1")
+        for key in s.uncertain:
+            if key not in typing.get_type_hints(Scenario):
+                fail("uncertain", f"'{key}' is not a scenario key")
     else:
         for field in ("K_eId", "M_m", "B_m", "map_K_eId", "map_M_m"):
             values = getattr(s, field)
@@ -239,8 +271,12 @@ def plan(study: StudyConfig, samples: int | None = None, seed: int | None = None
 
     override(scenario_text, label="--scenario_text")  # one line before any run is planned
 
-    def scenario(label: str, *texts: str | dict):
-        text = override(study.scenario_text, *texts, scenario_text)
+    def scenario(label: str, *texts: str | dict, nominal: bool = False):
+        own = study.scenario_text
+        if nominal:  # the study without its uncertainty: each controller's own reference
+            own = {k: v for k, v in (parse_yaml(own, "scenario_text") or {}).items()
+                   if k not in study.uncertain}
+        text = override(own, *texts, scenario_text)
         try:
             # A sensitivity study crosses the squeeze loop's stability boundary on purpose.
             return load_scenario(study.scenario_file, study.scenario_name, text,
@@ -268,6 +304,9 @@ def plan(study: StudyConfig, samples: int | None = None, seed: int | None = None
         s0 = study.seed if seed is None else seed
         for law in study.controllers:
             base = scenario(law, {"controller": law})
+            nominal = scenario(f"{law}_nominal", {"controller": law}, nominal=True)
+            runs.append(PlannedRun(f"{law}_nominal", {"controller": law, "nominal": True},
+                                   dump_scenario(nominal)))
             for i, (seed_i, resolved, drawn) in enumerate(draw_scenarios(base, n, s0)):
                 params = {"controller": law, "random_seed": seed_i}
                 params.update({f"drawn.{k}": _compact(v) for k, v in drawn.items()})
@@ -390,17 +429,41 @@ def force_settling(m: dict) -> float:
     return math.inf if value is None or not m.get("complete") else float(value)
 
 
-def success_flags(row: dict, crit: SuccessConfig) -> dict[str, bool]:
-    """Each success criterion of a Monte Carlo run, and their conjunction."""
+def has_squeeze(law: str) -> bool:
+    """Whether ``law`` regulates the squeeze (IFC has no impedance model, by design)."""
+    return law != "ifc"
+
+
+def success_flags(row: dict, crit: SuccessConfig, squeeze_err_N: float,
+                  target_N: float) -> dict[str, bool | None]:
+    """Each absolute success criterion of a Monte Carlo run, and their conjunction.
+    ``squeeze_ok`` (the true squeeze within ``force_band`` of F_eId from ``force_after_s``,
+    ``squeeze_err_N`` = its largest error there) is None for a law without a squeeze: what a
+    controller lacks by design is not counted against it."""
     m = row["metrics"]
-    flags = {
+    flags: dict[str, bool | None] = {
         "completes": completed(row),
         "path_ok": _num(m.get("pos_err_rms_after_m")) <= crit.path_rms_max_m,
-        "squeeze_ok": force_settling(m) <= crit.force_after_s,
+        "squeeze_ok": (squeeze_err_N <= crit.force_band * abs(target_N)
+                       if has_squeeze(row["controller"]) else None),
         "no_saturation": _num(m.get("sat_time_total_s")) <= crit.max_saturation_s,
     }
-    flags["success"] = all(flags.values())
+    flags["success"] = all(v for v in flags.values() if v is not None)
     return flags
+
+
+def keeps_nominal(row: dict, nominal: dict, crit: SuccessConfig, target_N: float) -> bool:
+    """The relative score: the run completes and stays within ``degradation_max`` of its
+    controller's own nominal run in path error and largest torque step, and (with a squeeze)
+    within ``force_band`` F_eId of the nominal squeeze error."""
+    if not completed(row):
+        return False
+    ok = (row["path_ratio"] <= crit.degradation_max
+          and row["step_ratio"] <= crit.degradation_max)
+    if has_squeeze(row["controller"]):
+        ok = ok and (row["squeeze_err_N"] - nominal["squeeze_err_N"]
+                     <= crit.force_band * abs(target_N))
+    return bool(ok)
 
 
 def pareto_front(points: np.ndarray) -> np.ndarray:
@@ -443,27 +506,77 @@ def _g(x, digits: int = 3) -> str:
     return f"{x:.{digits}g}"
 
 
-def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path) -> dict:
-    """Pareto fronts per law, the figure and the headline table."""
+PARETO_AXES = {
+    "circle": (("pos_err_rms_m", 1e3, "object path error RMS [mm]"),
+               (("dtau_max_Nm_max", "largest torque step [N m]"),
+                ("tau_hf_frac_max", "torque power above 10 Hz"))),
+    "disturbance": (("q_err_rms_after_rad", 1.0, "joint-2 RMS error after 2.5 s [rad]"),
+                    (("dtau_max_Nm", "largest joint-2 torque step [N m]"),
+                     ("tau_hf_p2p_Nm", "joint-2 torque above 10 Hz, peak-to-peak [N m]"))),
+}
+"""Per ``StudyConfig.axes``: the tracking metric (key, scale, label) and the two chattering
+metrics (key, label) a pareto study plots against it."""
+CHATTER_STEP_FRACTION = 0.5
+"""The measured side of the Pareto study's check of ``tanh_switching_ratio``: a run switches
+like sgn when its largest tick-to-tick torque step exceeds this fraction of the largest
+switching amplitude max_i K_i (sgn-like switching flips K_i tanh(.) between -K_i and K_i,
+steps up to 2 K_i; a smooth tanh law's steps are what the reference asks, orders smaller)."""
 
+
+def switching_prediction(scenario_text: str) -> tuple[float, float]:
+    """(``sliding_mode.tanh_switching_ratio``, the largest K_i [N m]) of an MSMIC run's
+    scenario at q_start, the larger of the two arms' (the controller's model, the law's K,
+    epsilon and eta, the control period)."""
+    sc = load_scenario(None, None, scenario_text, validate=False)
+    model = DualArmModel(sc.station, sc.model_error)
+    M = model.evaluate(np.concatenate([sc.station.q_start_a, sc.station.q_start_b]),
+                       np.zeros(14)).M
+    K = switching_gains(sc.sliding_mode, "msmic_tanh", M)
+    sm = sc.sliding_mode
+    ratio = max(tanh_switching_ratio(M[b, b], K[b], sm.epsilon, sm.eta, sc.control_period)
+                for b in (slice(0, 7), slice(7, 14)))
+    return ratio, float(np.max(K))
+
+
+def _spread(x: list[float], scale: float = 1.0) -> str:
+    return f"{_g(min(x) * scale)} / {_g(np.median(x) * scale)} / {_g(max(x) * scale)}"
+
+
+def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path,
+                   scenarios: dict[str, str] | None = None) -> dict:
+    """Pareto fronts per law, the figure, the headline table (min / median / max per law)
+    and, for MSMIC, the predicted sgn-like switching (``switching_prediction``, from each
+    run's scenario in ``scenarios``) against the measured chattering (``CHATTER_POWER``)."""
+
+    (err_key, err_scale, err_label), chatter = PARETO_AXES[study.axes]
+    hf_key = chatter[1][0]
+    # The prediction is about the whole arm (its largest eigen-direction is a wrist's), so it
+    # is checked where the chattering metrics cover every joint: on the circle.
+    if study.axes != "circle":
+        scenarios = None
     fig, axs = plotting.subplots(1, 2, figsize=(11, 4.2))
-    headline = []
+    points = []
     for law in study.controllers:
         mine = [r for r in rows if r["controller"] == law]
-        err = np.array([_num(r["metrics"].get("pos_err_rms_m")) * 1e3 for r in mine])
+        err = np.array([_num(r["metrics"].get(err_key)) * err_scale for r in mine])
         ok = np.array([completed(r) for r in mine])
-        for ax, key, label in ((axs[0], "dtau_max_Nm_max", "largest torque step [N m]"),
-                               (axs[1], "tau_hf_frac_max", "torque power above 10 Hz")):
+        for ax, (key, label) in zip(axs, chatter, strict=True):
             y = np.array([_num(r["metrics"].get(key)) for r in mine])
             pts = np.column_stack([np.where(ok, err, np.nan), y])
             front = pareto_front(pts)
             line = ax.plot(err[ok], y[ok], "o", alpha=0.45, label=f"{LABELS[law]} runs")[0]
             ax.plot(err[front], y[front], "-", color=line.get_color(), lw=2,
                     label=f"{LABELS[law]} Pareto front")
+            if law == "msmic_tanh" and scenarios is not None:
+                sgn_like = np.array([switching_prediction(scenarios[r["name"]])[0]
+                                     > TANH_SWITCHING_LIMIT for r in mine])
+                if np.any(sgn_like & ok):
+                    ax.plot(err[sgn_like & ok], y[sgn_like & ok], "s", mfc="none", ms=9,
+                            color="k", label="MSMIC predicted sgn-like")
             if np.any(~ok):
                 ax.plot(err[~ok], y[~ok], "x", color=line.get_color(),
                         label=f"{LABELS[law]} stopped early")
-            ax.set_xlabel("object path error RMS [mm]")
+            ax.set_xlabel(err_label)
             ax.set_ylabel(label)
             ax.set_xscale("log")
             ax.set_yscale("log")
@@ -471,77 +584,179 @@ def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path) -> dict:
             ax.grid(alpha=0.3, which="both")
         for r in mine:
             m = r["metrics"]
-            headline.append({
+            point = {
                 "law": LABELS[law], "k": _g(r["k"]),
                 "epsilon": "–" if r.get("epsilon") is None else _g(r["epsilon"]),
-                "path RMS [mm]": _g(_num(m.get("pos_err_rms_m")) * 1e3),
-                "largest step [N m]": _g(m.get("dtau_max_Nm_max")),
-                "power > 10 Hz": _g(m.get("tau_hf_frac_max")),
+                err_label: _g(_num(m.get(err_key)) * err_scale),
+                chatter[0][1]: _g(m.get(chatter[0][0])), chatter[1][1]: _g(m.get(hf_key)),
                 "run": "complete" if completed(r) else f"stopped: {m.get('stopped_by', '?')}",
-            })
+            }
+            if law == "msmic_tanh" and scenarios is not None:
+                ratio, k_max = switching_prediction(scenarios[r["name"]])
+                point["h λmax(A) (eq. 29 linearised)"] = _g(ratio)
+                point["predicted sgn-like"] = "yes" if ratio > TANH_SWITCHING_LIMIT else "no"
+                step = _num(m.get(chatter[0][0]))
+                point["switches like sgn"] = ("yes" if step > CHATTER_STEP_FRACTION * k_max
+                                              else "no")
+            points.append(point)
     axs[0].legend(fontsize=7)
-    fig.suptitle("Chattering vs tracking at matched switching amplitude "
-                 f"({_g(_num(rows[0]['metrics'].get('duration_s')))} s of the circle)")
+    fig.suptitle(f"Chattering vs tracking at matched switching amplitude "
+                 f"({_g(_num(rows[0]['metrics'].get('duration_s')))} s runs)")
     fig.tight_layout()
     plotting.save(fig, folder / "pareto.png")
-    # Headline: per law the best tracking and the least chattering among complete runs.
+    # Headline: per law min / median / max over its complete runs (the worst points too).
     best = []
     for law in study.controllers:
         mine = [r for r in rows if r["controller"] == law and completed(r)]
         if not mine:
             best.append({"law": LABELS[law], "complete runs": 0})
             continue
-        err = [_num(r["metrics"].get("pos_err_rms_m")) for r in mine]
-        step = [_num(r["metrics"].get("dtau_max_Nm_max")) for r in mine]
-        hf = [_num(r["metrics"].get("tau_hf_frac_max")) for r in mine]
-        best.append({
-            "law": LABELS[law], "complete runs": f"{len(mine)} / "
-            f"{sum(r['controller'] == law for r in rows)}",
-            "path RMS [mm] min / median": f"{_g(min(err) * 1e3)} / "
-            f"{_g(np.median(err) * 1e3)}",
-            "largest step [N m] min / median": f"{_g(min(step))} / {_g(np.median(step))}",
-            "power > 10 Hz min / median": f"{_g(min(hf))} / {_g(np.median(hf))}",
-        })
-    return {"headline": best, "points": headline, "figures": ["pareto.png"]}
+        row = {"law": LABELS[law], "complete runs": f"{len(mine)} / "
+               f"{sum(r['controller'] == law for r in rows)}",
+               f"{err_label} min / median / max": _spread(
+                   [_num(r["metrics"].get(err_key)) for r in mine], err_scale)}
+        for key, label in chatter:
+            row[f"{label} min / median / max"] = _spread(
+                [_num(r["metrics"].get(key)) for r in mine])
+        best.append(row)
+    check = None
+    if scenarios is not None and any(p.get("predicted sgn-like") for p in points):
+        mm = [p for p in points if "predicted sgn-like" in p]
+        pred = [p["predicted sgn-like"] == "yes" for p in mm]
+        seen = [p["switches like sgn"] == "yes" for p in mm]
+        check = {"points": len(mm),
+                 "both": sum(a and b for a, b in zip(pred, seen, strict=True)),
+                 "predicted only": sum(a and not b for a, b in zip(pred, seen, strict=True)),
+                 "measured only": sum(b and not a for a, b in zip(pred, seen, strict=True)),
+                 "limit": TANH_SWITCHING_LIMIT, "step_fraction": CHATTER_STEP_FRACTION}
+    return {"headline": best, "points": points, "switching_check": check,
+            "figures": ["pareto.png"]}
 
 
 CDF_METRICS = (
     ("pos_err_rms_after_m", 1e3, "object path error RMS after 0.5 s [mm]"),
-    ("force_settling", 1.0, "squeeze settling time (true force) [s]"),
+    ("squeeze_err_N", 1.0, "largest squeeze error after force_after_s (true force) [N]"),
     ("dtau_max_Nm_max", 1.0, "largest torque step [N m]"),
     ("tau_hf_frac_max", 1.0, "torque power above 10 Hz"),
 )
 
 
+def _squeeze_error(folder: Path, row: dict, after: float) -> tuple[float, float]:
+    """(largest squeeze error from ``after`` on [N], the squeeze target [N]) of a run, from
+    its log: the true force when the sensor is noisy (``F_eI_true``), else the reading."""
+    path = folder / "runs" / row["name"] / "log.npz"
+    if not completed(row) or not path.exists():
+        return math.inf, math.nan
+    logs = files.read_logs(path, ("t", "F_eI", "F_eI_true", "F_eId"))
+    F = logs.get("F_eI_true", logs["F_eI"])
+    err = study_stats.squeeze_error_after(logs["t"], F, logs["F_eId"], SQUEEZE_AXES, after)
+    return err, float(logs["F_eId"][-1, SQUEEZE_AXES[0]])
+
+
+def _factors(rows: list[dict]) -> dict[str, np.ndarray]:
+    """The drawn uncertain factors of ``rows`` as scalars (a drawn vector by its norm), and
+    a random column that no run depends on: its index is the estimator's noise floor."""
+    keys = sorted(k for k in rows[0] if k.startswith("drawn."))
+    out = {}
+    for k in keys:
+        values = [json.loads(r[k]) if isinstance(r[k], str) else r[k] for r in rows]
+        scalar = all(isinstance(v, int | float) for v in values)
+        name = k.removeprefix("drawn.")
+        out[name if scalar else f"|{name}|"] = np.array(
+            [float(v) if scalar else float(np.linalg.norm(v)) for v in values])
+    out["(random column)"] = np.random.default_rng(12345).uniform(size=len(rows))
+    return out
+
+
+def _ratio_text(x: np.ndarray) -> str:
+    x = x[np.isfinite(x)]
+    return f"{_g(np.median(x))} / {_g(np.percentile(x, 95))}" if len(x) else "–"
+
+
 def analyze_monte_carlo(study: StudyConfig, rows: list[dict], folder: Path) -> dict:
-    """Success rates per controller, empirical CDFs of the metrics."""
+    """Per controller: absolute success rates, the degradation against its own nominal run,
+    each with a Wilson 95 % interval; the attribution of the outcomes to the uncertain
+    factors (first-order variance-based indices, ``study_stats.first_order_indices``); the
+    empirical CDFs of the metrics."""
 
     crit = study.success
-    headline = []
+    headline, degradation, attribution = [], [], []
     for r in rows:
-        r.update(success_flags(r, crit))
+        r["squeeze_err_N"], r["squeeze_target_N"] = _squeeze_error(folder, r,
+                                                                   crit.force_after_s)
     fig, axs = plotting.subplots(2, 2, figsize=(11, 7))
     for law in study.controllers:
-        mine = [r for r in rows if r["controller"] == law]
+        nominal = next((r for r in rows if r["controller"] == law and r.get("nominal")), None)
+        mine = [r for r in rows if r["controller"] == law and not r.get("nominal")]
         n = len(mine)
+        target = next((r["squeeze_target_N"] for r in mine if math.isfinite(
+            r["squeeze_target_N"])), math.nan)
+        for r in mine:
+            r.update(success_flags(r, crit, r["squeeze_err_N"], target))
 
         def share(key: str, mine=mine, n=n) -> str:
-            return f"{sum(r[key] for r in mine) / n:.1%}"
+            if any(r[key] is None for r in mine):
+                return "– (none by design)"
+            return study_stats.rate_text(sum(bool(r[key]) for r in mine), n)
 
         err = np.array([_num(r["metrics"].get("pos_err_rms_after_m")) for r in mine])
         headline.append({
-            "controller": LABELS[law], "runs": n, "success": share("success"),
-            "completes": share("completes"), "path RMS ≤ "
-            f"{crit.path_rms_max_m * 1e3:g} mm": share("path_ok"),
-            f"squeeze in ±{crit.force_band:.0%} after {crit.force_after_s:g} s":
+            "controller": LABELS[law], "runs": n, "success [95 % CI]": share("success"),
+            "completes": share("completes"),
+            f"path RMS ≤ {crit.path_rms_max_m * 1e3:g} mm": share("path_ok"),
+            f"squeeze in ±{crit.force_band:.0%} from {crit.force_after_s:g} s":
                 share("squeeze_ok"),
             "no saturation": share("no_saturation"),
             "path RMS [mm] median / p95": f"{_g(np.nanmedian(err) * 1e3)} / "
             f"{_g(np.nanpercentile(err, 95) * 1e3)}" if np.isfinite(err).any() else "–",
         })
+        if nominal is not None and completed(nominal):
+            nm = nominal["metrics"]
+            n_path = _num(nm.get("pos_err_rms_after_m"))
+            n_step = _num(nm.get("dtau_max_Nm_max"))
+            for r in mine:
+                m = r["metrics"]
+                r["path_ratio"] = _num(m.get("pos_err_rms_after_m")) / n_path
+                r["step_ratio"] = _num(m.get("dtau_max_Nm_max")) / n_step
+                r["keeps_nominal"] = keeps_nominal(r, nominal, crit, target)
+            squeeze_up = np.array([r["squeeze_err_N"] - nominal["squeeze_err_N"]
+                                   for r in mine])
+            degradation.append({
+                "controller": LABELS[law],
+                "nominal path RMS [mm]": _g(n_path * 1e3),
+                f"nominal squeeze error from {crit.force_after_s:g} s [N]":
+                    _g(nominal["squeeze_err_N"]) if has_squeeze(law) else "– (none)",
+                "nominal largest step [N m]": _g(n_step),
+                "keeps nominal [95 % CI]": study_stats.rate_text(
+                    sum(r["keeps_nominal"] for r in mine), n),
+                "path error ratio median / p95": _ratio_text(
+                    np.array([r["path_ratio"] for r in mine])),
+                "squeeze error increase [N] median / p95": _ratio_text(squeeze_up)
+                if has_squeeze(law) else "–",
+                "step ratio median / p95": _ratio_text(
+                    np.array([r["step_ratio"] for r in mine])),
+            })
+        outcomes = {"path RMS": np.array([_num(r["metrics"].get("pos_err_rms_after_m"))
+                                          for r in mine])}
+        if has_squeeze(law):
+            outcomes["squeeze error"] = np.array([r["squeeze_err_N"] for r in mine])
+        outcomes["failure"] = np.array([0.0 if r["success"] else 1.0 for r in mine])
+        done = np.array([completed(r) for r in mine])
+        factors = _factors(mine) if mine and any(k.startswith("drawn.") for k in mine[0]) \
+            else {}
+        for what, y in outcomes.items():
+            keep = done & np.isfinite(y)
+            if not factors or keep.sum() < 10:
+                continue
+            idx = study_stats.first_order_indices({k: v[keep] for k, v in factors.items()},
+                                                  y[keep])
+            attribution.append({"controller": LABELS[law], "outcome": what, **{
+                f: "–" if math.isnan(s1) else f"{s1:.2f} ± {c:.2f}"
+                for f, (s1, c) in idx.items()}})
         for ax, (key, scale, label) in zip(axs.ravel(), CDF_METRICS, strict=True):
-            if key == "force_settling":
-                x = np.array([force_settling(r["metrics"]) for r in mine])
+            if key == "squeeze_err_N":
+                x = np.array([r["squeeze_err_N"] for r in mine]) if has_squeeze(law) \
+                    else np.full(n, np.nan)
             else:
                 x = np.array([_num(r["metrics"].get(key)) for r in mine]) * scale
             x = np.sort(np.where(np.isnan(x), np.inf, x))
@@ -554,16 +769,24 @@ def analyze_monte_carlo(study: StudyConfig, rows: list[dict], folder: Path) -> d
             ax.set_ylim(0, 1.02)
             ax.grid(alpha=0.3)
     for ax, (key, _, _) in zip(axs.ravel(), CDF_METRICS, strict=True):
-        if key in ("dtau_max_Nm_max", "pos_err_rms_after_m"):
+        if key in ("dtau_max_Nm_max", "pos_err_rms_after_m", "squeeze_err_N"):
             ax.set_xscale("log")
         ax.legend(fontsize=7)
     axs[0, 0].axvline(crit.path_rms_max_m * 1e3, color="k", ls=":", lw=1)
-    axs[0, 1].axvline(crit.force_after_s, color="k", ls=":", lw=1)
-    fig.suptitle(f"Monte Carlo robustness: {len(rows) // len(study.controllers)} draws per "
-                 "controller (empirical CDFs)")
+    fig.suptitle(f"Monte Carlo robustness: {len(rows) // len(study.controllers) - 1} draws "
+                 "per controller (empirical CDFs)")
     fig.tight_layout()
     plotting.save(fig, folder / "robustness_cdf.png")
-    return {"headline": headline, "figures": ["robustness_cdf.png"]}
+    points = [{"name": r["name"], "controller": r["controller"],
+               "nominal": bool(r.get("nominal")), "squeeze_err_N": _json_num(r["squeeze_err_N"]),
+               **{k: r.get(k) for k in ("success", "keeps_nominal", "path_ratio", "step_ratio")
+                  if k in r}} for r in rows]
+    return {"headline": headline, "degradation": degradation, "attribution": attribution,
+            "points": points, "figures": ["robustness_cdf.png"]}
+
+
+def _json_num(x: float) -> float | None:
+    return float(x) if x is not None and math.isfinite(x) else None
 
 
 STABLE_FORCE_ERROR = 0.5
@@ -728,7 +951,8 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
         rows = run_planned(runs, output / "runs", workers=workers, scheduler=scheduler,
                            force=force, progress=progress)
         if study.kind == "pareto":
-            result = analyze_pareto(study, rows, output)
+            result = analyze_pareto(study, rows, output,
+                                    {r.name: r.scenario_text for r in runs})
         elif study.kind == "monte_carlo":
             result = analyze_monte_carlo(study, rows, output)
         else:
@@ -767,13 +991,30 @@ def summary_markdown(summary: dict) -> str:
                   f"(other directions held; {m['free']:.2f} kg with them free).", ""]
     if cols:
         lines.append(_table(head, cols))
+    check = summary.get("switching_check")
+    if check:
+        lines += ["", f"MSMIC's sgn-like switching predicted by h λmax(A) > {check['limit']:g} "
+                  "(eq. 29 linearised, `sliding_mode.tanh_switching_ratio`) against the runs "
+                  f"whose largest torque step exceeds {check['step_fraction']:g} max K_i, over "
+                  f"{check['points']} MSMIC points: {check['both']} predicted and measured, "
+                  f"{check['predicted only']} predicted only, {check['measured only']} "
+                  "measured only."]
+    for key, title in (("degradation", "Against each controller's own nominal run (the same "
+                        "scenario without the uncertainty)"),
+                       ("attribution", "First-order variance-based indices S1 (± 95 % "
+                        "bootstrap) of each outcome on the drawn factors; the random column "
+                        "no run depends on shows the estimator's floor")):
+        rows = summary.get(key)
+        if rows:
+            cols_k = list(dict.fromkeys(c for r in rows for c in r))
+            lines += ["", f"{title}:", "", _table(rows, cols_k)]
     lines += [""] + [f"![{f}]({f})" for f in summary.get("figures", [])]
     return "\n".join(lines) + "\n"
 
 
 # --------------------------------------------------------------------------- docs / RESULTS
 
-DOC_STUDIES = ("pareto", "robustness", "sensitivity")
+DOC_STUDIES = ("pareto", "pareto_disturbance", "robustness", "sensitivity")
 """The studies `make studies` runs and whose headline tables and figures go to docs/."""
 
 
@@ -792,8 +1033,9 @@ def copy_to_docs(output: Path, docs: Path) -> list[Path]:
     renamed = dict(summary, figures=[f"study_{name}_{f}" for f in summary["figures"]])
     contents = {dst: (Path(output) / src).read_bytes()
                 for src, dst in zip(summary["figures"], renamed["figures"], strict=True)}
-    contents[f"study_{name}.json"] = files.json_bytes(
-        {k: v for k, v in renamed.items() if k != "points"})
+    # Every run's point is kept: what the docs quote from a study (its maxima, a single
+    # point) is in the committed copy.
+    contents[f"study_{name}.json"] = files.json_bytes(renamed)
     command = f"dualarm study {name} --output {output} --docs {docs}"
     return docs_folder.write_copies(docs, contents, command)
 

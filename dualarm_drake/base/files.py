@@ -1002,10 +1002,11 @@ def read_json_limited(path: str | Path, limit: int = MAX_TEXT_BYTES,
         raise InputFileError(f"{path}: damaged {what}: not JSON ({err})") from err
 
 
-def read_logs(path: str | Path) -> dict[str, np.ndarray]:
-    """The arrays of a ``log.npz``, checked: a regular file, a zip archive whose members are
-    plain numeric arrays (no pickles) unpacking to at most ``MAX_LOG_BYTES``; a truncated or
-    damaged one is a one-line InputFileError naming ``path``."""
+def read_logs(path: str | Path, keys: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+    """The arrays of a ``log.npz`` (only ``keys`` of them, those present, if given), checked:
+    a regular file, a zip archive whose members are plain numeric arrays (no pickles)
+    unpacking to at most ``MAX_LOG_BYTES``; a truncated or damaged one is a one-line
+    InputFileError naming ``path``."""
     import zipfile
 
     check_regular_file(path, "log file")
@@ -1021,7 +1022,8 @@ def read_logs(path: str | Path) -> dict[str, np.ndarray]:
                              "log dualarm wrote")
     try:
         with np.load(path, allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
+            wanted = data.files if keys is None else [k for k in keys if k in data.files]
+            return {k: data[k] for k in wanted}
     except Exception as err:  # numpy raises Value/OS/EOF/zip/KeyErrors on a damaged member
         detail = " ".join(str(err).split())[:200] or type(err).__name__
         raise InputFileError(f"{damaged}: {detail})") from err

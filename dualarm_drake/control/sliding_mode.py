@@ -41,6 +41,26 @@ def switching_gains(config: SlidingModeConfig, law: str, M_start: np.ndarray) ->
     return k * np.diag(M_start) if law == "msmic_tanh" else k
 
 
+TANH_SWITCHING_LIMIT = 2.0
+"""``tanh_switching_ratio`` above this: MSMIC's tanh switches like sgn (forward-Euler limit)."""
+
+
+def tanh_switching_ratio(M: np.ndarray, gains: np.ndarray, epsilon: float, eta: float,
+                         period: float) -> float:
+    """How far MSMIC's discrete loop is from switching like sgn (eq. 29 linearised).
+
+    With the plant M qdd + h = tau, eq. 29 gives s' = -eta s - M^-1 K tanh(K M^-1 s / eps),
+    linearised s' = -A s with A = eta I + (M^-1 K)(M^-1 K)^T / eps (K diagonal, M symmetric).
+    Held over one control period h, s+ = (I - h A) s, which contracts only while
+    h lambda_max(A) < 2: above ``TANH_SWITCHING_LIMIT`` s overshoots its surface every tick
+    and the tanh term flips sign each tick as sgn would. ``M`` is one arm's 7 x 7 mass
+    matrix (or a block-diagonal 14 x 14), ``gains`` the diagonal of K as the law applies it
+    (``switching_gains``). Returns h lambda_max(A)."""
+    MK = np.linalg.solve(np.asarray(M, float), np.diag(np.asarray(gains, float)))
+    A = eta * np.eye(len(gains)) + MK @ MK.T / float(epsilon)
+    return float(period * np.linalg.eigvalsh(0.5 * (A + A.T))[-1])
+
+
 class SlidingModeController(TickSystem):
     """Inputs ``refs`` (56: q_d, v_d, a_d, tau_ff, 14 each) and ``model``; held outputs
     ``torque`` (14, applied: law + tau_ff, saturated), ``s`` (14), ``tau_law`` (14, eq. 26/29

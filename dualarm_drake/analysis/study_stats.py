@@ -1,0 +1,73 @@
+"""Statistics of the studies beyond the paper: intervals on rates, scores against a nominal
+run, and the attribution of outcomes to the uncertain factors (``app.studies``)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+WILSON_Z = 1.959963984540054
+"""The normal quantile of a two-sided 95 % interval."""
+
+
+def wilson_interval(successes: int, n: int, z: float = WILSON_Z) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``successes / n`` (95 % by default):
+    unlike the normal interval it stays inside [0, 1] and is not empty at 0 or n."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def rate_text(successes: int, n: int) -> str:
+    """``"87.0 % [82.0, 91.0]"``: the rate and its Wilson 95 % interval, in per cent."""
+    if n <= 0:
+        return "–"
+    lo, hi = wilson_interval(successes, n)
+    return f"{100 * successes / n:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def squeeze_error_after(t: np.ndarray, F: np.ndarray, F_d: np.ndarray, axes: tuple[int, ...],
+                        after: float) -> float:
+    """Largest |F - F_d| on the squeeze ``axes`` of the 12-vectors from ``after`` on [N]
+    (inf when no sample is that late, or a sample is not finite)."""
+    mask = np.asarray(t) >= after - 1e-12
+    if not mask.any():
+        return math.inf
+    e = np.abs(np.asarray(F)[mask][:, axes] - np.asarray(F_d)[mask][:, axes])
+    return float(e.max()) if np.all(np.isfinite(e)) else math.inf
+
+
+def first_order_indices(factors: Mapping[str, np.ndarray], y: np.ndarray,
+                        seed: int = 0) -> dict[str, tuple[float, float]]:
+    """Variance-based first-order sensitivity index S1 of ``y`` to each scalar factor, from
+    given random draws (no special design): SALib's moment-independent ``delta`` analysis,
+    which also estimates S1 = Var(E[y | x_i]) / Var(y) with a bootstrap 95 % half-width.
+    Returns {factor: (S1, half-width)}; all nan when ``y`` does not vary."""
+    from SALib.analyze import delta
+
+    names = list(factors)
+    X = np.column_stack([np.asarray(factors[n], float) for n in names])
+    y = np.asarray(y, float)
+    if len(y) < 10 or np.ptp(y) == 0:
+        return {n: (math.nan, math.nan) for n in names}
+    problem = {"num_vars": len(names), "names": names,
+               "bounds": [[float(X[:, i].min()), float(X[:, i].max())]
+                          for i in range(len(names))]}
+    # SALib prints its binning notes (and some of its own errors) instead of raising: they
+    # are kept out of the study's output; an estimate it cannot make is nan.
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(
+                io.StringIO()):
+            res = delta.analyze(problem, X, y, num_resamples=200, conf_level=0.95, seed=seed,
+                                print_to_console=False)
+    except (ValueError, ZeroDivisionError, np.linalg.LinAlgError):
+        return {n: (math.nan, math.nan) for n in names}
+    return {n: (float(res["S1"][i]), float(res["S1_conf"][i])) for i, n in enumerate(names)}
