@@ -14,7 +14,6 @@ import pytest
 
 from dualarm_drake.analysis import metrics, stability
 from dualarm_drake.app.run import compute_metrics, stability_analysis
-from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.robot import iiwa as P
 from tests.conftest import ROOT, run_simulation
@@ -141,25 +140,21 @@ def test_short_disturbance_smic_with_k5_never_reaches():
     assert np.abs(logs["s"][-1, 1]) > 50.0
 
 
-def test_fair_smic_gains_satisfy_the_reaching_condition():
-    """disturbance.yaml's SMIC gains exceed |M^-1 J^T f_d| along the reference by 50 %, and
-    joint A2's gain also reaches its surface from s(0) = 1 + Lambda 0.61 within 2.5 s."""
-    scenario = load_scenario(DISTURBANCE, "smic_sgn")
-    k = np.asarray(scenario.sliding_mode.switching_gain)
-    model = DualArmModel(scenario.station, scenario.model_error)
-    q0 = np.concatenate([scenario.station.q_start_a, scenario.station.q_start_b])
-    bound = np.zeros(14)
-    for t in np.linspace(0.0, scenario.duration, 201):
-        q = q0.copy()
-        q[1] = np.sin(t)  # offset: zero, the printed q2 = sin t
-        ev = model.evaluate(q, np.zeros(14))
-        f = np.zeros(12)
-        f[0:3] = 10.0 * np.sin(t) * np.asarray(scenario.disturbance.direction)
-        bound = np.maximum(bound, np.abs(np.linalg.solve(ev.M, ev.J.T @ f)))
-    assert np.all(k >= 1.5 * bound), (k, bound)
-    s0 = 1.0 + scenario.sliding_mode.Lambda[1] * abs(q0[1])
-    assert k[1] >= s0 / 2.5 + bound[1]
-    assert bound[5] > 5.0  # the circle's k = 5 would not reach on the wrist (A6: 57)
+def test_fair_smic_gains_hold_every_joint_on_its_surface():
+    """disturbance.yaml's SMIC gains (set by the reaching condition, DESIGN §8) do what the
+    condition promises, in closed loop: after 2.5 s every joint of arm A slides on its
+    surface, |s_i| within the discrete sliding band 2 k_i h (sgn's switch moves s by about
+    k_i h a tick). With the circle's k = 5, below the condition on the wrists, they do not."""
+    for name, should_slide in (("smic_sgn", True), ("smic_sgn_k5", False)):
+        scenario, logs, _ = run(DISTURBANCE, name, SHORT_DISTURBANCE)
+        k = np.asarray(scenario.sliding_mode.switching_gain)[:7]
+        band = 2 * k * scenario.control_period
+        after = logs.t >= 2.5
+        worst = np.abs(logs["s"][after, :7]).max(axis=0)
+        if should_slide:
+            assert np.all(worst < band), (worst, band)
+        else:
+            assert np.any(worst > 10 * band), (worst, band)
 
 
 @pytest.mark.parametrize("epsilon", [0.01, 0.5, 10.0, 250.0])
@@ -167,11 +162,22 @@ def test_theorem1_constant(epsilon):
     assert round(stability.theorem1_constant(epsilon), 4) == 0.2785
 
 
-def test_lyapunov_bound_formula():
-    t = np.linspace(0, 5, 11)
-    b = stability.lyapunov_bound(t, 3.0, 2.0, 10.0)
-    assert b[0] == pytest.approx(3.0)
-    assert b[-1] == pytest.approx(0.2785 * 10 / 4, rel=1e-7)
+def test_lyapunov_bound_solves_the_comparison_equation():
+    """Eq. 37 is the solution of the comparison equation V' = -2 eta V + rho eps (Theorem 2)
+    from V(t0): checked against a fine numerical integration of that equation, from above and
+    from below its equilibrium rho eps / (2 eta)."""
+    eta, eps, t0 = 2.0, 10.0, 0.5
+    t = np.linspace(t0, t0 + 3.0, 30001)
+    for V0 in (3.0, 0.1):
+        V = np.empty_like(t)
+        V[0] = V0
+        dt = t[1] - t[0]
+        for i in range(len(t) - 1):  # Heun's method, second order
+            f0 = -2 * eta * V[i] + stability.RHO * eps
+            f1 = -2 * eta * (V[i] + dt * f0) + stability.RHO * eps
+            V[i + 1] = V[i] + 0.5 * dt * (f0 + f1)
+        bound = stability.lyapunov_bound(t, V0, eta, eps, t0)
+        assert np.max(np.abs(bound - V)) < 1e-7
 
 
 # --- the 10 s comparisons (make test-experiments) -------------------------------------------

@@ -17,13 +17,26 @@ def _m_m(y: float) -> str:
     return f"{{impedance: {{M_m: [1, {y:g}, 1, 1, 1, 1, 1, {y:g}, 1, 1, 1, 1]}}}}"
 
 
+def _m_m_ab(a: float, b: float) -> str:
+    return f"{{impedance: {{M_m: [1, {a:g}, 1, 1, 1, 1, 1, {b:g}, 1, 1, 1, 1]}}}}"
+
+
 def test_margins_of_the_paper_circle():
     rows = feasibility.squeeze_loop_margins(load_scenario(CIRCLE, "msmic_tanh"))
     assert [r.axis for r in rows] == ["A.y", "B.y"]
     for r in rows:
         assert 9.4 < r.M_X < 9.7  # the arm's task-space mass along y at q_start (with cube)
-        assert r.ratio == pytest.approx(5 * r.M_X / 100)
         assert 4.0 < r.margin < 4.4 and 23 < r.M_m_min < 24.5
+    # The margin reads each arm's own squeeze entries: K_eId and M_m scaled together leave
+    # it unchanged; arm B's M_m doubled halves only arm B's ratio.
+    same = feasibility.squeeze_loop_margins(load_scenario(
+        CIRCLE, "msmic_tanh", "{impedance: {K_eId: [0, 10, 0, 0, 0, 0, 0, 10, 0, 0, 0, 0], "
+        "M_m: [1, 200, 1, 1, 1, 1, 1, 200, 1, 1, 1, 1]}}"))
+    assert [r.ratio for r in same] == pytest.approx([r.ratio for r in rows], rel=1e-12)
+    half_b = feasibility.squeeze_loop_margins(load_scenario(CIRCLE, "msmic_tanh", _m_m_ab(
+        100, 200)))
+    assert half_b[0].ratio == pytest.approx(rows[0].ratio, rel=1e-12)
+    assert half_b[1].ratio == pytest.approx(rows[1].ratio / 2, rel=1e-12)
     assert feasibility.squeeze_loop_margins(load_scenario(CIRCLE, "ifc")) == []
 
 

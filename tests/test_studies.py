@@ -47,7 +47,7 @@ sens2:
   scenario_name: msmic_tanh_no_ff
   scenario_text: "{{duration: 0.3}}"
   map_K_eId: [5]
-  map_M_m: [20, 100]
+  map_M_m: [20, 30, 100]
 """
 
 
@@ -64,11 +64,24 @@ def test_the_shipped_studies_load_and_have_the_issue_sizes():
     assert len(pareto.smic_switching_gain) >= 20
     robust = load_study("robustness")
     assert robust.samples >= 200 and set(robust.controllers) == {"msmic_tanh", "smic_sgn", "ifc"}
-    runs = plan(robust, samples=2)  # every draw validated; 2 per controller here
-    assert len(runs) == 6
-    s = load_scenario(None, None, runs[0].scenario_text)
+    runs = plan(robust, samples=2)  # every draw validated; 2 per controller + its nominal
+    assert len(runs) == 9 and [r.params.get("nominal", False) for r in runs[:3]] == [
+        True, False, False]
+    s = load_scenario(None, None, runs[1].scenario_text)
     assert s.control_delay_ticks == 1 and 0.7 <= s.model_error.payload_scale <= 1.3
     assert 0.8 <= s.model_error.link_mass_scale <= 1.2
+    # The nominal run is the same scenario without the uncertainty.
+    n = load_scenario(None, None, runs[0].scenario_text)
+    assert n.control_delay_ticks == 0 and n.model_error.payload_scale == 1.0
+    assert not any(n.sensor_noise.stddev) and n.controller == s.controller
+    # Every shipped study runs the paper's whole 10 s by default.
+    for name in ("pareto", "pareto_disturbance", "robustness", "sensitivity"):
+        study = load_study(name)
+        first = plan(study, samples=1)[0]
+        assert load_scenario(None, None, first.scenario_text,
+                             allow_unstable=True).duration == 10.0, name
+    disturbance = plan(load_study("pareto_disturbance"))
+    assert load_scenario(None, None, disturbance[0].scenario_text).disturbance.enabled
     sens = plan(load_study("sensitivity"))
     assert {r.params["group"] for r in sens} == {"K_eId", "M_m", "B_m", "map"}
     # Only the squeeze axis (y of both arms) is varied.
@@ -120,12 +133,17 @@ def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
     assert cli.main(["study", "mc2", "--file", str(mini), "--output", str(out),
                      "--workers", "1"]) == 0
     rows = _rows(out)
+    assert rows[0]["name"] == "msmic_tanh_nominal" and rows[0]["nominal"] == "True"
+    rows = rows[1:]
     assert [int(r["random_seed"]) for r in rows] == [11, 12]
     drawn = [float(r["drawn.model_error.payload_scale"]) for r in rows]
     assert all(0.7 <= x <= 1.3 for x in drawn) and drawn[0] != drawn[1]
     assert (out / "robustness_cdf.png").stat().st_size > 10_000
     study = json.loads((out / "study.json").read_text())
     assert study["headline"][0]["runs"] == 2
+    (deg,) = study["degradation"]  # scored against its own nominal run, with intervals
+    assert deg["controller"] == "MSMIC(tanh)" and "[" in deg["keeps nominal [95 % CI]"]
+    assert "[" in study["headline"][0]["success [95 % CI]"]
     # The run folder's scenario.yaml is the drawn scenario, numbers only: `dualarm run` on it
     # reproduces the row's metrics (the noise too: it is a function of random_seed).
     folder = out / "runs" / rows[1]["name"]
@@ -144,7 +162,7 @@ def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
     # Same seed, same draws: planning again gives the same resolved scenarios, which run
     # bit for bit the same (the replay above), so the same rows.
     again = plan(load_study("mc2", mini))
-    assert [r.scenario_text for r in again] == [
+    assert [r.scenario_text for r in again if not r.params.get("nominal")] == [
         (out / "runs" / r["name"] / "scenario.yaml").read_text() for r in rows]
 
 
@@ -157,9 +175,10 @@ def test_sensitivity_study_end_to_end_finds_the_boundary(mini, tmp_path):
                      "--workers", "1"]) == 0
     study = json.loads((out / "study.json").read_text())
     (row,) = study["headline"]
-    # M_m = 20 < K_eId m = 5 x 9.5 kg diverges; M_m = 100 above it is stable.
+    # r = K_eId m / M_m with m = 9.5 kg: M_m = 20 (r = 2.4) diverges; M_m = 30 (r = 1.6) is
+    # stable, which the naive one-tick rule r < 1 would call unstable; 100 (r = 0.48) too.
     assert 9.0 < study["task_space_mass_kg"]["held"] < 10.0
-    assert row["largest unstable M_m"] == "20" and row["smallest stable M_m above it"] == "100"
+    assert row["largest unstable M_m"] == "20" and row["smallest stable M_m above it"] == "30"
     assert row["agrees"] == "yes"
     assert (out / "sensitivity_map.png").stat().st_size > 10_000
 
@@ -169,18 +188,32 @@ def test_studies_file_is_the_default():
 
 
 def test_committed_study_docs_are_complete():
-    """docs/study_*: what `make studies` copies there (the README's plots), consistent."""
+    """docs/study_*: what `make studies` copies there: whole 10 s runs, every run's point kept,
+    headlines that show each law's worst point, and RESULTS.md's section made from them."""
     from dualarm_drake.app.studies import DOC_STUDIES, beyond_the_paper_section
 
     docs = ROOT / "docs"
     for name in DOC_STUDIES:
         summary = json.loads((docs / f"study_{name}.json").read_text())
         assert summary["study"] == name and summary["headline"]
+        assert summary["duration_s"] == 10.0, name
+        assert len(summary["points"]) == summary["runs"], name
         for fig in summary["figures"]:
             assert (docs / fig).stat().st_size > 10_000, fig
+    for name in ("pareto", "pareto_disturbance"):
+        summary = json.loads((docs / f"study_{name}.json").read_text())
+        for row in summary["headline"]:
+            law = row["law"]
+            (col,) = [c for c in row if c.startswith("largest") and "min / median / max" in c]
+            shown_max = float(row[col].split(" / ")[2])
+            key = col.removesuffix(" min / median / max")
+            values = [float(p[key]) for p in summary["points"]
+                      if p["law"] == law and p["run"] == "complete"]
+            assert shown_max == pytest.approx(max(values), rel=5e-3), (name, law)
     section = beyond_the_paper_section(docs)
     assert section.startswith("## Beyond the paper")
     assert all(f"### {name}" in section for name in DOC_STUDIES)
+    assert section in (docs / "RESULTS.md").read_text(), "run make figures after make studies"
 
 
 @pytest.mark.experiment
@@ -209,8 +242,8 @@ def test_run_with_a_distribution_in_model_error(tmp_path, capsys):
     printed = {}
     for seed in (1, 2):
         out = tmp_path / f"run{seed}"
-        text = ("{duration: 0.01, random_seed: %d, model_error: {payload_scale: !Uniform "
-                "{min: 0.5, max: 1.5}}}" % seed)
+        text = (f"{{duration: 0.01, random_seed: {seed}, model_error: {{payload_scale: "
+                "!Uniform {min: 0.5, max: 1.5}}}")
         rc = cli.main(["run", "--scenario_file", str(ROOT / "diagrams/circle_transport.yaml"),
                        "--scenario_name", "msmic_tanh", "--scenario_text", text,
                        "--output", str(out), "--no-render"])
