@@ -1,0 +1,297 @@
+"""The squeeze loop's discrete stability limit, derived (docs/DESIGN.md §6).
+
+The loop: at each control tick the admittance (eq. 21) turns the internal-force reading F_eI
+into xi'' = (K_eId (F_eId - F_eI) - B_m xi' - K_m xi) / M_m; the joint references (eq. 23)
+put xi'' into qdd_d, xi' into qd_d and xi into q_d; the sliding-mode law (eq. 24-29) makes
+a torque of them, held over the control period; the plant steps; the wrist sensors' reading
+of that step is the next tick's F_eI. The naive picture, force = M_X xi'' within one tick,
+gives e+ = -r e with r = K_eId M_X / M_m: stable for r < 1.
+
+What the plant really does with a commanded acceleration is set by Drake's SAP weld
+constraint. SAP treats a weld as "near rigid": compliant, with the regularization
+R = beta^2 / (4 pi^2) w, beta = 0.1 (``SapWeldConstraint``), w = |W|_F / 6 the rms norm of
+the weld's 6 x 6 Delassus block W = J diag(A)^-1 J^T (``SapModel`` in Drake 1.51), and the
+bias v_hat = -g / (2 h) on the constraint error g. That w is dominated by the wrist roll (link
+7's I_zz = 0.001 kg m^2: W_rz ~ 10^3), so the weld is soft in translation: a one-tick push
+comes out in the force over several ticks, about 0.65, 0.24, 0.05, -0.02, ... of M_X times
+it (``weld_kernel``). The loop's fastest mode flips sign every tick (z = -1); there the
+later ticks' shares cancel part of the first one, H(-1) = 0.65 - 0.24 + 0.05 + ... ~ 0.46,
+so the loop gain at z = -1 is about 0.46 r and the limit lies near r = 1 / 0.46 ~ 2.2.
+
+``one_tick_map`` is the whole loop linearised about the start pose: the plant (both arms
+and the free cube, 20 velocities, held by the two SAP welds), the sliding-mode law
+(MSMIC's tanh by its slope, SMIC's sgn left out), the joint references, the admittance
+integrated as the code does (semi-implicit Euler over the control period, then n plant steps
+under the held torque) and the sampled wrist reading. Configuration-dependent terms (the
+change of M, J, G with q) are left out: they act like small stiffnesses, not at z = -1.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia, UnitInertia
+
+from dualarm_drake.model.dynamics import DualArmModel, task_space_dynamics
+from dualarm_drake.robot.arms import add_iiwa_arms, object_pose_at_start
+from dualarm_drake.robot.iiwa import ARMS, TOOL_BODY
+from dualarm_drake.robot.kinematics import damped_pinv
+from dualarm_drake.scenario.schema import Scenario, StationConfig
+from dualarm_drake.scenario.stochastic import resolve
+
+WELD_BETA = 0.1
+"""Drake's near-rigid parameter of a SAP weld constraint (``SapWeldConstraint::kBeta``)."""
+
+NEUTRAL_TOL = 1e-6
+"""Eigenvalues this close to z = 1 are the loop's neutral modes, left out of its radius."""
+
+
+@dc.dataclass(frozen=True)
+class SqueezeLoop:
+    """The linearised parts of the squeeze loop at q_start (``squeeze_loop`` builds it).
+
+    Plant: ``M`` (20 x 20: arm A, arm B, the cube's [w; v]), ``J`` (12 x 20: each weld's
+    constraint velocity [w; v] at its tool origin, arm A then B), ``R`` (12, the SAP
+    regularization). Controller, from its own model: ``M_c``, ``J_c``, ``J_pinv`` (14 x 14,
+    12 x 14, 14 x 12). Gains as in the scenario; the impedance's are 12-vectors.
+    """
+
+    M: np.ndarray
+    J: np.ndarray
+    R: np.ndarray
+    arm_v: np.ndarray
+    """The 14 arm velocities' indices in the plant's 20."""
+    p_tools: np.ndarray
+    """Tool origins (2 x 3) and the object's COM (``p_obj``), world, at q_start [m]."""
+    p_obj: np.ndarray
+    M_c: np.ndarray
+    J_c: np.ndarray
+    J_pinv: np.ndarray
+    M_X: np.ndarray
+    """diag(J^+T M_c J^+) (12): the task-space mass r is defined with [kg]."""
+    Lambda: np.ndarray
+    eta: float
+    tanh_gain: np.ndarray
+    """MSMIC's K * K / epsilon (14; zero for SMIC, whose sgn has no slope)."""
+    null_space_gain: float
+    K_eId: np.ndarray
+    B_m: np.ndarray
+    K_m: np.ndarray
+    M_m: np.ndarray
+    time_step: float
+    period: float
+
+    @property
+    def ratios(self) -> np.ndarray:
+        """r = K_eId M_X / M_m on each axis (12; 0 where K_eId = 0)."""
+        return self.K_eId * self.M_X / self.M_m
+
+
+def _plant_with_cube(station: StationConfig) -> tuple[MultibodyPlant, object, dict]:
+    """The station's bodies in a continuous plant: both arms and the cube as a free body."""
+    plant = MultibodyPlant(0.0)
+    arms = add_iiwa_arms(plant, station)
+    side = station.object_side
+    cube = plant.AddRigidBody(
+        "cube", plant.AddModelInstance("object"),
+        SpatialInertia(station.object_mass, np.zeros(3), UnitInertia.SolidBox(side, side, side)))
+    plant.Finalize()
+    for arm, q in zip(ARMS, (station.q_start_a, station.q_start_b), strict=True):
+        plant.SetDefaultPositions(arms[arm], np.asarray(q, float))
+    plant.SetDefaultFloatingBaseBodyPose(cube, object_pose_at_start(station))
+    return plant, cube, arms
+
+
+def _weld_parts(station: StationConfig) -> tuple[np.ndarray, ...]:
+    """M, J, R, the arm velocity indices and the tool origins of the welded station."""
+    plant, cube, arms = _plant_with_cube(station)
+    ctx = plant.CreateDefaultContext()
+    M = plant.CalcMassMatrix(ctx)
+    W = plant.world_frame()
+    X_WC = plant.EvalBodyPoseInWorld(ctx, cube)
+    trees, rows, tools = [], [], []
+    for arm in ARMS:
+        tool = plant.GetBodyByName(TOOL_BODY, arms[arm])
+        p = plant.EvalBodyPoseInWorld(ctx, tool).translation()
+        J_tool = plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, tool.body_frame(), np.zeros(3), W, W)
+        J_cube = plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, cube.body_frame(), X_WC.inverse() @ p, W, W)
+        rows.append(J_cube - J_tool)  # the weld's body A is the tool, body B the cube
+        tools.append(p)
+        trees.append(np.array([plant.GetJointByName(f"iiwa_joint_{i}", arms[arm])
+                               .velocity_start() for i in range(1, 8)]))
+    start = cube.floating_velocities_start_in_v()
+    trees.append(np.arange(start, start + 6))
+    J = np.vstack(rows)
+    R = np.empty(12)
+    for i in range(2):
+        Ji = J[6 * i:6 * i + 6]
+        Wi = sum(Ji[:, t] @ (Ji[:, t] / np.diag(M)[t]).T for t in trees)
+        R[6 * i:6 * i + 6] = WELD_BETA**2 / (4 * np.pi**2) * np.linalg.norm(Wi) / 6
+    return M, J, R, np.concatenate(trees[:2]), np.array(tools)
+
+
+def squeeze_loop(scenario: Scenario) -> SqueezeLoop:
+    """The squeeze loop of ``scenario`` (a weld grasp), linearised at q_start."""
+    scenario = resolve(scenario)
+    st = scenario.station
+    M, J, R, arm_v, tools = _weld_parts(st)
+    ev = DualArmModel(st, scenario.model_error).evaluate(
+        np.concatenate([st.q_start_a, st.q_start_b]), np.zeros(14))
+    sm, imp = scenario.sliding_mode, scenario.impedance
+    J_pinv = damped_pinv(ev.J, sm.pinv_sigma0, sm.pinv_lambda_max)
+    msmic = scenario.controller == "msmic_tanh"
+    K = np.asarray(sm.switching_gain, float) * (np.diag(ev.M) if msmic else 1.0)
+    return SqueezeLoop(
+        M=M, J=J, R=R, arm_v=arm_v, p_tools=tools,
+        p_obj=object_pose_at_start(st).translation(),
+        M_c=ev.M, J_c=ev.J, J_pinv=J_pinv,
+        M_X=np.diag(task_space_dynamics(ev, J_pinv)[0]).copy(),
+        Lambda=np.asarray(sm.Lambda, float), eta=float(sm.eta) if msmic else 0.0,
+        tanh_gain=K * K / float(sm.epsilon) if msmic else np.zeros(14),
+        null_space_gain=float(sm.null_space_gain),
+        K_eId=np.asarray(imp.K_eId, float), B_m=np.asarray(imp.B_m, float),
+        K_m=np.asarray(imp.K_m, float), M_m=np.asarray(imp.M_m, float),
+        time_step=float(st.plant_config.time_step), period=float(scenario.control_period))
+
+
+def with_ratio(loop: SqueezeLoop, r: float) -> SqueezeLoop:
+    """``loop`` with M_m = K_eId M_X / r on every axis with K_eId > 0 (others unchanged)."""
+    force = loop.K_eId > 0
+    M_m = np.where(force, loop.K_eId * loop.M_X / max(r, 1e-300), loop.M_m)
+    return dc.replace(loop, M_m=M_m)
+
+
+def _matrices(loop: SqueezeLoop) -> tuple[np.ndarray, ...]:
+    """The one-tick map's pieces: (controller: state -> torque, the impedance step,
+    one plant step) as matrices; see ``one_tick_map`` for the state."""
+    nv, h, P = loop.M.shape[0], loop.time_step, loop.period
+    Jp, Jc, Mc = loop.J_pinv, loop.J_c, loop.M_c
+    n = 2 * nv + 30
+    iq, iv, ixi, ixd, iF = (slice(0, nv), slice(nv, 2 * nv), slice(2 * nv, 2 * nv + 12),
+                            slice(2 * nv + 12, 2 * nv + 24), slice(2 * nv + 24, n))
+    # xi'' of eq. 21 (F_d = 0): arm A reads F_eI, arm B reads -F_eI (eq. 16, W = I).
+    A_acc = np.zeros((12, n))
+    A_acc[:, iF] = -loop.K_eId[:, None] * np.vstack([np.eye(6), -np.eye(6)])
+    A_acc[:, ixd] = -np.diag(loop.B_m)
+    A_acc[:, ixi] -= np.diag(loop.K_m)
+    A_acc /= loop.M_m[:, None]
+    # Joint references (eq. 23) and the law (eq. 24-29), about rest: e, de and qdd_d.
+    Sq = np.zeros((14, n))
+    Sq[:, iq] = np.eye(nv)[loop.arm_v]
+    Sv = np.zeros((14, n))
+    Sv[:, iv] = np.eye(nv)[loop.arm_v]
+    X_xi, X_xd = np.zeros((12, n)), np.zeros((12, n))
+    X_xi[:, ixi], X_xd[:, ixd] = np.eye(12), np.eye(12)
+    null = np.eye(14) - Jp @ Jc
+    e = Jp @ (X_xi - Jc @ Sq) - loop.null_space_gain * null @ Sq
+    de = Jp @ X_xd - Sv
+    s = de + loop.Lambda[:, None] * e
+    tau = Mc @ (Jp @ A_acc + loop.Lambda[:, None] * de + loop.eta * s)
+    tau += loop.tanh_gain[:, None] * np.linalg.solve(Mc, s)
+    # The impedance's semi-implicit Euler step over the control period (kernels.xi_step).
+    imp = np.zeros((24, n))
+    imp[12:] = X_xd + P * A_acc
+    imp[:12] = X_xi + P * imp[12:]
+    # One SAP step of the welded plant under the held torque, and its wrist reading.
+    Rinv = 1.0 / loop.R
+    H_inv = np.linalg.inv(loop.M + loop.J.T @ (Rinv[:, None] * loop.J))
+    B_tau = np.zeros((nv, 14))
+    B_tau[loop.arm_v] = np.eye(14)
+    # v+ = H^-1 (M v* + J^T R^-1 v_hat), v* = v + h M^-1 tau, v_hat = -J q / (2 h)
+    V_q = H_inv @ loop.J.T @ (Rinv[:, None] * -loop.J) / (2 * h)
+    V_v = H_inv @ loop.M
+    V_tau = h * H_inv @ B_tau
+    # gamma = -R^-1 (J v+ - v_hat); the wrench on the cube [f; n at the COM] / h per weld
+    G_q = -Rinv[:, None] * (loop.J @ V_q + loop.J / (2 * h))
+    G_v = -Rinv[:, None] * (loop.J @ V_v)
+    G_tau = -Rinv[:, None] * (loop.J @ V_tau)
+    to_F = np.zeros((6, 12))
+    for k, sign in enumerate((0.5, -0.5)):
+        r = loop.p_tools[k] - loop.p_obj
+        cross = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+        # gamma rows per weld: [moment (3), force (3)]; F_eI rows: [force (3), moment (3)]
+        to_F[0:3, 6 * k + 3:6 * k + 6] = sign * np.eye(3)
+        to_F[3:6, 6 * k:6 * k + 3] = sign * np.eye(3)
+        to_F[3:6, 6 * k + 3:6 * k + 6] = sign * cross
+    to_F /= h
+    return tau, imp, (V_q, V_v, V_tau, to_F @ G_q, to_F @ G_v, to_F @ G_tau)
+
+
+def one_tick_map(loop: SqueezeLoop, r: float | None = None) -> np.ndarray:
+    """The squeeze loop's linearised one-tick map x+ = A x (eq. 21, 23, 24-29, the welds).
+
+    State x = [dq (20), dv (20), xi (12), xi' (12), F_eI of arm A (6)]: the plant's
+    displacement and velocity from rest (arms, then the cube's [w; v]), the admittance's
+    state, and the wrist reading the next tick uses (Drake's sampled reaction forces: the
+    last plant step's). A tick computes the torque from x, steps xi, then the plant takes
+    ``period / time_step`` steps under that torque. ``r``: set M_m = K_eId M_X / r first
+    (``with_ratio``); None keeps the scenario's M_m.
+    """
+    if r is not None:
+        loop = with_ratio(loop, r)
+    nv = loop.M.shape[0]
+    n = 2 * nv + 30
+    tau, imp, (V_q, V_v, V_tau, F_q, F_v, F_tau) = _matrices(loop)
+    steps = max(1, round(loop.period / loop.time_step))
+    A = np.zeros((n, n))
+    A[2 * nv:2 * nv + 24] = imp
+    q, v = np.eye(n)[:nv], np.eye(n)[nv:2 * nv]
+    for _ in range(steps):
+        F = F_q @ q + F_v @ v + F_tau @ tau
+        v = V_q @ q + V_v @ v + V_tau @ tau
+        q = q + loop.time_step * v
+    A[:nv], A[nv:2 * nv], A[2 * nv + 24:] = q, v, F
+    return A
+
+
+def spectral_radius(loop: SqueezeLoop, r: float | None = None) -> float:
+    """Largest |z| of ``one_tick_map(loop, r)``, leaving out its neutral modes at z = 1 (the
+    common drift of an axis pair with K_m = 0, which the internal force does not see)."""
+    z = np.linalg.eigvals(one_tick_map(loop, r))
+    z = z[np.abs(z - 1.0) > NEUTRAL_TOL]
+    return float(np.abs(z).max())
+
+
+def critical_ratio(loop: SqueezeLoop, lo: float = 0.5, hi: float = 6.0,
+                   tol: float = 1e-4) -> float:
+    """The r = K_eId M_X / M_m at which ``spectral_radius`` reaches 1 (bisection; stable
+    below). Raises ValueError if [lo, hi] does not bracket it."""
+    if spectral_radius(loop, lo) >= 1.0 or spectral_radius(loop, hi) < 1.0:
+        raise ValueError(f"critical_ratio: r in [{lo:g}, {hi:g}] does not bracket the limit")
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if spectral_radius(loop, mid) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def weld_kernel(loop: SqueezeLoop, steps: int = 12, axis: int = 1) -> np.ndarray:
+    """The welded plant alone: F_eI[axis] / M_X[axis] after each of ``steps`` plant steps,
+    when the first step's torque is M_c J^+ times a unit acceleration reference (+e_axis on
+    arm A, -e_axis on arm B) and the others' zero. A rigid weld would give [1, 0, 0, ...]:
+    the naive one-tick model."""
+    nv = loop.M.shape[0]
+    _, _, (V_q, V_v, V_tau, F_q, F_v, F_tau) = _matrices(loop)
+    push = np.zeros(12)
+    push[axis], push[6 + axis] = 1.0, -1.0
+    tau = loop.M_c @ loop.J_pinv @ push
+    q, v, out = np.zeros(nv), np.zeros(nv), []
+    for k in range(steps):
+        u = tau if k == 0 else np.zeros(14)
+        out.append((F_q @ q + F_v @ v + F_tau @ u)[axis])
+        v = V_q @ q + V_v @ v + V_tau @ u
+        q = q + loop.time_step * v
+    return np.asarray(out) / loop.M_X[axis]
+
+
+def nyquist_gain(kernel: np.ndarray) -> float:
+    """H(-1) = c_1 - c_2 + c_3 - ... of a ``weld_kernel``: the loop gain per unit r of the
+    pure force loop 1 + r H(z) = 0 at z = -1, where it first goes unstable (r = 1 / H(-1))."""
+    c = np.asarray(kernel, float)
+    return float(np.sum(c * (-1.0) ** np.arange(c.size)))
