@@ -38,7 +38,7 @@ from dualarm_drake.model.dynamics import DualArmModel, task_space_dynamics
 from dualarm_drake.robot.arms import add_iiwa_arms, object_pose_at_start
 from dualarm_drake.robot.iiwa import ARMS, TOOL_BODY
 from dualarm_drake.robot.kinematics import damped_pinv
-from dualarm_drake.scenario.schema import Scenario, StationConfig
+from dualarm_drake.scenario.schema import IMPEDANCE_CONTROLLERS, Scenario, StationConfig
 from dualarm_drake.scenario.stochastic import resolve
 
 WELD_BETA = 0.1
@@ -64,8 +64,9 @@ class SqueezeLoop:
     arm_v: np.ndarray
     """The 14 arm velocities' indices in the plant's 20."""
     p_tools: np.ndarray
-    """Tool origins (2 x 3) and the object's COM (``p_obj``), world, at q_start [m]."""
+    """The tool origins (2 x 3), world, at q_start [m]."""
     p_obj: np.ndarray
+    """The object's COM, world, at q_start [m]: where F_eI's moments are referred."""
     M_c: np.ndarray
     J_c: np.ndarray
     J_pinv: np.ndarray
@@ -135,9 +136,14 @@ def _weld_parts(station: StationConfig) -> tuple[np.ndarray, ...]:
 
 
 def squeeze_loop(scenario: Scenario) -> SqueezeLoop:
-    """The squeeze loop of ``scenario`` (a weld grasp), linearised at q_start."""
+    """The squeeze loop of ``scenario``, linearised at q_start. Raises ValueError for what it
+    does not model: no impedance loop, no welded cube, a control delay."""
     scenario = resolve(scenario)
     st = scenario.station
+    if (scenario.controller not in IMPEDANCE_CONTROLLERS or not st.with_object
+            or st.grasp != "weld" or scenario.control_delay_ticks != 0):
+        raise ValueError("squeeze_loop: models an impedance controller (msmic_tanh, smic_sgn) "
+                         "on the welded cube with no control delay")
     M, J, R, arm_v, tools = _weld_parts(st)
     ev = DualArmModel(st, scenario.model_error).evaluate(
         np.concatenate([st.q_start_a, st.q_start_b]), np.zeros(14))
