@@ -68,3 +68,20 @@ def test_cli_refuses_with_exit_2_and_runs_with_allow_unstable(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "squeeze loop A.y: K_eId M_X / M_m = 5 x 9.54 kg / 1 kg = 47.7" in out
     assert "UNSTABLE" in out
+
+
+def test_a_slower_control_period_lowers_the_limit():
+    """With the torque held over two plant steps (control period 2 ms) the weld's spread no
+    longer cancels and the loop's limit falls to r = 1.26 (DESIGN §6): M_m = 30 kg (r = 1.59,
+    which the 1 ms rule r < 2 would accept) is refused, and run anyway it diverges."""
+    text = _m_m(30).replace("}}", "}, control_period: 0.002, duration: 0.4}")
+    with pytest.raises(feasibility.UnstableScenarioError, match=r">= 1\.1"):
+        load_scenario(CIRCLE, "msmic_tanh_no_ff", text)
+    bad = load_scenario(CIRCLE, "msmic_tanh_no_ff", text, allow_unstable=True)
+    (row, _) = feasibility.squeeze_loop_margins(bad)
+    assert 1.10 < row.limit < 1.16 and 40 < row.M_m_min < 45
+    logs = run_simulation(bad, allow_unstable=True)
+    assert not logs.complete and logs.stopped_by == "internal_force"
+    ok = _m_m(60).replace("}}", "}, control_period: 0.002, duration: 0.4}")
+    logs = run_simulation(load_scenario(CIRCLE, "msmic_tanh_no_ff", ok))
+    assert logs.complete

@@ -51,12 +51,12 @@ def _load(args: argparse.Namespace):
 
 def _print_squeeze_margins(scenario) -> None:
     """The squeeze loop's discrete stability margin per force axis (``model.feasibility``)."""
-    from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, squeeze_loop_margins
+    from dualarm_drake.model.feasibility import squeeze_loop_margins
 
     for row in squeeze_loop_margins(scenario):
-        state = "stable" if row.ratio < SQUEEZE_RATIO_LIMIT else "UNSTABLE (--allow-unstable)"
+        state = "stable" if row.ratio < row.limit else "UNSTABLE (--allow-unstable)"
         print(f"squeeze loop {row.axis}: K_eId M_X / M_m = {row.K_eId:g} x {row.M_X:.3g} kg / "
-              f"{row.M_m:g} kg = {row.ratio:.3g} (limit {SQUEEZE_RATIO_LIMIT:g}, margin "
+              f"{row.M_m:g} kg = {row.ratio:.3g} (limit {row.limit:.3g}, margin "
               f"{row.margin:.2f}x): {state}")
 
 

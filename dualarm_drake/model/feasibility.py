@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dualarm_drake.model import squeeze_loop as SL
 from dualarm_drake.model.dynamics import DualArmModel, task_space_dynamics
 from dualarm_drake.model.path import circle_point, quintic
 from dualarm_drake.robot import iiwa as P
@@ -57,13 +58,13 @@ def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
         _check_reach(scenario, check)
     if not allow_unstable:
         for row in squeeze_loop_margins(scenario):
-            if row.ratio >= SQUEEZE_RATIO_LIMIT:
+            if row.ratio >= row.limit:
                 label = where("impedance.M_m")
                 raise UnstableScenarioError(
                     f"{label}: impedance.M_m[{row.index}]: the squeeze loop "
                     f"on {row.axis} is unstable at the control period: K_eId M_X / M_m = "
                     f"{row.K_eId:g} x {row.M_X:.3g} kg / {row.M_m:g} kg = {row.ratio:.3g} >= "
-                    f"{SQUEEZE_RATIO_LIMIT:g} (needs M_m > {row.M_m_min:.3g} kg; "
+                    f"{row.limit:.3g} (needs M_m > {row.M_m_min:.3g} kg; "
                     "--allow-unstable runs it anyway and the guards stop it)")
 
 
@@ -90,8 +91,12 @@ class UnstableScenarioError(ScenarioError):
 
 
 SQUEEZE_RATIO_LIMIT = 2.0
-"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m: a measured limit, a few
-per cent on the safe side of the measured boundary (docs/DESIGN.md §6, its home)."""
+"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m when the control period
+is the plant step: 9 % on the safe side of the derived (``model.squeeze_loop``) and measured
+limit 2.19 (docs/DESIGN.md §6, its home)."""
+SQUEEZE_SAFETY = 0.9
+"""With a control period longer than the plant step the limit is the derived one
+(``squeeze_loop.critical_ratio``) times this, as 2 is of 2.19 at 1 ms."""
 
 
 @dc.dataclass
@@ -104,6 +109,8 @@ class SqueezeMargin:
     M_m: float
     M_X: float
     """The controller model's task-space mass on this axis, (J^+T M J^+)_ii at q_start [kg]."""
+    limit: float = SQUEEZE_RATIO_LIMIT
+    """The limit on r at the scenario's control period (``squeeze_ratio_limit``)."""
 
     @property
     def ratio(self) -> float:
@@ -112,12 +119,31 @@ class SqueezeMargin:
     @property
     def M_m_min(self) -> float:
         """The M_m at which r reaches the limit."""
-        return self.K_eId * self.M_X / SQUEEZE_RATIO_LIMIT
+        return self.K_eId * self.M_X / self.limit if self.limit > 0 else float("inf")
 
     @property
     def margin(self) -> float:
         """How many times r fits under the limit (> 1: stable)."""
-        return SQUEEZE_RATIO_LIMIT / self.ratio
+        return self.limit / self.ratio
+
+
+def squeeze_ratio_limit(scenario: Scenario) -> float:
+    """The limit on r = K_eId M_X / M_m for ``scenario``'s control period: the rule
+    ``SQUEEZE_RATIO_LIMIT`` at one plant step per tick; with a torque held over several
+    plant steps the weld's spread no longer cancels and the limit falls (1.26 at 2 ms, 1.10
+    at 3 ms, docs/DESIGN.md §6), so it is derived: ``SQUEEZE_SAFETY`` x
+    ``squeeze_loop.critical_ratio``, 0 when the loop is unstable whatever M_m."""
+    h = scenario.station.plant_config.time_step
+    if abs(scenario.control_period - h) <= 1e-9 * h:
+        return SQUEEZE_RATIO_LIMIT
+    try:
+        loop = SL.squeeze_loop(scenario)
+    except ValueError:  # what the map does not model (a control delay): the rule
+        return SQUEEZE_RATIO_LIMIT
+    try:
+        return SQUEEZE_SAFETY * SL.critical_ratio(loop, lo=0.05)
+    except ValueError:
+        return 0.0
 
 
 def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
@@ -145,8 +171,9 @@ def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
     J_pinv = damped_pinv(ev.J, scenario.sliding_mode.pinv_sigma0,
                          scenario.sliding_mode.pinv_lambda_max)
     M_X = np.diag(task_space_dynamics(ev, J_pinv)[0])
-    return [SqueezeMargin(int(i), AXIS_NAMES[i], float(K_eId[i]), float(M_m[i]), float(M_X[i]))
-            for i in np.flatnonzero(K_eId > 0)]
+    limit = squeeze_ratio_limit(scenario)
+    return [SqueezeMargin(int(i), AXIS_NAMES[i], float(K_eId[i]), float(M_m[i]), float(M_X[i]),
+                          limit) for i in np.flatnonzero(K_eId > 0)]
 
 
 def _check_reach(s: Scenario, c: _Checker) -> None:
