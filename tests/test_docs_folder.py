@@ -125,7 +125,8 @@ def test_study_docs_refused_before_any_run(tmp_path):
                    "--docs", str(docs)])
     assert rc == 0 and stale_copies(docs) == []
     assert json.loads((docs / "study_tiny.json").read_text())["study"] == "tiny"
-    assert "study_tiny.json" in _manifest(docs)
+    assert _manifest(docs)["study_tiny.json"]["command"] == (
+        f"dualarm study tiny --file {studies} --output {out} --docs {docs}")
 
 
 def test_reproduce_docs_refused_before_any_run(tmp_path):

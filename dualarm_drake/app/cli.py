@@ -235,6 +235,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0 if not bad else EXIT_INCOMPLETE
 
 
+def _study_command(args: argparse.Namespace, output: Path) -> str:
+    """The ``dualarm study`` command that regenerates what ``args`` copies to ``--docs``
+    (recorded beside the copies: what a reader needs to reproduce them)."""
+    import shlex
+
+    words = ["dualarm", "study", args.name]
+    if args.file != DIAGRAMS_DIR / "studies.yaml":
+        words += ["--file", str(args.file)]
+    for flag in ("samples", "seed"):
+        if getattr(args, flag) is not None:
+            words += [f"--{flag}", str(getattr(args, flag))]
+    if args.scenario_text != "{}":
+        words += ["--scenario_text", args.scenario_text]
+    words += ["--output", str(output), "--docs", str(args.docs)]
+    return shlex.join(words)
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     """One study of diagrams/studies.yaml (``app.studies``): runs, table.csv, figures."""
     from dualarm_drake.app.runner import RunnerError
@@ -260,7 +277,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.docs is not None:
         from dualarm_drake.app.studies import copy_to_docs
 
-        for path in copy_to_docs(output, args.docs):
+        for path in copy_to_docs(output, args.docs, _study_command(args, output)):
             print(f"wrote {path}")
     print(f"wrote {output / 'table.csv'}, {output / 'summary.md'} "
           f"({summary['runs']} runs, {summary['complete']} complete, "

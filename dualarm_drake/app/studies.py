@@ -1025,9 +1025,10 @@ def doc_names(name: str) -> list[str]:
     return [f"study_{name}.json"] + [f"study_{name}_{f}" for f in figures]
 
 
-def copy_to_docs(output: Path, docs: Path) -> list[Path]:
+def copy_to_docs(output: Path, docs: Path, command: str | None = None) -> list[Path]:
     """Copy a finished study's summary and figures to ``docs`` as ``study_<name>*``, only over
-    copies dualarm wrote there (``base.docs_folder``)."""
+    copies dualarm wrote there (``base.docs_folder``); ``command`` (what regenerates them) is
+    recorded beside them."""
     summary = _read_summary(Path(output) / "study.json")
     name = summary["study"]
     renamed = dict(summary, figures=[f"study_{name}_{f}" for f in summary["figures"]])
@@ -1036,7 +1037,7 @@ def copy_to_docs(output: Path, docs: Path) -> list[Path]:
     # Every run's point is kept: what the docs quote from a study (its maxima, a single
     # point) is in the committed copy.
     contents[f"study_{name}.json"] = files.json_bytes(renamed)
-    command = f"dualarm study {name} --output {output} --docs {docs}"
+    command = command or f"dualarm study {name} --output {output} --docs {docs}"
     return docs_folder.write_copies(docs, contents, command)
 
 
