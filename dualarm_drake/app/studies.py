@@ -857,6 +857,10 @@ def analyze_sensitivity(study: StudyConfig, rows: list[dict], folder: Path,
         for r in maprows:
             s_ = force_settling(r["metrics"])
             Z[Ms.index(r["M_m"]), Ks.index(r["K_eId"])] = s_ if _stable(r) else np.nan
+            err = _num(r["metrics"].get("pos_err_rms_m")) * 1e3 if completed(r) else np.nan
+            headline.append({"varied": "map", "K_eId": _g(r["K_eId"]), "M_m": _g(r["M_m"]),
+                             "B_m": _g(r["B_m"]), "stable": "yes" if _stable(r) else "no",
+                             "settling [s]": _g(s_), "path RMS [mm]": _g(err)})
         fig, ax = plotting.subplots(figsize=(6.5, 5))
         im = ax.pcolormesh(np.arange(len(Ks) + 1), np.arange(len(Ms) + 1),
                            np.ma.masked_invalid(Z), cmap="viridis", shading="flat")
