@@ -431,7 +431,7 @@ def force_settling(m: dict) -> float:
 
 def has_squeeze(law: str) -> bool:
     """Whether ``law`` regulates the squeeze (IFC has no impedance model, by design)."""
-    return law != "ifc"
+    return law in IMPEDANCE_CONTROLLERS
 
 
 def success_flags(row: dict, crit: SuccessConfig, squeeze_err_N: float,
@@ -546,7 +546,7 @@ def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path,
                    scenarios: dict[str, str] | None = None) -> dict:
     """Pareto fronts per law, the figure, the headline table (min / median / max per law)
     and, for MSMIC, the predicted sgn-like switching (``switching_prediction``, from each
-    run's scenario in ``scenarios``) against the measured chattering (``CHATTER_POWER``)."""
+    run's scenario in ``scenarios``) against the measured switching (``CHATTER_STEP_FRACTION``)."""
 
     (err_key, err_scale, err_label), chatter = PARETO_AXES[study.axes]
     hf_key = chatter[1][0]
@@ -556,6 +556,9 @@ def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path,
         scenarios = None
     fig, axs = plotting.subplots(1, 2, figsize=(11, 4.2))
     points = []
+    # (h lambda_max(A), max K_i) of each MSMIC run, once: each needs the controller's model.
+    predicted = {r["name"]: switching_prediction(scenarios[r["name"]]) for r in rows
+                 if r["controller"] == "msmic_tanh"} if scenarios is not None else {}
     for law in study.controllers:
         mine = [r for r in rows if r["controller"] == law]
         err = np.array([_num(r["metrics"].get(err_key)) * err_scale for r in mine])
@@ -567,9 +570,9 @@ def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path,
             line = ax.plot(err[ok], y[ok], "o", alpha=0.45, label=f"{LABELS[law]} runs")[0]
             ax.plot(err[front], y[front], "-", color=line.get_color(), lw=2,
                     label=f"{LABELS[law]} Pareto front")
-            if law == "msmic_tanh" and scenarios is not None:
-                sgn_like = np.array([switching_prediction(scenarios[r["name"]])[0]
-                                     > TANH_SWITCHING_LIMIT for r in mine])
+            if law == "msmic_tanh" and predicted:
+                sgn_like = np.array([predicted[r["name"]][0] > TANH_SWITCHING_LIMIT
+                                     for r in mine])
                 if np.any(sgn_like & ok):
                     ax.plot(err[sgn_like & ok], y[sgn_like & ok], "s", mfc="none", ms=9,
                             color="k", label="MSMIC predicted sgn-like")
@@ -591,8 +594,8 @@ def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path,
                 chatter[0][1]: _g(m.get(chatter[0][0])), chatter[1][1]: _g(m.get(hf_key)),
                 "run": "complete" if completed(r) else f"stopped: {m.get('stopped_by', '?')}",
             }
-            if law == "msmic_tanh" and scenarios is not None:
-                ratio, k_max = switching_prediction(scenarios[r["name"]])
+            if law == "msmic_tanh" and predicted:
+                ratio, k_max = predicted[r["name"]]
                 point["h λmax(A) (eq. 29 linearised)"] = _g(ratio)
                 point["predicted sgn-like"] = "yes" if ratio > TANH_SWITCHING_LIMIT else "no"
                 step = _num(m.get(chatter[0][0]))
@@ -620,7 +623,7 @@ def analyze_pareto(study: StudyConfig, rows: list[dict], folder: Path,
                 [_num(r["metrics"].get(key)) for r in mine])
         best.append(row)
     check = None
-    if scenarios is not None and any(p.get("predicted sgn-like") for p in points):
+    if predicted:
         mm = [p for p in points if "predicted sgn-like" in p]
         pred = [p["predicted sgn-like"] == "yes" for p in mm]
         seen = [p["switches like sgn"] == "yes" for p in mm]

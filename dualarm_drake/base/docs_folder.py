@@ -70,38 +70,24 @@ def _read_manifest(fd: int, shown: Path) -> dict[str, dict]:
     return entry
 
 
-def _refusal(fd: int, name: str, manifest: Mapping[str, dict]) -> str | None:
-    """Why ``name`` in the folder open as ``fd`` must not be replaced (None: it may)."""
-    try:
-        st = os.lstat(name, dir_fd=fd)
-    except FileNotFoundError:
-        return None
-    if not stat.S_ISREG(st.st_mode):
-        return f"it is a {files._kind_of(st.st_mode)}"
-    if st.st_uid != os.geteuid():
-        return f"it belongs to another user (uid {st.st_uid})"
-    if name not in manifest:
-        return f"dualarm did not write it ({MANIFEST} does not list it)"
-    if st.st_size > MAX_COPY_BYTES:
-        return "it has changed since dualarm wrote it"
-    try:
-        cfd = os.open(name, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC,
-                      dir_fd=fd)
-    except OSError as err:
-        return f"it cannot be read ({err.strerror})"
-    with os.fdopen(cfd, "rb") as f:
-        data = f.read(MAX_COPY_BYTES + 1)
-    if _digest(data) not in manifest[name]["sha256"]:
-        return "it has changed since dualarm wrote it"
-    return None
+def _refusal(folder: Path, name: str, manifest: Mapping[str, dict]) -> str | None:
+    """Why ``folder/name`` must not be replaced (None: it is absent, or a regular file of
+    this user whose content has a hash the manifest lists for it)."""
+    hashes = manifest.get(name, {}).get("sha256", [])
+    why = files.own_file_refusal(folder / name, lambda data: _digest(data) in hashes,
+                                 limit=MAX_COPY_BYTES + 1)
+    if why == files.NOT_RECOGNISED:
+        return ("it has changed since dualarm wrote it" if hashes
+                else f"dualarm did not write it ({MANIFEST} does not list it)")
+    return why
 
 
-def _check_names(fd: int, shown: Path, names) -> dict[str, dict]:
+def _check_names(fd: int, path: Path, shown: Path, names) -> dict[str, dict]:
     """The manifest of the folder open as ``fd``, after checking that each of ``names`` may
     be written there (``files.OutputExistsError`` naming the first that may not)."""
     manifest = _read_manifest(fd, shown)
     for name in names:
-        why = _refusal(fd, name, manifest)
+        why = _refusal(path, name, manifest)
         if why is not None:
             raise files.OutputExistsError(
                 f"{shown / name}: will not replace it: {why}; move it away (or restore it), "
@@ -137,7 +123,7 @@ def check_copies(folder: str | Path, names) -> None:
         return
     fd = _open_folder(shown, path)
     try:
-        _check_names(fd, shown, names)
+        _check_names(fd, path, shown, names)
     finally:
         files._close(fd)
 
@@ -177,7 +163,7 @@ def write_copies(folder: str | Path, copies: Mapping[str, bytes], command: str) 
         if not files._lock(fd):
             raise files.OutputBusyError(f"{shown}: another dualarm command is writing its "
                                         "copies there now; wait for it to end")
-        manifest = _check_names(fd, shown, copies)
+        manifest = _check_names(fd, path, shown, copies)
         new = {name: _digest(data) for name, data in copies.items()}
         # First list old and new hashes (a kill mid-way leaves every file recognised), then
         # write, then keep only the new ones.
@@ -205,6 +191,6 @@ def stale_copies(folder: str | Path) -> list[str]:
     try:
         manifest = _read_manifest(fd, path)
         return sorted(n for n in manifest if not os.path.lexists(path / n)
-                      or _refusal(fd, n, manifest) is not None)
+                      or _refusal(path, n, manifest) is not None)
     finally:
         files._close(fd)

@@ -801,10 +801,16 @@ OWN_FILE_HEAD = 1 << 20
 """How much of an existing file ``own_file_refusal`` reads to recognise it."""
 
 
-def own_file_refusal(path: str | Path, recognise: Callable[[bytes], bool]) -> str | None:
+NOT_RECOGNISED = "dualarm did not write it"
+"""``own_file_refusal``'s reason when ``recognise`` says no (callers may word it better)."""
+
+
+def own_file_refusal(path: str | Path, recognise: Callable[[bytes], bool],
+                     limit: int = OWN_FILE_HEAD) -> str | None:
     """Why the single-file output ``path`` must not be replaced (None: it is absent, or a
-    regular file of this user whose first ``OWN_FILE_HEAD`` bytes ``recognise`` says dualarm
-    wrote: ``dualarm graph``'s header comment, ``bench.json``'s marker key)."""
+    regular file of this user whose first ``limit`` bytes ``recognise`` says dualarm wrote:
+    ``dualarm graph``'s header comment, ``bench.json``'s marker key, a ``--docs`` copy's
+    hash). The file is opened without following a link."""
     path = Path(path)
     try:
         st = os.lstat(path)
@@ -819,9 +825,9 @@ def own_file_refusal(path: str | Path, recognise: Callable[[bytes], bool]) -> st
     except OSError as err:
         return f"it cannot be read ({err.strerror})"
     with os.fdopen(fd, "rb") as f:
-        head = f.read(OWN_FILE_HEAD)
+        head = f.read(limit)
     if not recognise(head):
-        return "dualarm did not write it"
+        return NOT_RECOGNISED
     return None
 
 
