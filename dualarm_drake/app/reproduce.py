@@ -258,7 +258,7 @@ _FIG17A_RULE = _rule("ratio of SMIC's to MSMIC's joint-2 RMS error after 2.5 s",
 
 def claim_fig17a_same_k(smic_rms: float, msmic_rms: float, k: float) -> Claim:
     """Fig. 17a, the paper's reading: SMIC(sgn) and MSMIC(tanh) with the same switching gain
-    (the laws differ only in sgn against tanh, eq. 29 against eq. 31)."""
+    (the laws differ only in sgn against tanh, eq. 26 against eq. 29)."""
     verdict, reason = _fig17a_verdict(smic_rms / max(msmic_rms, 1e-12))
     return Claim(
         "§5, Fig. 17a (same k)", "SMIC(sgn) tracks joint 2 poorly under f_d",
