@@ -11,6 +11,7 @@ import dataclasses as dc
 import typing
 
 from pydrake.common import schema as _schema
+from pydrake.lcm import DrakeLcmParams
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
 
@@ -40,8 +41,17 @@ def _reduce_plant_config(config: MultibodyPlantConfig):
     return _plant_config, ({f.name: getattr(config, f.name) for f in config.__fields__},)
 
 
-# pydrake's MultibodyPlantConfig does not pickle; scenarios go to worker processes.
+def _lcm_params(fields: dict) -> DrakeLcmParams:
+    return DrakeLcmParams(**fields)
+
+
+def _reduce_lcm_params(params: DrakeLcmParams):
+    return _lcm_params, ({f.name: getattr(params, f.name) for f in params.__fields__},)
+
+
+# pydrake's config structs do not pickle; scenarios go to worker processes.
 copyreg.pickle(MultibodyPlantConfig, _reduce_plant_config)
+copyreg.pickle(DrakeLcmParams, _reduce_lcm_params)
 
 
 class ScenarioError(ValueError):
@@ -282,6 +292,47 @@ class GuardConfig:
 
 
 @dc.dataclass
+class LcmConfig:
+    """The two LCM programs (``dualarm station``, ``dualarm control``): how they meet.
+
+    The defaults follow drake-iiwa-driver run for two arms (``kuka_driver --num_robots 2
+    --torque_only``): one ``lcmt_iiwa_status`` and one ``lcmt_iiwa_command`` of 14 joints,
+    arm A (robot 0) first, and the driver's 50 ms command expiry. The wrist sensors publish
+    ``lcmt_force_torque`` and the cube's pose (a motion-capture stand-in) ``lcmt_scope``.
+    """
+
+    lcm_buses: dict[str, DrakeLcmParams] = dc.field(
+        default_factory=lambda: {"default": DrakeLcmParams()})
+    """Drake's LcmBuses config (as examples/hardware_sim): bus name -> DrakeLcmParams
+    (``lcm_url``, empty for LCM's default udpm://239.255.76.67:7667?ttl=0; ``channel_suffix``
+    is appended to every channel)."""
+    lcm_bus: str = "default"
+    """The bus both programs use."""
+    status_channel: str = "IIWA_STATUS"
+    command_channel: str = "IIWA_COMMAND"
+    telemetry_channel: str = "IIWA_STATUS_TELEMETRY"
+    """``lcmt_iiwa_status_telemetry``: the station's wall clock at each status (latency)."""
+    wrench_channels: list[str] = dc.field(
+        default_factory=lambda: ["IIWA_A_WRIST_FT", "IIWA_B_WRIST_FT"])
+    """One ``lcmt_force_torque`` channel per arm (A, B): the sensor joint's reaction on the
+    tool, tool frame."""
+    object_pose_channel: str = "OBJECT_POSE"
+    """``lcmt_scope`` of 7 values: the cube's quaternion (w, x, y, z) and position."""
+    status_period: float = 0.0
+    """Seconds between status messages; 0: the control period (the paper's 1 kHz)."""
+    command_expire_s: float = 0.05
+    """A station without a fresh command for this long holds position (the cabinet's
+    behaviour, kuka_driver ``--command_expire``)."""
+    station_timeout_s: float = 2.0
+    """A controller without a status for this long stops (exit 3, partial result)."""
+    lock_step: bool = False
+    """The station steps only once the command for that step has arrived (tests,
+    reproducibility); otherwise it is paced by the wall clock (``realtime_rate``)."""
+    realtime_rate: float = 1.0
+    """The station's pace (Drake's Simulator target realtime rate) when not lock-step."""
+
+
+@dc.dataclass
 class Scenario:
     """Everything one simulation needs.
 
@@ -313,6 +364,8 @@ class Scenario:
     """Whole control periods between the torque law and the plant (Drake DiscreteTimeDelay
     on the torque; 0: none)."""
     initial_offset: InitialOffsetConfig = dc.field(default_factory=InitialOffsetConfig)
+    lcm: LcmConfig = dc.field(default_factory=LcmConfig)
+    """The LCM station and controller programs (``dualarm station`` / ``dualarm control``)."""
     cameras: dict[str, CameraConfig] = dc.field(default_factory=default_cameras)
     """Views for ``dualarm render`` (pictures only, never the simulation), Drake's
     CameraConfig as in examples/hardware_sim: size, focal, pose ``X_PB`` (world parent),

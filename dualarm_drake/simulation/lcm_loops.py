@@ -1,0 +1,390 @@
+"""The loops of the two LCM programs (``simulation.lcm_programs``) and the lock-step run of
+both in one process.
+
+``StationLoop`` publishes status k, waits for the command that answers it, and steps:
+lock-step waits up to ``command_expire_s``; otherwise it waits one control period of wall
+time (a later command is a deadline miss: the previous command stays applied) and Drake's
+Simulator paces the steps at ``realtime_rate``. A command older than ``command_expire_s``
+(wall time since it arrived, as kuka_driver) makes the cabinets hold (``CabinetHold``)
+until a fresh one arrives. ``ControllerLoop`` answers each status with one controller tick;
+without a status for ``station_timeout_s`` it stops, and its logs are a partial result.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+import sys
+import time
+from collections.abc import Callable
+
+import numpy as np
+from drake import (
+    lcmt_force_torque,
+    lcmt_iiwa_command,
+    lcmt_iiwa_status,
+    lcmt_iiwa_status_telemetry,
+    lcmt_scope,
+)
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.analysis import Simulator
+
+from dualarm_drake.scenario.schema import Scenario
+from dualarm_drake.simulation.lcm_programs import (
+    Channels,
+    Program,
+    make_controller_program,
+    make_station_program,
+)
+from dualarm_drake.simulation.simulate import Logs
+from dualarm_drake.station.cabinet import utime
+from dualarm_drake.station.initial import set_initial_offset
+from dualarm_drake.station.noise import set_random_state
+
+Say = Callable[[str], None]
+
+
+def _stderr(text: str) -> None:
+    sys.stderr.write(f"{text}\n")
+    sys.stderr.flush()
+
+
+def latency_summary(seconds: list[float]) -> dict:
+    """count, median, 99th percentile and max [ms] of ``seconds`` (None when empty)."""
+    if not seconds:
+        return {"count": 0, "median_ms": None, "p99_ms": None, "max_ms": None}
+    a = 1e3 * np.asarray(seconds, float)
+    return {"count": int(len(a)), "median_ms": float(np.median(a)),
+            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+
+
+def _prepare(program: Program, context) -> None:
+    """Seeded sensor noise and the offset start, as ``DualArmDiagram.prepare_context``."""
+    set_random_state(program.station.diagram, program.scenario, context)
+    set_initial_offset(program.station, program.scenario, context)
+
+
+class StationLoop:
+    """The simulated station's loop (``dualarm station``): status out, command in, step."""
+
+    def __init__(self, program: Program, lcm: DrakeLcm, say: Say = _stderr,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.program, self.lcm, self.say, self.clock = program, lcm, say, clock
+        scenario = program.scenario
+        self.config = scenario.lcm
+        self.channels = Channels.of(self.config)
+        self.period = scenario.control_period
+        self.steps = int(round(scenario.duration / self.period))
+        self.simulator = Simulator(program.diagram)
+        self.context = self.simulator.get_mutable_context()
+        _prepare(program, self.context)
+        diagram = program.diagram
+        self._command = diagram.GetInputPort("command")
+        self._hold = diagram.GetInputPort("hold")
+        self._state = diagram.GetOutputPort("state")
+        self._arm_rows = np.concatenate([program.station.q_index,
+                                         program.station.plant.num_positions()
+                                         + program.station.v_index])
+        self.k = 0
+        self.latest: tuple[int, np.ndarray, float] | None = None
+        self.applied = np.zeros(14)
+        self.holding = False
+        self.published_wall: float | None = None
+        self.round_trip: list[float] = []
+        self.deadline_misses = 0
+        self.invalid_commands = 0
+        self.held_steps = 0
+        self.hold_events: list[dict] = []
+        self.started_wall: float | None = None
+        self._command.FixValue(self.context, self.applied)
+        self._hold.FixValue(self.context, np.zeros(15))
+        self._subscription = lcm.Subscribe(self.channels.command, self._on_command)
+
+    @property
+    def t(self) -> float:
+        """Simulated time of step k (k control periods: ``utime`` agrees on both sides)."""
+        return self.k * self.period
+
+    def _on_command(self, data: bytes) -> None:
+        wall = self.clock()
+        try:
+            msg = lcmt_iiwa_command.decode(data)
+        except (ValueError, IndexError, OSError):
+            self.invalid_commands += 1
+            return
+        torque = np.asarray(msg.joint_torque, float)
+        if msg.num_torques != 14 or torque.shape != (14,) or not np.all(np.isfinite(torque)):
+            self.invalid_commands += 1
+            return
+        self.latest = (int(msg.utime), torque, wall)
+        if msg.utime == utime(self.t) and self.published_wall is not None:
+            self.round_trip.append(wall - self.published_wall)
+
+    def answered(self) -> bool:
+        """Whether the command answering the current status has arrived."""
+        return self.latest is not None and self.latest[0] == utime(self.t)
+
+    def publish(self) -> None:
+        """Status, wrist wrenches, cube pose and telemetry of the current step."""
+        for pub in self.program.publishers.values():
+            pub.ForcedPublish(pub.GetMyContextFromRoot(self.context))
+        tele = lcmt_iiwa_status_telemetry()
+        tele.iiwa_utime = utime(self.t)
+        tele.host_utime = time.time_ns() // 1000
+        tele.estimated_dt_host_minus_iiwa = tele.host_utime - tele.iiwa_utime
+        self.lcm.Publish(self.channels.telemetry, tele.encode())
+        self.published_wall = self.clock()
+
+    def advance(self) -> None:
+        """One control period from the current state, under the command that answers it,
+        or (late) the previous one, or (expired) the cabinets' hold."""
+        if self.answered():
+            torque = self.latest[1]
+        else:
+            self.deadline_misses += 1
+            torque = self.applied
+        expired = self.latest is None or self.clock() - self.latest[2] > (
+            self.config.command_expire_s)
+        if expired and not self.holding:
+            x = self._state.Eval(self.context)[self._arm_rows]
+            self._hold.FixValue(self.context, np.r_[1.0, x[:14]])
+            self.holding = True
+            self.hold_events.append({"t_s": self.t, "what": "hold"})
+            self.say(f"station: no command for {self.config.command_expire_s:g} s at t = "
+                     f"{self.t:.4g} s: the cabinets hold position (torque-only hold)")
+        elif not expired and self.holding:
+            self._hold.FixValue(self.context, np.zeros(15))
+            self.holding = False
+            self.hold_events.append({"t_s": self.t, "what": "resume"})
+            self.say(f"station: fresh command at t = {self.t:.4g} s: resuming")
+        if self.holding:
+            self.held_steps += 1
+        self.applied = torque
+        self._command.FixValue(self.context, torque)
+        self.simulator.AdvanceTo((self.k + 1) * self.period)
+        self.k += 1
+
+    def _wait(self, seconds: float) -> None:
+        end = self.clock() + seconds
+        while not self.answered():
+            left = end - self.clock()
+            if left <= 0:
+                return
+            self.lcm.HandleSubscriptions(max(1, int(math.ceil(1e3 * min(left, 0.05)))))
+
+    def run(self, startup_timeout_s: float = 60.0,
+            should_stop: Callable[[], object] | None = None) -> dict:
+        """The whole run; returns ``summary()``. Waits up to ``startup_timeout_s`` for the
+        controller's first command (publishing status 0 every control period)."""
+        self.simulator.Initialize()
+        give_up = self.clock() + startup_timeout_s
+        self.publish()
+        while not self.answered():
+            if self.clock() > give_up:
+                raise TimeoutError(f"station: no command on {self.channels.command} within "
+                                   f"{startup_timeout_s:g} s of the first status")
+            if should_stop is not None and should_stop():
+                return self.summary(stopped="interrupted")
+            self._wait(self.period)
+            if not self.answered():
+                self.publish()
+        self.round_trip.clear()  # the start-up wait is not a latency
+        if not self.config.lock_step:
+            self.simulator.set_target_realtime_rate(self.config.realtime_rate)
+        self.simulator.ResetStatistics()
+        self.started_wall = self.clock()
+        while self.k < self.steps:
+            if self.k > 0:
+                self.publish()
+                lock = self.config.lock_step and not self.holding
+                self._wait(self.config.command_expire_s if lock
+                           else self.period / self.config.realtime_rate)
+            self.advance()
+            if should_stop is not None and should_stop():
+                return self.summary(stopped="interrupted")
+        self.publish()  # the final state: the controller logs it
+        return self.summary()
+
+    def logs(self) -> dict[str, np.ndarray]:
+        """The station's own logs (the plant's truth): t, q, v, quat_obj, p_obj,
+        tau_applied, tau_cabinet (the torque the cabinets passed on, before their gravity
+        compensation), wrist_wrench."""
+        return self.program.read_logs(self.simulator.get_context())
+
+    def summary(self, stopped: str = "") -> dict:
+        """What the station did: steps, misses, holds, round-trip latency, pace."""
+        wall = (self.clock() - self.started_wall) if self.started_wall is not None else 0.0
+        return {"complete": not stopped and self.k >= self.steps, "stopped_by": stopped,
+                "simulated_s": self.t, "steps": self.k, "wall_time_s": wall,
+                "realtime_rate_achieved": self.t / wall if wall > 0 else None,
+                "lock_step": self.config.lock_step, "deadline_misses": self.deadline_misses,
+                "invalid_commands": self.invalid_commands, "held_steps": self.held_steps,
+                "hold_events": self.hold_events,
+                "round_trip": latency_summary(self.round_trip)}
+
+
+@dc.dataclass
+class _Seen:
+    status: int = -1
+    wrench: list[int] = dc.field(default_factory=lambda: [-1, -1])
+    pose: int = -1
+
+
+class ControllerLoop:
+    """The controller's loop (``dualarm control``): one tick per status, one command back."""
+
+    def __init__(self, program: Program, lcm: DrakeLcm, say: Say = _stderr,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.program, self.lcm, self.say, self.clock = program, lcm, say, clock
+        scenario = program.scenario
+        self.config = scenario.lcm
+        self.channels = Channels.of(self.config)
+        self.period = scenario.control_period
+        self.steps = int(round(scenario.duration / self.period))
+        self.simulator = Simulator(program.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self.seen = _Seen()
+        self.k = -1
+        self.skipped = 0
+        self.latency: list[float] = []
+        self.arrivals: list[float] = []
+        self.last_status_wall: float | None = None
+        self.started_wall: float | None = None
+        self.stop_reason = ""
+        self.stop_time: float | None = None
+        ch = self.channels
+        self._subs = [lcm.Subscribe(ch.status, self._on_status),
+                      lcm.Subscribe(ch.telemetry, self._on_telemetry),
+                      lcm.Subscribe(ch.object_pose, self._on_pose)]
+        for k, channel in enumerate(ch.wrench):
+            self._subs.append(lcm.Subscribe(channel, lambda d, k=k: self._on_wrench(k, d)))
+
+    def _on_status(self, data: bytes) -> None:
+        self.seen.status = int(lcmt_iiwa_status.decode(data).utime)
+        self.last_status_wall = self.clock()
+        self.arrivals.append(self.last_status_wall)
+
+    def _on_telemetry(self, data: bytes) -> None:
+        msg = lcmt_iiwa_status_telemetry.decode(data)
+        self.latency.append(1e-6 * (time.time_ns() // 1000 - msg.host_utime))
+
+    def _on_wrench(self, k: int, data: bytes) -> None:
+        self.seen.wrench[k] = int(lcmt_force_torque.decode(data).timestamp)
+
+    def _on_pose(self, data: bytes) -> None:
+        self.seen.pose = int(lcmt_scope.decode(data).utime)
+
+    def ready(self) -> int | None:
+        """The step of a new status whose wrenches and pose have all arrived, else None."""
+        u = self.seen.status
+        if u < 0 or self.seen.pose != u or any(w != u for w in self.seen.wrench):
+            return None
+        k = int(round(u / (1e6 * self.period)))
+        if utime(k * self.period) != u:
+            raise ValueError(f"control: status at {u} us is not on the control period "
+                             f"{self.period:g} s")
+        return k if k > self.k else None
+
+    def tick(self, k: int) -> None:
+        """Latch the messages of status k, take the tick that sees them, send the command."""
+        if self.k < 0 and k != 0:
+            raise RuntimeError(f"control: the station is already running (first status at "
+                               f"t = {k * self.period:.4g} s); start the controller first")
+        for sub in self.program.subscribers.values():
+            sub.ExecuteForcedEvents(sub.GetMyMutableContextFromRoot(self.context))
+        if self.k < 0:
+            _prepare(self.program, self.context)
+            self.simulator.Initialize()  # logs sample 0; the command is the initial torque
+            self.started_wall = self.clock()
+        else:
+            self.skipped += k - self.k - 1
+            self.simulator.AdvanceTo(k * self.period)
+        pub = self.program.publishers["command"]
+        pub.ForcedPublish(pub.GetMyContextFromRoot(self.context))
+        self.k = k
+
+    @property
+    def done(self) -> bool:
+        return self.k >= self.steps
+
+    def run(self, should_stop: Callable[[], object] | None = None,
+            startup_timeout_s: float = 60.0) -> Logs:
+        """Answer statuses until the scenario's duration, a lost station or a stop request;
+        returns the logs (``complete`` False for the last two)."""
+        start = self.clock()
+        while not self.done:
+            self.lcm.HandleSubscriptions(10)
+            k = self.ready()
+            if k is not None:
+                self.tick(k)
+                continue
+            why = should_stop() if should_stop is not None else None
+            if why:
+                self.stop_reason = f"interrupted: {why if isinstance(why, str) else 'stop'}"
+                break
+            now = self.clock()
+            if self.k < 0:
+                if now - start > startup_timeout_s:
+                    raise TimeoutError(f"control: no status on {self.channels.status} within "
+                                       f"{startup_timeout_s:g} s")
+                continue
+            if now - self.last_status_wall > self.config.station_timeout_s:
+                self.stop_reason = (f"station_lost: no status on {self.channels.status} for "
+                                    f"{self.config.station_timeout_s:g} s")
+                break
+        return self.logs()
+
+    def logs(self) -> Logs:
+        """The controller's logs as ``simulate`` returns them (``dualarm run``'s arrays)."""
+        t_stop = max(self.k, 0) * self.period
+        arrays = (self.program.read_logs(self.simulator.get_context()) if self.k >= 0
+                  else {"t": np.zeros(0)})
+        wall = self.clock() - self.started_wall if self.started_wall is not None else 0.0
+        logs = Logs(arrays=arrays, wall_time_s=wall, station=self.program.station,
+                    object_motion=self.program.object_motion)
+        if self.stop_reason or not self.done:
+            logs.complete = False
+            logs.stopped_by = self.stop_reason.split(":")[0] or "station_lost"
+            logs.stop_time_s = t_stop
+            logs.stop_reason = f"{self.stop_reason or 'stopped'} at t = {t_stop:.6g} s"
+        return logs
+
+    def summary(self) -> dict:
+        """Latency (station's wall clock at the status to its arrival here; one host) and
+        jitter of the status arrivals, statuses skipped."""
+        gaps = np.diff(self.arrivals) if len(self.arrivals) > 1 else np.zeros(0)
+        return {"statuses_answered": self.k + 1, "statuses_skipped": self.skipped,
+                "one_way_latency": latency_summary(self.latency),
+                "arrival_jitter_ms": float(1e3 * np.std(gaps)) if len(gaps) else None}
+
+
+def run_lock_step(scenario: Scenario) -> tuple[Logs, dict, dict]:
+    """The station and the controller in one process over ``memq://``, in lock-step: the
+    controller's logs, the station's summary and the controller's summary."""
+    from pydrake.lcm import DrakeLcmParams
+
+    scenario = dc.replace(scenario, lcm=dc.replace(
+        scenario.lcm, lcm_buses={scenario.lcm.lcm_bus: DrakeLcmParams(lcm_url="memq://")},
+        lock_step=True))
+    lcm = DrakeLcm("memq://")
+    station = StationLoop(make_station_program(scenario, lcm), lcm)
+    controller = ControllerLoop(make_controller_program(scenario, lcm), lcm)
+    station.simulator.Initialize()
+    station.started_wall = station.clock()
+    while True:
+        station.publish()
+        lcm.HandleSubscriptions(0)
+        k = controller.ready()
+        if k is None:
+            raise RuntimeError(f"lock-step: status {station.k} did not reach the controller")
+        controller.tick(k)
+        if station.k >= station.steps:
+            break
+        lcm.HandleSubscriptions(0)
+        if not station.answered():
+            raise RuntimeError(f"lock-step: no command for status {station.k}")
+        station.advance()
+    return controller.logs(), station.summary(), controller.summary()
+
+
+__all__ = ["ControllerLoop", "StationLoop", "latency_summary", "run_lock_step"]

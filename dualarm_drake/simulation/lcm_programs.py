@@ -1,0 +1,395 @@
+"""The two LCM programs: the simulated station (``dualarm station``) and the controller
+(``dualarm control``), which meet only over LCM (docs/lcm.md).
+
+Both are built from one scenario. The station is ``make_station``'s plant with each arm
+behind a simulated cabinet (``station.cabinet``); it publishes ``lcmt_iiwa_status`` (14
+joints), each wrist's ``lcmt_force_torque``, the cube's pose (``lcmt_scope``) and
+``lcmt_iiwa_status_telemetry`` every control period, and takes ``lcmt_iiwa_command``
+torques. The controller is ``make_controller``'s Diagram, unchanged, fed by
+``IiwaStatusReceiver`` and the decoders of ``control.lcm_io``; it subtracts each cabinet's
+gravity compensation (Drake's ``InverseDynamics`` on the same arm model) and sends the
+rest with ``IiwaCommandSender``.
+
+The loops, not an ``LcmInterfaceSystem``, hand the messages to the subscribers
+(``ExecuteForcedEvents``), so that a step's inputs are exactly the messages of that step:
+
+- status k carries the state x_k after k control periods (the wrist reaction of the step
+  that produced it); the station steps from x_k with the command that answers status k;
+- the controller answers status 0 with its initial torque and status k >= 1 with the tick
+  that sees x_k. That is the in-process timing (``simulation.diagram``: Drake publishes at t
+  before it updates at t, and the plant's step comes before the controller's tick), so a
+  lock-step run over LCM logs what ``dualarm run`` logs (``tests/test_lcm.py``).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from collections.abc import Callable
+
+import numpy as np
+from drake import (
+    lcmt_force_torque,
+    lcmt_iiwa_command,
+    lcmt_iiwa_status,
+    lcmt_scope,
+)
+from pydrake.lcm import DrakeLcm
+from pydrake.manipulation import (
+    IiwaCommandSender,
+    IiwaControlMode,
+    IiwaDriver,
+    IiwaStatusReceiver,
+    IiwaStatusSender,
+    SimIiwaDriver,
+)
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
+from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    MatrixGain,
+    Multiplexer,
+)
+
+from dualarm_drake.control import kernels
+from dualarm_drake.control.controller import make_controller
+from dualarm_drake.control.lcm_io import ObjectPoseDecoder, WristWrenchDecoder
+from dualarm_drake.model import friction
+from dualarm_drake.model.dynamics import DualArmModel
+from dualarm_drake.robot.iiwa import ARMS
+from dualarm_drake.scenario.schema import LcmConfig, Scenario, ScenarioError
+from dualarm_drake.scenario.stochastic import noise_active, resolve
+from dualarm_drake.simulation.diagram import make_loggers
+from dualarm_drake.station.cabinet import (
+    CabinetHold,
+    ObjectPoseMessage,
+    WristWrenchMessages,
+    cabinet_plant,
+)
+from dualarm_drake.station.station import Station, make_station
+
+STATUS_FIELDS = ("position_commanded", "position_measured", "velocity_estimated",
+                 "torque_commanded", "torque_measured", "torque_external")
+"""The ``IiwaStatusSender`` inputs, each fed by both arms' ``SimIiwaDriver`` outputs."""
+
+
+@dc.dataclass(frozen=True)
+class Channels:
+    """The channel names of ``LcmConfig``, each with the bus's ``channel_suffix``."""
+
+    status: str
+    command: str
+    telemetry: str
+    wrench: tuple[str, str]
+    object_pose: str
+
+    @classmethod
+    def of(cls, config: LcmConfig) -> Channels:
+        suffix = bus_params(config).channel_suffix
+        return cls(config.status_channel + suffix, config.command_channel + suffix,
+                   config.telemetry_channel + suffix,
+                   tuple(c + suffix for c in config.wrench_channels),
+                   config.object_pose_channel + suffix)
+
+
+def bus_params(config: LcmConfig):
+    """The ``DrakeLcmParams`` of the bus ``config.lcm_bus`` names."""
+    if config.lcm_bus not in config.lcm_buses:
+        raise ScenarioError(f"lcm.lcm_bus: '{config.lcm_bus}' is not a key of lcm.lcm_buses "
+                            f"({sorted(config.lcm_buses)})")
+    return config.lcm_buses[config.lcm_bus]
+
+
+def make_lcm(scenario: Scenario) -> DrakeLcm:
+    """The scenario's LCM bus (Drake's ``DrakeLcm`` of its ``DrakeLcmParams``)."""
+    return DrakeLcm(bus_params(scenario.lcm))
+
+
+def check_lcm_scenario(scenario: Scenario) -> None:
+    """What the LCM programs cannot run, as one ``ScenarioError`` naming the field."""
+    cfg = scenario.lcm
+    bus_params(cfg)
+    if len(cfg.wrench_channels) != len(ARMS):
+        raise ScenarioError(f"lcm.wrench_channels: one channel per arm ({len(ARMS)}), got "
+                            f"{len(cfg.wrench_channels)}")
+    for name in ("command_expire_s", "station_timeout_s", "realtime_rate"):
+        if not getattr(cfg, name) > 0:
+            raise ScenarioError(f"lcm.{name}: must be > 0, got {getattr(cfg, name)}")
+    if not scenario.station.with_object:
+        raise ScenarioError("station.with_object: the LCM programs need the cube")
+    if scenario.disturbance.enabled and scenario.disturbance.known_to_impedance:
+        raise ScenarioError("disturbance.known_to_impedance: the station does not send f_d "
+                            "over LCM")
+    if scenario.controller == "gravity_compensation":
+        raise ScenarioError("controller: the LCM controller runs the tracking laws "
+                            "(msmic_tanh, smic_sgn, ifc)")
+    ratio = scenario.control_period / scenario.station.plant_config.time_step
+    if abs(ratio - round(ratio)) > 1e-9 or scenario.control_period * 1e6 % 1 > 1e-6:
+        raise ScenarioError("control_period: must be a whole number of plant steps and of "
+                            "microseconds (LCM times are microseconds)")
+
+
+def _arm_selector(station: Station, arms: tuple[str, ...]) -> np.ndarray:
+    """Rows picking [q; v] of ``arms`` (in order) from the plant state."""
+    plant = station.plant
+    nq, nx = plant.num_positions(), plant.num_multibody_states()
+    rows = []
+    for arm in arms:
+        k = ARMS.index(arm)
+        rows.append(station.q_index[7 * k:7 * k + 7])
+    q_rows = np.concatenate(rows)
+    v_rows = np.concatenate([nq + station.v_index[7 * ARMS.index(a):7 * ARMS.index(a) + 7]
+                             for a in arms])
+    S = np.zeros((2 * len(q_rows), nx))
+    S[np.arange(len(q_rows)), q_rows] = 1.0
+    S[len(q_rows) + np.arange(len(v_rows)), v_rows] = 1.0
+    return S
+
+
+def _station(scenario: Scenario) -> Station:
+    dist = scenario.disturbance
+    noisy = scenario.station.with_object and noise_active(scenario)
+    return make_station(
+        scenario.station, friction.desired_squeeze(scenario),
+        control_period=scenario.control_period, disturbance=dist if dist.enabled else None,
+        sensor_noise=scenario.sensor_noise if noisy else None,
+        control_delay_ticks=scenario.control_delay_ticks)
+
+
+@dc.dataclass
+class Program:
+    """A built LCM program: its Diagram, its publishers, its loggers."""
+
+    diagram: Diagram
+    station: Station
+    scenario: Scenario
+    publishers: dict[str, LcmPublisherSystem]
+    subscribers: dict[str, LcmSubscriberSystem]
+    loggers: dict
+    columns: dict[str, tuple[str, np.ndarray]]
+    constants: dict[str, np.ndarray] = dc.field(default_factory=dict)
+    object_motion: Callable | None = None
+
+    def read_logs(self, context) -> dict[str, np.ndarray]:
+        """Every logged array (N x k, ``t`` N), as ``DualArmDiagram.read_logs``."""
+        data = {name: logger.FindLog(context) for name, logger in self.loggers.items()}
+        first = next(iter(data.values()))
+        arrays = {"t": np.array(first.sample_times())}
+        for name, (stream, cols) in self.columns.items():
+            arrays[name] = np.array(data[stream].data()[cols].T)
+        for name, row in self.constants.items():
+            arrays[name] = np.tile(row, (len(arrays["t"]), 1))
+        n = min(len(a) for a in arrays.values())
+        return {k: v[:n] for k, v in arrays.items()}
+
+
+def _add_loggers(builder: DiagramBuilder, streams, period: float):
+    logger_diagram, loggers = make_loggers(
+        {stream: port.size() for stream, port, _ in streams}, period)
+    logs = builder.AddSystem(logger_diagram)
+    columns: dict[str, tuple[str, np.ndarray]] = {}
+    for stream, port, split in streams:
+        builder.Connect(port, logs.GetInputPort(stream))
+        for array, cols in (split or {stream: np.arange(port.size())}).items():
+            columns[array] = (stream, np.asarray(cols))
+    return loggers, columns
+
+
+def _state_split(station: Station) -> dict[str, np.ndarray]:
+    nq = station.plant.num_positions()
+    start = station.object_body.floating_positions_start()
+    return {"q": station.q_index, "v": nq + station.v_index,
+            "quat_obj": np.arange(start, start + 4), "p_obj": np.arange(start + 4, start + 7)}
+
+
+def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
+    """The simulated station with its two cabinets and LCM publishers.
+
+    .. pydrake_system::
+
+        name: dualarm_station
+        input_ports:
+        - command
+        - hold
+        output_ports:
+        - state
+
+    ``command`` (14) is the torque the latest valid command asks for (the loop decodes the
+    ``lcmt_iiwa_command``), ``hold`` (15) ``CabinetHold``'s [flag; q_hold].
+    """
+    scenario = resolve(scenario)
+    check_lcm_scenario(scenario)
+    channels = Channels.of(scenario.lcm)
+    period = scenario.control_period
+    station = _station(scenario)
+    builder = DiagramBuilder()
+    st = builder.AddSystem(station.diagram)
+    hold = builder.AddNamedSystem("cabinet_hold", CabinetHold())
+    both = builder.AddNamedSystem("arm_state", MatrixGain(_arm_selector(station, ARMS)))
+    builder.Connect(st.GetOutputPort("state"), both.get_input_port())
+    builder.Connect(both.get_output_port(), hold.state)
+    builder.ExportInput(hold.command, "command")
+    builder.ExportInput(hold.hold, "hold")
+    split = builder.AddNamedSystem("torque_split", Demultiplexer([7, 7]))
+    builder.Connect(hold.torque, split.get_input_port())
+    no_contact = builder.AddNamedSystem("no_external_torque", ConstantVectorSource(np.zeros(7)))
+    actuation = builder.AddNamedSystem("actuation", Multiplexer([7, 7]))
+    muxes = {name: builder.AddNamedSystem(f"status_{name}", Multiplexer([7, 7]))
+             for name in STATUS_FIELDS}
+    config = IiwaDriver(control_mode="torque_only", lcm_status_period=period)
+    # Each driver keeps a reference to its controller plant: keep them alive with the program.
+    plants = []
+    for k, arm in enumerate(ARMS):
+        plants.append(cabinet_plant(scenario.station, arm, scenario.station.gravity))
+        driver = builder.AddNamedSystem(f"{arm}_cabinet", SimIiwaDriver(config, plants[-1]))
+        sel = builder.AddNamedSystem(f"{arm}_state", MatrixGain(_arm_selector(station, (arm,))))
+        builder.Connect(st.GetOutputPort("state"), sel.get_input_port())
+        builder.Connect(sel.get_output_port(), driver.GetInputPort("state"))
+        builder.Connect(no_contact.get_output_port(),
+                        driver.GetInputPort("generalized_contact_forces"))
+        builder.Connect(split.get_output_port(k), driver.GetInputPort("torque"))
+        builder.Connect(driver.GetOutputPort("actuation"), actuation.get_input_port(k))
+        for name, mux in muxes.items():
+            builder.Connect(driver.GetOutputPort(name), mux.get_input_port(k))
+    builder.Connect(actuation.get_output_port(), st.GetInputPort("actuation"))
+    sender = builder.AddNamedSystem("iiwa_status_sender", IiwaStatusSender(14))
+    for name, mux in muxes.items():
+        builder.Connect(mux.get_output_port(), sender.GetInputPort(name))
+    forced = {TriggerType.kForced}
+    pubs = {"status": builder.AddNamedSystem("iiwa_status_publisher", LcmPublisherSystem.Make(
+        channels.status, lcmt_iiwa_status, lcm, use_cpp_serializer=True,
+        publish_triggers=forced))}
+    builder.Connect(sender.get_output_port(), pubs["status"].get_input_port())
+    wrench = builder.AddNamedSystem("wrist_ft_messages", WristWrenchMessages())
+    builder.Connect(st.GetOutputPort("wrist_wrench"), wrench.wrist_wrench)
+    for arm, port, channel in zip(ARMS, wrench.outputs, channels.wrench, strict=True):
+        pubs[arm] = builder.AddNamedSystem(f"{arm}_ft_publisher", LcmPublisherSystem.Make(
+            channel, lcmt_force_torque, lcm, publish_triggers=forced))
+        builder.Connect(port, pubs[arm].get_input_port())
+    pose = builder.AddNamedSystem("object_pose_message", ObjectPoseMessage())
+    builder.Connect(st.GetOutputPort("object_pose"), pose.object_pose)
+    pubs["object_pose"] = builder.AddNamedSystem("object_pose_publisher",
+                                                 LcmPublisherSystem.Make(
+        channels.object_pose, lcmt_scope, lcm, publish_triggers=forced))
+    builder.Connect(pose.message, pubs["object_pose"].get_input_port())
+    streams = [("plant_state", st.GetOutputPort("state"), _state_split(station)),
+               ("tau_applied", st.GetOutputPort("net_actuation"), None),
+               ("tau_cabinet", hold.torque, None),
+               ("wrist_wrench", st.GetOutputPort("wrist_wrench"), None)]
+    if scenario.disturbance.enabled:
+        streams.append(("f_d", st.GetOutputPort("f_d"), None))
+    loggers, columns = _add_loggers(builder, streams, period)
+    builder.ExportOutput(st.GetOutputPort("state"), "state")
+    diagram = builder.Build()
+    diagram.set_name("dualarm_station")
+    program = Program(diagram=diagram, station=station, scenario=scenario, publishers=pubs,
+                      subscribers={}, loggers=loggers, columns=columns)
+    program.cabinet_plants = plants  # type: ignore[attr-defined]
+    return program
+
+
+def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
+    """The controller program: subscribers and receivers -> ``make_controller`` -> minus the
+    cabinets' gravity compensation -> ``IiwaCommandSender`` -> publisher, with the loggers
+    of ``dualarm run``.
+
+    .. pydrake_system::
+
+        name: dualarm_control
+        output_ports:
+        - torque
+    """
+    scenario = resolve(scenario)
+    check_lcm_scenario(scenario)
+    kernels.warm_up()
+    channels = Channels.of(scenario.lcm)
+    period = scenario.control_period
+    # The station plant is built for its handles (state layout, grasp, tool poses): the
+    # controller never steps it.
+    station = _station(scenario)
+    plant = station.plant
+    model = DualArmModel(scenario.station, scenario.model_error)
+    controller = make_controller(
+        station, model, scenario.controller, period, trajectory=scenario.trajectory,
+        impedance=scenario.impedance, sliding_mode=scenario.sliding_mode,
+        model_backend=scenario.model_backend, F_d_input=False)
+    builder = DiagramBuilder()
+    subs = {"status": builder.AddNamedSystem("iiwa_status_subscriber", LcmSubscriberSystem.Make(
+        channels.status, lcmt_iiwa_status, lcm, use_cpp_serializer=True))}
+    receiver = builder.AddNamedSystem("iiwa_status_receiver", IiwaStatusReceiver(14))
+    builder.Connect(subs["status"].get_output_port(), receiver.get_input_port())
+    decoder = builder.AddNamedSystem("wrist_ft_decoder", WristWrenchDecoder())
+    for arm, port, channel in zip(ARMS, decoder.inputs, channels.wrench, strict=True):
+        subs[arm] = builder.AddNamedSystem(f"{arm}_ft_subscriber", LcmSubscriberSystem.Make(
+            channel, lcmt_force_torque, lcm))
+        builder.Connect(subs[arm].get_output_port(), port)
+    subs["object_pose"] = builder.AddNamedSystem("object_pose_subscriber",
+                                                 LcmSubscriberSystem.Make(
+        channels.object_pose, lcmt_scope, lcm))
+    pose = builder.AddNamedSystem("object_pose_decoder", ObjectPoseDecoder())
+    builder.Connect(subs["object_pose"].get_output_port(), pose.message)
+    # The plant state the controller reads, assembled from the messages: [q; v] of the arms
+    # where the plant has them, the cube's pose from its message (its velocity is unknown:
+    # zero; the controller reads only the arms').
+    nq, nx = plant.num_positions(), plant.num_multibody_states()
+    start = station.object_body.floating_positions_start()
+    gather = builder.AddNamedSystem("measured", Multiplexer([14, 14, 7]))
+    builder.Connect(receiver.get_position_measured_output_port(), gather.get_input_port(0))
+    builder.Connect(receiver.get_velocity_estimated_output_port(), gather.get_input_port(1))
+    builder.Connect(pose.object_pose, gather.get_input_port(2))
+    S = np.zeros((nx, 35))
+    S[station.q_index, np.arange(14)] = 1.0
+    S[nq + station.v_index, 14 + np.arange(14)] = 1.0
+    S[start + np.arange(7), 28 + np.arange(7)] = 1.0
+    state = builder.AddNamedSystem("measured_state", MatrixGain(S))
+    builder.Connect(gather.get_output_port(), state.get_input_port())
+    ctrl = builder.AddSystem(controller.diagram)
+    builder.Connect(state.get_output_port(), ctrl.GetInputPort("state"))
+    builder.Connect(decoder.wrist_wrench, ctrl.GetInputPort("wrist_wrench"))
+    # tau_command = tau - [g_A; g_B]: what a torque-only cabinet must be sent.
+    plants, gravity = [], []
+    for k, arm in enumerate(ARMS):
+        plants.append(cabinet_plant(scenario.station, arm, scenario.station.gravity))
+        g = builder.AddNamedSystem(f"{arm}_cabinet_gravity", InverseDynamics(
+            plants[-1], InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+        sel = np.zeros((14, 35))  # this arm's [q; v] from [q (14); v (14); pose (7)]
+        sel[np.arange(7), 7 * k + np.arange(7)] = 1.0
+        sel[7 + np.arange(7), 14 + 7 * k + np.arange(7)] = 1.0
+        pick = builder.AddNamedSystem(f"{arm}_measured_state", MatrixGain(sel))
+        builder.Connect(gather.get_output_port(), pick.get_input_port())
+        builder.Connect(pick.get_output_port(), g.get_input_port_estimated_state())
+        gravity.append(g)
+    stack = builder.AddNamedSystem("torque_and_gravity", Multiplexer([14, 7, 7]))
+    builder.Connect(ctrl.GetOutputPort("torque"), stack.get_input_port(0))
+    for k, g in enumerate(gravity):
+        builder.Connect(g.get_output_port_generalized_force(), stack.get_input_port(k + 1))
+    minus = builder.AddNamedSystem("minus_cabinet_gravity",
+                                   MatrixGain(np.hstack([np.eye(14), -np.eye(14)])))
+    builder.Connect(stack.get_output_port(), minus.get_input_port())
+    sender = builder.AddNamedSystem("iiwa_command_sender",
+                                    IiwaCommandSender(14, IiwaControlMode.kTorqueOnly))
+    builder.Connect(minus.get_output_port(), sender.get_torque_input_port())
+    pubs = {"command": builder.AddNamedSystem("iiwa_command_publisher",
+                                              LcmPublisherSystem.Make(
+        channels.command, lcmt_iiwa_command, lcm, use_cpp_serializer=True,
+        publish_triggers={TriggerType.kForced}))}
+    builder.Connect(sender.get_output_port(), pubs["command"].get_input_port())
+    streams = [("plant_state", state.get_output_port(), _state_split(station)),
+               ("sensing", ctrl.GetOutputPort("bundle"),
+                {"F_A": np.arange(0, 6), "F_B": np.arange(6, 12), "F_eI": np.arange(12, 24)}),
+               ("held", ctrl.GetOutputPort("held"),
+                {name: np.arange(14 * k, 14 * k + 14)
+                 for k, name in enumerate(("s", "tau_law", "q_d", "v_d"))}),
+               ("tau", ctrl.GetOutputPort("torque"), None),
+               ("tau_command", minus.get_output_port(), None)]
+    loggers, columns = _add_loggers(builder, streams, period)
+    builder.ExportOutput(ctrl.GetOutputPort("torque"), "torque")
+    diagram = builder.Build()
+    diagram.set_name("dualarm_control_" + scenario.controller)
+    constants = {"F_eId": controller.F_eId} if controller.F_eId is not None else {}
+    program = Program(diagram=diagram, station=station, scenario=scenario, publishers=pubs,
+                      subscribers=subs, loggers=loggers, columns=columns,
+                      constants=constants, object_motion=controller.object_motion)
+    program.cabinet_plants = plants  # type: ignore[attr-defined]
+    return program

@@ -1,0 +1,147 @@
+"""The simulated iiwa cabinets of ``dualarm station``: torque-only mode over LCM.
+
+Each arm is behind Drake's ``SimIiwaDriver`` in ``torque_only`` mode, as a real KUKA cabinet
+running drake-iiwa-driver's torque-only application: the cabinet adds its own gravity
+compensation g(q) of the arm and its tool (``cabinet_plant``; the cube is not part of the
+cabinet's load data), so a command is the law's torque minus g(q). When the commands stop
+for longer than ``LcmConfig.command_expire_s`` the cabinet holds the position at that moment
+with the joint PD gains of drake-iiwa-driver's torque-only holding controller
+(``HOLD_KP``, ``HOLD_KD``), as ``kuka_driver`` does.
+
+The message encoders (``WristWrenchMessages``, ``ObjectPoseMessage``) turn the station's
+vectors into the Python LCM messages the publishers send.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from drake import lcmt_force_torque, lcmt_scope
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import BasicVector, Context
+
+from dualarm_drake.base.systems import TickSystem
+from dualarm_drake.robot import iiwa as P
+from dualarm_drake.robot.arms import ArmsConfig, arm_bases
+from dualarm_drake.station.wrist import WRENCH_SIZE
+
+HOLD_KP = np.array([1000.0, 1000.0, 1000.0, 500.0, 500.0, 500.0, 500.0])
+"""[N m/rad] drake-iiwa-driver ``kuka_driver.cc`` ``kTorqueOnlyKp``: the holding controller
+a torque-only cabinet engages when its commands expire."""
+HOLD_KD = np.array([50.0, 50.0, 50.0, 50.0, 35.0, 35.0, 35.0])
+"""[N m s/rad] ``kTorqueOnlyKd`` of the same holding controller."""
+
+
+def utime(t: float) -> int:
+    """LCM microseconds of simulated time ``t``, as Drake's iiwa senders compute them
+    (``context.get_time() * 1e6`` truncated), so the station and the controller agree."""
+    return int(t * 1e6)
+
+
+def cabinet_plant(config: ArmsConfig, arm: str, gravity) -> MultibodyPlant:
+    """The arm (and its tool) as its cabinet knows it: the model its gravity compensation
+    uses (``SimIiwaDriver``'s controller plant), base where ``config`` puts it."""
+    plant = MultibodyPlant(0.0)
+    plant.mutable_gravity_field().set_gravity_vector(np.asarray(gravity, float))
+    (instance,) = Parser(plant).AddModels(str(P.IIWA_URDF))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0", instance),
+                     RigidTransform(arm_bases(config)[arm]))
+    plant.Finalize()
+    return plant
+
+
+class CabinetHold(TickSystem):
+    """The torque a cabinet passes on: the command, or its holding controller's.
+
+    ``torque`` = ``command`` while ``hold`` [flag; q_hold (14)] has flag 0, else
+    -HOLD_KP (q - q_hold) - HOLD_KD v per arm (``kuka_driver`` torque-only expiry), ``state``
+    being the arms' [q (14); v (14)]. The cabinet's gravity compensation is added after this
+    (``SimIiwaDriver``).
+
+    .. pydrake_system::
+
+        name: CabinetHold
+        input_ports:
+        - command
+        - state
+        - hold
+        output_ports:
+        - torque
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.command = self.DeclareVectorInputPort("command", 14)
+        self.state = self.DeclareVectorInputPort("state", 28)
+        self.hold = self.DeclareVectorInputPort("hold", 15)
+        self._kp, self._kd = np.tile(HOLD_KP, 2), np.tile(HOLD_KD, 2)
+        self.torque = self.DeclareVectorOutputPort("torque", 14, self._calc)
+
+    def _calc(self, context: Context, out: BasicVector) -> None:
+        hold = self.hold.Eval(context)
+        if hold[0] == 0.0:
+            out.SetFromVector(self.command.Eval(context))
+            return
+        x = self.state.Eval(context)
+        out.SetFromVector(-self._kp * (x[:14] - hold[1:]) - self._kd * x[14:])
+
+
+class WristWrenchMessages(TickSystem):
+    """``wrist_wrench`` (12: per arm [n; f], tool frame) -> one ``lcmt_force_torque`` per arm
+    (``wrench_a``, ``wrench_b``), ``timestamp`` the simulated time in microseconds.
+
+    .. pydrake_system::
+
+        name: WristWrenchMessages
+        input_ports:
+        - wrist_wrench
+        output_ports:
+        - wrench_a
+        - wrench_b
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.wrist_wrench = self.DeclareVectorInputPort("wrist_wrench", WRENCH_SIZE)
+        self.outputs = [
+            self.DeclareAbstractOutputPort(
+                f"wrench_{name}", lambda: Value[object](lcmt_force_torque()),
+                lambda c, out, k=k: out.set_value(self._message(c, k)))
+            for k, name in enumerate("ab")]
+
+    def _message(self, context: Context, k: int) -> lcmt_force_torque:
+        w = self.wrist_wrench.Eval(context)[6 * k:6 * k + 6]
+        msg = lcmt_force_torque()
+        msg.timestamp = utime(context.get_time())
+        msg.tx, msg.ty, msg.tz, msg.fx, msg.fy, msg.fz = (float(x) for x in w)
+        return msg
+
+
+class ObjectPoseMessage(TickSystem):
+    """``object_pose`` (7: quaternion w, x, y, z and position) -> ``lcmt_scope`` (the
+    motion-capture stand-in the controller logs the object's path from).
+
+    .. pydrake_system::
+
+        name: ObjectPoseMessage
+        input_ports:
+        - object_pose
+        output_ports:
+        - message
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.object_pose = self.DeclareVectorInputPort("object_pose", 7)
+        self.message = self.DeclareAbstractOutputPort(
+            "message", lambda: Value[object](lcmt_scope()),
+            lambda c, out: out.set_value(self._message(c)))
+
+    def _message(self, context: Context) -> lcmt_scope:
+        msg = lcmt_scope()
+        msg.utime = utime(context.get_time())
+        msg.size = 7
+        msg.value = [float(x) for x in self.object_pose.Eval(context)]
+        return msg
