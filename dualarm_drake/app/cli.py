@@ -1,4 +1,5 @@
-"""The ``dualarm`` command: run | render | graph | reproduce | sweep | study | bench."""
+"""The ``dualarm`` command: run | render | graph | reproduce | sweep | study | station |
+control | bench."""
 
 from __future__ import annotations
 
@@ -287,6 +288,72 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0 if summary.get("failed", 0) == 0 else 3
 
 
+def _load_lcm(args: argparse.Namespace):
+    """The scenario, with ``--lcm_url``, ``--lock-step`` and ``--realtime_rate`` applied to
+    its ``lcm`` (the URL replaces that of the bus ``lcm.lcm_bus`` names)."""
+    import dataclasses as dc
+
+    from pydrake.lcm import DrakeLcmParams
+
+    from dualarm_drake.scenario.schema import ScenarioError
+
+    scenario = _load(args)
+    lcm = scenario.lcm
+    if args.lcm_url is not None:
+        old = lcm.lcm_buses.get(lcm.lcm_bus, DrakeLcmParams())
+        bus = DrakeLcmParams(lcm_url=args.lcm_url, channel_suffix=old.channel_suffix)
+        lcm = dc.replace(lcm, lcm_buses={**lcm.lcm_buses, lcm.lcm_bus: bus})
+    if getattr(args, "lock_step", False):
+        lcm = dc.replace(lcm, lock_step=True)
+    if getattr(args, "realtime_rate", None) is not None:
+        if not args.realtime_rate > 0:
+            raise ScenarioError(f"--realtime_rate: must be > 0, got {args.realtime_rate}")
+        lcm = dc.replace(lcm, realtime_rate=args.realtime_rate)
+    return dc.replace(scenario, lcm=lcm)
+
+
+def cmd_station(args: argparse.Namespace) -> int:
+    """The simulated station over LCM (``app.lcm_run``): exit 0 when it ran its duration
+    under the controller's commands, 3 when its cabinets had to hold (the controller fell
+    silent) or it was stopped."""
+    from dualarm_drake.app.lcm_run import station_to_folder
+
+    scenario = _load_lcm(args)
+    with StopOnSignal("flag") as stop:
+        out, summary = station_to_folder(scenario, args.output, force=args.force,
+                                         should_stop=stop)
+    rt = summary["round_trip"]
+    say(f"station: {summary['simulated_s']:.4g} s simulated in {summary['wall_time_s']:.1f} s "
+        f"wall ({'lock-step' if summary['lock_step'] else 'real time'}); "
+        f"{summary['deadline_misses']} deadline misses, {summary['held_steps']} steps held; "
+        f"round trip median {_ms(rt['median_ms'])}, max {_ms(rt['max_ms'])}")
+    if stop.signum is not None:
+        return exitcodes.for_signal(stop.signum)
+    say(f"wrote {out}")
+    return exitcodes.OK if summary["complete"] and not summary["hold_events"] else (
+        exitcodes.INCOMPLETE)
+
+
+def _ms(value) -> str:
+    return "-" if value is None else f"{value:.3g} ms"
+
+
+def cmd_control(args: argparse.Namespace) -> int:
+    """The paper's controller over LCM (``app.lcm_run``); exit codes as ``dualarm run``
+    (3: the station fell silent; the partial result is written)."""
+    from dualarm_drake.app.lcm_run import control_to_folder
+
+    scenario = _load_lcm(args)
+    with StopOnSignal("flag") as stop:
+        out, metrics = control_to_folder(scenario, args.output, force=args.force,
+                                         should_stop=stop, figures=not args.no_figures)
+    lat = metrics["lcm"]["one_way_latency"]
+    say(f"control: {metrics['lcm']['statuses_answered']} statuses answered, "
+        f"{metrics['lcm']['statuses_skipped']} skipped; one-way latency median "
+        f"{_ms(lat['median_ms'])}, max {_ms(lat['max_ms'])}")
+    return report_run(out, stop.signum)
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """The benchmark suite (``app.bench``: ``bench.main`` on the parsed flags)."""
     from dualarm_drake.app import bench
@@ -361,6 +428,24 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("--force", action="store_true", help="rerun runs already finished")
     st.add_argument("--docs", type=Path, help="also copy the summary and figures here")
     st.set_defaults(func=cmd_study)
+    for name, func, text in (
+            ("station", cmd_station, "the simulated station over LCM (iiwa cabinets)"),
+            ("control", cmd_control, "the paper's controller over LCM, into a run folder")):
+        lcm = sub.add_parser(name, help=text)
+        add_scenario_args(lcm)
+        lcm.add_argument("--output", required=True, type=Path)
+        lcm.add_argument("--force", action="store_true",
+                         help="replace an existing output folder")
+        lcm.add_argument("--lcm_url", help="the LCM URL (default: the scenario's lcm_buses)")
+        if name == "station":
+            lcm.add_argument("--lock-step", dest="lock_step", action="store_true",
+                             help="step only when the step's command has arrived")
+            lcm.add_argument("--realtime_rate", type=float,
+                             help="the pace without --lock-step (default 1)")
+        else:
+            lcm.add_argument("--no-figures", action="store_true",
+                             help="skip the figures and the diagram export")
+        lcm.set_defaults(func=func)
     from dualarm_drake.app.bench_flags import add_arguments as add_bench_args
 
     bench = sub.add_parser("bench", help="benchmarks of this machine, writes bench.json")

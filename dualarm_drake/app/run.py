@@ -337,8 +337,12 @@ def quiet_if(partial: bool) -> Iterator[None]:
         yield
 
 
-def write_result(scenario: Scenario, logs: Logs, tmp: Path, figures: bool = True) -> None:
-    """log.npz, metrics.json, the figures and the diagram of a (possibly partial) run."""
+def write_result(scenario: Scenario, logs: Logs, tmp: Path, figures: bool = True,
+                 diagram=None, extra: dict | None = None) -> None:
+    """log.npz, metrics.json, the figures and the diagram of a (possibly partial) run.
+
+    ``diagram``: the Diagram to export (default: ``make_diagram``'s of ``scenario``);
+    ``extra``: more metrics.json entries (the LCM controller's link statistics)."""
     files.save_logs(tmp / "log.npz", logs.arrays)
     summary, series = {}, None
     problems: list[str] = []
@@ -361,6 +365,8 @@ def write_result(scenario: Scenario, logs: Logs, tmp: Path, figures: bool = True
         problems.append(result["metrics_error"])
     if problems:
         result["metrics_error"] = "; ".join(problems)
+    result.update(extra or {})
     files.save_json(tmp / "metrics.json", json_safe(result))
     if figures:
-        write_graph(make_diagram(scenario).diagram, tmp / "diagram")
+        write_graph(diagram if diagram is not None else make_diagram(scenario).diagram,
+                    tmp / "diagram")

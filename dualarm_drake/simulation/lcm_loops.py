@@ -39,6 +39,7 @@ from dualarm_drake.simulation.lcm_programs import (
 from dualarm_drake.simulation.simulate import Logs
 from dualarm_drake.station.cabinet import utime
 from dualarm_drake.station.initial import set_initial_offset
+from dualarm_drake.station.messages import pose_message, pose_of, wrench_message, wrench_of
 from dualarm_drake.station.noise import set_random_state
 
 Say = Callable[[str], None]
@@ -82,6 +83,8 @@ class StationLoop:
         self._command = diagram.GetInputPort("command")
         self._hold = diagram.GetInputPort("hold")
         self._state = diagram.GetOutputPort("state")
+        self._wrench = diagram.GetOutputPort("wrist_wrench")
+        self._pose = diagram.GetOutputPort("object_pose")
         self._arm_rows = np.concatenate([program.station.q_index,
                                          program.station.plant.num_positions()
                                          + program.station.v_index])
@@ -128,6 +131,12 @@ class StationLoop:
         """Status, wrist wrenches, cube pose and telemetry of the current step."""
         for pub in self.program.publishers.values():
             pub.ForcedPublish(pub.GetMyContextFromRoot(self.context))
+        u = utime(self.t)
+        w = self._wrench.Eval(self.context)
+        for k, channel in enumerate(self.channels.wrench):
+            self.lcm.Publish(channel, wrench_message(w[6 * k:6 * k + 6], u).encode())
+        self.lcm.Publish(self.channels.object_pose,
+                         pose_message(self._pose.Eval(self.context), u).encode())
         tele = lcmt_iiwa_status_telemetry()
         tele.iiwa_utime = utime(self.t)
         tele.host_utime = time.time_ns() // 1000
@@ -225,9 +234,13 @@ class StationLoop:
 
 @dc.dataclass
 class _Seen:
+    """The utime of the latest message per channel, and the wrenches' and pose's values."""
+
     status: int = -1
     wrench: list[int] = dc.field(default_factory=lambda: [-1, -1])
     pose: int = -1
+    wrench_value: np.ndarray = dc.field(default_factory=lambda: np.zeros(12))
+    pose_value: np.ndarray = dc.field(default_factory=lambda: np.r_[1.0, np.zeros(6)])
 
 
 class ControllerLoop:
@@ -244,6 +257,8 @@ class ControllerLoop:
         self.simulator = Simulator(program.diagram)
         self.context = self.simulator.get_mutable_context()
         self.seen = _Seen()
+        self._wrench = program.diagram.GetInputPort("wrist_wrench")
+        self._pose = program.diagram.GetInputPort("object_pose")
         self.k = -1
         self.skipped = 0
         self.latency: list[float] = []
@@ -269,10 +284,14 @@ class ControllerLoop:
         self.latency.append(1e-6 * (time.time_ns() // 1000 - msg.host_utime))
 
     def _on_wrench(self, k: int, data: bytes) -> None:
-        self.seen.wrench[k] = int(lcmt_force_torque.decode(data).timestamp)
+        msg = lcmt_force_torque.decode(data)
+        self.seen.wrench_value[6 * k:6 * k + 6] = wrench_of(msg)
+        self.seen.wrench[k] = int(msg.timestamp)
 
     def _on_pose(self, data: bytes) -> None:
-        self.seen.pose = int(lcmt_scope.decode(data).utime)
+        msg = lcmt_scope.decode(data)
+        self.seen.pose_value = pose_of(msg)
+        self.seen.pose = int(msg.utime)
 
     def ready(self) -> int | None:
         """The step of a new status whose wrenches and pose have all arrived, else None."""
@@ -292,6 +311,8 @@ class ControllerLoop:
                                f"t = {k * self.period:.4g} s); start the controller first")
         for sub in self.program.subscribers.values():
             sub.ExecuteForcedEvents(sub.GetMyMutableContextFromRoot(self.context))
+        self._wrench.FixValue(self.context, self.seen.wrench_value)
+        self._pose.FixValue(self.context, self.seen.pose_value)
         if self.k < 0:
             _prepare(self.program, self.context)
             self.simulator.Initialize()  # logs sample 0; the command is the initial torque

@@ -27,12 +27,7 @@ import dataclasses as dc
 from collections.abc import Callable
 
 import numpy as np
-from drake import (
-    lcmt_force_torque,
-    lcmt_iiwa_command,
-    lcmt_iiwa_status,
-    lcmt_scope,
-)
+from drake import lcmt_iiwa_command, lcmt_iiwa_status
 from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     IiwaCommandSender,
@@ -50,24 +45,20 @@ from pydrake.systems.primitives import (
     Demultiplexer,
     MatrixGain,
     Multiplexer,
+    PassThrough,
 )
 
 from dualarm_drake.control import kernels
 from dualarm_drake.control.controller import make_controller
-from dualarm_drake.control.lcm_io import ObjectPoseDecoder, WristWrenchDecoder
 from dualarm_drake.model import friction
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.robot.iiwa import ARMS
 from dualarm_drake.scenario.schema import LcmConfig, Scenario, ScenarioError
 from dualarm_drake.scenario.stochastic import noise_active, resolve
 from dualarm_drake.simulation.diagram import make_loggers
-from dualarm_drake.station.cabinet import (
-    CabinetHold,
-    ObjectPoseMessage,
-    WristWrenchMessages,
-    cabinet_plant,
-)
+from dualarm_drake.station.cabinet import CabinetHold, cabinet_plant
 from dualarm_drake.station.station import Station, make_station
+from dualarm_drake.station.wrist import WRENCH_SIZE
 
 STATUS_FIELDS = ("position_commanded", "position_measured", "velocity_estimated",
                  "torque_commanded", "torque_measured", "torque_external")
@@ -214,9 +205,14 @@ def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
         - hold
         output_ports:
         - state
+        - wrist_wrench
+        - object_pose
 
     ``command`` (14) is the torque the latest valid command asks for (the loop decodes the
-    ``lcmt_iiwa_command``), ``hold`` (15) ``CabinetHold``'s [flag; q_hold].
+    ``lcmt_iiwa_command``), ``hold`` (15) ``CabinetHold``'s [flag; q_hold]; ``state``,
+    ``wrist_wrench`` and ``object_pose`` are the station's (the loop publishes the last two,
+    ``station.messages``). ``lcmt_iiwa_status`` goes out through Drake's
+    ``IiwaStatusSender`` and ``LcmPublisherSystem``.
     """
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
@@ -261,18 +257,8 @@ def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
         channels.status, lcmt_iiwa_status, lcm, use_cpp_serializer=True,
         publish_triggers=forced))}
     builder.Connect(sender.get_output_port(), pubs["status"].get_input_port())
-    wrench = builder.AddNamedSystem("wrist_ft_messages", WristWrenchMessages())
-    builder.Connect(st.GetOutputPort("wrist_wrench"), wrench.wrist_wrench)
-    for arm, port, channel in zip(ARMS, wrench.outputs, channels.wrench, strict=True):
-        pubs[arm] = builder.AddNamedSystem(f"{arm}_ft_publisher", LcmPublisherSystem.Make(
-            channel, lcmt_force_torque, lcm, publish_triggers=forced))
-        builder.Connect(port, pubs[arm].get_input_port())
-    pose = builder.AddNamedSystem("object_pose_message", ObjectPoseMessage())
-    builder.Connect(st.GetOutputPort("object_pose"), pose.object_pose)
-    pubs["object_pose"] = builder.AddNamedSystem("object_pose_publisher",
-                                                 LcmPublisherSystem.Make(
-        channels.object_pose, lcmt_scope, lcm, publish_triggers=forced))
-    builder.Connect(pose.message, pubs["object_pose"].get_input_port())
+    builder.ExportOutput(st.GetOutputPort("wrist_wrench"), "wrist_wrench")
+    builder.ExportOutput(st.GetOutputPort("object_pose"), "object_pose")
     streams = [("plant_state", st.GetOutputPort("state"), _state_split(station)),
                ("tau_applied", st.GetOutputPort("net_actuation"), None),
                ("tau_cabinet", hold.torque, None),
@@ -297,8 +283,15 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     .. pydrake_system::
 
         name: dualarm_control
+        input_ports:
+        - wrist_wrench
+        - object_pose
         output_ports:
         - torque
+
+    ``wrist_wrench`` (12) and ``object_pose`` (7) are fixed by the loop from their messages
+    (``station.messages``); ``lcmt_iiwa_status`` comes in through Drake's
+    ``LcmSubscriberSystem`` and ``IiwaStatusReceiver``.
     """
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
@@ -319,16 +312,11 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
         channels.status, lcmt_iiwa_status, lcm, use_cpp_serializer=True))}
     receiver = builder.AddNamedSystem("iiwa_status_receiver", IiwaStatusReceiver(14))
     builder.Connect(subs["status"].get_output_port(), receiver.get_input_port())
-    decoder = builder.AddNamedSystem("wrist_ft_decoder", WristWrenchDecoder())
-    for arm, port, channel in zip(ARMS, decoder.inputs, channels.wrench, strict=True):
-        subs[arm] = builder.AddNamedSystem(f"{arm}_ft_subscriber", LcmSubscriberSystem.Make(
-            channel, lcmt_force_torque, lcm))
-        builder.Connect(subs[arm].get_output_port(), port)
-    subs["object_pose"] = builder.AddNamedSystem("object_pose_subscriber",
-                                                 LcmSubscriberSystem.Make(
-        channels.object_pose, lcmt_scope, lcm))
-    pose = builder.AddNamedSystem("object_pose_decoder", ObjectPoseDecoder())
-    builder.Connect(subs["object_pose"].get_output_port(), pose.message)
+    # The wrist readings and the cube pose: inputs the loop fixes from their messages.
+    wrench = builder.AddNamedSystem("wrist_wrench", PassThrough(WRENCH_SIZE))
+    builder.ExportInput(wrench.get_input_port(), "wrist_wrench")
+    pose = builder.AddNamedSystem("object_pose", PassThrough(7))
+    builder.ExportInput(pose.get_input_port(), "object_pose")
     # The plant state the controller reads, assembled from the messages: [q; v] of the arms
     # where the plant has them, the cube's pose from its message (its velocity is unknown:
     # zero; the controller reads only the arms').
@@ -337,7 +325,7 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     gather = builder.AddNamedSystem("measured", Multiplexer([14, 14, 7]))
     builder.Connect(receiver.get_position_measured_output_port(), gather.get_input_port(0))
     builder.Connect(receiver.get_velocity_estimated_output_port(), gather.get_input_port(1))
-    builder.Connect(pose.object_pose, gather.get_input_port(2))
+    builder.Connect(pose.get_output_port(), gather.get_input_port(2))
     S = np.zeros((nx, 35))
     S[station.q_index, np.arange(14)] = 1.0
     S[nq + station.v_index, 14 + np.arange(14)] = 1.0
@@ -346,7 +334,7 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     builder.Connect(gather.get_output_port(), state.get_input_port())
     ctrl = builder.AddSystem(controller.diagram)
     builder.Connect(state.get_output_port(), ctrl.GetInputPort("state"))
-    builder.Connect(decoder.wrist_wrench, ctrl.GetInputPort("wrist_wrench"))
+    builder.Connect(wrench.get_output_port(), ctrl.GetInputPort("wrist_wrench"))
     # tau_command = tau - [g_A; g_B]: what a torque-only cabinet must be sent.
     plants, gravity = [], []
     for k, arm in enumerate(ARMS):

@@ -7,16 +7,11 @@ cabinet's load data), so a command is the law's torque minus g(q). When the comm
 for longer than ``LcmConfig.command_expire_s`` the cabinet holds the position at that moment
 with the joint PD gains of drake-iiwa-driver's torque-only holding controller
 (``HOLD_KP``, ``HOLD_KD``), as ``kuka_driver`` does.
-
-The message encoders (``WristWrenchMessages``, ``ObjectPoseMessage``) turn the station's
-vectors into the Python LCM messages the publishers send.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from drake import lcmt_force_torque, lcmt_scope
-from pydrake.common.value import Value
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -25,7 +20,6 @@ from pydrake.systems.framework import BasicVector, Context
 from dualarm_drake.base.systems import TickSystem
 from dualarm_drake.robot import iiwa as P
 from dualarm_drake.robot.arms import ArmsConfig, arm_bases
-from dualarm_drake.station.wrist import WRENCH_SIZE
 
 HOLD_KP = np.array([1000.0, 1000.0, 1000.0, 500.0, 500.0, 500.0, 500.0])
 """[N m/rad] drake-iiwa-driver ``kuka_driver.cc`` ``kTorqueOnlyKp``: the holding controller
@@ -86,62 +80,3 @@ class CabinetHold(TickSystem):
             return
         x = self.state.Eval(context)
         out.SetFromVector(-self._kp * (x[:14] - hold[1:]) - self._kd * x[14:])
-
-
-class WristWrenchMessages(TickSystem):
-    """``wrist_wrench`` (12: per arm [n; f], tool frame) -> one ``lcmt_force_torque`` per arm
-    (``wrench_a``, ``wrench_b``), ``timestamp`` the simulated time in microseconds.
-
-    .. pydrake_system::
-
-        name: WristWrenchMessages
-        input_ports:
-        - wrist_wrench
-        output_ports:
-        - wrench_a
-        - wrench_b
-    """
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.wrist_wrench = self.DeclareVectorInputPort("wrist_wrench", WRENCH_SIZE)
-        self.outputs = [
-            self.DeclareAbstractOutputPort(
-                f"wrench_{name}", lambda: Value[object](lcmt_force_torque()),
-                lambda c, out, k=k: out.set_value(self._message(c, k)))
-            for k, name in enumerate("ab")]
-
-    def _message(self, context: Context, k: int) -> lcmt_force_torque:
-        w = self.wrist_wrench.Eval(context)[6 * k:6 * k + 6]
-        msg = lcmt_force_torque()
-        msg.timestamp = utime(context.get_time())
-        msg.tx, msg.ty, msg.tz, msg.fx, msg.fy, msg.fz = (float(x) for x in w)
-        return msg
-
-
-class ObjectPoseMessage(TickSystem):
-    """``object_pose`` (7: quaternion w, x, y, z and position) -> ``lcmt_scope`` (the
-    motion-capture stand-in the controller logs the object's path from).
-
-    .. pydrake_system::
-
-        name: ObjectPoseMessage
-        input_ports:
-        - object_pose
-        output_ports:
-        - message
-    """
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.object_pose = self.DeclareVectorInputPort("object_pose", 7)
-        self.message = self.DeclareAbstractOutputPort(
-            "message", lambda: Value[object](lcmt_scope()),
-            lambda c, out: out.set_value(self._message(c)))
-
-    def _message(self, context: Context) -> lcmt_scope:
-        msg = lcmt_scope()
-        msg.utime = utime(context.get_time())
-        msg.size = 7
-        msg.value = [float(x) for x in self.object_pose.Eval(context)]
-        return msg

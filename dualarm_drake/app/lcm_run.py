@@ -1,0 +1,101 @@
+"""``dualarm station`` and ``dualarm control``: the two LCM programs, each into its own output
+folder (docs/lcm.md).
+
+The controller's folder is a run folder as ``dualarm run`` writes it (log.npz, metrics.json
+with an ``lcm`` entry, figures, diagram), so ``render``, the plots and the report read it.
+The station's holds the plant's truth: ``log.npz`` (t, q, v, the cube's pose, the torques
+applied) and ``station.json`` (steps, deadline misses, holds, round-trip latency, pace).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from dualarm_drake.analysis.logs import derive_logs
+from dualarm_drake.app.run import json_safe, progress_bar, quiet_if, write_result
+from dualarm_drake.base import files
+from dualarm_drake.report.graph import write_graph
+from dualarm_drake.scenario.loading import dump_scenario
+from dualarm_drake.scenario.schema import Scenario
+from dualarm_drake.scenario.stochastic import resolve
+from dualarm_drake.simulation.lcm_loops import ControllerLoop, StationLoop
+from dualarm_drake.simulation.lcm_programs import (
+    check_lcm_scenario,
+    make_controller_program,
+    make_lcm,
+    make_station_program,
+)
+from dualarm_drake.simulation.simulate import StopRequest
+
+
+class _Progress:
+    """``progress_bar`` every 0.5 s of simulated time, driven by a loop's step count."""
+
+    def __init__(self, loop, duration: float) -> None:
+        self.loop, self.duration, self.next = loop, duration, 0.5
+
+    def __call__(self) -> bool:
+        t = max(self.loop.k, 0) * self.loop.period
+        if t >= self.next - 1e-12:
+            progress_bar(min(t, self.duration), self.duration)
+            self.next += 0.5
+        return False
+
+
+def _stop_and_progress(progress: _Progress | None, should_stop: StopRequest | None):
+    def check():
+        if progress is not None:
+            progress()
+        return should_stop() if should_stop is not None else None
+    return check
+
+
+def station_to_folder(scenario: Scenario, output: str | Path, force: bool = False,
+                      should_stop: StopRequest | None = None, progress: bool = True,
+                      startup_timeout_s: float = 60.0) -> tuple[Path, dict]:
+    """Run the simulated station over LCM into ``output``; returns (folder, summary)."""
+    scenario = resolve(scenario)
+    check_lcm_scenario(scenario)
+    output = Path(output)
+    with files.output_folder(output, force=force) as tmp:
+        files.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
+        lcm = make_lcm(scenario)
+        program = make_station_program(scenario, lcm)
+        loop = StationLoop(program, lcm)
+        bar = _Progress(loop, scenario.duration) if progress else None
+        try:
+            summary = loop.run(startup_timeout_s=startup_timeout_s,
+                               should_stop=_stop_and_progress(bar, should_stop))
+        finally:
+            files.save_logs(tmp / "log.npz", loop.logs())
+        files.save_json(tmp / "station.json", json_safe(summary))
+        write_graph(program.diagram, tmp / "diagram")
+    return output, summary
+
+
+def control_to_folder(scenario: Scenario, output: str | Path, force: bool = False,
+                      should_stop: StopRequest | None = None, progress: bool = True,
+                      figures: bool = True, startup_timeout_s: float = 60.0
+                      ) -> tuple[Path, dict]:
+    """Run the controller over LCM into ``output`` (a run folder); returns (folder,
+    metrics)."""
+    scenario = resolve(scenario)
+    check_lcm_scenario(scenario)
+    output = Path(output)
+    with files.output_folder(output, force=force) as tmp:
+        files.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
+        lcm = make_lcm(scenario)
+        program = make_controller_program(scenario, lcm)
+        loop = ControllerLoop(program, lcm)
+        bar = _Progress(loop, scenario.duration) if progress else None
+        logs = derive_logs(loop.run(should_stop=_stop_and_progress(bar, should_stop),
+                                    startup_timeout_s=startup_timeout_s))
+        if progress and not logs.complete:
+            sys.stderr.write("\n")
+        with quiet_if(not logs.complete):
+            write_result(scenario, logs, tmp, figures, diagram=program.diagram,
+                         extra={"lcm": loop.summary()})
+    import json
+
+    return output, json.loads((output / "metrics.json").read_text())
