@@ -198,6 +198,7 @@ class StationLoop:
             if not self.answered():
                 self.publish()
         self.round_trip.clear()  # the start-up wait is not a latency
+        self.say("station: the controller answered; running")
         if not self.config.lock_step:
             self.simulator.set_target_realtime_rate(self.config.realtime_rate)
         self.simulator.ResetStatistics()
@@ -260,6 +261,7 @@ class ControllerLoop:
         self._wrench = program.diagram.GetInputPort("wrist_wrench")
         self._pose = program.diagram.GetInputPort("object_pose")
         self.k = -1
+        self.ticks = 0
         self.skipped = 0
         self.latency: list[float] = []
         self.arrivals: list[float] = []
@@ -323,6 +325,7 @@ class ControllerLoop:
         pub = self.program.publishers["command"]
         pub.ForcedPublish(pub.GetMyContextFromRoot(self.context))
         self.k = k
+        self.ticks += 1
 
     @property
     def done(self) -> bool:
@@ -374,7 +377,7 @@ class ControllerLoop:
         """Latency (station's wall clock at the status to its arrival here; one host) and
         jitter of the status arrivals, statuses skipped."""
         gaps = np.diff(self.arrivals) if len(self.arrivals) > 1 else np.zeros(0)
-        return {"statuses_answered": self.k + 1, "statuses_skipped": self.skipped,
+        return {"statuses_answered": self.ticks, "statuses_skipped": self.skipped,
                 "one_way_latency": latency_summary(self.latency),
                 "arrival_jitter_ms": float(1e3 * np.std(gaps)) if len(gaps) else None}
 

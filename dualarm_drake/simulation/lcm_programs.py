@@ -56,7 +56,7 @@ from dualarm_drake.robot.iiwa import ARMS
 from dualarm_drake.scenario.schema import LcmConfig, Scenario, ScenarioError
 from dualarm_drake.scenario.stochastic import noise_active, resolve
 from dualarm_drake.simulation.diagram import make_loggers
-from dualarm_drake.station.cabinet import CabinetHold, cabinet_plant
+from dualarm_drake.station.cabinet import CabinetHold, cabinet_plant, hold_gains
 from dualarm_drake.station.station import Station, make_station
 from dualarm_drake.station.wrist import WRENCH_SIZE
 
@@ -221,7 +221,15 @@ def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     station = _station(scenario)
     builder = DiagramBuilder()
     st = builder.AddSystem(station.diagram)
-    hold = builder.AddNamedSystem("cabinet_hold", CabinetHold())
+    # Each driver keeps a reference to its controller plant: keep them alive with the program.
+    plants = [cabinet_plant(scenario.station, arm, scenario.station.gravity) for arm in ARMS]
+    M_diag = []
+    for arm, plant in zip(ARMS, plants, strict=True):
+        ctx = plant.CreateDefaultContext()
+        plant.SetPositions(ctx, np.asarray(getattr(scenario.station, f"q_start_{arm[-1]}")))
+        M_diag.append(np.diag(plant.CalcMassMatrix(ctx)))
+    kp, kd = hold_gains(np.concatenate(M_diag), scenario.station.plant_config.time_step)
+    hold = builder.AddNamedSystem("cabinet_hold", CabinetHold(kp, kd))
     both = builder.AddNamedSystem("arm_state", MatrixGain(_arm_selector(station, ARMS)))
     builder.Connect(st.GetOutputPort("state"), both.get_input_port())
     builder.Connect(both.get_output_port(), hold.state)
@@ -234,11 +242,8 @@ def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     muxes = {name: builder.AddNamedSystem(f"status_{name}", Multiplexer([7, 7]))
              for name in STATUS_FIELDS}
     config = IiwaDriver(control_mode="torque_only", lcm_status_period=period)
-    # Each driver keeps a reference to its controller plant: keep them alive with the program.
-    plants = []
     for k, arm in enumerate(ARMS):
-        plants.append(cabinet_plant(scenario.station, arm, scenario.station.gravity))
-        driver = builder.AddNamedSystem(f"{arm}_cabinet", SimIiwaDriver(config, plants[-1]))
+        driver = builder.AddNamedSystem(f"{arm}_cabinet", SimIiwaDriver(config, plants[k]))
         sel = builder.AddNamedSystem(f"{arm}_state", MatrixGain(_arm_selector(station, (arm,))))
         builder.Connect(st.GetOutputPort("state"), sel.get_input_port())
         builder.Connect(sel.get_output_port(), driver.GetInputPort("state"))

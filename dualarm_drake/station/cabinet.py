@@ -5,8 +5,9 @@ running drake-iiwa-driver's torque-only application: the cabinet adds its own gr
 compensation g(q) of the arm and its tool (``cabinet_plant``; the cube is not part of the
 cabinet's load data), so a command is the law's torque minus g(q). When the commands stop
 for longer than ``LcmConfig.command_expire_s`` the cabinet holds the position at that moment
-with the joint PD gains of drake-iiwa-driver's torque-only holding controller
-(``HOLD_KP``, ``HOLD_KD``), as ``kuka_driver`` does.
+with the joint PD of drake-iiwa-driver's torque-only holding controller (``HOLD_KP``,
+``HOLD_KD``), as ``kuka_driver`` does, its gains capped where the simulated arm would make
+that 1 kHz PD unstable (``hold_gains``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,22 @@ def utime(t: float) -> int:
     return int(t * 1e6)
 
 
+def hold_gains(M_diag: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """(kp, kd) per joint of the simulated hold: kuka_driver's gains, with kd capped at
+    M_ii / (2 h) and, on a joint so capped, kp at kd^2 / (4 M_ii) (critically damped).
+
+    The real wrist joints carry their motors' reflected inertia; the model's do not
+    (M_77 = 0.001 kg m^2 at q_start), and a PD sampled every h is unstable once kd h / M_ii
+    exceeds 2 (35 for joint 7 with kuka_driver's kd). ``M_diag``: the arm's mass-matrix
+    diagonal (the cube, when held, only adds inertia: the caps stay on the safe side)."""
+    M = np.asarray(M_diag, float)
+    kp0, kd0 = np.resize(HOLD_KP, M.shape), np.resize(HOLD_KD, M.shape)
+    kd = np.minimum(kd0, M / (2.0 * h))
+    # Where kd had to come down, kp comes down with it so the joint stays damped.
+    kp = np.where(kd < kd0, np.minimum(kp0, kd * kd / (4.0 * M)), kp0)
+    return kp, kd
+
+
 def cabinet_plant(config: ArmsConfig, arm: str, gravity) -> MultibodyPlant:
     """The arm (and its tool) as its cabinet knows it: the model its gravity compensation
     uses (``SimIiwaDriver``'s controller plant), base where ``config`` puts it."""
@@ -50,7 +67,7 @@ class CabinetHold(TickSystem):
     """The torque a cabinet passes on: the command, or its holding controller's.
 
     ``torque`` = ``command`` while ``hold`` [flag; q_hold (14)] has flag 0, else
-    -HOLD_KP (q - q_hold) - HOLD_KD v per arm (``kuka_driver`` torque-only expiry), ``state``
+    -kp (q - q_hold) - kd v (``kuka_driver`` torque-only expiry; ``hold_gains``), ``state``
     being the arms' [q (14); v (14)]. The cabinet's gravity compensation is added after this
     (``SimIiwaDriver``).
 
@@ -65,12 +82,13 @@ class CabinetHold(TickSystem):
         - torque
     """
 
-    def __init__(self) -> None:
+    def __init__(self, kp: np.ndarray, kd: np.ndarray) -> None:
+        """``kp``, ``kd`` (14 each): the hold's joint gains, arm A then B."""
         super().__init__()
         self.command = self.DeclareVectorInputPort("command", 14)
         self.state = self.DeclareVectorInputPort("state", 28)
         self.hold = self.DeclareVectorInputPort("hold", 15)
-        self._kp, self._kd = np.tile(HOLD_KP, 2), np.tile(HOLD_KD, 2)
+        self._kp, self._kd = np.asarray(kp, float).copy(), np.asarray(kd, float).copy()
         self.torque = self.DeclareVectorOutputPort("torque", 14, self._calc)
 
     def _calc(self, context: Context, out: BasicVector) -> None:

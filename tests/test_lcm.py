@@ -1,0 +1,271 @@
+"""The controller and the station as two LCM programs (docs/lcm.md).
+
+In one process over ``memq://`` the lock-step run must log what ``dualarm run`` logs. Between
+processes the messages go over UDP multicast inside a network namespace of the test's own
+(``unshare -n``, loopback only, multicast routed on lo): nothing leaves the machine.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.simulation.lcm_loops import run_lock_step
+from tests.conftest import ROOT, run_simulation
+
+CIRCLE = ROOT / "diagrams/circle_transport.yaml"
+DUALARM = Path(sys.executable).with_name("dualarm")
+
+
+def _lock_step_and_reference(text: str):
+    scenario = load_scenario(CIRCLE, "msmic_tanh", text)
+    logs, station, controller = run_lock_step(scenario)
+    return logs, run_simulation(scenario), station, controller
+
+
+def test_lock_step_over_memq_equals_dualarm_run():
+    logs, ref, station, controller = _lock_step_and_reference("{duration: 1.0}")
+    assert logs.complete and len(logs.t) == len(ref.t) == 1001
+    assert station["deadline_misses"] == 0 and station["held_steps"] == 0
+    assert controller["statuses_answered"] == 1001 and controller["statuses_skipped"] == 0
+    raw = [k for k in ref.arrays if k in ("t", "q", "v", "quat_obj", "p_obj", "F_A", "F_B",
+                                          "F_eI", "s", "tau_law", "q_d", "v_d", "tau", "F_eId")]
+    assert len(raw) == 14, raw
+    for key in raw:
+        # The one arithmetic difference: the law's torque reaches the plant as
+        # (tau - g) + g, which rounds (1 ulp of ~100 N m); the stiff welds carry it into
+        # the wrist readings (1e-10 N). The zero-gravity test below removes it.
+        np.testing.assert_allclose(logs[key], ref[key], rtol=0, atol=1e-9, err_msg=key)
+    assert np.abs(logs["tau"] - logs["tau_command"]).max() > 10.0  # g(q) was subtracted
+
+
+def test_lock_step_is_bit_identical_without_gravity():
+    logs, ref, *_ = _lock_step_and_reference(
+        "{duration: 0.2, station: {gravity: [0, 0, 0]}}")
+    for key in ("q", "v", "p_obj", "F_eI", "tau", "s"):
+        assert np.array_equal(logs[key], ref[key]), key
+
+
+def test_the_cabinet_adds_back_the_gravity_the_command_left_out():
+    """The command is the law's torque minus the cabinet's g(q); the torque the plant applies
+    (the station's own log) is the law's torque again."""
+    from pydrake.lcm import DrakeLcm
+
+    from dualarm_drake.simulation.lcm_loops import ControllerLoop, StationLoop
+    from dualarm_drake.simulation.lcm_programs import (
+        make_controller_program,
+        make_station_program,
+    )
+
+    scenario = load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.05}")
+    lcm = DrakeLcm("memq://")
+    st = StationLoop(make_station_program(scenario, lcm), lcm)
+    ct = ControllerLoop(make_controller_program(scenario, lcm), lcm)
+    st.simulator.Initialize()
+    while True:
+        st.publish()
+        lcm.HandleSubscriptions(0)
+        ct.tick(ct.ready())
+        if st.k >= st.steps:
+            break
+        lcm.HandleSubscriptions(0)
+        st.advance()
+    station, control = st.logs(), ct.logs().arrays
+    # The station's loggers sample at t_k before the command answering status k is fixed:
+    # they show the torque applied over [t_k-1, t_k], the controller's answer to k - 1.
+    np.testing.assert_allclose(station["tau_applied"][1:], control["tau"][:-1], rtol=0,
+                               atol=1e-11)
+    # What was left out of the command is the arms' (and tools', not the cube's) gravity
+    # torque at the measured q: the station's plant without the cube says so.
+    import dataclasses as dc
+
+    from pydrake.systems.framework import DiagramBuilder
+
+    from dualarm_drake.station.station import add_station
+
+    bare = add_station(DiagramBuilder(), dc.replace(scenario.station, with_object=False))
+    ctx = bare.plant.CreateDefaultContext()
+    gravity = control["tau"] - control["tau_command"]
+    for k in (0, len(gravity) // 2, len(gravity) - 1):
+        bare.plant.SetPositions(ctx, control["q"][k])
+        expect = -bare.plant.CalcGravityGeneralizedForces(ctx)
+        np.testing.assert_allclose(gravity[k], expect, rtol=0, atol=1e-9)
+    assert np.abs(gravity).max() > 5.0
+    np.testing.assert_array_equal(station["tau_cabinet"][1:], control["tau_command"][:-1])
+
+def test_cabinet_hold_is_kuka_driver_hold_capped_for_the_sampled_model():
+    from dualarm_drake.station.cabinet import HOLD_KD, HOLD_KP, CabinetHold, hold_gains
+
+    # A heavy joint keeps kuka_driver's gains; the wrist (M 0.001 kg m^2, no rotor inertia
+    # in the model) gets the largest stable ones: kd h / M = 0.5, critically damped.
+    kp, kd = hold_gains(np.array([2.0, 0.001]), 1e-3)
+    assert (kp[0], kd[0]) == (HOLD_KP[0], HOLD_KD[0]) == (1000.0, 50.0)
+    assert kd[1] == pytest.approx(0.5) and kp[1] == pytest.approx(62.5)
+    hold = CabinetHold(np.full(14, 1000.0), np.full(14, 50.0))
+    ctx = hold.CreateDefaultContext()
+    q, v, q_hold = np.full(14, 0.2), np.full(14, -0.1), np.zeros(14)
+    hold.command.FixValue(ctx, np.arange(14.0))
+    hold.state.FixValue(ctx, np.r_[q, v])
+    hold.hold.FixValue(ctx, np.r_[0.0, q_hold])
+    np.testing.assert_array_equal(hold.torque.Eval(ctx), np.arange(14.0))
+    hold.hold.FixValue(ctx, np.r_[1.0, q_hold])
+    np.testing.assert_allclose(hold.torque.Eval(ctx), -1000 * 0.2 + 50 * 0.1)
+
+
+def test_the_hold_gains_are_stable_on_the_simulated_wrist():
+    """A discrete PD on one joint of inertia M sampled every h: kuka_driver's wrist gains
+    diverge, the capped ones settle."""
+    from dualarm_drake.station.cabinet import HOLD_KD, HOLD_KP, hold_gains
+
+    M, h = 0.001, 1e-3
+
+    def final_error(kp, kd):
+        q, v = 0.01, 0.0
+        for _ in range(200):
+            v += h * (-kp * q - kd * v) / M
+            q += h * v
+        return abs(q)
+
+    assert final_error(HOLD_KP[6], HOLD_KD[6]) > 1e6  # diverges
+    kp, kd = hold_gains(np.array([M]), h)
+    assert final_error(kp[0], kd[0]) < 1e-6
+
+
+# --- two processes, UDP multicast, the test's own network namespace -------------------
+
+NETNS = textwrap.dedent("""
+    import subprocess, sys
+    subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
+    subprocess.run(["ip", "route", "add", "224.0.0.0/4", "dev", "lo"], check=True)
+    sys.exit(subprocess.run(sys.argv[1:]).returncode)
+""")
+
+
+def _namespace_available() -> str | None:
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return "needs unshare and ip (util-linux, iproute2)"
+    probe = subprocess.run(["unshare", "-n", sys.executable, "-c", NETNS, "true"],
+                           capture_output=True, text=True)
+    if probe.returncode != 0:
+        return f"cannot make a network namespace here: {probe.stderr.strip()[:200]}"
+    return None
+
+
+needs_netns = pytest.mark.skipif(_namespace_available() is not None,
+                                 reason=str(_namespace_available()))
+
+DRIVER = textwrap.dedent("""
+    # Inside the namespace: the station and the controller; optionally kill one of them
+    # a wall-clock time after the station says the controller answered.
+    import json, os, signal, subprocess, sys, time
+    cfg = json.loads(sys.argv[1])
+    common = ["--scenario_file", cfg["file"], "--scenario_name", "msmic_tanh",
+              "--scenario_text", cfg["text"]]
+    st = subprocess.Popen([cfg["dualarm"], "station", *common, "--output", cfg["st"]],
+                          stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    ct = subprocess.Popen([cfg["dualarm"], "control", *common, "--output", cfg["ct"],
+                           "--no-figures"], stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                          text=True)
+    lines = []
+    for line in st.stderr:
+        lines.append(line)
+        if "the controller answered" in line:
+            break
+    if cfg.get("kill"):
+        time.sleep(cfg["after_s"])
+        (ct if cfg["kill"] == "control" else st).send_signal(signal.SIGKILL)
+    st_out, st_err = st.communicate(timeout=600)
+    ct_out, ct_err = ct.communicate(timeout=600)
+    print(json.dumps({"station": [st.returncode, st_out, "".join(lines) + st_err],
+                      "control": [ct.returncode, ct_out, ct_err]}))
+""")
+
+
+def _two_processes(tmp_path: Path, text: str, kill: str | None = None,
+                   after_s: float = 1.0) -> dict:
+    cfg = {"dualarm": str(DUALARM), "file": str(CIRCLE), "text": text,
+           "st": str(tmp_path / "station"), "ct": str(tmp_path / "control"),
+           "kill": kill, "after_s": after_s}
+    res = subprocess.run(["unshare", "-n", sys.executable, "-c", NETNS, sys.executable,
+                          "-c", DRIVER, json.dumps(cfg)], capture_output=True, text=True,
+                         timeout=900, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    assert res.returncode == 0, res.stderr[-2000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+@needs_netns
+def test_two_processes_over_udp_multicast_track_like_the_in_process_run(tmp_path):
+    text = "{duration: 2.0}"
+    out = _two_processes(tmp_path, text)
+    assert out["station"][0] == 0, out["station"][2][-1500:]
+    assert out["control"][0] == 0, out["control"][2][-1500:]
+    metrics = json.loads((tmp_path / "control/metrics.json").read_text())
+    station = json.loads((tmp_path / "station/station.json").read_text())
+    ref = load_scenario(CIRCLE, "msmic_tanh", text)
+    from dualarm_drake.analysis.logs import derive_logs
+    from dualarm_drake.analysis.study_stats import squeeze_error_after
+    from dualarm_drake.app.run import compute_metrics
+    from dualarm_drake.app.studies import SQUEEZE_AXES, SuccessConfig
+
+    logs = derive_logs(run_simulation(ref))
+    inproc = compute_metrics(ref, logs)
+    assert metrics["complete"] and station["complete"]
+    # Real time on a shared machine: some commands come a control period late (the previous
+    # one stays applied). The bands are the studies' rule for "keeps its nominal
+    # performance" (SuccessConfig): the path error RMS after the transient within
+    # degradation_max of the in-process run's, the squeeze error from force_after_s within
+    # force_band F_eId of the in-process run's.
+    crit = SuccessConfig()
+    ratio = metrics["pos_err_rms_after_m"] / inproc["pos_err_rms_after_m"]
+    assert ratio <= crit.degradation_max, (ratio, station["deadline_misses"])
+    control = np.load(tmp_path / "control/log.npz")
+    err = squeeze_error_after(control["t"], control["F_eI"], control["F_eId"], SQUEEZE_AXES,
+                              crit.force_after_s)
+    ref_err = squeeze_error_after(logs.t, logs["F_eI"], logs["F_eId"], SQUEEZE_AXES,
+                                  crit.force_after_s)
+    assert err - ref_err <= crit.force_band * inproc["fI_target_N"], (err, ref_err)
+    lat = metrics["lcm"]["one_way_latency"]
+    assert lat["count"] > 1000 and 0 < lat["median_ms"] < 50, lat
+    assert station["round_trip"]["count"] > 1000
+
+
+@needs_netns
+def test_a_killed_controller_leaves_the_station_holding(tmp_path):
+    out = _two_processes(tmp_path, "{duration: 3.0}", kill="control", after_s=1.0)
+    code, _, err = out["station"]
+    assert code == 3, err[-1500:]
+    assert "the cabinets hold position" in err
+    station = json.loads((tmp_path / "station/station.json").read_text())
+    hold = station["hold_events"][0]
+    assert hold["what"] == "hold" and 0.05 < hold["t_s"] < 2.9, station
+    assert station["held_steps"] > 50
+    log = np.load(tmp_path / "station/log.npz")
+    k = int(np.searchsorted(log["t"], hold["t_s"]))
+    drift = np.abs(log["q"][k:] - log["q"][k]).max()
+    # The hold's PD (1000 N m/rad at the shoulders) carries the cube the cabinets' gravity
+    # compensation does not know: a sag of a few mrad, then rest.
+    assert drift < 0.02, drift
+    assert np.abs(log["v"][-1]).max() < 0.05
+
+
+@needs_netns
+def test_a_killed_station_stops_the_controller_with_a_partial_result(tmp_path):
+    text = "{duration: 3.0, lcm: {station_timeout_s: 0.5}}"
+    out = _two_processes(tmp_path, text, kill="station", after_s=1.0)
+    code, stdout, err = out["control"]
+    assert code == 3, err[-1500:]
+    assert "station_lost" in err and "partial result" in stdout
+    metrics = json.loads((tmp_path / "control/metrics.json").read_text())
+    assert metrics["complete"] is False and metrics["stopped_by"] == "station_lost"
+    assert 0.05 < metrics["stop_time_s"] < 2.9
+    log = np.load(tmp_path / "control/log.npz")
+    assert len(log["t"]) == metrics["samples"] > 50
