@@ -35,15 +35,46 @@ def graph_targets() -> list[tuple[Path, str, Path]]:
     return out
 
 
-def expected_dot(path: Path, name: str) -> str:
-    """The text the committed ``.dot`` for this scenario must hold (``DOT_HEADER`` first)."""
-    return dot_text(make_diagram(load_scenario(path, name)).diagram)
+LCM_PROGRAMS = {"lcm_station": "station", "lcm_control": "control"}
+"""The two LCM programs' diagrams (``dualarm station`` / ``dualarm control``), each exported
+as diagrams/<stem>.dot from the circle's first scenario."""
+
+
+def lcm_targets() -> list[tuple[Path, str, Path]]:
+    """(scenario file, scenario name, output stem) of the LCM programs' diagrams."""
+    circle = DIAGRAMS / "circle_transport.yaml"
+    name = list(yaml.safe_load(circle.read_text()))[0]
+    return [(circle, name, DIAGRAMS / stem) for stem in LCM_PROGRAMS]
+
+
+def build(path: Path, name: str, stem: Path):
+    """The Diagram exported as ``stem``: the scenario's, or an LCM program's."""
+    scenario = load_scenario(path, name)
+    program = LCM_PROGRAMS.get(stem.name)
+    if program is None:
+        return make_diagram(scenario).diagram
+    from pydrake.lcm import DrakeLcm
+
+    from dualarm_drake.simulation.lcm_programs import (
+        make_controller_program,
+        make_station_program,
+    )
+
+    make = make_station_program if program == "station" else make_controller_program
+    # memq: building a program opens its LCM; nothing is sent, and no socket is needed.
+    return make(scenario, DrakeLcm("memq://")).diagram
+
+
+def expected_dot(path: Path, name: str, stem: Path | None = None) -> str:
+    """The text the committed ``.dot`` for ``stem`` (default: the scenario's) must hold
+    (``DOT_HEADER`` first)."""
+    return dot_text(build(path, name, stem if stem is not None else DIAGRAMS / path.stem))
 
 
 def main() -> int:
     """Write every diagram."""
-    for path, name, stem in graph_targets():
-        for written in write_graph(make_diagram(load_scenario(path, name)).diagram, stem):
+    for path, name, stem in graph_targets() + lcm_targets():
+        for written in write_graph(build(path, name, stem), stem):
             print(f"wrote {written}")
     SIDECAR.write_text(json.dumps({"drake": metadata.version("drake"),
                                    "regenerate": "make graphs"}, indent=2) + "\n")

@@ -36,12 +36,13 @@ def test_committed_graphs_are_current():
         pytest.skip(f"diagrams/*.dot were written by Drake {written_by()}; this is Drake "
                     f"{running}, whose plant ports differ: compare on {written_by()}, or "
                     "regenerate them here with `make graphs`")
-    targets = export.graph_targets()
-    assert targets
+    targets = export.graph_targets() + export.lcm_targets()
+    assert len(targets) > 2
     for path, name, stem in targets:
         dot = stem.with_suffix(".dot")
         assert dot.exists(), f"{dot} missing: run make graphs"
-        assert dot.read_text() == export.expected_dot(path, name), f"{dot} stale: make graphs"
+        assert dot.read_text() == export.expected_dot(path, name, stem), (
+            f"{dot} stale: make graphs")
 
 
 def test_every_graph_builds_on_the_running_drake():
@@ -52,3 +53,17 @@ def test_every_graph_builds_on_the_running_drake():
         if "circle" in path.name:
             for system in ("trajectory", "impedance", "sliding_mode", "sensing"):
                 assert f"name={system}" in text, (path, system)
+
+
+def test_the_lcm_programs_graphs_show_drakes_iiwa_stack():
+    (path, name, station), (_, _, control) = export.lcm_targets()
+    text = export.expected_dot(path, name, station)
+    for system in ("iiwa_a_cabinet", "iiwa_status_sender", "iiwa_status_publisher",
+                   "cabinet_hold", "name=plant"):
+        assert system in text, system
+    text = export.expected_dot(path, name, control)
+    for system in ("iiwa_status_subscriber", "iiwa_status_receiver", "iiwa_command_sender",
+                   "iiwa_command_publisher", "iiwa_a_cabinet_gravity", "name=sliding_mode",
+                   "name=impedance"):
+        assert system in text, system
+    assert "name=plant" not in text  # the controller never steps a plant

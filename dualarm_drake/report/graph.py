@@ -11,7 +11,7 @@ from pydrake.systems.framework import Diagram
 
 from dualarm_drake.base import files
 
-_ID = re.compile(r"\b(_|s|cluster|clusters)(\d+)")
+_ID = re.compile(r"\b(_|s|cluster|clusters|drakelcminterface)(\d+)")
 
 DOT_HEADER = "// Written by `dualarm graph` (dualarm_drake); the next export replaces it.\n"
 """The first line of every ``.dot`` ``write_graph`` writes. It is how ``dualarm graph``
@@ -28,7 +28,7 @@ def graphviz_string(diagram: Diagram) -> str:
     """The diagram's Graphviz text (Drake's GetGraphvizString, two levels deep).
 
     Drake names nodes by system id, which depends on how many systems the process built
-    before, and lists edges in hash order; ids are renumbered in order of appearance and edges
+    before (and an LCM publisher's bus by its address), and lists edges in hash order; ids are renumbered in order of appearance and edges
     sorted, so the text depends on the diagram only.
     """
     text = diagram.GetGraphvizString(max_depth=2)
