@@ -7,8 +7,9 @@ code    meaning
 2       bad input, or an OS error (unwritable output, unreadable scenario file, ...); one line
         names the path or field. When it happens before the first run starts nothing is
         written.
-3       some run stopped early (a guard, a solver error) or failed; the count is printed and
-        the partial results are written, marked ``complete: false``
+3       some run stopped early (a guard, a solver error, a lost LCM station) or failed; the
+        count is printed and the partial results are written, marked ``complete: false``.
+        ``dualarm station``: its cabinets had to hold (the controller fell silent)
 130     interrupted by SIGINT (Ctrl-C); partial results kept and marked ``complete: false``
 143     interrupted by SIGTERM (a job scheduler's kill); the same
 ======  ======================================================================================
