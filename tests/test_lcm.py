@@ -269,3 +269,52 @@ def test_a_killed_station_stops_the_controller_with_a_partial_result(tmp_path):
     assert 0.05 < metrics["stop_time_s"] < 2.9
     log = np.load(tmp_path / "control/log.npz")
     assert len(log["t"]) == metrics["samples"] > 50
+
+
+@pytest.mark.parametrize("program, text, field", [
+    ("station", "{lcm: {lcm_bus: lab}}", "lcm.lcm_bus"),
+    ("control", "{lcm: {command_expire_s: 0}}", "lcm.command_expire_s"),
+    ("station", "{lcm: {wrench_channels: [FT]}}", "lcm.wrench_channels"),
+    ("control", "{controller: gravity_compensation}", "controller"),
+])
+def test_bad_lcm_scenarios_are_one_line_exit_2_before_anything_is_written(tmp_path, program,
+                                                                          text, field):
+    out = tmp_path / program
+    res = subprocess.run([str(DUALARM), program, "--scenario_file", str(CIRCLE),
+                          "--scenario_name", "msmic_tanh", "--scenario_text", text,
+                          "--lcm_url", "memq://", "--output", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0], res.stderr
+    assert not out.exists() and not list(tmp_path.glob(f".{program}*"))
+
+
+def test_malformed_messages_are_counted_not_fatal():
+    from pydrake.lcm import DrakeLcm
+
+    from dualarm_drake.simulation.lcm_loops import ControllerLoop, StationLoop
+    from dualarm_drake.simulation.lcm_programs import (
+        Channels,
+        make_controller_program,
+        make_station_program,
+    )
+
+    scenario = load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.01}")
+    lcm = DrakeLcm("memq://")
+    st = StationLoop(make_station_program(scenario, lcm), lcm)
+    ct = ControllerLoop(make_controller_program(scenario, lcm), lcm)
+    ch = Channels.of(scenario.lcm)
+    from drake import lcmt_iiwa_command
+
+    short = lcmt_iiwa_command()
+    short.num_torques, short.joint_torque = 7, [0.0] * 7
+    nan = lcmt_iiwa_command()
+    nan.num_torques, nan.joint_torque = 14, [float("nan")] * 14
+    for data in (b"garbage", short.encode(), nan.encode()):
+        lcm.Publish(ch.command, data)
+    for channel in (ch.status, ch.object_pose, *ch.wrench):
+        lcm.Publish(channel, b"\x00\x01")
+    lcm.HandleSubscriptions(0)
+    assert st.invalid_commands == 3 and st.latest is None
+    assert ct.invalid_messages == 4 and ct.ready() is None

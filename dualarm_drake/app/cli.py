@@ -299,8 +299,8 @@ def _load_lcm(args: argparse.Namespace):
 
     scenario = _load(args)
     lcm = scenario.lcm
-    if args.lcm_url is not None:
-        old = lcm.lcm_buses.get(lcm.lcm_bus, DrakeLcmParams())
+    if args.lcm_url is not None and lcm.lcm_bus in lcm.lcm_buses:  # else: the check says so
+        old = lcm.lcm_buses[lcm.lcm_bus]
         bus = DrakeLcmParams(lcm_url=args.lcm_url, channel_suffix=old.channel_suffix)
         lcm = dc.replace(lcm, lcm_buses={**lcm.lcm_buses, lcm.lcm_bus: bus})
     if getattr(args, "lock_step", False):

@@ -52,8 +52,8 @@ def _stop_and_progress(progress: _Progress | None, should_stop: StopRequest | No
 
 
 def station_to_folder(scenario: Scenario, output: str | Path, force: bool = False,
-                      should_stop: StopRequest | None = None, progress: bool = True,
-                      startup_timeout_s: float = 60.0) -> tuple[Path, dict]:
+                      should_stop: StopRequest | None = None, progress: bool = True
+                      ) -> tuple[Path, dict]:
     """Run the simulated station over LCM into ``output``; returns (folder, summary)."""
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
@@ -65,8 +65,7 @@ def station_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
         loop = StationLoop(program, lcm)
         bar = _Progress(loop, scenario.duration) if progress else None
         try:
-            summary = loop.run(startup_timeout_s=startup_timeout_s,
-                               should_stop=_stop_and_progress(bar, should_stop))
+            summary = loop.run(should_stop=_stop_and_progress(bar, should_stop))
         finally:
             files.save_logs(tmp / "log.npz", loop.logs())
         files.save_json(tmp / "station.json", json_safe(summary))
@@ -76,8 +75,7 @@ def station_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
 
 def control_to_folder(scenario: Scenario, output: str | Path, force: bool = False,
                       should_stop: StopRequest | None = None, progress: bool = True,
-                      figures: bool = True, startup_timeout_s: float = 60.0
-                      ) -> tuple[Path, dict]:
+                      figures: bool = True) -> tuple[Path, dict]:
     """Run the controller over LCM into ``output`` (a run folder); returns (folder,
     metrics)."""
     scenario = resolve(scenario)
@@ -89,8 +87,7 @@ def control_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
         program = make_controller_program(scenario, lcm)
         loop = ControllerLoop(program, lcm)
         bar = _Progress(loop, scenario.duration) if progress else None
-        logs = derive_logs(loop.run(should_stop=_stop_and_progress(bar, should_stop),
-                                    startup_timeout_s=startup_timeout_s))
+        logs = derive_logs(loop.run(should_stop=_stop_and_progress(bar, should_stop)))
         if progress and not logs.complete:
             sys.stderr.write("\n")
         with quiet_if(not logs.complete):

@@ -28,8 +28,9 @@ def graphviz_string(diagram: Diagram) -> str:
     """The diagram's Graphviz text (Drake's GetGraphvizString, two levels deep).
 
     Drake names nodes by system id, which depends on how many systems the process built
-    before (and an LCM publisher's bus by its address), and lists edges in hash order; ids are renumbered in order of appearance and edges
-    sorted, so the text depends on the diagram only.
+    before (and an LCM publisher's bus by its address), and lists edges in hash order; ids
+    are renumbered in order of appearance and edges sorted, so the text depends on the
+    diagram only.
     """
     text = diagram.GetGraphvizString(max_depth=2)
     ids: dict[str, str] = {}

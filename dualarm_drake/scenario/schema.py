@@ -325,6 +325,8 @@ class LcmConfig:
     behaviour, kuka_driver ``--command_expire``)."""
     station_timeout_s: float = 2.0
     """A controller without a status for this long stops (exit 3, partial result)."""
+    startup_timeout_s: float = 60.0
+    """How long either program waits for the other at the start before it gives up."""
     lock_step: bool = False
     """The station steps only once the command for that step has arrived (tests,
     reproducibility); otherwise it is paced by the wall clock (``realtime_rate``)."""

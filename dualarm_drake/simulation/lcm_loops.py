@@ -181,11 +181,11 @@ class StationLoop:
                 return
             self.lcm.HandleSubscriptions(max(1, int(math.ceil(1e3 * min(left, 0.05)))))
 
-    def run(self, startup_timeout_s: float = 60.0,
-            should_stop: Callable[[], object] | None = None) -> dict:
-        """The whole run; returns ``summary()``. Waits up to ``startup_timeout_s`` for the
-        controller's first command (publishing status 0 every control period)."""
+    def run(self, should_stop: Callable[[], object] | None = None) -> dict:
+        """The whole run; returns ``summary()``. Waits up to ``lcm.startup_timeout_s`` for
+        the controller's first command (publishing status 0 every control period)."""
         self.simulator.Initialize()
+        startup_timeout_s = self.config.startup_timeout_s
         give_up = self.clock() + startup_timeout_s
         self.publish()
         while not self.answered():
@@ -263,6 +263,7 @@ class ControllerLoop:
         self.k = -1
         self.ticks = 0
         self.skipped = 0
+        self.invalid_messages = 0
         self.latency: list[float] = []
         self.arrivals: list[float] = []
         self.last_status_wall: float | None = None
@@ -277,22 +278,44 @@ class ControllerLoop:
             self._subs.append(lcm.Subscribe(channel, lambda d, k=k: self._on_wrench(k, d)))
 
     def _on_status(self, data: bytes) -> None:
-        self.seen.status = int(lcmt_iiwa_status.decode(data).utime)
+        try:
+            msg = lcmt_iiwa_status.decode(data)
+        except (ValueError, IndexError, OSError):
+            self.invalid_messages += 1
+            return
+        on_period = utime(round(msg.utime / (1e6 * self.period)) * self.period) == msg.utime
+        if msg.num_joints != 14 or not on_period:
+            self.invalid_messages += 1  # not two arms, or not on the control period
+            return
+        self.seen.status = int(msg.utime)
         self.last_status_wall = self.clock()
         self.arrivals.append(self.last_status_wall)
 
     def _on_telemetry(self, data: bytes) -> None:
-        msg = lcmt_iiwa_status_telemetry.decode(data)
+        try:
+            msg = lcmt_iiwa_status_telemetry.decode(data)
+        except (ValueError, IndexError, OSError):
+            self.invalid_messages += 1
+            return
         self.latency.append(1e-6 * (time.time_ns() // 1000 - msg.host_utime))
 
     def _on_wrench(self, k: int, data: bytes) -> None:
-        msg = lcmt_force_torque.decode(data)
+        try:
+            msg = lcmt_force_torque.decode(data)
+        except (ValueError, IndexError, OSError):
+            self.invalid_messages += 1
+            return
         self.seen.wrench_value[6 * k:6 * k + 6] = wrench_of(msg)
         self.seen.wrench[k] = int(msg.timestamp)
 
     def _on_pose(self, data: bytes) -> None:
-        msg = lcmt_scope.decode(data)
-        self.seen.pose_value = pose_of(msg)
+        try:
+            msg = lcmt_scope.decode(data)
+            value = pose_of(msg)
+        except (ValueError, IndexError, OSError):
+            self.invalid_messages += 1
+            return
+        self.seen.pose_value = value
         self.seen.pose = int(msg.utime)
 
     def ready(self) -> int | None:
@@ -301,16 +324,13 @@ class ControllerLoop:
         if u < 0 or self.seen.pose != u or any(w != u for w in self.seen.wrench):
             return None
         k = int(round(u / (1e6 * self.period)))
-        if utime(k * self.period) != u:
-            raise ValueError(f"control: status at {u} us is not on the control period "
-                             f"{self.period:g} s")
         return k if k > self.k else None
 
     def tick(self, k: int) -> None:
         """Latch the messages of status k, take the tick that sees them, send the command."""
         if self.k < 0 and k != 0:
-            raise RuntimeError(f"control: the station is already running (first status at "
-                               f"t = {k * self.period:.4g} s); start the controller first")
+            raise ConnectionError(f"control: the station is already running (first status "
+                                  f"at t = {k * self.period:.4g} s); restart the station")
         for sub in self.program.subscribers.values():
             sub.ExecuteForcedEvents(sub.GetMyMutableContextFromRoot(self.context))
         self._wrench.FixValue(self.context, self.seen.wrench_value)
@@ -331,11 +351,12 @@ class ControllerLoop:
     def done(self) -> bool:
         return self.k >= self.steps
 
-    def run(self, should_stop: Callable[[], object] | None = None,
-            startup_timeout_s: float = 60.0) -> Logs:
+    def run(self, should_stop: Callable[[], object] | None = None) -> Logs:
         """Answer statuses until the scenario's duration, a lost station or a stop request;
-        returns the logs (``complete`` False for the last two)."""
+        returns the logs (``complete`` False for the last two). Waits up to
+        ``lcm.startup_timeout_s`` for the first status."""
         start = self.clock()
+        startup_timeout_s = self.config.startup_timeout_s
         while not self.done:
             self.lcm.HandleSubscriptions(10)
             k = self.ready()
@@ -378,6 +399,7 @@ class ControllerLoop:
         jitter of the status arrivals, statuses skipped."""
         gaps = np.diff(self.arrivals) if len(self.arrivals) > 1 else np.zeros(0)
         return {"statuses_answered": self.ticks, "statuses_skipped": self.skipped,
+                "invalid_messages": self.invalid_messages,
                 "one_way_latency": latency_summary(self.latency),
                 "arrival_jitter_ms": float(1e3 * np.std(gaps)) if len(gaps) else None}
 
