@@ -71,14 +71,60 @@ class DualArmDiagram:
     def read_logs(self, context) -> dict[str, np.ndarray]:
         """Every logged array, N x k (``t`` is N), from the loggers in ``context``: the raw
         logs (``analysis.logs.derive_arrays`` adds what is computed from them)."""
-        data = {name: logger.FindLog(context) for name, logger in self.loggers.items()}
-        first = next(iter(data.values()))
-        arrays = {"t": np.array(first.sample_times())}
-        for name, (stream, cols) in self.columns.items():
-            arrays[name] = np.array(data[stream].data()[cols].T)
-        for name, row in self.constants.items():
-            arrays[name] = np.tile(row, (len(arrays["t"]), 1))
-        return arrays
+        return read_arrays(self.loggers, self.columns, self.constants, context)
+
+
+def read_arrays(loggers: dict[str, VectorLogSink], columns: dict[str, tuple[str, np.ndarray]],
+                constants: dict[str, np.ndarray], context) -> dict[str, np.ndarray]:
+    """The log arrays of ``add_loggers``' sinks in ``context`` (``t`` first), each constant
+    row repeated for every sample."""
+    data = {name: logger.FindLog(context) for name, logger in loggers.items()}
+    first = next(iter(data.values()))
+    arrays = {"t": np.array(first.sample_times())}
+    for name, (stream, cols) in columns.items():
+        arrays[name] = np.array(data[stream].data()[cols].T)
+    for name, row in constants.items():
+        arrays[name] = np.tile(row, (len(arrays["t"]), 1))
+    return arrays
+
+
+HELD_ARRAYS = ("s", "tau_law", "q_d", "v_d")
+"""The law's ``held`` port, 14 each, as log arrays."""
+SENSING_SPLIT = {"F_A": np.arange(0, 6), "F_B": np.arange(6, 12), "F_eI": np.arange(12, 24)}
+"""The log arrays of the sensing ``bundle``'s columns."""
+
+
+def held_split() -> dict[str, np.ndarray]:
+    """The log arrays of the law's ``held`` port's columns."""
+    return {name: np.arange(14 * k, 14 * k + 14) for k, name in enumerate(HELD_ARRAYS)}
+
+
+def state_split(station: Station) -> dict[str, np.ndarray]:
+    """The log arrays of the plant state's columns: q, v (the arms'), and with the cube its
+    quaternion ``quat_obj`` and position ``p_obj``."""
+    nq = station.plant.num_positions()
+    split = {"q": station.q_index, "v": nq + station.v_index}
+    if station.object_body is not None:
+        start = station.object_body.floating_positions_start()
+        split["quat_obj"] = np.arange(start, start + 4)  # also gives rot_err
+        split["p_obj"] = np.arange(start + 4, start + 7)
+    return split
+
+
+def add_loggers(builder: DiagramBuilder, streams: list, period: float
+                ) -> tuple[Diagram, dict[str, VectorLogSink], dict[str, tuple[str, np.ndarray]]]:
+    """``make_loggers`` for ``streams`` [(stream, output port, {array: columns} or None)],
+    added to ``builder`` and connected; returns the loggers' Diagram, its sinks and the
+    columns map (array -> (stream, columns)) ``read_arrays`` reads."""
+    logger_diagram, loggers = make_loggers(
+        {stream: port.size() for stream, port, _ in streams}, period)
+    logs = builder.AddSystem(logger_diagram)
+    columns: dict[str, tuple[str, np.ndarray]] = {}
+    for stream, port, split in streams:
+        builder.Connect(port, logs.GetInputPort(stream))
+        for array, cols in (split or {stream: np.arange(port.size())}).items():
+            columns[array] = (stream, np.asarray(cols))
+    return logger_diagram, loggers, columns
 
 
 def make_loggers(streams: dict[str, int], period: float, name: str = "loggers"
@@ -103,6 +149,18 @@ def make_loggers(streams: dict[str, int], period: float, name: str = "loggers"
     return diagram, sinks
 
 
+def scenario_station(scenario: Scenario) -> Station:
+    """``make_station`` for a resolved ``scenario``: its squeeze, disturbance, sensor noise
+    (when any is active) and control delay."""
+    dist = scenario.disturbance
+    noisy = scenario.station.with_object and noise_active(scenario)
+    return make_station(
+        scenario.station, friction.desired_squeeze(scenario),
+        control_period=scenario.control_period, disturbance=dist if dist.enabled else None,
+        sensor_noise=scenario.sensor_noise if noisy else None,
+        control_delay_ticks=scenario.control_delay_ticks)
+
+
 def make_diagram(scenario: Scenario) -> DualArmDiagram:
     """Build the station, the controller and the loggers, and connect them.
 
@@ -119,12 +177,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     period = scenario.control_period
     noisy = scenario.station.with_object and noise_active(scenario)
     dist = scenario.disturbance
-    station = make_station(
-        scenario.station, friction.desired_squeeze(scenario), control_period=period,
-        disturbance=dist if dist.enabled else None,
-        sensor_noise=scenario.sensor_noise if noisy else None,
-        control_delay_ticks=scenario.control_delay_ticks)
-    plant = station.plant
+    station = scenario_station(scenario)
     model = DualArmModel(scenario.station, scenario.model_error)
     has_impedance = (scenario.controller != "gravity_compensation"
                      and scenario.trajectory.kind != "joint_sine")
@@ -145,13 +198,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
 
     # Logged streams, in the order read_logs lists their arrays: (stream, port, split).
     streams: list[tuple[str, object, dict[str, np.ndarray] | None]] = []
-    nq = plant.num_positions()
-    state_split = {"q": station.q_index, "v": nq + station.v_index}
-    if station.object_body is not None:
-        start = station.object_body.floating_positions_start()
-        state_split["quat_obj"] = np.arange(start, start + 4)  # also gives rot_err
-        state_split["p_obj"] = np.arange(start + 4, start + 7)
-    streams.append(("plant_state", st.GetOutputPort("state"), state_split))
+    streams.append(("plant_state", st.GetOutputPort("state"), state_split(station)))
     if station.object_body is not None:
         if noisy:
             # The squeeze the welds really carry (what the controller would read from a
@@ -160,18 +207,14 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
             builder.Connect(st.GetOutputPort("wrist_wrench_true"), truth.wrist_wrench)
             builder.Connect(ctrl.GetOutputPort("model"), truth.model)
             streams.append(("sensing_true", truth.F_eI, {"F_eI_true": np.arange(12)}))
-        streams.append(("sensing", ctrl.GetOutputPort("bundle"),
-                        {"F_A": np.arange(0, 6), "F_B": np.arange(6, 12),
-                         "F_eI": np.arange(12, 24)}))
+        streams.append(("sensing", ctrl.GetOutputPort("bundle"), SENSING_SPLIT))
     if station.pads is not None:
         streams.append(("pad_contact", st.GetOutputPort("pad_contact"),
                         {"pad_force": np.r_[0:3, 6:9], "pad_normal": np.r_[3:6, 9:12]}))
     if controller.diagram.HasOutputPort("held"):
         # s, tau_law and the references the law used (so no second evaluation of them), from
         # one state port that Drake serves without Python.
-        streams.append(("held", ctrl.GetOutputPort("held"),
-                        {name: np.arange(14 * k, 14 * k + 14)
-                         for k, name in enumerate(("s", "tau_law", "q_d", "v_d"))}))
+        streams.append(("held", ctrl.GetOutputPort("held"), held_split()))
     if scenario.control_delay_ticks > 0:
         # tau is logged as the law computed it, tau_applied as the plant applies it.
         streams.append(("tau_applied", st.GetOutputPort("net_actuation"), None))
@@ -179,14 +222,7 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     if dist.enabled:
         streams.append(("f_d", st.GetOutputPort("f_d"), None))
 
-    logger_diagram, loggers = make_loggers(
-        {stream: port.size() for stream, port, _ in streams}, period)
-    logs = builder.AddSystem(logger_diagram)
-    columns: dict[str, tuple[str, np.ndarray]] = {}
-    for stream, port, split in streams:
-        builder.Connect(port, logs.GetInputPort(stream))
-        for array, cols in (split or {stream: np.arange(port.size())}).items():
-            columns[array] = (stream, np.asarray(cols))
+    logger_diagram, loggers, columns = add_loggers(builder, streams, period)
     builder.ExportOutput(st.GetOutputPort("state"), "plant.state")
     diagram = builder.Build()
     diagram.set_name("dualarm_" + scenario.controller)

@@ -50,14 +50,20 @@ from pydrake.systems.primitives import (
 
 from dualarm_drake.control import kernels
 from dualarm_drake.control.controller import make_controller
-from dualarm_drake.model import friction
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.robot.iiwa import ARMS
 from dualarm_drake.scenario.schema import LcmConfig, Scenario, ScenarioError
-from dualarm_drake.scenario.stochastic import noise_active, resolve
-from dualarm_drake.simulation.diagram import make_loggers
+from dualarm_drake.scenario.stochastic import resolve
+from dualarm_drake.simulation.diagram import (
+    SENSING_SPLIT,
+    add_loggers,
+    held_split,
+    read_arrays,
+    scenario_station,
+    state_split,
+)
 from dualarm_drake.station.cabinet import CabinetHold, cabinet_plant, hold_gains
-from dualarm_drake.station.station import Station, make_station
+from dualarm_drake.station.station import Station
 from dualarm_drake.station.wrist import WRENCH_SIZE
 
 STATUS_FIELDS = ("position_commanded", "position_measured", "velocity_estimated",
@@ -139,16 +145,6 @@ def _arm_selector(station: Station, arms: tuple[str, ...]) -> np.ndarray:
     return S
 
 
-def _station(scenario: Scenario) -> Station:
-    dist = scenario.disturbance
-    noisy = scenario.station.with_object and noise_active(scenario)
-    return make_station(
-        scenario.station, friction.desired_squeeze(scenario),
-        control_period=scenario.control_period, disturbance=dist if dist.enabled else None,
-        sensor_noise=scenario.sensor_noise if noisy else None,
-        control_delay_ticks=scenario.control_delay_ticks)
-
-
 @dc.dataclass
 class Program:
     """A built LCM program: its Diagram, its publishers, its loggers."""
@@ -165,34 +161,9 @@ class Program:
 
     def read_logs(self, context) -> dict[str, np.ndarray]:
         """Every logged array (N x k, ``t`` N), as ``DualArmDiagram.read_logs``."""
-        data = {name: logger.FindLog(context) for name, logger in self.loggers.items()}
-        first = next(iter(data.values()))
-        arrays = {"t": np.array(first.sample_times())}
-        for name, (stream, cols) in self.columns.items():
-            arrays[name] = np.array(data[stream].data()[cols].T)
-        for name, row in self.constants.items():
-            arrays[name] = np.tile(row, (len(arrays["t"]), 1))
+        arrays = read_arrays(self.loggers, self.columns, self.constants, context)
         n = min(len(a) for a in arrays.values())
         return {k: v[:n] for k, v in arrays.items()}
-
-
-def _add_loggers(builder: DiagramBuilder, streams, period: float):
-    logger_diagram, loggers = make_loggers(
-        {stream: port.size() for stream, port, _ in streams}, period)
-    logs = builder.AddSystem(logger_diagram)
-    columns: dict[str, tuple[str, np.ndarray]] = {}
-    for stream, port, split in streams:
-        builder.Connect(port, logs.GetInputPort(stream))
-        for array, cols in (split or {stream: np.arange(port.size())}).items():
-            columns[array] = (stream, np.asarray(cols))
-    return loggers, columns
-
-
-def _state_split(station: Station) -> dict[str, np.ndarray]:
-    nq = station.plant.num_positions()
-    start = station.object_body.floating_positions_start()
-    return {"q": station.q_index, "v": nq + station.v_index,
-            "quat_obj": np.arange(start, start + 4), "p_obj": np.arange(start + 4, start + 7)}
 
 
 def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
@@ -219,7 +190,7 @@ def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     check_lcm_scenario(scenario)
     channels = Channels.of(scenario.lcm)
     period = scenario.control_period
-    station = _station(scenario)
+    station = scenario_station(scenario)
     builder = DiagramBuilder()
     st = builder.AddSystem(station.diagram)
     # Each driver keeps a reference to its controller plant: keep them alive with the program.
@@ -265,13 +236,13 @@ def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     builder.Connect(sender.get_output_port(), pubs["status"].get_input_port())
     builder.ExportOutput(st.GetOutputPort("wrist_wrench"), "wrist_wrench")
     builder.ExportOutput(st.GetOutputPort("object_pose"), "object_pose")
-    streams = [("plant_state", st.GetOutputPort("state"), _state_split(station)),
+    streams = [("plant_state", st.GetOutputPort("state"), state_split(station)),
                ("tau_applied", st.GetOutputPort("net_actuation"), None),
                ("tau_cabinet", hold.torque, None),
                ("wrist_wrench", st.GetOutputPort("wrist_wrench"), None)]
     if scenario.disturbance.enabled:
         streams.append(("f_d", st.GetOutputPort("f_d"), None))
-    loggers, columns = _add_loggers(builder, streams, period)
+    _, loggers, columns = add_loggers(builder, streams, period)
     builder.ExportOutput(st.GetOutputPort("state"), "state")
     diagram = builder.Build()
     diagram.set_name("dualarm_station")
@@ -306,7 +277,7 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     period = scenario.control_period
     # The station plant is built for its handles (state layout, grasp, tool poses): the
     # controller never steps it.
-    station = _station(scenario)
+    station = scenario_station(scenario)
     plant = station.plant
     model = DualArmModel(scenario.station, scenario.model_error)
     controller = make_controller(
@@ -369,15 +340,12 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
         channels.command, lcmt_iiwa_command, lcm, use_cpp_serializer=True,
         publish_triggers={TriggerType.kForced}))}
     builder.Connect(sender.get_output_port(), pubs["command"].get_input_port())
-    streams = [("plant_state", state.get_output_port(), _state_split(station)),
-               ("sensing", ctrl.GetOutputPort("bundle"),
-                {"F_A": np.arange(0, 6), "F_B": np.arange(6, 12), "F_eI": np.arange(12, 24)}),
-               ("held", ctrl.GetOutputPort("held"),
-                {name: np.arange(14 * k, 14 * k + 14)
-                 for k, name in enumerate(("s", "tau_law", "q_d", "v_d"))}),
+    streams = [("plant_state", state.get_output_port(), state_split(station)),
+               ("sensing", ctrl.GetOutputPort("bundle"), SENSING_SPLIT),
+               ("held", ctrl.GetOutputPort("held"), held_split()),
                ("tau", ctrl.GetOutputPort("torque"), None),
                ("tau_command", minus.get_output_port(), None)]
-    loggers, columns = _add_loggers(builder, streams, period)
+    _, loggers, columns = add_loggers(builder, streams, period)
     builder.ExportOutput(ctrl.GetOutputPort("torque"), "torque")
     diagram = builder.Build()
     diagram.set_name("dualarm_control_" + scenario.controller)
