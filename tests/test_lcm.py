@@ -55,9 +55,8 @@ def test_lock_step_is_bit_identical_without_gravity():
         assert np.array_equal(logs[key], ref[key]), key
 
 
-def test_the_cabinet_adds_back_the_gravity_the_command_left_out():
-    """The command is the law's torque minus the cabinet's g(q); the torque the plant applies
-    (the station's own log) is the law's torque again."""
+def _memq_loops(text: str):
+    """(scenario, lcm, station loop, controller loop) of the MSMIC circle over memq://."""
     from pydrake.lcm import DrakeLcm
 
     from dualarm_drake.simulation.lcm_loops import ControllerLoop, StationLoop
@@ -66,10 +65,16 @@ def test_the_cabinet_adds_back_the_gravity_the_command_left_out():
         make_station_program,
     )
 
-    scenario = load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.05}")
+    scenario = load_scenario(CIRCLE, "msmic_tanh", text)
     lcm = DrakeLcm("memq://")
-    st = StationLoop(make_station_program(scenario, lcm), lcm)
-    ct = ControllerLoop(make_controller_program(scenario, lcm), lcm)
+    return (scenario, lcm, StationLoop(make_station_program(scenario, lcm), lcm),
+            ControllerLoop(make_controller_program(scenario, lcm), lcm))
+
+
+def test_the_cabinet_adds_back_the_gravity_the_command_left_out():
+    """The command is the law's torque minus the cabinet's g(q); the torque the plant applies
+    (the station's own log) is the law's torque again."""
+    scenario, lcm, st, ct = _memq_loops("{duration: 0.05}")
     st.simulator.Initialize()
     while True:
         st.publish()
@@ -291,19 +296,9 @@ def test_bad_lcm_scenarios_are_one_line_exit_2_before_anything_is_written(tmp_pa
 
 
 def test_malformed_messages_are_counted_not_fatal():
-    from pydrake.lcm import DrakeLcm
+    from dualarm_drake.simulation.lcm_programs import Channels
 
-    from dualarm_drake.simulation.lcm_loops import ControllerLoop, StationLoop
-    from dualarm_drake.simulation.lcm_programs import (
-        Channels,
-        make_controller_program,
-        make_station_program,
-    )
-
-    scenario = load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.01}")
-    lcm = DrakeLcm("memq://")
-    st = StationLoop(make_station_program(scenario, lcm), lcm)
-    ct = ControllerLoop(make_controller_program(scenario, lcm), lcm)
+    scenario, lcm, st, ct = _memq_loops("{duration: 0.01}")
     ch = Channels.of(scenario.lcm)
     from drake import lcmt_iiwa_command
 

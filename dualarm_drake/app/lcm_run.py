@@ -9,7 +9,10 @@ applied) and ``station.json`` (steps, deadline misses, holds, round-trip latency
 
 from __future__ import annotations
 
+import json
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from dualarm_drake.analysis.logs import derive_logs
@@ -51,6 +54,18 @@ def _stop_and_progress(progress: _Progress | None, should_stop: StopRequest | No
     return check
 
 
+@contextmanager
+def _program_folder(scenario: Scenario, output: Path, force: bool, make_program, loop_class
+                    ) -> Iterator[tuple[Path, object, object]]:
+    """The output folder (``files.output_folder``) with scenario.yaml, and the program and
+    its loop on the scenario's LCM bus: yields (work folder, program, loop)."""
+    with files.output_folder(output, force=force) as tmp:
+        files.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
+        lcm = make_lcm(scenario)
+        program = make_program(scenario, lcm)
+        yield tmp, program, loop_class(program, lcm)
+
+
 def station_to_folder(scenario: Scenario, output: str | Path, force: bool = False,
                       should_stop: StopRequest | None = None, progress: bool = True
                       ) -> tuple[Path, dict]:
@@ -58,11 +73,8 @@ def station_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
     output = Path(output)
-    with files.output_folder(output, force=force) as tmp:
-        files.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
-        lcm = make_lcm(scenario)
-        program = make_station_program(scenario, lcm)
-        loop = StationLoop(program, lcm)
+    with _program_folder(scenario, output, force, make_station_program, StationLoop) as (
+            tmp, program, loop):
         bar = _Progress(loop, scenario.duration) if progress else None
         try:
             summary = loop.run(should_stop=_stop_and_progress(bar, should_stop))
@@ -81,11 +93,8 @@ def control_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
     output = Path(output)
-    with files.output_folder(output, force=force) as tmp:
-        files.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
-        lcm = make_lcm(scenario)
-        program = make_controller_program(scenario, lcm)
-        loop = ControllerLoop(program, lcm)
+    with _program_folder(scenario, output, force, make_controller_program,
+                         ControllerLoop) as (tmp, program, loop):
         bar = _Progress(loop, scenario.duration) if progress else None
         logs = derive_logs(loop.run(should_stop=_stop_and_progress(bar, should_stop)))
         if progress and not logs.complete:
@@ -93,6 +102,4 @@ def control_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
         with quiet_if(not logs.complete):
             write_result(scenario, logs, tmp, figures, diagram=program.diagram,
                          extra={"lcm": loop.summary()})
-    import json
-
     return output, json.loads((output / "metrics.json").read_text())

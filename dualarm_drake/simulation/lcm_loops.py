@@ -65,8 +65,8 @@ def _prepare(program: Program, context) -> None:
     set_initial_offset(program.station, program.scenario, context)
 
 
-class StationLoop:
-    """The simulated station's loop (``dualarm station``): status out, command in, step."""
+class _Loop:
+    """What both loops hold: the program, its LCM, its Simulator, the scenario's timing."""
 
     def __init__(self, program: Program, lcm: DrakeLcm, say: Say = _stderr,
                  clock: Callable[[], float] = time.monotonic) -> None:
@@ -78,6 +78,14 @@ class StationLoop:
         self.steps = int(round(scenario.duration / self.period))
         self.simulator = Simulator(program.diagram)
         self.context = self.simulator.get_mutable_context()
+
+
+class StationLoop(_Loop):
+    """The simulated station's loop (``dualarm station``): status out, command in, step."""
+
+    def __init__(self, program: Program, lcm: DrakeLcm, say: Say = _stderr,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(program, lcm, say, clock)
         _prepare(program, self.context)
         diagram = program.diagram
         self._command = diagram.GetInputPort("command")
@@ -244,19 +252,12 @@ class _Seen:
     pose_value: np.ndarray = dc.field(default_factory=lambda: np.r_[1.0, np.zeros(6)])
 
 
-class ControllerLoop:
+class ControllerLoop(_Loop):
     """The controller's loop (``dualarm control``): one tick per status, one command back."""
 
     def __init__(self, program: Program, lcm: DrakeLcm, say: Say = _stderr,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        self.program, self.lcm, self.say, self.clock = program, lcm, say, clock
-        scenario = program.scenario
-        self.config = scenario.lcm
-        self.channels = Channels.of(self.config)
-        self.period = scenario.control_period
-        self.steps = int(round(scenario.duration / self.period))
-        self.simulator = Simulator(program.diagram)
-        self.context = self.simulator.get_mutable_context()
+        super().__init__(program, lcm, say, clock)
         self.seen = _Seen()
         self._wrench = program.diagram.GetInputPort("wrist_wrench")
         self._pose = program.diagram.GetInputPort("object_pose")
