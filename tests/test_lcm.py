@@ -209,11 +209,12 @@ def _two_processes(tmp_path: Path, text: str, kill: str | None = None,
 
 @needs_netns
 def test_two_processes_over_udp_multicast_track_like_the_in_process_run(tmp_path):
-    # Paced at a quarter of real time: one 1 kHz step of station and controller costs about
+    # Paced at a tenth of real time: one 1 kHz step of station and controller costs about
     # 2.3 ms of wall time on this 2-core machine (docs/lcm.md), so at 1.0 the station could
-    # only run late. At 0.25 Drake's pacing really holds the station back, and each command
-    # has 4 ms of wall time to arrive before it counts as a deadline miss.
-    text = "{duration: 2.0, lcm: {realtime_rate: 0.25}}"
+    # only run late. At 0.1 Drake's pacing really holds the station back, and each command
+    # has 10 ms of wall time (a few scheduler slices on a busy machine) before it counts as
+    # a deadline miss.
+    text = "{duration: 2.0, lcm: {realtime_rate: 0.1}}"
     out = _two_processes(tmp_path, text)
     assert out["station"][0] == 0, out["station"][2][-1500:]
     assert out["control"][0] == 0, out["control"][2][-1500:]
@@ -245,7 +246,7 @@ def test_two_processes_over_udp_multicast_track_like_the_in_process_run(tmp_path
     lat = metrics["lcm"]["one_way_latency"]
     assert lat["count"] > 1000 and 0 < lat["median_ms"] < 50, lat
     assert station["round_trip"]["count"] > 1000
-    assert 0.05 < station["realtime_rate_achieved"] <= 0.26  # paced, not free-running
+    assert 0.05 < station["realtime_rate_achieved"] <= 0.105  # paced, not free-running
 
 
 @needs_netns

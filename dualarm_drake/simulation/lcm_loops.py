@@ -261,6 +261,7 @@ class ControllerLoop(_Loop):
         self.seen = _Seen()
         self._wrench = program.diagram.GetInputPort("wrist_wrench")
         self._pose = program.diagram.GetInputPort("object_pose")
+        self._warm_up()
         self.k = -1
         self.ticks = 0
         self.skipped = 0
@@ -277,6 +278,18 @@ class ControllerLoop(_Loop):
                       lcm.Subscribe(ch.object_pose, self._on_pose)]
         for k, channel in enumerate(ch.wrench):
             self._subs.append(lcm.Subscribe(channel, lambda d, k=k: self._on_wrench(k, d)))
+
+    def _warm_up(self) -> None:
+        """A few ticks on a throwaway context: the first tick of a fresh diagram costs tens
+        of ms (87 ms measured on Drake 1.58), which would make the first real command late
+        enough for the cabinets' watchdog (``command_expire_s``) to hold."""
+        diagram = self.program.diagram
+        context = diagram.CreateDefaultContext()
+        diagram.GetInputPort("wrist_wrench").FixValue(context, np.zeros(12))
+        diagram.GetInputPort("object_pose").FixValue(context, np.r_[1.0, np.zeros(6)])
+        warm = Simulator(diagram, context)
+        warm.Initialize()
+        warm.AdvanceTo(3 * self.period)
 
     def _on_status(self, data: bytes) -> None:
         try:
