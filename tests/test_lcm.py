@@ -48,6 +48,23 @@ def test_lock_step_over_memq_equals_dualarm_run():
     assert np.abs(logs["tau"] - logs["tau_command"]).max() > 10.0  # g(q) was subtracted
 
 
+@pytest.mark.parametrize("extra", [
+    "sensor_noise: {stddev: [0.1, 0.1, 0.1, 0.01, 0.01, 0.01, 0.1, 0.1, 0.1, 0.01, 0.01, 0.01]}",
+    "initial_offset: {q_a: [0.01, 0, 0, 0, 0, 0, 0], q_b: [0, -0.01, 0, 0, 0, 0, 0]}",
+])
+def test_lock_step_with_the_stations_noise_or_offset_start_equals_dualarm_run(extra):
+    logs, ref, *_ = _lock_step_and_reference(f"{{duration: 0.2, {extra}}}")
+    assert logs.complete
+    for key in ("q", "v", "p_obj", "F_eI", "tau", "s"):
+        np.testing.assert_allclose(logs[key], ref[key], rtol=0, atol=1e-9, err_msg=key)
+    if "noise" in extra:  # the controller read the noisy wrists, as in process
+        assert np.abs(ref["F_eI"] - ref["F_eI_true"]).max() > 0.01
+    else:  # it started off q_start
+        from dualarm_drake.robot.iiwa import Q_START_A
+
+        assert logs["q"][0, 0] - Q_START_A[0] == pytest.approx(0.01, abs=1e-6)
+
+
 def test_lock_step_is_bit_identical_without_gravity():
     logs, ref, *_ = _lock_step_and_reference(
         "{duration: 0.2, station: {gravity: [0, 0, 0]}}")
@@ -57,33 +74,19 @@ def test_lock_step_is_bit_identical_without_gravity():
 
 def _memq_loops(text: str):
     """(scenario, lcm, station loop, controller loop) of the MSMIC circle over memq://."""
-    from pydrake.lcm import DrakeLcm
-
-    from dualarm_drake.simulation.lcm_loops import ControllerLoop, StationLoop
-    from dualarm_drake.simulation.lcm_programs import (
-        make_controller_program,
-        make_station_program,
-    )
+    from dualarm_drake.simulation.lcm_loops import memq_loops
 
     scenario = load_scenario(CIRCLE, "msmic_tanh", text)
-    lcm = DrakeLcm("memq://")
-    return (scenario, lcm, StationLoop(make_station_program(scenario, lcm), lcm),
-            ControllerLoop(make_controller_program(scenario, lcm), lcm))
+    return (scenario, *memq_loops(scenario))
 
 
 def test_the_cabinet_adds_back_the_gravity_the_command_left_out():
     """The command is the law's torque minus the cabinet's g(q); the torque the plant applies
     (the station's own log) is the law's torque again."""
+    from dualarm_drake.simulation.lcm_loops import lock_step
+
     scenario, lcm, st, ct = _memq_loops("{duration: 0.05}")
-    st.simulator.Initialize()
-    while True:
-        st.publish()
-        lcm.HandleSubscriptions(0)
-        ct.tick(ct.ready())
-        if st.k >= st.steps:
-            break
-        lcm.HandleSubscriptions(0)
-        st.advance()
+    lock_step(st, ct, lcm)
     station, control = st.logs(), ct.logs().arrays
     # The station's loggers sample at t_k before the command answering status k is fixed:
     # they show the torque applied over [t_k-1, t_k], the controller's answer to k - 1.
@@ -126,23 +129,104 @@ def test_cabinet_hold_is_kuka_driver_hold_capped_for_the_sampled_model():
     np.testing.assert_allclose(hold.torque.Eval(ctx), -1000 * 0.2 + 50 * 0.1)
 
 
-def test_the_hold_gains_are_stable_on_the_simulated_wrist():
-    """A discrete PD on one joint of inertia M sampled every h: kuka_driver's wrist gains
-    diverge, the capped ones settle."""
-    from dualarm_drake.station.cabinet import HOLD_KD, HOLD_KP, hold_gains
+def _command(utime: int, torque) -> bytes:
+    from drake import lcmt_iiwa_command
 
-    M, h = 0.001, 1e-3
+    msg = lcmt_iiwa_command()
+    msg.utime, msg.num_joints, msg.joint_position = utime, 0, []
+    msg.num_torques, msg.joint_torque = 14, [float(x) for x in torque]
+    return msg.encode()
 
-    def final_error(kp, kd):
-        q, v = 0.01, 0.0
-        for _ in range(200):
-            v += h * (-kp * q - kd * v) / M
-            q += h * v
-        return abs(q)
 
-    assert final_error(HOLD_KP[6], HOLD_KD[6]) > 1e6  # diverges
-    kp, kd = hold_gains(np.array([M]), h)
-    assert final_error(kp[0], kd[0]) < 1e-6
+class _Clock:
+    """A wall clock the test moves."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _station_alone(text: str, clock: _Clock):
+    from pydrake.lcm import DrakeLcm
+
+    from dualarm_drake.simulation.lcm_loops import StationLoop
+    from dualarm_drake.simulation.lcm_programs import Channels, make_station_program
+
+    scenario = load_scenario(CIRCLE, "msmic_tanh", text)
+    lcm = DrakeLcm("memq://")
+    st = StationLoop(make_station_program(scenario, lcm), lcm, say=lambda _: None,
+                     clock=clock)
+    st.simulator.Initialize()
+    return st, lcm, Channels.of(scenario.lcm).command
+
+
+def test_a_late_command_is_applied_and_a_silent_controller_makes_the_cabinets_hold():
+    """kuka_driver's rule: the latest command received is applied, late or not; none for
+    command_expire_s (paced: of simulated time) engages the hold; a fresh one resumes."""
+    from dualarm_drake.station.cabinet import utime
+
+    clock = _Clock()
+    st, lcm, channel = _station_alone("{duration: 1.0, lcm: {realtime_rate: 0.5}}", clock)
+    A, B, C = (np.full(14, v) for v in (1.0, 2.0, 3.0))
+    lcm.Publish(channel, _command(utime(0.0), A))
+    lcm.HandleSubscriptions(0)
+    st.advance()  # answered
+    st.advance()  # status 1 unanswered: A again
+    assert st.deadline_misses == 1 and np.array_equal(st.applied, A)
+    lcm.Publish(channel, _command(utime(0.001), B))  # status 1's answer, a step late
+    lcm.HandleSubscriptions(0)
+    st.advance()
+    assert st.deadline_misses == 2 and np.array_equal(st.applied, B) and not st.holding
+    assert st.expire_s == pytest.approx(0.1)  # 0.05 s of simulated time at half speed
+    clock.now = 0.099
+    st.advance()
+    assert not st.holding
+    clock.now = 0.101
+    st.advance()
+    assert st.holding and st.hold_events == [{"t_s": 0.004, "what": "hold"}]
+    lcm.Publish(channel, _command(utime(st.t), C))
+    lcm.HandleSubscriptions(0)
+    st.advance()
+    assert not st.holding and np.array_equal(st.applied, C)
+    assert [e["what"] for e in st.hold_events] == ["hold", "resume"] and st.held_steps == 1
+    log = st.logs()
+    # What the cabinets passed on, per step (logged at the step's end): A, A, B, B, hold, C.
+    np.testing.assert_array_equal(log["tau_cabinet"][1:4], [A, A, B])
+    assert not np.array_equal(log["tau_cabinet"][5], B)  # the hold's own torque
+    np.testing.assert_array_equal(log["tau_cabinet"][6], C)
+
+
+@pytest.mark.parametrize("capped", [True, False])
+def test_the_hold_holds_the_plant_with_capped_gains_and_not_with_kuka_drivers(monkeypatch,
+                                                                             capped):
+    """The cabinets hold the arms and the cube for 0.4 s with the capped gains; with
+    kuka_driver's own gains the wrists' 1 kHz PD is unstable on the model (no rotor
+    inertia)."""
+    from dualarm_drake.station import cabinet
+
+    if not capped:
+        monkeypatch.setattr(cabinet, "hold_gains", lambda M, h: (
+            np.tile(cabinet.HOLD_KP, 2), np.tile(cabinet.HOLD_KD, 2)))
+        import dualarm_drake.simulation.lcm_programs as programs
+
+        monkeypatch.setattr(programs, "hold_gains", cabinet.hold_gains)
+    clock = _Clock()
+    st, lcm, channel = _station_alone("{duration: 1.0}", clock)
+    clock.now = 1.0  # no command ever: the hold engages at the first step
+    for _ in range(400):
+        st.advance()
+    assert st.holding and st.held_steps == 400
+    log = st.logs()
+    drift = np.abs(log["q"] - log["q"][0]).max()
+    speed = np.abs(log["v"][-50:]).max()
+    if capped:
+        # The cube's weight, which the cabinets' gravity compensation does not know, sags
+        # the arms by a few mrad against the hold's stiffness; then they rest.
+        assert drift < 0.02 and speed < 0.01, (drift, speed)
+    else:
+        assert drift > 0.05 or speed > 0.5, (drift, speed)
 
 
 # --- two processes, UDP multicast, the test's own network namespace -------------------
@@ -316,6 +400,20 @@ def test_malformed_messages_are_counted_not_fatal():
         lcm.Publish(ch.command, data)
     for channel in (ch.status, ch.object_pose, *ch.wrench):
         lcm.Publish(channel, b"\x00\x01")
+    from drake import lcmt_iiwa_status
+
+    seven = lcmt_iiwa_status()  # a one-arm status, on the control period
+    seven.num_joints = 7
+    for field in ("joint_position_measured", "joint_velocity_estimated",
+                  "joint_position_commanded", "joint_position_ipo", "joint_torque_measured",
+                  "joint_torque_commanded", "joint_torque_external"):
+        setattr(seven, field, [0.0] * 7)
+    lcm.Publish(ch.status, seven.encode())
     lcm.HandleSubscriptions(0)
     assert st.invalid_commands == 3 and st.latest is None
-    assert ct.invalid_messages == 4 and ct.ready() is None
+    assert ct.invalid_messages == 5 and ct.ready() is None
+    # The run goes on: the next good status is answered as if nothing had come before.
+    from dualarm_drake.simulation.lcm_loops import lock_step
+
+    lock_step(st, ct, lcm)
+    assert ct.logs().complete and ct.ticks == 11

@@ -8,12 +8,16 @@ import contextlib
 import math
 import os
 import sys
+import typing
 from pathlib import Path
 
 from dualarm_drake.base import exitcodes
 from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
 from dualarm_drake.base.resources import diagrams_dir, scenario_path
 from dualarm_drake.base.streams import sanitize_std_fds
+
+if typing.TYPE_CHECKING:
+    from dualarm_drake.scenario.schema import Scenario
 
 # Heavy imports (pydrake) happen inside the commands, after the signal handlers are in
 # place, so a Ctrl-C while Drake loads still ends with one line and no traceback.
@@ -288,7 +292,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0 if summary.get("failed", 0) == 0 else 3
 
 
-def _load_lcm(args: argparse.Namespace):
+def _load_lcm(args: argparse.Namespace) -> Scenario:
     """The scenario, with ``--lcm_url``, ``--lock-step`` and ``--realtime_rate`` applied to
     its ``lcm`` (the URL replaces that of the bus ``lcm.lcm_bus`` names)."""
     import dataclasses as dc
@@ -315,7 +319,7 @@ def _load_lcm(args: argparse.Namespace):
 def cmd_station(args: argparse.Namespace) -> int:
     """The simulated station over LCM (``app.lcm_run``): exit 0 when it ran its duration
     under the controller's commands, 3 when its cabinets had to hold (the controller fell
-    silent) or it was stopped."""
+    silent), 130 / 143 when a signal stopped it."""
     from dualarm_drake.app.lcm_run import station_to_folder
 
     scenario = _load_lcm(args)

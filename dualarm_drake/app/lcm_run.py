@@ -55,13 +55,14 @@ def _stop_and_progress(progress: _Progress | None, should_stop: StopRequest | No
 
 
 @contextmanager
-def _program_folder(scenario: Scenario, output: Path, force: bool, make_program, loop_class
-                    ) -> Iterator[tuple[Path, object, object]]:
-    """The output folder (``files.output_folder``) with scenario.yaml, and the program and
-    its loop on the scenario's LCM bus: yields (work folder, program, loop)."""
-    with files.output_folder(output, force=force) as tmp:
+def _program_folder(scenario: Scenario, output: Path, force: bool, make_program, loop_class,
+                    kind: str) -> Iterator[tuple[Path, object, object]]:
+    """The output folder (``files.output_folder`` of ``kind``) with scenario.yaml, and the
+    program and its loop on the scenario's LCM bus, opened first (a bad URL writes
+    nothing): yields (work folder, program, loop)."""
+    lcm = make_lcm(scenario)
+    with files.output_folder(output, force=force, kind=kind) as tmp:
         files.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
-        lcm = make_lcm(scenario)
         program = make_program(scenario, lcm)
         yield tmp, program, loop_class(program, lcm)
 
@@ -73,8 +74,8 @@ def station_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
     output = Path(output)
-    with _program_folder(scenario, output, force, make_station_program, StationLoop) as (
-            tmp, program, loop):
+    with _program_folder(scenario, output, force, make_station_program, StationLoop,
+                         "station") as (tmp, program, loop):
         bar = _Progress(loop, scenario.duration) if progress else None
         try:
             summary = loop.run(should_stop=_stop_and_progress(bar, should_stop))
@@ -94,7 +95,7 @@ def control_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
     check_lcm_scenario(scenario)
     output = Path(output)
     with _program_folder(scenario, output, force, make_controller_program,
-                         ControllerLoop) as (tmp, program, loop):
+                         ControllerLoop, "run") as (tmp, program, loop):
         bar = _Progress(loop, scenario.duration) if progress else None
         logs = derive_logs(loop.run(should_stop=_stop_and_progress(bar, should_stop)))
         if progress and not logs.complete:

@@ -299,6 +299,7 @@ class LcmConfig:
     --torque_only``): one ``lcmt_iiwa_status`` and one ``lcmt_iiwa_command`` of 14 joints,
     arm A (robot 0) first, and the driver's 50 ms command expiry. The wrist sensors publish
     ``lcmt_force_torque`` and the cube's pose (a motion-capture stand-in) ``lcmt_scope``.
+    Status goes out every control period (the paper's 1 kHz).
     """
 
     lcm_buses: dict[str, DrakeLcmParams] = dc.field(
@@ -318,8 +319,6 @@ class LcmConfig:
     tool, tool frame."""
     object_pose_channel: str = "OBJECT_POSE"
     """``lcmt_scope`` of 7 values: the cube's quaternion (w, x, y, z) and position."""
-    status_period: float = 0.0
-    """Seconds between status messages; 0: the control period (the paper's 1 kHz)."""
     command_expire_s: float = 0.05
     """A station without a fresh command for this long holds position (the cabinet's
     behaviour, kuka_driver ``--command_expire``)."""

@@ -152,23 +152,29 @@ class StationLoop(_Loop):
         self.lcm.Publish(self.channels.telemetry, tele.encode())
         self.published_wall = self.clock()
 
+    @property
+    def expire_s(self) -> float:
+        """Wall seconds without a command before the hold: ``command_expire_s`` of
+        simulated time when paced (``/ realtime_rate``), of wall time in lock-step."""
+        cfg = self.config
+        return cfg.command_expire_s if cfg.lock_step else cfg.command_expire_s / (
+            cfg.realtime_rate)
+
     def advance(self) -> None:
         """One control period from the current state, under the command that answers it,
-        or (late) the previous one, or (expired) the cabinets' hold."""
-        if self.answered():
-            torque = self.latest[1]
-        else:
+        or (late) the latest one that arrived (kuka_driver's rule), or (none for
+        ``expire_s``) the cabinets' hold."""
+        if not self.answered():
             self.deadline_misses += 1
-            torque = self.applied
-        expired = self.latest is None or self.clock() - self.latest[2] > (
-            self.config.command_expire_s)
+        torque = self.latest[1] if self.latest is not None else self.applied
+        expired = self.latest is None or self.clock() - self.latest[2] > self.expire_s
         if expired and not self.holding:
             x = self._state.Eval(self.context)[self._arm_rows]
             self._hold.FixValue(self.context, np.r_[1.0, x[:14]])
             self.holding = True
             self.hold_events.append({"t_s": self.t, "what": "hold"})
-            self.say(f"station: no command for {self.config.command_expire_s:g} s at t = "
-                     f"{self.t:.4g} s: the cabinets hold position (torque-only hold)")
+            self.say(f"station: no command for {self.expire_s:g} s at t = {self.t:.4g} s: "
+                     "the cabinets hold position (torque-only hold)")
         elif not expired and self.holding:
             self._hold.FixValue(self.context, np.zeros(15))
             self.holding = False
@@ -182,7 +188,10 @@ class StationLoop(_Loop):
         self.k += 1
 
     def _wait(self, seconds: float) -> None:
+        """Handle messages until the current status is answered or ``seconds`` pass (at
+        least one poll)."""
         end = self.clock() + seconds
+        self.lcm.HandleSubscriptions(0)
         while not self.answered():
             left = end - self.clock()
             if left <= 0:
@@ -211,16 +220,22 @@ class StationLoop(_Loop):
             self.simulator.set_target_realtime_rate(self.config.realtime_rate)
         self.simulator.ResetStatistics()
         self.started_wall = self.clock()
+        pace = self.period / self.config.realtime_rate
         while self.k < self.steps:
             if self.k > 0:
                 self.publish()
-                lock = self.config.lock_step and not self.holding
-                self._wait(self.config.command_expire_s if lock
-                           else self.period / self.config.realtime_rate)
+                if self.config.lock_step and not self.holding:
+                    self._wait(self.config.command_expire_s)
+                else:
+                    # The command for step k is due before step k + 1 begins on the wall
+                    # clock's schedule: a station behind it misses at once.
+                    self._wait(self.started_wall + (self.k + 1) * pace - self.clock())
             self.advance()
             if should_stop is not None and should_stop():
                 return self.summary(stopped="interrupted")
-        self.publish()  # the final state: the controller logs it
+        for _ in range(3):  # the final state, which the controller logs (sent 3x: UDP)
+            self.publish()
+            self._wait(self.period)
         return self.summary()
 
     def logs(self) -> dict[str, np.ndarray]:
@@ -301,6 +316,10 @@ class ControllerLoop(_Loop):
         if msg.num_joints != 14 or not on_period:
             self.invalid_messages += 1  # not two arms, or not on the control period
             return
+        # Only a valid status reaches the diagram's subscriber (on its private bus): Drake's
+        # receiver would throw on a malformed one.
+        self.program.status_bus.Publish(self.channels.status, data)
+        self.program.status_bus.HandleSubscriptions(0)
         self.seen.status = int(msg.utime)
         self.last_status_wall = self.clock()
         self.arrivals.append(self.last_status_wall)
@@ -350,7 +369,7 @@ class ControllerLoop(_Loop):
         self._wrench.FixValue(self.context, self.seen.wrench_value)
         self._pose.FixValue(self.context, self.seen.pose_value)
         if self.k < 0:
-            _prepare(self.program, self.context)
+            # (The sensor noise and the offset start are the station's: nothing to seed.)
             self.simulator.Initialize()  # logs sample 0; the command is the initial torque
             self.started_wall = self.clock()
         else:
@@ -363,6 +382,7 @@ class ControllerLoop(_Loop):
 
     @property
     def done(self) -> bool:
+        """Whether the status of the scenario's last step has been answered."""
         return self.k >= self.steps
 
     def run(self, should_stop: Callable[[], object] | None = None) -> Logs:
@@ -372,15 +392,15 @@ class ControllerLoop(_Loop):
         start = self.clock()
         startup_timeout_s = self.config.startup_timeout_s
         while not self.done:
+            why = should_stop() if should_stop is not None else None
+            if why:
+                self.stop_reason = f"interrupted: {why if isinstance(why, str) else 'stop'}"
+                break
             self.lcm.HandleSubscriptions(10)
             k = self.ready()
             if k is not None:
                 self.tick(k)
                 continue
-            why = should_stop() if should_stop is not None else None
-            if why:
-                self.stop_reason = f"interrupted: {why if isinstance(why, str) else 'stop'}"
-                break
             now = self.clock()
             if self.k < 0:
                 if now - start > startup_timeout_s:
@@ -418,17 +438,9 @@ class ControllerLoop(_Loop):
                 "arrival_jitter_ms": float(1e3 * np.std(gaps)) if len(gaps) else None}
 
 
-def run_lock_step(scenario: Scenario) -> tuple[Logs, dict, dict]:
-    """The station and the controller in one process over ``memq://``, in lock-step: the
-    controller's logs, the station's summary and the controller's summary."""
-    from pydrake.lcm import DrakeLcmParams
-
-    scenario = dc.replace(scenario, lcm=dc.replace(
-        scenario.lcm, lcm_buses={scenario.lcm.lcm_bus: DrakeLcmParams(lcm_url="memq://")},
-        lock_step=True))
-    lcm = DrakeLcm("memq://")
-    station = StationLoop(make_station_program(scenario, lcm), lcm)
-    controller = ControllerLoop(make_controller_program(scenario, lcm), lcm)
+def lock_step(station: StationLoop, controller: ControllerLoop, lcm: DrakeLcm) -> None:
+    """Run both loops to the end in this thread over one ``memq://`` bus: status k out, its
+    answer back, step; raises RuntimeError if a message does not arrive."""
     station.simulator.Initialize()
     station.started_wall = station.clock()
     while True:
@@ -439,12 +451,32 @@ def run_lock_step(scenario: Scenario) -> tuple[Logs, dict, dict]:
             raise RuntimeError(f"lock-step: status {station.k} did not reach the controller")
         controller.tick(k)
         if station.k >= station.steps:
-            break
+            return
         lcm.HandleSubscriptions(0)
         if not station.answered():
             raise RuntimeError(f"lock-step: no command for status {station.k}")
         station.advance()
+
+
+def memq_loops(scenario: Scenario) -> tuple[DrakeLcm, StationLoop, ControllerLoop]:
+    """Both programs of ``scenario`` on one ``memq://`` bus, in lock-step mode."""
+    from pydrake.lcm import DrakeLcmParams
+
+    scenario = dc.replace(scenario, lcm=dc.replace(
+        scenario.lcm, lcm_buses={scenario.lcm.lcm_bus: DrakeLcmParams(lcm_url="memq://")},
+        lock_step=True))
+    lcm = DrakeLcm("memq://")
+    return (lcm, StationLoop(make_station_program(scenario, lcm), lcm),
+            ControllerLoop(make_controller_program(scenario, lcm), lcm))
+
+
+def run_lock_step(scenario: Scenario) -> tuple[Logs, dict, dict]:
+    """The station and the controller in one process over ``memq://``, in lock-step: the
+    controller's logs, the station's summary and the controller's summary."""
+    lcm, station, controller = memq_loops(scenario)
+    lock_step(station, controller, lcm)
     return controller.logs(), station.summary(), controller.summary()
 
 
-__all__ = ["ControllerLoop", "StationLoop", "latency_summary", "run_lock_step"]
+__all__ = ["ControllerLoop", "StationLoop", "latency_summary", "lock_step", "memq_loops",
+           "run_lock_step"]

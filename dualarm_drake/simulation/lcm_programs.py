@@ -28,7 +28,7 @@ from collections.abc import Callable
 
 import numpy as np
 from drake import lcmt_iiwa_command, lcmt_iiwa_status
-from pydrake.lcm import DrakeLcm
+from pydrake.lcm import DrakeLcm, DrakeLcmParams
 from pydrake.manipulation import (
     IiwaCommandSender,
     IiwaControlMode,
@@ -83,6 +83,7 @@ class Channels:
 
     @classmethod
     def of(cls, config: LcmConfig) -> Channels:
+        """The channels ``config`` names, on its bus."""
         suffix = bus_params(config).channel_suffix
         return cls(config.status_channel + suffix, config.command_channel + suffix,
                    config.telemetry_channel + suffix,
@@ -90,7 +91,7 @@ class Channels:
                    config.object_pose_channel + suffix)
 
 
-def bus_params(config: LcmConfig):
+def bus_params(config: LcmConfig) -> DrakeLcmParams:
     """The ``DrakeLcmParams`` of the bus ``config.lcm_bus`` names."""
     if config.lcm_bus not in config.lcm_buses:
         raise ScenarioError(f"lcm.lcm_bus: '{config.lcm_bus}' is not a key of lcm.lcm_buses "
@@ -99,8 +100,14 @@ def bus_params(config: LcmConfig):
 
 
 def make_lcm(scenario: Scenario) -> DrakeLcm:
-    """The scenario's LCM bus (Drake's ``DrakeLcm`` of its ``DrakeLcmParams``)."""
-    return DrakeLcm(bus_params(scenario.lcm))
+    """The scenario's LCM bus (Drake's ``DrakeLcm`` of its ``DrakeLcmParams``); a URL LCM
+    cannot open is a ``ScenarioError`` naming it."""
+    params = bus_params(scenario.lcm)
+    try:
+        return DrakeLcm(params)
+    except RuntimeError as err:
+        raise ScenarioError(f"lcm.lcm_buses.{scenario.lcm.lcm_bus}.lcm_url: cannot open "
+                            f"'{params.lcm_url}': {' '.join(str(err).split())}") from err
 
 
 def check_lcm_scenario(scenario: Scenario) -> None:
@@ -123,7 +130,8 @@ def check_lcm_scenario(scenario: Scenario) -> None:
         raise ScenarioError("controller: the LCM controller runs the tracking laws "
                             "(msmic_tanh, smic_sgn, ifc)")
     ratio = scenario.control_period / scenario.station.plant_config.time_step
-    if abs(ratio - round(ratio)) > 1e-9 or scenario.control_period * 1e6 % 1 > 1e-6:
+    micros = scenario.control_period * 1e6
+    if abs(ratio - round(ratio)) > 1e-9 or abs(micros - round(micros)) > 1e-6:
         raise ScenarioError("control_period: must be a whole number of plant steps and of "
                             "microseconds (LCM times are microseconds)")
 
@@ -158,6 +166,11 @@ class Program:
     columns: dict[str, tuple[str, np.ndarray]]
     constants: dict[str, np.ndarray] = dc.field(default_factory=dict)
     object_motion: Callable | None = None
+    cabinet_plants: list = dc.field(default_factory=list)
+    """The cabinets' arm models (the drivers and gravity systems hold references to them)."""
+    status_bus: DrakeLcm | None = None
+    """The controller's private bus of its status subscriber: the loop forwards only the
+    statuses it has checked."""
 
     def read_logs(self, context) -> dict[str, np.ndarray]:
         """Every logged array (N x k, ``t`` N), as ``DualArmDiagram.read_logs``."""
@@ -246,10 +259,8 @@ def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     builder.ExportOutput(st.GetOutputPort("state"), "state")
     diagram = builder.Build()
     diagram.set_name("dualarm_station")
-    program = Program(diagram=diagram, station=station, scenario=scenario, publishers=pubs,
-                      subscribers={}, loggers=loggers, columns=columns)
-    program.cabinet_plants = plants  # type: ignore[attr-defined]
-    return program
+    return Program(diagram=diagram, station=station, scenario=scenario, publishers=pubs,
+                   subscribers={}, loggers=loggers, columns=columns, cabinet_plants=plants)
 
 
 def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
@@ -285,8 +296,9 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
         impedance=scenario.impedance, sliding_mode=scenario.sliding_mode,
         model_backend=scenario.model_backend, F_d_input=False)
     builder = DiagramBuilder()
+    status_bus = DrakeLcm("memq://")
     subs = {"status": builder.AddNamedSystem("iiwa_status_subscriber", LcmSubscriberSystem.Make(
-        channels.status, lcmt_iiwa_status, lcm, use_cpp_serializer=True))}
+        channels.status, lcmt_iiwa_status, status_bus, use_cpp_serializer=True))}
     receiver = builder.AddNamedSystem("iiwa_status_receiver", IiwaStatusReceiver(14))
     builder.Connect(subs["status"].get_output_port(), receiver.get_input_port())
     # The wrist readings and the cube pose: inputs the loop fixes from their messages.
@@ -350,8 +362,7 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     diagram = builder.Build()
     diagram.set_name("dualarm_control_" + scenario.controller)
     constants = {"F_eId": controller.F_eId} if controller.F_eId is not None else {}
-    program = Program(diagram=diagram, station=station, scenario=scenario, publishers=pubs,
-                      subscribers=subs, loggers=loggers, columns=columns,
-                      constants=constants, object_motion=controller.object_motion)
-    program.cabinet_plants = plants  # type: ignore[attr-defined]
-    return program
+    return Program(diagram=diagram, station=station, scenario=scenario, publishers=pubs,
+                   subscribers=subs, loggers=loggers, columns=columns, constants=constants,
+                   object_motion=controller.object_motion, cabinet_plants=plants,
+                   status_bus=status_bus)

@@ -12,6 +12,8 @@ that 1 kHz PD unstable (``hold_gains``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
@@ -51,7 +53,7 @@ def hold_gains(M_diag: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     return kp, kd
 
 
-def cabinet_plant(config: ArmsConfig, arm: str, gravity) -> MultibodyPlant:
+def cabinet_plant(config: ArmsConfig, arm: str, gravity: Sequence[float]) -> MultibodyPlant:
     """The arm (and its tool) as its cabinet knows it: the model its gravity compensation
     uses (``SimIiwaDriver``'s controller plant), base where ``config`` puts it."""
     plant = MultibodyPlant(0.0)
