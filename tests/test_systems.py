@@ -380,10 +380,21 @@ def test_every_python_system_documents_its_ports():
     runs = [("circle_transport", "msmic_tanh", "{sensor_noise: {bias: [1,0,0,0,0,0,0,0,0,0,0,0]}}"),
             ("friction_grasp", "msmic_tanh", "{}"), ("disturbance", "msmic_tanh", "{}"),
             ("station", "hold", "{}")]
+    from pydrake.lcm import DrakeLcm
+
+    from dualarm_drake.simulation.lcm_programs import (
+        make_controller_program,
+        make_station_program,
+    )
+
+    circle = load_scenario(ROOT / "diagrams/circle_transport.yaml", "msmic_tanh")
+    diagrams = [make_diagram(load_scenario(ROOT / f"diagrams/{stem}.yaml", name, text)).diagram
+                for stem, name, text in runs]
+    diagrams += [make(circle, DrakeLcm("memq://")).diagram
+                 for make in (make_station_program, make_controller_program)]
     seen = set()
-    for stem, name, text in runs:
-        built = make_diagram(load_scenario(ROOT / f"diagrams/{stem}.yaml", name, text))
-        for system in leaf_systems(built.diagram):
+    for diagram in diagrams:
+        for system in leaf_systems(diagram):
             cls = type(system)
             if not cls.__module__.startswith("dualarm_drake"):
                 continue
@@ -397,4 +408,4 @@ def test_every_python_system_documents_its_ports():
     assert {"WristWrenches", "WristSensing", "ModelEvaluator", "ObjectImpedance",
             "SlidingModeController", "ObjectTrajectory", "JointSineTrajectory",
             "GravityCompensation", "EndEffectorDisturbance", "PadContactSensing",
-            "ConstantVector"} <= seen
+            "ConstantVector", "CabinetHold"} <= seen
