@@ -126,6 +126,15 @@ def test_pareto_study_end_to_end(mini, tmp_path):
     assert float(by["smic_sgn"]["m.dtau_max_Nm_max"]) > 100 * float(
         by["msmic_tanh"]["m.dtau_max_Nm_max"])
     assert "| SMIC(sgn) |" in (out / "summary.md").read_text()
+    # Resumed, the study reuses both runs: the pass is quick, the runs' time is still theirs.
+    first = json.loads((out / "study.json").read_text())
+    assert cli.main(["study", "pareto2", "--file", str(mini), "--output", str(out),
+                     "--workers", "1"]) == 0
+    again = json.loads((out / "study.json").read_text())
+    runs_s = sum(float(r["m.wall_time_s"]) for r in rows)
+    assert first["runs_simulation_s"] == again["runs_simulation_s"] == pytest.approx(runs_s)
+    assert again["wall_time_s"] < first["wall_time_s"]
+    assert f"took {runs_s:.0f} s in all" in (out / "summary.md").read_text()
 
 
 def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):

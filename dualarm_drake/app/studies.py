@@ -971,7 +971,12 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
             "runs": len(rows), "complete": sum(completed(r) for r in rows),
             "failed": sum(r.get("status") in ("failed", "missing", "transient", "interrupted")
                           for r in rows),
-            "wall_time_s": time.perf_counter() - start, "workers": workers,
+            "wall_time_s": time.perf_counter() - start,
+            # The runs' own simulation time, whichever pass ran them (a resumed study's
+            # wall_time_s covers only the runs of its last pass).
+            "runs_simulation_s": float(sum(r["metrics"].get("wall_time_s") or 0.0
+                                           for r in rows)),
+            "workers": workers,
             "scheduler": scheduler, "duration_s": load_scenario(
                 None, None, runs[0].scenario_text, validate=False).duration, **result,
         }
@@ -984,6 +989,15 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
     return summary
 
 
+def _times(summary: dict) -> str:
+    """", their simulations took X s (the last pass: Y s wall time)", or the pass alone for
+    a summary written before the runs' time was recorded."""
+    if "runs_simulation_s" not in summary:
+        return f", {summary['wall_time_s']:.0f} s wall time"
+    return (f"; their simulations took {summary['runs_simulation_s']:.0f} s in all (the last "
+            f"pass, which reuses finished runs: {summary['wall_time_s']:.0f} s wall time)")
+
+
 def summary_markdown(summary: dict) -> str:
     """The study's headline table as Markdown (also used by RESULTS.md)."""
     head = summary["headline"]
@@ -991,7 +1005,7 @@ def summary_markdown(summary: dict) -> str:
     lines = [f"### {summary['study']} ({summary['kind']})", "",
              summary.get("description", "").strip(), "",
              f"{summary['runs']} runs of {summary['duration_s']:g} s, "
-             f"{summary['complete']} complete, {summary['wall_time_s']:.0f} s wall time.", ""]
+             f"{summary['complete']} complete{_times(summary)}.", ""]
     if "task_space_mass_kg" in summary:
         m = summary["task_space_mass_kg"]
         lines += [f"Arm A's task-space mass along the squeeze at q_start: {m['held']:.2f} kg "
