@@ -1,1 +1,1 @@
-"""Package data: the scenario files and their Graphviz exports (``dualarm_drake.base.resources``)."""
+"""Package data: the scenario files and their Graphviz exports (``base.resources``)."""
