@@ -329,6 +329,9 @@ class LcmConfig:
     lock_step: bool = False
     """The station steps only once the command for that step has arrived (tests,
     reproducibility); otherwise it is paced by the wall clock (``realtime_rate``)."""
+    lock_step_timeout_s: float = 2.0
+    """In lock-step, how long (wall time) the station waits for a step's command before its
+    cabinets hold: a scheduler's stall must not change a reproducible run."""
     realtime_rate: float = 1.0
     """The station's pace (Drake's Simulator target realtime rate) when not lock-step."""
 

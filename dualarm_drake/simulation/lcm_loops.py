@@ -155,9 +155,10 @@ class StationLoop(_Loop):
     @property
     def expire_s(self) -> float:
         """Wall seconds without a command before the hold: ``command_expire_s`` of
-        simulated time when paced (``/ realtime_rate``), of wall time in lock-step."""
+        simulated time when paced (``/ realtime_rate``), ``lock_step_timeout_s`` in
+        lock-step."""
         cfg = self.config
-        return cfg.command_expire_s if cfg.lock_step else cfg.command_expire_s / (
+        return cfg.lock_step_timeout_s if cfg.lock_step else cfg.command_expire_s / (
             cfg.realtime_rate)
 
     def advance(self) -> None:
@@ -225,7 +226,7 @@ class StationLoop(_Loop):
             if self.k > 0:
                 self.publish()
                 if self.config.lock_step and not self.holding:
-                    self._wait(self.config.command_expire_s)
+                    self._wait(self.config.lock_step_timeout_s)
                 else:
                     # The command for step k is due before step k + 1 begins on the wall
                     # clock's schedule: a station behind it misses at once.

@@ -118,7 +118,7 @@ def check_lcm_scenario(scenario: Scenario) -> None:
         raise ScenarioError(f"lcm.wrench_channels: one channel per arm ({len(ARMS)}), got "
                             f"{len(cfg.wrench_channels)}")
     for name in ("command_expire_s", "station_timeout_s", "startup_timeout_s",
-                 "realtime_rate"):
+                 "lock_step_timeout_s", "realtime_rate"):
         if not getattr(cfg, name) > 0:
             raise ScenarioError(f"lcm.{name}: must be > 0, got {getattr(cfg, name)}")
     if not scenario.station.with_object:
