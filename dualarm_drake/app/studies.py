@@ -995,7 +995,8 @@ def _times(summary: dict) -> str:
     if "runs_simulation_s" not in summary:
         return f", {summary['wall_time_s']:.0f} s wall time"
     return (f"; their simulations took {summary['runs_simulation_s']:.0f} s in all (the last "
-            f"pass, which reuses finished runs: {summary['wall_time_s']:.0f} s wall time)")
+            f"pass, which a resumed study spends on the runs left: {summary['wall_time_s']:.0f} "
+            "s wall time)")
 
 
 def summary_markdown(summary: dict) -> str:
