@@ -63,6 +63,10 @@ def first_order_indices(factors: Mapping[str, np.ndarray], y: np.ndarray,
                           for i in range(len(names))]}
     # SALib prints its binning notes (and some of its own errors) instead of raising: they
     # are kept out of the study's output; an estimate it cannot make is nan.
+    # Part of SALib's estimate draws from numpy's global generator whatever ``seed`` says:
+    # seeded here (and restored), the indices no longer depend on what ran before.
+    saved = np.random.get_state()
+    np.random.seed(seed)
     try:
         with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(
                 io.StringIO()):
@@ -70,4 +74,6 @@ def first_order_indices(factors: Mapping[str, np.ndarray], y: np.ndarray,
                                 print_to_console=False)
     except (ValueError, ZeroDivisionError, np.linalg.LinAlgError):
         return {n: (math.nan, math.nan) for n in names}
+    finally:
+        np.random.set_state(saved)
     return {n: (float(res["S1"][i]), float(res["S1_conf"][i])) for i, n in enumerate(names)}
