@@ -286,7 +286,9 @@ def test_known_disturbance_is_routed_to_the_impedance():
     text = ("{disturbance: {enabled: true, arm: iiwa_b, amplitude: 4.0, omega: 2.0, "
             "direction: [0, 0, 1], known_to_impedance: %s}}")
     for known in ("true", "false"):
-        built = make_diagram(load_scenario(circle, "msmic_tanh", text % known))
+        # The block path has the impedance's F_d port (the fused path's F_d is zero, and a
+        # known disturbance runs the blocks).
+        built = make_diagram(load_scenario(circle, "msmic_tanh", text % known), "blocks")
         ctx = built.diagram.CreateDefaultContext()
         ctx.SetTime(0.3)
         imp = built.controller.diagram.GetSubsystemByName("impedance")
@@ -299,7 +301,8 @@ def test_known_disturbance_is_routed_to_the_impedance():
         load_scenario(circle, "ifc", text % "true")
 
 
-def test_python_systems_cost_no_attribute_lookups_per_step():
+@pytest.mark.parametrize("path,at_least", [("blocks", 5), ("fused", 2)])
+def test_python_systems_cost_no_attribute_lookups_per_step(path, at_least):
     """Every Python system of the circle diagram is a TickSystem: after the first step,
     Drake's per-step witness-function query (the plant's step is an unrestricted update)
     finds pybind11's cached "not overridden" instead of a failing getattr on each system."""
@@ -311,10 +314,10 @@ def test_python_systems_cost_no_attribute_lookups_per_step():
     from tests.conftest import ROOT, leaf_systems
 
     built = make_diagram(load_scenario(ROOT / "diagrams/circle_transport.yaml", "msmic_tanh",
-                                       "{duration: 0.02}"))
+                                       "{duration: 0.02}"), path)
     python_systems = [s for s in leaf_systems(built.diagram)
                       if type(s).__module__.startswith("dualarm_drake")]
-    assert len(python_systems) >= 5
+    assert len(python_systems) >= at_least
     assert all(isinstance(s, TickSystem) for s in python_systems)
     missing: list[str] = []
 

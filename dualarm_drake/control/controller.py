@@ -10,6 +10,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer
 
 from dualarm_drake.base.systems import ConstantVector
+from dualarm_drake.control.fused import TICK_LAYOUT, FusedController
 from dualarm_drake.control.impedance import ObjectImpedance
 from dualarm_drake.control.model import GravityCompensation, ModelEvaluator
 from dualarm_drake.control.sensing import WristSensing
@@ -25,6 +26,11 @@ from dualarm_drake.scenario.schema import (
 )
 from dualarm_drake.station.station import Station
 
+CONTROLLER_PATHS = ("auto", "fused", "blocks")
+"""How the tracking controller runs each tick (``make_controller``'s ``path``; ``auto``, the
+default of a run, is ``fused`` wherever ``fused_does_not_apply`` says nothing). Both give the
+same logs bit for bit (tests/test_fused.py): a choice of speed, not of results."""
+
 
 @dc.dataclass
 class Controller:
@@ -35,6 +41,15 @@ class Controller:
     """t -> desired object (p, v, a) of an object trajectory (None otherwise)."""
     F_eId: np.ndarray | None = None
     """The impedance's desired internal wrench (a parameter: constant), if it has one."""
+    path: str = "blocks"
+    """``blocks``: one system per block of the paper; ``fused``: ``FusedController``."""
+    trajectory_params: np.ndarray | None = None
+    """The object trajectory's compiled parameters (``kernels.object_sample``), if any."""
+    guard_signals: dict[str, str] = dc.field(default_factory=dict)
+    """The Diagram's output ports of the sensing ``bundle`` and the flat ``model``
+    evaluation, which the guards read; a key is absent where there is none."""
+    tick_system: FusedController | None = None
+    """The fused path's one system (``set_monitor``), None on the block path."""
 
 
 def wrist_sensing(station: Station) -> WristSensing:
@@ -53,6 +68,7 @@ def make_controller(
     sliding_mode: SlidingModeConfig | None = None,
     model_backend: str = "fast",
     F_d_input: bool = False,
+    path: str = "blocks",
     name: str = "controller",
 ) -> Controller:
     """The controller Diagram for ``controller`` (one of ``CONTROLLERS``) on ``station``.
@@ -84,22 +100,59 @@ def make_controller(
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"controller: unknown controller '{controller}' (known: {CONTROLLERS})")
+    if path not in CONTROLLER_PATHS[1:]:
+        raise ValueError(f"controller_path: '{path}' is not one of {CONTROLLER_PATHS[1:]}")
     trajectory = TrajectoryConfig() if trajectory is None else trajectory
     impedance = ImpedanceConfig() if impedance is None else impedance
     sliding_mode = SlidingModeConfig() if sliding_mode is None else sliding_mode
+    if path == "fused":
+        why = fused_does_not_apply(station, controller, trajectory, model_backend, F_d_input)
+        if why:
+            raise ValueError(f"controller_path: fused does not apply here: {why}")
     builder = DiagramBuilder()
     plant = station.plant
-    evaluator = builder.AddNamedSystem("model", ModelEvaluator(
+    evaluator = ModelEvaluator(
         model, station.q_index, station.v_index, plant.num_positions(),
         plant.num_velocities(), split=controller == "gravity_compensation",
-        backend=model_backend))
+        backend=model_backend)
+    sensing = wrist_sensing(station) if station.object_body is not None else None
+    result = Controller(diagram=None, path=path)
+    if path == "fused":
+        blocks = _tracking_blocks(station, model, controller, control_period, trajectory,
+                                  impedance, sliding_mode)
+        fused = builder.AddNamedSystem("controller_tick", FusedController(
+            evaluator, sensing, blocks["trajectory"], blocks["impedance"],
+            blocks["sliding_mode"], plant.num_multibody_states(), control_period,
+            blocks["offset"]))
+        builder.ExportInput(fused.state, "state")
+        builder.ExportInput(fused.wrist_wrench, "wrist_wrench")
+        # The tick's state, split by Drake's C++ Demultiplexers into the ports the block
+        # diagram exports (Drake serves them to the plant and the loggers without Python):
+        # ``logged`` is what a run logs every tick ([torque, held, bundle]), in one piece.
+        sizes = list(TICK_LAYOUT.values())
+        split = builder.AddNamedSystem("tick_split", Demultiplexer([sum(sizes[:3])] + sizes[3:]))
+        builder.Connect(fused.tick, split.get_input_port())
+        logged = builder.AddNamedSystem("logged_split", Demultiplexer(sizes[:3]))
+        builder.Connect(split.get_output_port(0), logged.get_input_port())
+        builder.ExportOutput(split.get_output_port(0), "logged")
+        for k, name in enumerate(("torque", "held", "bundle")):
+            builder.ExportOutput(logged.get_output_port(k), name)
+        builder.ExportOutput(split.get_output_port(2), "model_vector")
+        builder.ExportOutput(fused.model_port, "model")
+        result.object_motion = blocks["trajectory"].object_motion
+        result.F_eId = blocks["impedance"].F_eId
+        result.trajectory_params = blocks["trajectory"].params
+        result.guard_signals = {"bundle": "bundle", "model": "model_vector"}
+        result.tick_system = fused
+        result.diagram = builder.Build()
+        result.diagram.set_name(name)
+        return result
+    builder.AddNamedSystem("model", evaluator)
     builder.ExportInput(evaluator.plant_state, "state")
-    sensing = None
-    if station.object_body is not None:
-        sensing = builder.AddNamedSystem("sensing", wrist_sensing(station))
+    if sensing is not None:
+        builder.AddNamedSystem("sensing", sensing)
         builder.ExportInput(sensing.wrist_wrench, "wrist_wrench")
         builder.Connect(evaluator.model_port, sensing.model)
-    result = Controller(diagram=None)
     if controller == "gravity_compensation":
         law = builder.AddNamedSystem("controller", GravityCompensation())
         builder.Connect(evaluator.model_port, law.model)
@@ -113,18 +166,37 @@ def make_controller(
     builder.ExportOutput(evaluator.model_port, "model")
     if sensing is not None:
         builder.ExportOutput(sensing.bundle, "bundle")
+    result.guard_signals = {"model": "model"}
+    if sensing is not None:
+        result.guard_signals["bundle"] = "bundle"
     result.diagram = builder.Build()
     result.diagram.set_name(name)
     return result
 
 
-def _add_tracking(builder: DiagramBuilder, station: Station, model: DualArmModel,
-                  controller: str, period: float, trajectory: TrajectoryConfig,
-                  impedance: ImpedanceConfig, sliding_mode: SlidingModeConfig,
-                  evaluator: ModelEvaluator, sensing: WristSensing | None, F_d_input: bool,
-                  result: Controller) -> SlidingModeController:
-    """Trajectory -> impedance -> sliding-mode law, for msmic_tanh, smic_sgn and ifc; fills
-    ``result``'s object motion and F_eId. Returns the law."""
+def fused_does_not_apply(station: Station, controller: str, trajectory: TrajectoryConfig,
+                         model_backend: str, F_d_input: bool) -> str:
+    """Why ``controller_path: fused`` cannot run this controller (empty when it can): it
+    covers the object-impedance controllers with the cube, an object trajectory, the fast
+    model and no known disturbance."""
+    if controller == "gravity_compensation":
+        return "gravity_compensation has no impedance"
+    if station.object_body is None:
+        return "the station has no cube (station.with_object: false)"
+    if trajectory.kind == "joint_sine":
+        return "a joint_sine trajectory feeds the law without the impedance"
+    if model_backend != "fast":
+        return f"model_backend '{model_backend}' (the fused path compiles the fast model)"
+    if F_d_input:
+        return "the impedance knows the disturbance (disturbance.known_to_impedance)"
+    return ""
+
+
+def _tracking_blocks(station: Station, model: DualArmModel, controller: str, period: float,
+                     trajectory: TrajectoryConfig, impedance: ImpedanceConfig,
+                     sliding_mode: SlidingModeConfig) -> dict:
+    """The tracking controller's blocks (not yet in a diagram): ``sliding_mode``, and for an
+    object trajectory ``trajectory`` and ``impedance``; ``offset`` is their ticks' offset."""
     config = station.config
     # Drake steps the discrete plant before the controllers' updates at the same time, so a
     # controller tick at t sees the plant state of t + time_step (tests/test_timing.py):
@@ -134,32 +206,43 @@ def _add_tracking(builder: DiagramBuilder, station: Station, model: DualArmModel
     # offset 0) sample: every logged state is paired with the values computed from it, for
     # any control period P that is a multiple of the plant step h.
     offset = period - lookahead
-    plant = station.plant
     q_start = np.concatenate([config.q_start_a, config.q_start_b])
     law = "msmic_tanh" if controller == "ifc" else controller
     ev0 = model.evaluate(q_start, np.zeros(14))
-    smc = builder.AddNamedSystem(
-        "sliding_mode",
-        SlidingModeController(sliding_mode, law, ev0.M, period, tau_start=ev0.G,
-                              q_start=q_start, offset=offset),
-    )
+    blocks = {"offset": offset, "sliding_mode": SlidingModeController(
+        sliding_mode, law, ev0.M, period, tau_start=ev0.G, q_start=q_start, offset=offset)}
+    if trajectory.kind == "joint_sine":
+        blocks["trajectory"] = JointSineTrajectory(trajectory, q_start, lookahead)
+        return blocks
+    plant = station.plant
+    ctx = plant.CreateDefaultContext()
+    X_WT = [plant.EvalBodyPoseInWorld(ctx, station.tools[a]) for a in ARMS]
+    blocks["trajectory"] = ObjectTrajectory(trajectory, station.X_WO_start, X_WT, lookahead)
+    blocks["impedance"] = ObjectImpedance(impedance, sliding_mode, q_start, period,
+                                          controller != "ifc", offset)
+    return blocks
+
+
+def _add_tracking(builder: DiagramBuilder, station: Station, model: DualArmModel,
+                  controller: str, period: float, trajectory: TrajectoryConfig,
+                  impedance: ImpedanceConfig, sliding_mode: SlidingModeConfig,
+                  evaluator: ModelEvaluator, sensing: WristSensing | None, F_d_input: bool,
+                  result: Controller) -> SlidingModeController:
+    """Trajectory -> impedance -> sliding-mode law, for msmic_tanh, smic_sgn and ifc; fills
+    ``result``'s object motion and F_eId. Returns the law."""
+    blocks = _tracking_blocks(station, model, controller, period, trajectory, impedance,
+                              sliding_mode)
+    smc = builder.AddNamedSystem("sliding_mode", blocks["sliding_mode"])
     builder.Connect(evaluator.model_port, smc.model)
     if trajectory.kind == "joint_sine":
         if F_d_input:
             raise ValueError("make_controller: a joint_sine trajectory has no impedance to "
                              "take F_d")
-        refs = builder.AddNamedSystem(
-            "trajectory", JointSineTrajectory(trajectory, q_start, lookahead))
+        refs = builder.AddNamedSystem("trajectory", blocks["trajectory"])
         builder.Connect(refs.refs, smc.refs)
         return smc
-    ctx = plant.CreateDefaultContext()
-    X_WT = [plant.EvalBodyPoseInWorld(ctx, station.tools[a]) for a in ARMS]
-    traj = builder.AddNamedSystem(
-        "trajectory", ObjectTrajectory(trajectory, station.X_WO_start, X_WT, lookahead))
-    imp = builder.AddNamedSystem(
-        "impedance",
-        ObjectImpedance(impedance, sliding_mode, q_start, period, controller != "ifc", offset),
-    )
+    traj = builder.AddNamedSystem("trajectory", blocks["trajectory"])
+    imp = builder.AddNamedSystem("impedance", blocks["impedance"])
     builder.Connect(traj.ee_targets, imp.ee_targets)
     builder.Connect(evaluator.model_port, imp.model)
     if sensing is not None:
@@ -180,6 +263,7 @@ def _add_tracking(builder: DiagramBuilder, station: Station, model: DualArmModel
         zero = builder.AddNamedSystem("F_d", ConstantVector(np.zeros(12)))
         builder.Connect(zero.y, imp.F_d)
     result.object_motion = traj.object_motion
+    result.trajectory_params = traj.params
     # The desired internal wrench is a parameter of the impedance (its F_eId port depends on
     # nothing), so it is not logged every tick.
     result.F_eId = imp.F_eId

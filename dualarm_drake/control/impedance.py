@@ -138,6 +138,11 @@ class ObjectImpedance(TickSystem):
         """The desired internal wrench F_eId (12; what the ``F_eId`` port serves)."""
         return self._F_eId.copy()
 
+    def tick_params(self) -> dict:
+        """``impedance_refs``' and ``xi_step``'s ``params``, whether the impedance is on
+        (``use``) and the control ``period`` (the fused path's)."""
+        return {"params": self._params, "use": self._use, "period": self._h}
+
     def _slicer(self, lo: int, hi: int):
         def calc(context: Context, out: BasicVector) -> None:
             out.SetFromVector(self.refs.Eval(context)[lo:hi])

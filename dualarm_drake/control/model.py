@@ -62,6 +62,12 @@ class ModelEvaluator(TickSystem):
         self.q_port = self.DeclareVectorOutputPort("q", 14, self._calc_q)
         self.v_port = self.DeclareVectorOutputPort("v", 14, self._calc_v)
 
+    def tick_params(self) -> dict[str, np.ndarray]:
+        """``model_eval``'s state ``index`` and ``params`` (the fused path's, fast backend)."""
+        if self._fast is None:
+            raise ValueError("model_backend: the fused controller path needs 'fast'")
+        return {"index": self._index, "params": self._fast.params}
+
     def _calc_model(self, context: Context, out: AbstractValue) -> None:
         x = self._x_of(context)
         if self._fast is not None:

@@ -10,6 +10,10 @@ from dualarm_drake.control import kernels as K
 from dualarm_drake.control.model import model_value
 from dualarm_drake.station.wrist import WRENCH_SIZE
 
+SENSING_PARAMS = 10
+"""``kernels.sensing_eval``'s parameters: the COM in each tool frame (6), the tool mass,
+gravity (3)."""
+
 
 class WristSensing(TickSystem):
     """Inputs ``wrist_wrench`` (12: the station's wrist readings, each sensor joint's reaction
@@ -45,6 +49,7 @@ class WristSensing(TickSystem):
         super().__init__()
         self._params = np.concatenate(
             [np.asarray(p_TO, float).ravel(), [float(tool_mass)], np.asarray(gravity, float)])
+        assert self._params.size == SENSING_PARAMS
         self.wrist_wrench = self.DeclareVectorInputPort("wrist_wrench", WRENCH_SIZE)
         self.model = self.DeclareAbstractInputPort("model", model_value())
         tickets = {self.input_port_ticket(self.wrist_wrench.get_index()),
@@ -61,6 +66,10 @@ class WristSensing(TickSystem):
                 name, hi - lo, self._slicer(lo, hi), {self.bundle.cache_entry().ticket()}
             )
             setattr(self, name, port)
+
+    def tick_params(self) -> np.ndarray:
+        """``kernels.sensing_eval``'s parameters (the fused path's)."""
+        return self._params
 
     def _slicer(self, lo: int, hi: int):
         def calc(context: Context, out: BasicVector) -> None:

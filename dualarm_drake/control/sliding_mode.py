@@ -128,6 +128,10 @@ class SlidingModeController(TickSystem):
 
         return calc
 
+    def tick_params(self) -> np.ndarray:
+        """``kernels.sliding_mode_law``'s parameters (the fused path's)."""
+        return self._params
+
     @property
     def K(self) -> np.ndarray:
         """The diagonal of K as applied by this law."""

@@ -102,6 +102,11 @@ class ObjectTrajectory(TickSystem):
         """The compiled sample's parameters (``kernels.TRAJ_SIZE``; ``kernels.object_sample``)."""
         return self._params.copy()
 
+    @property
+    def lookahead(self) -> float:
+        """The outputs at context time t are the targets of t + ``lookahead``."""
+        return self._lookahead
+
     def _calc_ee_targets(self, context, out) -> None:
         K.object_sample(context.get_time() + self._lookahead, self._params, 9,
                         out.get_mutable_value())

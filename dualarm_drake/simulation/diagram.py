@@ -16,7 +16,14 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from dualarm_drake.control import kernels
-from dualarm_drake.control.controller import Controller, make_controller, wrist_sensing
+from dualarm_drake.control.controller import (
+    CONTROLLER_PATHS,
+    Controller,
+    fused_does_not_apply,
+    make_controller,
+    wrist_sensing,
+)
+from dualarm_drake.control.fused import TICK_SLICES
 from dualarm_drake.model import friction
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.scenario.schema import CONTROLLERS, Scenario
@@ -161,13 +168,17 @@ def scenario_station(scenario: Scenario) -> Station:
         control_delay_ticks=scenario.control_delay_ticks)
 
 
-def make_diagram(scenario: Scenario) -> DualArmDiagram:
+def make_diagram(scenario: Scenario, controller_path: str = "auto") -> DualArmDiagram:
     """Build the station, the controller and the loggers, and connect them.
 
     Distributions in ``scenario`` are drawn first (``uncertainty.resolve``). With a noisy
     wrist sensor a second ``WristSensing`` (``sensing_true``), on the error-free readings,
-    gives the squeeze the welds really carry (``F_eI_true``).
+    gives the squeeze the welds really carry (``F_eI_true``). ``controller_path``: one of
+    ``CONTROLLER_PATHS`` (``auto``: fused wherever it applies).
     """
+    if controller_path not in CONTROLLER_PATHS:
+        raise ValueError(f"controller_path: '{controller_path}' is not one of "
+                         f"{CONTROLLER_PATHS}")
     scenario = resolve(scenario)
     if scenario.controller not in CONTROLLERS:
         raise ValueError(
@@ -182,10 +193,15 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
     has_impedance = (scenario.controller != "gravity_compensation"
                      and scenario.trajectory.kind != "joint_sine")
     known_F_d = dist.enabled and dist.known_to_impedance and has_impedance
+    if controller_path == "auto":
+        controller_path = "blocks" if fused_does_not_apply(
+            station, scenario.controller, scenario.trajectory, scenario.model_backend,
+            known_F_d) else "fused"
     controller = make_controller(
         station, model, scenario.controller, period, trajectory=scenario.trajectory,
         impedance=scenario.impedance, sliding_mode=scenario.sliding_mode,
-        model_backend=scenario.model_backend, F_d_input=known_F_d)
+        model_backend=scenario.model_backend, F_d_input=known_F_d, path=controller_path)
+    fused = controller.tick_system is not None
     builder = DiagramBuilder()
     st = builder.AddSystem(station.diagram)
     ctrl = builder.AddSystem(controller.diagram)
@@ -207,18 +223,26 @@ def make_diagram(scenario: Scenario) -> DualArmDiagram:
             builder.Connect(st.GetOutputPort("wrist_wrench_true"), truth.wrist_wrench)
             builder.Connect(ctrl.GetOutputPort("model"), truth.model)
             streams.append(("sensing_true", truth.F_eI, {"F_eI_true": np.arange(12)}))
-        streams.append(("sensing", ctrl.GetOutputPort("bundle"), SENSING_SPLIT))
+        if not fused:
+            streams.append(("sensing", ctrl.GetOutputPort("bundle"), SENSING_SPLIT))
+    if fused:
+        # The fused controller's [torque, held, bundle] in one piece: one logger, not three.
+        held, bundle = TICK_SLICES["held"].start, TICK_SLICES["bundle"].start
+        split = {"tau": np.arange(14), **{k: held + v for k, v in held_split().items()},
+                 **{k: bundle + v for k, v in SENSING_SPLIT.items()}}
+        streams.append(("controller", ctrl.GetOutputPort("logged"), split))
     if station.pads is not None:
         streams.append(("pad_contact", st.GetOutputPort("pad_contact"),
                         {"pad_force": np.r_[0:3, 6:9], "pad_normal": np.r_[3:6, 9:12]}))
-    if controller.diagram.HasOutputPort("held"):
+    if controller.diagram.HasOutputPort("held") and not fused:
         # s, tau_law and the references the law used (so no second evaluation of them), from
         # one state port that Drake serves without Python.
         streams.append(("held", ctrl.GetOutputPort("held"), held_split()))
     if scenario.control_delay_ticks > 0:
         # tau is logged as the law computed it, tau_applied as the plant applies it.
         streams.append(("tau_applied", st.GetOutputPort("net_actuation"), None))
-    streams.append(("tau", ctrl.GetOutputPort("torque"), None))
+    if not fused:
+        streams.append(("tau", ctrl.GetOutputPort("torque"), None))
     if dist.enabled:
         streams.append(("f_d", st.GetOutputPort("f_d"), None))
 

@@ -37,12 +37,14 @@ import numpy as np
 from pydrake.systems.framework import Context, EventStatus
 
 from dualarm_drake.control import kernels as K
+from dualarm_drake.control.fused import TICK_SLICES
 from dualarm_drake.robot.iiwa import JOINT_NAMES
 from dualarm_drake.scenario.schema import Scenario
 
 if TYPE_CHECKING:
     from dualarm_drake.simulation.diagram import DualArmDiagram
 
+_TORQUE, _BUNDLE, _MODEL = (TICK_SLICES[k] for k in ("torque", "bundle", "model"))
 LIMIT_TOL_RAD = 1e-6
 """A joint "reaches" its limit within this (the SAP limit constraint is compliant)."""
 _EMPTY = np.zeros(0)
@@ -92,20 +94,26 @@ class GuardMonitor:
         # Signals are found by system and port name in the controller Diagram, so the
         # guards do not depend on how it is wired; ``armed`` lists the guards this diagram
         # can evaluate.
-        d = built.controller.diagram
+        controller = built.controller
+        d = controller.diagram
         self._obj = station.object_body
-        self._F = None
-        if self._obj is not None and d.HasSubsystemNamed("sensing"):
-            sensing = d.GetSubsystemByName("sensing")
-            # One evaluation of the sensing bundle [F_A, F_B, F_eI, p_obj_est] per tick.
-            self._F = (sensing.GetOutputPort("bundle"), sensing.GetMyContextFromRoot(root_context))
+        # One evaluation of the sensing bundle [F_A, F_B, F_eI, p_obj_est] per tick, and the
+        # tool poses from the controller's shared model evaluation of this state (the next
+        # control tick reuses it), not from more plant queries; found by the names the
+        # controller gives, so the guards do not depend on how it is wired.
+        signals = {}
+        d_context = d.GetMyContextFromRoot(root_context)
+        for key, port in controller.guard_signals.items():
+            signals[key] = (d.GetOutputPort(port), d_context)
+        self._F = signals.get("bundle") if self._obj is not None else None
+        self._model = signals.get("model")
         # The desired path is a pure function of time, evaluated by the guard kernel from the
         # trajectory's parameters (its output port looks one plant step ahead for the
         # controller).
         self._p_obj_d = built.object_motion if self._obj is not None else None
         self._traj = _EMPTY
-        if self._p_obj_d is not None and d.HasSubsystemNamed("trajectory"):
-            self._traj = np.asarray(d.GetSubsystemByName("trajectory").params, float)
+        if self._p_obj_d is not None and controller.trajectory_params is not None:
+            self._traj = np.asarray(controller.trajectory_params, float)
             if self._traj.size != K.TRAJ_SIZE:
                 raise ValueError("guards: the trajectory's parameters are not an object path")
         self.armed = ["non_finite"]
@@ -128,12 +136,6 @@ class GuardMonitor:
         if self._obj is None:
             self._p_TO = np.zeros((2, 3))
         self._out = np.zeros(K.GUARD_SIZE)
-        # The tool poses come from the controller's shared model evaluation of this state
-        # (the next control tick reuses it), not from more plant queries.
-        self._model = None
-        if d.HasSubsystemNamed("model"):
-            model = d.GetSubsystemByName("model")
-            self._model = (model.GetOutputPort("model"), model.GetMyContextFromRoot(root_context))
         g = self.config
         self._cfg = np.array([float(g.enabled), self._period,
                               g.joint_limit_margin_rad + LIMIT_TOL_RAD, g.max_object_error_m,
@@ -157,15 +159,26 @@ class GuardMonitor:
         non-finite values every call, the bounds once per control tick (``kernels.guard_step``
         and ``kernels.guard_bounds``, one compiled pass each)."""
         pc = self._pc
-        x = self._x_of(pc)
-        tau = self._tau_of(pc)
+        return self._check(t, self._x_of(pc), self._tau_of(pc), self._signals)
+
+    def check_tick(self, t: float, x: np.ndarray, tick: np.ndarray) -> Trip | None:
+        """``check`` on the arrays of a fused controller's tick (``control.fused``): the plant
+        state ``x`` of time ``t`` and the tick's state, whose torque is the one applied."""
+        return self._check(t, x, tick[_TORQUE], lambda: (tick[_BUNDLE], tick[_MODEL]))
+
+    def _signals(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sensing bundle and the flat model evaluation of the context's state."""
+        bundle = self._F[0].Eval(self._F[1]) if self._F is not None else _EMPTY
+        model = self._model[0].Eval(self._model[1]) if self._model is not None else _EMPTY
+        return bundle, model
+
+    def _check(self, t: float, x: np.ndarray, tau: np.ndarray, signals) -> Trip | None:
         out = self._out
         code = K.guard_step(x, tau, t, self._cfg, self._last_tick, out)
         if code == 0:
             return None
         if code == K.GUARD_DUE:
-            bundle = self._F[0].Eval(self._F[1]) if self._F is not None else _EMPTY
-            model = self._model[0].Eval(self._model[1]) if self._model is not None else _EMPTY
+            bundle, model = signals()
             code = K.guard_bounds(x, t, self._qi, self._lower, self._upper, self._cfg,
                                   self._obj_start, self._traj, bundle, model, self._p_TO, out)
             if code == 0:

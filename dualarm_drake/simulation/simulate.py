@@ -71,12 +71,23 @@ def collect_logs(built: DualArmDiagram, context) -> dict[str, np.ndarray]:
     return {k: v[:n] for k, v in arrays.items()}
 
 
+def ticks_every_step(scenario: Scenario) -> bool:
+    """Whether every plant step is a control tick whose torque the plant applies at once
+    (control period = plant step, no control delay): then a fused controller's tick can run
+    the guards that the Simulator monitor otherwise runs after every step."""
+    h = scenario.station.plant_config.time_step
+    return (abs(scenario.control_period - h) <= 1e-12 * h
+            and scenario.control_delay_ticks == 0)
+
+
 StopRequest = Callable[[], "bool | str | None"]
 """``should_stop()``: falsy to go on; True, or a short reason such as ``"SIGINT"``, to stop."""
 
 
 class StopWatch:
-    """The Simulator monitor: the guards, then the caller's stop request, after every step.
+    """The guards, then the caller's stop request: after every plant step as the Simulator
+    monitor, or after every tick of a fused controller (``tick``) when every plant step is
+    a tick, so that no Python runs between the ticks.
 
     ``trip`` is the guard trip or the ``interrupted`` stop, whichever came first.
     """
@@ -86,6 +97,7 @@ class StopWatch:
         self.should_stop = should_stop
         self._diagram = diagram
         self.trip: Trip | None = None
+        self._ok = EventStatus.Succeeded()
 
     def __call__(self, root_context: Context) -> EventStatus:
         """Succeeded, or ReachedTermination with the trip's reason."""
@@ -93,12 +105,32 @@ class StopWatch:
         if self.trip is None:
             self.trip = self.guards.trip
             if self.trip is None:
-                why = self.should_stop() if self.should_stop is not None else None
-                if not why:
+                if not self._stop_requested(root_context.get_time()):
                     return status
-                what = why if isinstance(why, str) else "stop requested"
-                self.trip = Trip("interrupted", what, root_context.get_time())
         return EventStatus.ReachedTermination(self._diagram, self.trip.reason)
+
+    def tick(self, t: float, x: np.ndarray, tick: np.ndarray) -> None:
+        """``FusedController.set_monitor``'s check: the guards and the stop request on the
+        tick's arrays; a trip ends the run at the end of its step (``after_tick``)."""
+        if self.trip is None:
+            self.trip = self.guards.check_tick(t, x, tick)
+            if self.trip is None:
+                self._stop_requested(t)
+
+    def after_tick(self, root_context: Context) -> EventStatus:
+        """The Simulator monitor beside ``tick``: ends the run once a tick has tripped, after
+        the step's logs are written, as the full monitor would."""
+        if self.trip is None:
+            return self._ok
+        return EventStatus.ReachedTermination(self._diagram, self.trip.reason)
+
+    def _stop_requested(self, t: float) -> bool:
+        why = self.should_stop() if self.should_stop is not None else None
+        if not why:
+            return False
+        what = why if isinstance(why, str) else "stop requested"
+        self.trip = Trip("interrupted", what, t)
+        return True
 
 
 def simulate(
@@ -107,6 +139,7 @@ def simulate(
     validate: bool = True,
     should_stop: StopRequest | None = None,
     allow_unstable: bool = False,
+    controller_path: str = "auto",
 ) -> Logs:
     """Run ``scenario`` for its duration (or until a guard trips) and return its logs.
 
@@ -115,18 +148,24 @@ def simulate(
     simulated time. ``should_stop()`` is polled after every plant step (keep it cheap: a flag
     read, or throttled by the caller); when it returns True or a reason string the run ends
     early with ``stopped_by = "interrupted"`` and
-    ``stop_reason = "interrupted: <reason> at t = <time> s"``.
+    ``stop_reason = "interrupted: <reason> at t = <time> s"``. ``controller_path``:
+    ``make_diagram``'s (the logs are the same on every path).
     """
     if validate:
         # allow_unstable: run a squeeze loop that fails its stability check (guards stop it).
         validate_scenario(scenario, "scenario", allow_unstable=allow_unstable)
-    built = make_diagram(scenario)
+    built = make_diagram(scenario, controller_path)
     scenario = built.scenario  # every distribution drawn (uncertainty.resolve)
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
     built.prepare_context(context)  # seeded noise, offset start (uncertainty.py)
     monitor = StopWatch(GuardMonitor(built, scenario, context), should_stop, built.diagram)
-    simulator.set_monitor(monitor)
+    fused = built.controller.tick_system
+    if fused is not None and ticks_every_step(scenario):
+        fused.set_monitor(monitor.tick)
+        simulator.set_monitor(monitor.after_tick)
+    else:
+        simulator.set_monitor(monitor)
     start = time.perf_counter()
     step = 0.5
     t = 0.0

@@ -39,7 +39,9 @@ class WristWrenches(TickSystem):
         self._ja, self._jb = (int(j) for j in joints)
         self.reaction_forces = self.DeclareAbstractInputPort(
             "reaction_forces", Value([SpatialForce()] * num_joints))
-        self._forces_of = self.reaction_forces.Eval  # bound once: runs every control tick
+        # Bound once: runs every control tick. The abstract value's get_value converts the
+        # joints' forces to Python with one copy fewer than the port's Eval (measured).
+        self._forces_of = self.reaction_forces.EvalAbstract
         reaction = {self.input_port_ticket(self.reaction_forces.get_index())}
         self.wrench_noise = None
         self.wrist_wrench_true = None
@@ -57,7 +59,7 @@ class WristWrenches(TickSystem):
 
     # Two calcs, not one with a flag: the noiseless one runs every control tick.
     def _calc(self, context: Context, out: BasicVector) -> None:
-        forces = self._forces_of(context)
+        forces = self._forces_of(context).get_value()
         r = out.get_mutable_value()
         r[0:6] = forces[self._ja].get_coeffs()
         r[6:12] = forces[self._jb].get_coeffs()

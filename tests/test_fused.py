@@ -1,0 +1,103 @@
+"""The fused per-tick path (control/fused.py) against the block diagram: the same logs, bit for
+bit, on every scenario kind the fused path runs; and the choice of path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.simulation.diagram import make_diagram
+from dualarm_drake.simulation.simulate import simulate
+from tests.conftest import ROOT
+
+CIRCLE = ROOT / "diagrams/circle_transport.yaml"
+DIVERGING = "impedance: {M_m: [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]}"
+NOISE = ("sensor_noise: {stddev: [0.1, 0.1, 0.1, 0.01, 0.01, 0.01, 0.1, 0.1, 0.1, 0.01, 0.01, "
+         "0.01], bias: [0.2, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]}")
+OFFSET = "initial_offset: {q_a: [0.01, 0, 0, 0, 0, 0, 0], q_b: [0, -0.01, 0, 0, 0, 0, 0]}"
+CASES = [
+    ("msmic_tanh", "{duration: 0.4}"),
+    ("smic_sgn", "{duration: 0.3}"),
+    ("ifc", "{duration: 0.3}"),
+    ("msmic_tanh", f"{{duration: 0.3, {NOISE}, {OFFSET}}}"),
+    # Ticks every 2 plant steps: the guards run from the Simulator monitor, not the tick.
+    ("msmic_tanh", "{duration: 0.3, control_period: 0.002}"),
+    # One tick of control delay: the same.
+    ("msmic_tanh", "{duration: 0.3, control_delay_ticks: 1}"),
+]
+
+
+def _both(name: str, text: str, **kwargs):
+    scenario = load_scenario(CIRCLE, name, text, allow_unstable=True)
+    return tuple(simulate(scenario, allow_unstable=True, controller_path=path, **kwargs)
+                 for path in ("blocks", "fused"))
+
+
+def _assert_same_logs(blocks, fused) -> None:
+    assert set(blocks.arrays) == set(fused.arrays)
+    for key, a in blocks.arrays.items():
+        b = fused.arrays[key]
+        assert a.shape == b.shape, key
+        # Bit for bit: the same kernels on the same inputs, in the same order.
+        assert np.array_equal(a, b), (key, float(np.max(np.abs(a - b))))
+
+
+@pytest.mark.parametrize("name,text", CASES)
+def test_fused_path_logs_what_the_blocks_log_bit_for_bit(name, text):
+    blocks, fused = _both(name, text)
+    assert blocks.complete and fused.complete
+    _assert_same_logs(blocks, fused)
+    # A run that moves: the squeeze and the torques are not trivially equal (zero).
+    assert np.ptp(blocks["tau"], axis=0).max() > 0.01
+    if "F_eI" in blocks.arrays and name != "ifc":
+        assert np.abs(blocks["F_eI"]).max() > 5.0
+
+
+def test_a_guard_trips_at_the_same_tick_with_the_same_logs():
+    """A diverging impedance trips the object error guard: on the fused path the tick runs
+    the guards, and the run stops at the same time, for the same reason, with the same
+    samples (the trip's own sample included)."""
+    text = (f"{{duration: 0.5, {DIVERGING}, guards: {{max_internal_force_N: 1.0e+6, "
+            "max_weld_force_N: 1.0e+6}}")
+    blocks, fused = _both("msmic_tanh", text)
+    assert not blocks.complete and blocks.stopped_by == "object_error"
+    assert (fused.stopped_by, fused.stop_reason, fused.stop_time_s) == (
+        blocks.stopped_by, blocks.stop_reason, blocks.stop_time_s)
+    _assert_same_logs(blocks, fused)
+
+
+def test_a_stop_request_stops_both_paths_at_the_same_step():
+    calls = {"blocks": 0, "fused": 0}
+
+    def after(n: int, key: str):
+        def should_stop():
+            calls[key] += 1
+            return "SIGINT" if calls[key] > n else None
+        return should_stop
+
+    scenario = load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.3}")
+    blocks = simulate(scenario, controller_path="blocks", should_stop=after(50, "blocks"))
+    fused = simulate(scenario, controller_path="fused", should_stop=after(50, "fused"))
+    assert blocks.stopped_by == fused.stopped_by == "interrupted"
+    assert blocks.stop_reason == fused.stop_reason
+    _assert_same_logs(blocks, fused)
+
+
+def test_auto_runs_fused_where_it_applies_and_blocks_elsewhere():
+    auto = make_diagram(load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.1}"))
+    assert auto.controller.path == "fused" and auto.controller.tick_system is not None
+    # The blocks stay the paper's LeafSystems on the block path.
+    blocks = make_diagram(load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.1}"), "blocks")
+    d = blocks.controller.diagram
+    assert all(d.HasSubsystemNamed(n) for n in
+               ("model", "sensing", "trajectory", "impedance", "sliding_mode"))
+    for text in ("{model_backend: drake}", "{trajectory: {kind: joint_sine}}",
+                 "{disturbance: {enabled: true, known_to_impedance: true}}"):
+        built = make_diagram(load_scenario(CIRCLE, "msmic_tanh", text))
+        assert built.controller.path == "blocks", text
+    with pytest.raises(ValueError, match="controller_path: fused does not apply here: "
+                                         "model_backend 'drake'"):
+        make_diagram(load_scenario(CIRCLE, "msmic_tanh", "{model_backend: drake}"), "fused")
+    with pytest.raises(ValueError, match="controller_path: 'fast' is not one of"):
+        make_diagram(load_scenario(CIRCLE, "msmic_tanh", "{}"), "fast")
