@@ -52,7 +52,7 @@ def build(path: Path, name: str, stem: Path):
     scenario = load_scenario(path, name)
     program = LCM_PROGRAMS.get(stem.name)
     if program is None:
-        return make_diagram(scenario).diagram
+        return make_diagram(scenario, "blocks").diagram  # the paper's blocks, one system each
     from pydrake.lcm import DrakeLcm
 
     from dualarm_drake.simulation.lcm_programs import (

@@ -15,6 +15,7 @@ from dualarm_drake.base import exitcodes
 from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
 from dualarm_drake.base.resources import diagrams_dir, scenario_path
 from dualarm_drake.base.streams import sanitize_std_fds
+from dualarm_drake.control import CONTROLLER_PATHS
 
 if typing.TYPE_CHECKING:
     from dualarm_drake.scenario.schema import Scenario
@@ -82,7 +83,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     with StopOnSignal("flag") as stop:
         out = run_to_folder(scenario, args.output, force=args.force,
                             allow_unstable=args.allow_unstable, should_stop=stop,
-                            render=not args.no_render)
+                            render=not args.no_render, controller_path=args.controller_path)
     return report_run(out, stop.signum)
 
 
@@ -142,7 +143,8 @@ def cmd_graph(args: argparse.Namespace) -> int:
     name = Path(args.scenario_file).stem if args.scenario_file else "default"
     stem = Path(args.output) / (args.stem or name)
     check_graph_targets(stem)  # a .dot/.svg dualarm did not write is refused before the build
-    for path in write_graph(make_diagram(scenario).diagram, stem):
+    # The paper's blocks, one system each (the run's own diagram.dot shows the path it ran).
+    for path in write_graph(make_diagram(scenario, "blocks").diagram, stem):
         say(f"wrote {path}")
     return 0
 
@@ -379,6 +381,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--allow-unstable", action="store_true",
                      help="run a scenario whose squeeze loop fails its stability check "
                      "(the guards stop it)")
+    run.add_argument("--controller_path", choices=CONTROLLER_PATHS, default="auto",
+                     help="the tracking controller's tick: fused (one callback) or blocks "
+                     "(one system per block of the paper); the same logs bit for bit "
+                     "(default auto: fused wherever it applies)")
     run.set_defaults(func=cmd_run)
     ren = sub.add_parser("render", help="Fig. 10 snapshots / animation of a run folder")
     ren.add_argument("run_dir", type=Path, help="a folder written by run, reproduce or sweep")

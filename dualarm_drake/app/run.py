@@ -293,6 +293,7 @@ def run_to_folder(
     allow_unstable: bool = False,
     should_stop: StopRequest | None = None,
     render: bool = False,
+    controller_path: str = "auto",
 ) -> Path:
     """Simulate ``scenario`` and write log.npz, metrics.json, scenario.yaml, figures, graph.
 
@@ -307,6 +308,8 @@ def run_to_folder(
     the run at the current step; the result is then written the same way, with
     ``stopped_by: interrupted``. Its ``versions.json`` is the marker of ``files.output_folder``.
     ``render`` also draws the Fig. 10 snapshots (``snapshots.png``, ``write_snapshots``).
+    ``controller_path``: ``simulate``'s (the logs are the same on every path; metrics.json
+    says which ran).
     """
     output = Path(output)
     # Distributions drawn here, so scenario.yaml holds the numbers that ran (a replay).
@@ -314,7 +317,8 @@ def run_to_folder(
     with files.output_folder(output, force=force) as tmp:
         files.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
         logs = derive_logs(simulate(scenario, progress=progress_bar if progress else None,
-                                    allow_unstable=allow_unstable, should_stop=should_stop))
+                                    allow_unstable=allow_unstable, should_stop=should_stop,
+                                    controller_path=controller_path))
         if progress and not logs.complete:
             sys.stderr.write("\n")
         with quiet_if(not logs.complete):
@@ -354,6 +358,7 @@ def write_result(scenario: Scenario, logs: Logs, tmp: Path, figures: bool = True
                 raise
             problems.append(f"stability: {type(err).__name__}: {err}")
     result = compute_metrics(scenario, logs, summary)
+    result["controller_path"] = logs.controller_path
     figures_failed: list[str] = []
     note = "" if logs.complete else f"stopped at {logs.stop_time_s:.4g} s"
     if figures:
@@ -368,5 +373,6 @@ def write_result(scenario: Scenario, logs: Logs, tmp: Path, figures: bool = True
     result.update(extra or {})
     files.save_json(tmp / "metrics.json", json_safe(result))
     if figures:
-        write_graph(diagram if diagram is not None else make_diagram(scenario).diagram,
-                    tmp / "diagram")
+        if diagram is None:  # the diagram that ran
+            diagram = make_diagram(scenario, logs.controller_path).diagram
+        write_graph(diagram, tmp / "diagram")

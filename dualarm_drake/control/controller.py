@@ -10,6 +10,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer
 
 from dualarm_drake.base.systems import ConstantVector
+from dualarm_drake.control import CONTROLLER_PATHS
 from dualarm_drake.control.fused import TICK_LAYOUT, FusedController
 from dualarm_drake.control.impedance import ObjectImpedance
 from dualarm_drake.control.model import GravityCompensation, ModelEvaluator
@@ -25,11 +26,6 @@ from dualarm_drake.scenario.schema import (
     TrajectoryConfig,
 )
 from dualarm_drake.station.station import Station
-
-CONTROLLER_PATHS = ("auto", "fused", "blocks")
-"""How the tracking controller runs each tick (``make_controller``'s ``path``; ``auto``, the
-default of a run, is ``fused`` wherever ``fused_does_not_apply`` says nothing). Both give the
-same logs bit for bit (tests/test_fused.py): a choice of speed, not of results."""
 
 
 @dc.dataclass

@@ -15,9 +15,8 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
-from dualarm_drake.control import kernels
+from dualarm_drake.control import CONTROLLER_PATHS, kernels
 from dualarm_drake.control.controller import (
-    CONTROLLER_PATHS,
     Controller,
     fused_does_not_apply,
     make_controller,

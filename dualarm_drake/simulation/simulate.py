@@ -50,6 +50,8 @@ class Logs:
     """The station that ran (``analysis.logs.derive_logs`` computes arrays with it)."""
     object_motion: Callable | None = dc.field(default=None, repr=False, compare=False)
     """t -> the desired object (p, v, a), for ``p_obj_d`` (None without an object path)."""
+    controller_path: str = "blocks"
+    """How the controller ran each tick (``control.controller.CONTROLLER_PATHS``)."""
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.arrays[key]
@@ -192,7 +194,7 @@ def simulate(
         progress(context.get_time(), scenario.duration)  # where it stopped
     arrays = collect_logs(built, simulator.get_context())
     logs = Logs(arrays=arrays, wall_time_s=wall, station=built.station,
-                object_motion=built.object_motion)
+                object_motion=built.object_motion, controller_path=built.controller.path)
     if monitor.trip is not None:
         trip = monitor.trip
         logs.complete, logs.stop_reason = False, trip.reason
