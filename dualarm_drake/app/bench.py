@@ -49,8 +49,10 @@ PIECES = (
 """The per-tick Python entry points profiled by ``pieces``: (name, module, class, method)."""
 
 
-def plant_only_s(duration: float) -> float:
-    """The paper's station (arms, cube, welds, sensors) with zero torque, 1 ms step."""
+def plant_only_s(duration: float, weld_formulation: str = "constraints") -> float:
+    """The paper's station (arms, cube, welds, sensors) with zero torque, 1 ms step. The
+    default, the cube held by two weld constraints, is the fixed reference every ratio is
+    taken against (issue #25), whatever the station's formulation (``WELD_FORMULATIONS``)."""
     import numpy as np
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -58,7 +60,7 @@ def plant_only_s(duration: float) -> float:
 
 
     builder = DiagramBuilder()
-    station = add_station(builder, StationConfig())
+    station = add_station(builder, StationConfig(), weld_formulation=weld_formulation)
     zero = builder.AddSystem(ConstantVectorSource(np.zeros(14)))
     builder.Connect(zero.get_output_port(), station.plant.get_actuation_input_port())
     simulator = Simulator(builder.Build())

@@ -131,8 +131,8 @@ def make_controller(
         logged = builder.AddNamedSystem("logged_split", Demultiplexer(sizes[:3]))
         builder.Connect(split.get_output_port(0), logged.get_input_port())
         builder.ExportOutput(split.get_output_port(0), "logged")
-        for k, name in enumerate(("torque", "held", "bundle")):
-            builder.ExportOutput(logged.get_output_port(k), name)
+        for k, port in enumerate(("torque", "held", "bundle")):
+            builder.ExportOutput(logged.get_output_port(k), port)
         builder.ExportOutput(split.get_output_port(2), "model_vector")
         builder.ExportOutput(fused.model_port, "model")
         result.object_motion = blocks["trajectory"].object_motion
