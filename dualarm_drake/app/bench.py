@@ -32,9 +32,11 @@ from dualarm_drake.station.station import add_station
 
 CIRCLE = diagrams_dir() / "circle_transport.yaml"
 FRICTION = diagrams_dir() / "friction_grasp.yaml"
-TARGETS = {"ratio": 2.0, "controller_us_per_tick": 80.0, "msmic_circle_s": 2.5,
-           "sweep_speedup": 1.7}
-"""Acceptance targets (issue #11); the aim for the ratio is 1.35."""
+TARGETS = {"ratio": 1.2, "controller_us_per_tick": 30.0, "friction_over_weld": 2.0,
+           "sweep_speedup": 1.65}
+"""Acceptance targets (issue #25): the circle against the (two-constraint) plant alone, the
+fused controller's callback per tick, the friction circle against the weld circle, and the
+sweep's speedup no worse than before it (1.65, docs/performance.md)."""
 
 PIECES = (
     ("model", "dualarm_drake.control.model", "ModelEvaluator", "_calc_model"),
@@ -49,10 +51,9 @@ PIECES = (
 """The per-tick Python entry points profiled by ``pieces``: (name, module, class, method)."""
 
 
-def plant_only_s(duration: float, weld_formulation: str = "constraints") -> float:
-    """The paper's station (arms, cube, welds, sensors) with zero torque, 1 ms step. The
-    default, the cube held by two weld constraints, is the fixed reference every ratio is
-    taken against (issue #25), whatever the station's formulation (``WELD_FORMULATIONS``)."""
+def plant_only_s(duration: float) -> float:
+    """The paper's station (arms, cube, welds, sensors) with zero torque, 1 ms step: the
+    reference every ratio is taken against."""
     import numpy as np
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
@@ -60,7 +61,7 @@ def plant_only_s(duration: float, weld_formulation: str = "constraints") -> floa
 
 
     builder = DiagramBuilder()
-    station = add_station(builder, StationConfig(), weld_formulation=weld_formulation)
+    station = add_station(builder, StationConfig())
     zero = builder.AddSystem(ConstantVectorSource(np.zeros(14)))
     builder.Connect(zero.get_output_port(), station.plant.get_actuation_input_port())
     simulator = Simulator(builder.Build())
@@ -70,16 +71,27 @@ def plant_only_s(duration: float, weld_formulation: str = "constraints") -> floa
     return time.perf_counter() - start
 
 
-def msmic_circle(duration: float) -> float:
-    """Wall seconds of the msmic_tanh circle (AdvanceTo only), logging and guards on."""
+def msmic_circle(duration: float, controller_path: str = "auto") -> float:
+    """Wall seconds of the msmic_tanh circle (AdvanceTo only), logging and guards on; by
+    default as ``dualarm run`` runs it (``controller_path``: ``simulate``'s)."""
 
     scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
-    return simulate(scenario).wall_time_s
+    return simulate(scenario, controller_path=controller_path).wall_time_s
 
 
 CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impedance_update",
                      "law")
-"""The controller blocks' per-tick callbacks (``controller_us_per_tick`` is their sum)."""
+"""The controller blocks' per-tick callbacks on the block path (their sum is
+``blocks_controller_us_per_tick``)."""
+FUSED_PIECES = (
+    ("controller", "dualarm_drake.control.fused", "FusedController", "_update"),
+    ("wrist", "dualarm_drake.station.wrist", "WristWrenches", "_calc"),
+    ("guards", "dualarm_drake.simulation.simulate", "StopWatch", "tick"),
+    ("monitor", "dualarm_drake.simulation.simulate", "StopWatch", "after_tick"),
+)
+"""The per-tick Python entry points of the fused path (``dualarm run``'s):
+``controller_us_per_tick`` is the fused controller's own, the station's wrist readout and
+the guards (run on the tick's arrays) apart."""
 
 
 def friction_circle_s(duration: float) -> float:
@@ -116,9 +128,10 @@ def friction_only(args: argparse.Namespace) -> int:
     return 0
 
 
-def pieces(duration: float) -> dict[str, float]:
-    """Exclusive in-simulation microseconds per tick of each per-tick piece (``PIECES``) of
-    the msmic_tanh circle, and ``wall``: the whole run's microseconds per tick.
+def pieces(duration: float, controller_path: str = "blocks") -> dict[str, float]:
+    """Exclusive in-simulation microseconds per tick of each per-tick piece (``PIECES`` on
+    the block path, ``FUSED_PIECES`` on the fused one) of the msmic_tanh circle, and
+    ``wall``: the whole run's microseconds per tick.
 
     Each piece is timed by wrapping its method; time spent in a nested piece (the law's
     update evaluates the references, which evaluate the model) counts for the nested one.
@@ -147,20 +160,32 @@ def pieces(duration: float) -> dict[str, float]:
 
         return timed
 
-    for name, module, cls_name, attr in PIECES:
+    table = PIECES if controller_path == "blocks" else FUSED_PIECES
+    for name, module, cls_name, attr in table:
         cls = getattr(importlib.import_module(module), cls_name)
         patched.append((cls, attr, getattr(cls, attr)))
         setattr(cls, attr, wrap(name, getattr(cls, attr)))
     try:
         scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
-        logs = simulate(scenario)
+        logs = simulate(scenario, controller_path=controller_path)
     finally:
         for cls, attr, original in patched:
             setattr(cls, attr, original)
+    if logs.controller_path != controller_path:
+        raise RuntimeError(f"pieces: the circle ran {logs.controller_path}")
     ticks = duration / scenario.control_period
-    out = {name: spent.get(name, 0.0) / ticks * 1e6 for name, *_ in PIECES}
+    out = {name: spent.get(name, 0.0) / ticks * 1e6 for name, *_ in table}
     out["wall"] = logs.wall_time_s / ticks * 1e6
     return out
+
+
+PAIRED = {
+    "plant_only_s": (plant_only_s, {}),
+    "msmic_circle_s": (msmic_circle, {}),
+    "blocks_circle_s": (msmic_circle, {"controller_path": "blocks"}),
+}
+"""The figures measured in turn, once per repeat, so each ratio is of one repeat's triple:
+the plant alone, the circle as ``dualarm run`` runs it (fused) and on the block path."""
 
 
 def compile_times() -> dict[str, float]:
@@ -372,29 +397,36 @@ def run(args: argparse.Namespace) -> int:
     say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
 
     kernels.warm_up()
-    plant, circle = [], []
+    runs: dict[str, list[float]] = {key: [] for key in PAIRED}
     for k in range(r):
-        say(f"[{k + 1}/{r}] plant only and msmic_tanh circle, {args.duration:g} s simulated")
-        plant.append(plant_only_s(args.duration))
-        circle.append(msmic_circle(args.duration))
-        say(f"      plant alone {plant[-1]:.3f} s, circle {circle[-1]:.3f} s, "
-            f"ratio {circle[-1] / plant[-1]:.2f}")
+        say(f"[{k + 1}/{r}] the plant alone and the msmic_tanh circle (fused, blocks), "
+            f"{args.duration:g} s")
+        for key, (fn, kwargs) in PAIRED.items():
+            runs[key].append(fn(args.duration, **kwargs))
+        say("      " + ", ".join(f"{key} {v[-1]:.3f} s" for key, v in runs.items()))
+    plant, circle = runs["plant_only_s"], runs["msmic_circle_s"]
     ratios = [c / p for c, p in zip(circle, plant, strict=True)]
     friction = []
     for k in range(r):
         say(f"[{k + 1}/{r}] msmic_tanh circle on the friction grasp")
         friction.append(friction_circle_s(args.duration))
-    say("per-piece profile and plant alone, same durations")
-    prof, plant_prof = [], []
+    say("per-piece profile (fused and block paths) and plant alone, same durations")
+    prof, prof_blocks, plant_prof = [], [], []
     for _ in range(r):
         plant_prof.append(plant_only_s(args.duration) / (args.duration / 1e-3) * 1e6)
-        prof.append(pieces(args.duration))
-        say("      " + ", ".join(f"{k} {v:.1f}" for k, v in prof[-1].items()) + " us/tick")
-    ctrl = [sum(p[name] for name in CONTROLLER_PIECES) for p in prof]
+        prof.append(pieces(args.duration, "fused"))
+        prof_blocks.append(pieces(args.duration, "blocks"))
+        say("      fused: " + ", ".join(f"{k} {v:.1f}" for k, v in prof[-1].items())
+            + " us/tick; blocks: " + ", ".join(f"{k} {v:.1f}" for k, v in
+                                             prof_blocks[-1].items()) + " us/tick")
+    ctrl = [p["controller"] for p in prof]
+    ctrl_blocks = [sum(p[name] for name in CONTROLLER_PIECES) for p in prof_blocks]
     profile = {name: statistics.median(p[name] for p in prof) for name in prof[0]}
     profile["plant_alone"] = statistics.median(plant_prof)
     profile["unprofiled"] = profile["wall"] - sum(
-        profile[name] for name, *_ in PIECES) - profile["plant_alone"]
+        profile[name] for name, *_ in FUSED_PIECES) - profile["plant_alone"]
+    profile_blocks = {name: statistics.median(p[name] for p in prof_blocks)
+                      for name in prof_blocks[0]}
     say("kernel compile time (empty numba cache) and load time (cached)")
     compile_s = compile_times()
     say(f"      {compile_s}")
@@ -416,13 +448,18 @@ def run(args: argparse.Namespace) -> int:
     costs["dask_overhead_per_run_s"] = (costs["dask_warm_1worker_s"] - one) / 8
     parent_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     result = {
-        "plant_only_s": stats(plant),
-        "msmic_circle_s": stats(circle),
+        **{key: stats(v) for key, v in runs.items()},
         "ratio": stats(ratios),
+        **{f"{key}_over_plant": stats([a / p for a, p in zip(v, plant, strict=True)])
+           for key, v in runs.items() if key != "plant_only_s"},
+        "fused_over_blocks": stats([f / b for f, b in zip(
+            circle, runs["blocks_circle_s"], strict=True)]),
         "friction_circle_s": stats(friction),
         "friction_over_weld": stats([f / c for f, c in zip(friction, circle, strict=True)]),
         "controller_us_per_tick": stats(ctrl),
+        "blocks_controller_us_per_tick": stats(ctrl_blocks),
         "controller_pieces": list(CONTROLLER_PIECES),
+        "blocks_pieces_us_per_tick": profile_blocks,
         "closed_loop_overhead_us_per_tick": stats(
             [(c - p) / (args.duration / 1e-3) * 1e6 for c, p in zip(circle, plant, strict=True)]
         ),
@@ -444,16 +481,19 @@ def run(args: argparse.Namespace) -> int:
     }
     write_result(args.output, result)
     print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
-    for key in ("plant_only_s", "msmic_circle_s", "friction_circle_s", "friction_over_weld",
-                "ratio", "controller_us_per_tick",
+    for key in (*PAIRED, "ratio", "blocks_circle_s_over_plant", "fused_over_blocks",
+                "friction_circle_s", "friction_over_weld", "controller_us_per_tick",
+                "blocks_controller_us_per_tick",
                 "closed_loop_overhead_us_per_tick", "sweep_sequential_s", "sweep_parallel_s",
                 "sweep_speedup", "sweep_pool_speedup", "dask_over_pool",
                 "fork_ipc_per_run_s"):
         v = result[key]
         target = TARGETS.get(key, "")
         print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")
-    print("per tick in simulation [us] (medians):", ", ".join(
+    print("per tick in simulation [us] (medians), fused:", ", ".join(
         f"{k} {v:.1f}" for k, v in profile.items()))
+    print("per tick in simulation [us] (medians), blocks:", ", ".join(
+        f"{k} {v:.1f}" for k, v in profile_blocks.items()))
     c = ceiling["ceiling"]
     print(f"parallel ceiling (2 runs at once vs 1, no Dask): {c['min']:.2f} / "
           f"{c['median']:.2f} / {c['max']:.2f}")

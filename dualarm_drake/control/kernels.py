@@ -506,23 +506,22 @@ def guard_step(x: np.ndarray, tau: np.ndarray, t: float, cfg: np.ndarray,
 
 @nb.njit(cache=True)
 def guard_bounds(x: np.ndarray, t: float, q_index: np.ndarray, lower: np.ndarray,
-                 upper: np.ndarray, cfg: np.ndarray, p_obj: np.ndarray, traj: np.ndarray,
+                 upper: np.ndarray, cfg: np.ndarray, obj_index: int, traj: np.ndarray,
                  bundle: np.ndarray, model: np.ndarray, p_TO: np.ndarray,
                  out: np.ndarray) -> int:
     """The bounded guards at one control tick: their quantities into out (GUARD_SIZE, see
     guard_quantities) and the first that trips (codes 3-10, NaN trips), else 0. ``traj``
-    (TRAJ_SIZE, or empty: no desired path) gives the desired object position at t;
-    ``p_obj`` is the cube's position (empty: no cube)."""
+    (TRAJ_SIZE, or empty: no desired path) gives the desired object position at t."""
     p_obj_d = np.zeros(0)
     if traj.shape[0] == TRAJ_SIZE:
         sample = np.zeros(3)
         object_sample(t, traj, 0, sample)
         p_obj_d = sample
-    guard_quantities(x, q_index, lower, upper, cfg[2], p_obj, p_obj_d, bundle, model,
+    guard_quantities(x, q_index, lower, upper, cfg[2], obj_index, p_obj_d, bundle, model,
                      p_TO, out)
     if out[0] >= 0:
         return 3
-    if p_obj.shape[0] != 3:
+    if obj_index < 0:
         return 0
     if p_obj_d.shape[0] == 3 and not out[1] <= cfg[3]:
         return 4
@@ -542,13 +541,13 @@ def guard_bounds(x: np.ndarray, t: float, q_index: np.ndarray, lower: np.ndarray
 
 @nb.njit(cache=True)
 def guard_quantities(x: np.ndarray, q_index: np.ndarray, lower: np.ndarray,
-                     upper: np.ndarray, reach: float, p_obj: np.ndarray,
-                     p_obj_d: np.ndarray, bundle: np.ndarray, model: np.ndarray,
-                     p_TO: np.ndarray, out: np.ndarray) -> None:
+                     upper: np.ndarray, reach: float, obj_index: int, p_obj_d: np.ndarray,
+                     bundle: np.ndarray, model: np.ndarray, p_TO: np.ndarray,
+                     out: np.ndarray) -> None:
     """Every bounded guard's quantity at one state into out (GUARD_SIZE), in one pass.
 
-    ``p_obj`` the cube's position, empty: no cube (object error and slip 0);
-    ``bundle``/``model`` of size 0: no sensing / no model (their quantities 0).
+    ``obj_index`` < 0: no cube (object error and slip 0); ``bundle``/``model`` of size 0:
+    no sensing / no model (their quantities 0).
     """
     out[0] = -1.0
     for i in range(q_index.shape[0]):
@@ -558,12 +557,12 @@ def guard_quantities(x: np.ndarray, q_index: np.ndarray, lower: np.ndarray,
             break
     for i in range(1, GUARD_SIZE):
         out[i] = 0.0
-    if p_obj.shape[0] != 3:
+    if obj_index < 0:
         return
     if p_obj_d.shape[0] == 3:
         s = 0.0
         for a in range(3):
-            d = p_obj[a] - p_obj_d[a]
+            d = x[obj_index + a] - p_obj_d[a]
             s += d * d
         out[1] = np.sqrt(s)
     if bundle.shape[0] >= 24:
@@ -577,7 +576,7 @@ def guard_quantities(x: np.ndarray, q_index: np.ndarray, lower: np.ndarray,
                 acc = 0.0
                 for b in range(3):
                     acc += model[OFF_R + 9 * k + 3 * b + a] * (
-                        p_obj[b] - model[OFF_P + 3 * k + b])
+                        x[obj_index + b] - model[OFF_P + 3 * k + b])
                 d = acc - p_TO[k, a]
                 s += d * d
             out[6 + k] = np.sqrt(s)
@@ -648,15 +647,15 @@ def warm_up() -> float:
     law[LAW_KIND] = 1.0
     sliding_mode_law(model, np.zeros(REFS_SIZE), law, np.zeros(14), np.zeros(HELD_SIZE))
     guard_quantities(np.zeros(28), np.arange(14, dtype=np.int64), -np.ones(14), np.ones(14),
-                     0.0, np.zeros(3), np.zeros(3), np.zeros(SENSING_SIZE), model,
-                     np.zeros((2, 3)), np.zeros(GUARD_SIZE))
+                     0.0, 0, np.zeros(3), np.zeros(SENSING_SIZE), model, np.zeros((2, 3)),
+                     np.zeros(GUARD_SIZE))
     traj = np.zeros(TRAJ_SIZE)
     traj[4:6] = 0.2, 10.0
     object_sample(1.0, traj, 9, np.zeros(48))
     cfg = np.ones(GUARD_CFG_SIZE)
     guard_step(np.zeros(28), np.zeros(14), 0.0, cfg, -np.ones(1), np.zeros(GUARD_SIZE))
     guard_bounds(np.zeros(28), 0.0, np.arange(14, dtype=np.int64), -np.ones(14), np.ones(14),
-                 cfg, np.zeros(3), traj, np.zeros(SENSING_SIZE), model, np.zeros((2, 3)),
+                 cfg, 0, traj, np.zeros(SENSING_SIZE), model, np.zeros((2, 3)),
                  np.zeros(GUARD_SIZE))
     quintic(1.0, 10.0)
     _WARM = True

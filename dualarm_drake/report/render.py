@@ -139,8 +139,7 @@ class StationRenderer:
         quaternion ``quat_obj`` (w, x, y, z), both as logged."""
         positions = self.plant.GetPositions(self.plant_context)
         positions[self.q_index] = q
-        if self.cube is not None and p_obj is not None and self.station.cube_is_free:
-            # (A cube welded to arm A's tool is posed by q.)
+        if self.cube is not None and p_obj is not None:
             start = self.cube.floating_positions_start()
             quat = np.asarray(quat_obj, float)
             positions[start:start + 4] = quat / np.linalg.norm(quat)

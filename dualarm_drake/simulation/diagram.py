@@ -30,7 +30,6 @@ from dualarm_drake.scenario.stochastic import noise_active, resolve
 from dualarm_drake.station.initial import set_initial_offset
 from dualarm_drake.station.noise import set_random_state
 from dualarm_drake.station.station import Station, make_station
-from dualarm_drake.station.wrist import pose_vector
 
 
 @dc.dataclass
@@ -69,24 +68,28 @@ class DualArmDiagram:
         return self.controller.diagram
 
     def prepare_context(self, root_context) -> None:
-        """Seeded random state and offset start (uncertainty.py); no-op without them."""
-
+        """Seeded random state and offset start (``prepare_context``); no-op without a
+        scenario."""
         if self.scenario is not None:
-            set_random_state(self.station.diagram, self.scenario, root_context)
-            set_initial_offset(self.station, self.scenario, root_context)
+            prepare_context(self.station, self.scenario, root_context)
 
     def read_logs(self, context) -> dict[str, np.ndarray]:
         """Every logged array, N x k (``t`` is N), from the loggers in ``context``: the raw
         logs (``analysis.logs.derive_arrays`` adds what is computed from them)."""
-        return read_arrays(self.loggers, self.columns, self.constants, context, self.station)
+        return read_arrays(self.loggers, self.columns, self.constants, context)
+
+
+def prepare_context(station: Station, scenario: Scenario, root_context) -> None:
+    """The seeded sensor noise and the offset start of ``scenario`` in the context of any
+    diagram that holds ``station`` (``stochastic``, ``station.initial``)."""
+    set_random_state(station.diagram, scenario, root_context)
+    set_initial_offset(station, scenario, root_context)
 
 
 def read_arrays(loggers: dict[str, VectorLogSink], columns: dict[str, tuple[str, np.ndarray]],
-                constants: dict[str, np.ndarray], context,
-                station: Station | None = None) -> dict[str, np.ndarray]:
+                constants: dict[str, np.ndarray], context) -> dict[str, np.ndarray]:
     """The log arrays of ``add_loggers``' sinks in ``context`` (``t`` first), each constant
-    row repeated for every sample; with a ``station`` whose cube is welded to arm A's tool,
-    also the cube's ``quat_obj`` and ``p_obj`` from the logged ``q`` (``object_pose_log``)."""
+    row repeated for every sample."""
     data = {name: logger.FindLog(context) for name, logger in loggers.items()}
     first = next(iter(data.values()))
     arrays = {"t": np.array(first.sample_times())}
@@ -94,25 +97,7 @@ def read_arrays(loggers: dict[str, VectorLogSink], columns: dict[str, tuple[str,
         arrays[name] = np.array(data[stream].data()[cols].T)
     for name, row in constants.items():
         arrays[name] = np.tile(row, (len(arrays["t"]), 1))
-    if station is not None and station.object_body is not None and not station.cube_is_free:
-        arrays["quat_obj"], arrays["p_obj"] = object_pose_log(station, arrays["q"])
     return arrays
-
-
-def object_pose_log(station: Station, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The cube's quaternion (N x 4, w first) and position (N x 3) at each row of the arms'
-    joint positions ``q`` (N x 14), by the plant's own kinematics: a cube welded to arm A's
-    tool has no state of its own, so its pose is computed after the run, not logged."""
-    plant, cube = station.plant, station.object_body
-    context = plant.CreateDefaultContext()
-    positions = plant.GetPositions(context)
-    quat, p = np.empty((len(q), 4)), np.empty((len(q), 3))
-    for k, row in enumerate(q):
-        positions[station.q_index] = row
-        plant.SetPositions(context, positions)
-        pose = pose_vector(plant.EvalBodyPoseInWorld(context, cube))
-        quat[k], p[k] = pose[:4], pose[4:]
-    return quat, p
 
 
 HELD_ARRAYS = ("s", "tau_law", "q_d", "v_d")
@@ -127,12 +112,11 @@ def held_split() -> dict[str, np.ndarray]:
 
 
 def state_split(station: Station) -> dict[str, np.ndarray]:
-    """The log arrays of the plant state's columns: q, v (the arms'), and with a free cube its
-    quaternion ``quat_obj`` and position ``p_obj`` (``read_arrays`` computes them for a
-    welded one)."""
+    """The log arrays of the plant state's columns: q, v (the arms'), and with the cube its
+    quaternion ``quat_obj`` and position ``p_obj``."""
     nq = station.plant.num_positions()
     split = {"q": station.q_index, "v": nq + station.v_index}
-    if station.cube_is_free:
+    if station.object_body is not None:
         start = station.object_body.floating_positions_start()
         split["quat_obj"] = np.arange(start, start + 4)  # also gives rot_err
         split["p_obj"] = np.arange(start + 4, start + 7)
@@ -177,27 +161,25 @@ def make_loggers(streams: dict[str, int], period: float, name: str = "loggers"
     return diagram, sinks
 
 
-def scenario_station(scenario: Scenario, weld_formulation: str = "joint") -> Station:
+def scenario_station(scenario: Scenario) -> Station:
     """``make_station`` for a resolved ``scenario``: its squeeze, disturbance, sensor noise
-    (when any is active) and control delay; ``weld_formulation``: ``add_station``'s."""
+    (when any is active) and control delay."""
     dist = scenario.disturbance
     noisy = scenario.station.with_object and noise_active(scenario)
     return make_station(
         scenario.station, friction.desired_squeeze(scenario),
         control_period=scenario.control_period, disturbance=dist if dist.enabled else None,
         sensor_noise=scenario.sensor_noise if noisy else None,
-        control_delay_ticks=scenario.control_delay_ticks, weld_formulation=weld_formulation)
+        control_delay_ticks=scenario.control_delay_ticks)
 
 
-def make_diagram(scenario: Scenario, controller_path: str = "auto",
-                 weld_formulation: str = "joint") -> DualArmDiagram:
+def make_diagram(scenario: Scenario, controller_path: str = "auto") -> DualArmDiagram:
     """Build the station, the controller and the loggers, and connect them.
 
     Distributions in ``scenario`` are drawn first (``uncertainty.resolve``). With a noisy
     wrist sensor a second ``WristSensing`` (``sensing_true``), on the error-free readings,
     gives the squeeze the welds really carry (``F_eI_true``). ``controller_path``: one of
-    ``CONTROLLER_PATHS`` (``auto``: fused wherever it applies); ``weld_formulation``:
-    ``station.add_station``'s (the two-constraint grasp is the benchmark's reference).
+    ``CONTROLLER_PATHS`` (``auto``: fused wherever it applies).
     """
     if controller_path not in CONTROLLER_PATHS:
         raise ValueError(f"controller_path: '{controller_path}' is not one of "
@@ -211,7 +193,7 @@ def make_diagram(scenario: Scenario, controller_path: str = "auto",
     period = scenario.control_period
     noisy = scenario.station.with_object and noise_active(scenario)
     dist = scenario.disturbance
-    station = scenario_station(scenario, weld_formulation)
+    station = scenario_station(scenario)
     model = DualArmModel(scenario.station, scenario.model_error)
     has_impedance = (scenario.controller != "gravity_compensation"
                      and scenario.trajectory.kind != "joint_sine")

@@ -131,12 +131,8 @@ class GuardMonitor:
             self._p_TO = np.array([
                 (plant.EvalBodyPoseInWorld(ctx, station.tools[a]).inverse() @ X_WO)
                 .translation() for a in ("iiwa_a", "iiwa_b")])
-        # The cube's position: its floating positions in the state, or (welded to arm A's tool)
-        # from the plant's kinematics of the state, which the next plant step reuses.
-        self._p_obj_rows = None
-        if station.cube_is_free:
-            self._p_obj_rows = slice(self._obj.floating_positions_start() + 4,
-                                     self._obj.floating_positions_start() + 7)
+            self._p_obj_index = np.arange(4, 7) + self._obj.floating_positions_start()
+        self._obj_start = int(self._p_obj_index[0]) if self._obj is not None else -1
         if self._obj is None:
             self._p_TO = np.zeros((2, 3))
         self._out = np.zeros(K.GUARD_SIZE)
@@ -176,14 +172,6 @@ class GuardMonitor:
         model = self._model[0].Eval(self._model[1]) if self._model is not None else _EMPTY
         return bundle, model
 
-    def _p_obj(self, x: np.ndarray) -> np.ndarray:
-        """The cube's position at the plant state ``x`` (the context's), empty without it."""
-        if self._p_obj_rows is not None:
-            return x[self._p_obj_rows]
-        if self._obj is None:
-            return _EMPTY
-        return self._plant.EvalBodyPoseInWorld(self._pc, self._obj).translation()
-
     def _check(self, t: float, x: np.ndarray, tau: np.ndarray, signals) -> Trip | None:
         out = self._out
         code = K.guard_step(x, tau, t, self._cfg, self._last_tick, out)
@@ -192,7 +180,7 @@ class GuardMonitor:
         if code == K.GUARD_DUE:
             bundle, model = signals()
             code = K.guard_bounds(x, t, self._qi, self._lower, self._upper, self._cfg,
-                                  self._p_obj(x), self._traj, bundle, model, self._p_TO, out)
+                                  self._obj_start, self._traj, bundle, model, self._p_TO, out)
             if code == 0:
                 return None
         return self._trip(code, x, tau, t)

@@ -30,6 +30,7 @@ from pydrake.lcm import DrakeLcm
 from pydrake.systems.analysis import Simulator
 
 from dualarm_drake.scenario.schema import Scenario
+from dualarm_drake.simulation.diagram import prepare_context
 from dualarm_drake.simulation.lcm_programs import (
     Channels,
     Program,
@@ -38,9 +39,7 @@ from dualarm_drake.simulation.lcm_programs import (
 )
 from dualarm_drake.simulation.simulate import Logs
 from dualarm_drake.station.cabinet import utime
-from dualarm_drake.station.initial import set_initial_offset
 from dualarm_drake.station.messages import pose_message, pose_of, wrench_message, wrench_of
-from dualarm_drake.station.noise import set_random_state
 
 Say = Callable[[str], None]
 
@@ -59,12 +58,6 @@ def latency_summary(seconds: list[float]) -> dict:
             "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
 
 
-def _prepare(program: Program, context) -> None:
-    """Seeded sensor noise and the offset start, as ``DualArmDiagram.prepare_context``."""
-    set_random_state(program.station.diagram, program.scenario, context)
-    set_initial_offset(program.station, program.scenario, context)
-
-
 class _Loop:
     """What both loops hold: the program, its LCM, its Simulator, the scenario's timing."""
 
@@ -78,6 +71,11 @@ class _Loop:
         self.steps = int(round(scenario.duration / self.period))
         self.simulator = Simulator(program.diagram)
         self.context = self.simulator.get_mutable_context()
+        # Each message system's own context, found once: the loops use them every step.
+        self._publishers = [(pub, pub.GetMyContextFromRoot(self.context))
+                            for pub in program.publishers.values()]
+        self._subscribers = [(sub, sub.GetMyMutableContextFromRoot(self.context))
+                             for sub in program.subscribers.values()]
 
 
 class StationLoop(_Loop):
@@ -86,7 +84,7 @@ class StationLoop(_Loop):
     def __init__(self, program: Program, lcm: DrakeLcm, say: Say = _stderr,
                  clock: Callable[[], float] = time.monotonic) -> None:
         super().__init__(program, lcm, say, clock)
-        _prepare(program, self.context)
+        prepare_context(program.station, program.scenario, self.context)
         diagram = program.diagram
         self._command = diagram.GetInputPort("command")
         self._hold = diagram.GetInputPort("hold")
@@ -137,8 +135,8 @@ class StationLoop(_Loop):
 
     def publish(self) -> None:
         """Status, wrist wrenches, cube pose and telemetry of the current step."""
-        for pub in self.program.publishers.values():
-            pub.ForcedPublish(pub.GetMyContextFromRoot(self.context))
+        for pub, pub_context in self._publishers:
+            pub.ForcedPublish(pub_context)
         u = utime(self.t)
         w = self._wrench.Eval(self.context)
         for k, channel in enumerate(self.channels.wrench):
@@ -277,6 +275,8 @@ class ControllerLoop(_Loop):
         self.seen = _Seen()
         self._wrench = program.diagram.GetInputPort("wrist_wrench")
         self._pose = program.diagram.GetInputPort("object_pose")
+        self._command_publisher = program.publishers["command"]
+        self._command_context = self._command_publisher.GetMyContextFromRoot(self.context)
         self._warm_up()
         self.k = -1
         self.ticks = 0
@@ -307,11 +307,19 @@ class ControllerLoop(_Loop):
         warm.Initialize()
         warm.AdvanceTo(3 * self.period)
 
-    def _on_status(self, data: bytes) -> None:
+    def _decode(self, message_type, data: bytes, read=None):
+        """``message_type.decode(data)`` (and ``read`` of it, when given), or None, counted
+        in ``invalid_messages``, when the bytes are not such a message."""
         try:
-            msg = lcmt_iiwa_status.decode(data)
+            msg = message_type.decode(data)
+            return msg if read is None else (msg, read(msg))
         except (ValueError, IndexError, OSError):
             self.invalid_messages += 1
+            return None
+
+    def _on_status(self, data: bytes) -> None:
+        msg = self._decode(lcmt_iiwa_status, data)
+        if msg is None:
             return
         on_period = utime(round(msg.utime / (1e6 * self.period)) * self.period) == msg.utime
         if msg.num_joints != 14 or not on_period:
@@ -326,29 +334,24 @@ class ControllerLoop(_Loop):
         self.arrivals.append(self.last_status_wall)
 
     def _on_telemetry(self, data: bytes) -> None:
-        try:
-            msg = lcmt_iiwa_status_telemetry.decode(data)
-        except (ValueError, IndexError, OSError):
-            self.invalid_messages += 1
+        msg = self._decode(lcmt_iiwa_status_telemetry, data)
+        if msg is None:
             return
         self.latency.append(1e-6 * (time.time_ns() // 1000 - msg.host_utime))
 
     def _on_wrench(self, k: int, data: bytes) -> None:
-        try:
-            msg = lcmt_force_torque.decode(data)
-        except (ValueError, IndexError, OSError):
-            self.invalid_messages += 1
+        decoded = self._decode(lcmt_force_torque, data, wrench_of)
+        if decoded is None:
             return
-        self.seen.wrench_value[6 * k:6 * k + 6] = wrench_of(msg)
+        msg, value = decoded
+        self.seen.wrench_value[6 * k:6 * k + 6] = value
         self.seen.wrench[k] = int(msg.timestamp)
 
     def _on_pose(self, data: bytes) -> None:
-        try:
-            msg = lcmt_scope.decode(data)
-            value = pose_of(msg)
-        except (ValueError, IndexError, OSError):
-            self.invalid_messages += 1
+        decoded = self._decode(lcmt_scope, data, pose_of)
+        if decoded is None:
             return
+        msg, value = decoded
         self.seen.pose_value = value
         self.seen.pose = int(msg.utime)
 
@@ -365,8 +368,8 @@ class ControllerLoop(_Loop):
         if self.k < 0 and k != 0:
             raise ConnectionError(f"control: the station is already running (first status "
                                   f"at t = {k * self.period:.4g} s); restart the station")
-        for sub in self.program.subscribers.values():
-            sub.ExecuteForcedEvents(sub.GetMyMutableContextFromRoot(self.context))
+        for sub, sub_context in self._subscribers:
+            sub.ExecuteForcedEvents(sub_context)
         self._wrench.FixValue(self.context, self.seen.wrench_value)
         self._pose.FixValue(self.context, self.seen.pose_value)
         if self.k < 0:
@@ -376,8 +379,7 @@ class ControllerLoop(_Loop):
         else:
             self.skipped += k - self.k - 1
             self.simulator.AdvanceTo(k * self.period)
-        pub = self.program.publishers["command"]
-        pub.ForcedPublish(pub.GetMyContextFromRoot(self.context))
+        self._command_publisher.ForcedPublish(self._command_context)
         self.k = k
         self.ticks += 1
 

@@ -174,8 +174,7 @@ class Program:
 
     def read_logs(self, context) -> dict[str, np.ndarray]:
         """Every logged array (N x k, ``t`` N), as ``DualArmDiagram.read_logs``."""
-        arrays = read_arrays(self.loggers, self.columns, self.constants, context,
-                             self.station)
+        arrays = read_arrays(self.loggers, self.columns, self.constants, context)
         n = min(len(a) for a in arrays.values())
         return {k: v[:n] for k, v in arrays.items()}
 
@@ -311,6 +310,7 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     # where the plant has them, the cube's pose from its message (its velocity is unknown:
     # zero; the controller reads only the arms').
     nq, nx = plant.num_positions(), plant.num_multibody_states()
+    start = station.object_body.floating_positions_start()
     gather = builder.AddNamedSystem("measured", Multiplexer([14, 14, 7]))
     builder.Connect(receiver.get_position_measured_output_port(), gather.get_input_port(0))
     builder.Connect(receiver.get_velocity_estimated_output_port(), gather.get_input_port(1))
@@ -318,9 +318,7 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     S = np.zeros((nx, 35))
     S[station.q_index, np.arange(14)] = 1.0
     S[nq + station.v_index, 14 + np.arange(14)] = 1.0
-    if station.cube_is_free:  # a welded cube's pose follows arm A's q: no state of its own
-        start = station.object_body.floating_positions_start()
-        S[start + np.arange(7), 28 + np.arange(7)] = 1.0
+    S[start + np.arange(7), 28 + np.arange(7)] = 1.0
     state = builder.AddNamedSystem("measured_state", MatrixGain(S))
     builder.Connect(gather.get_output_port(), state.get_input_port())
     ctrl = builder.AddSystem(controller.diagram)

@@ -142,7 +142,6 @@ def simulate(
     should_stop: StopRequest | None = None,
     allow_unstable: bool = False,
     controller_path: str = "auto",
-    weld_formulation: str = "joint",
 ) -> Logs:
     """Run ``scenario`` for its duration (or until a guard trips) and return its logs.
 
@@ -151,13 +150,13 @@ def simulate(
     simulated time. ``should_stop()`` is polled after every plant step (keep it cheap: a flag
     read, or throttled by the caller); when it returns True or a reason string the run ends
     early with ``stopped_by = "interrupted"`` and
-    ``stop_reason = "interrupted: <reason> at t = <time> s"``. ``controller_path`` and
-    ``weld_formulation``: ``make_diagram``'s (the logs are the same on every path).
+    ``stop_reason = "interrupted: <reason> at t = <time> s"``. ``controller_path``:
+    ``make_diagram``'s (the logs are the same on every path).
     """
     if validate:
         # allow_unstable: run a squeeze loop that fails its stability check (guards stop it).
         validate_scenario(scenario, "scenario", allow_unstable=allow_unstable)
-    built = make_diagram(scenario, controller_path, weld_formulation)
+    built = make_diagram(scenario, controller_path)
     scenario = built.scenario  # every distribution drawn (uncertainty.resolve)
     simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()

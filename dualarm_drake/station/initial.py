@@ -50,5 +50,5 @@ def set_initial_offset(station, scenario: Scenario, root_context) -> None:
     qa, qb, X_WO = offset_start(scenario)
     plant.SetPositions(ctx, station.arms["iiwa_a"], qa)
     plant.SetPositions(ctx, station.arms["iiwa_b"], qb)
-    if X_WO is not None and station.cube_is_free:  # a welded cube follows arm A's q
+    if X_WO is not None and station.object_body is not None:
         plant.SetFreeBodyPose(ctx, station.object_body, RigidTransform(X_WO))

@@ -1,11 +1,10 @@
 """The paper's station (section 5, Fig. 7) as a Drake Diagram with named ports.
 
 Two iiwa14 arms (``iiwa_a`` at -y, ``iiwa_b`` at +y) start at the paper's q_start; the cube is
-placed at the midpoint of the two flanges and held rigidly (``grasp: weld``: a weld joint to
-arm A's tool body and a weld constraint to arm B's, ``WELD_FORMULATIONS``), or only by the
-squeeze of a pad on each tool (``grasp: friction``, ``station.pads``: the cube is free). Each
-tool hangs from link 7 through a weld joint (``SENSOR_JOINT``) whose reaction force is the
-wrist force/torque reading (docs/DESIGN.md §1).
+placed at the midpoint of the two flanges and held by one weld constraint to each arm's tool
+body (``grasp: weld``), or only by the squeeze of a pad on each tool (``grasp: friction``,
+``station.pads``). Each tool hangs from link 7 through a weld joint (``SENSOR_JOINT``) whose
+reaction force is the wrist force/torque reading (docs/DESIGN.md §1).
 
 ``make_station`` builds the station the way Drake's ``examples/hardware_sim`` (and the
 manipulation course's ``MakeHardwareStation``) do: one Diagram with exported, named ports,
@@ -26,7 +25,6 @@ from pydrake.multibody.tree import (
     RigidBody,
     SpatialInertia,
     UnitInertia,
-    WeldJoint,
 )
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, DiscreteTimeDelay
@@ -49,14 +47,8 @@ from dualarm_drake.station import pads
 from dualarm_drake.station.disturbance import EndEffectorDisturbance
 from dualarm_drake.station.noise import add_sensor_noise
 from dualarm_drake.station.pads import PadGeometry
-from dualarm_drake.station.wrist import BodyPose, WristWrenches
+from dualarm_drake.station.wrist import WristWrenches
 
-WELD_FORMULATIONS = ("joint", "constraints")
-"""How ``grasp: weld`` closes the chain: ``joint``, the cube a child of arm A's tool by a weld
-joint and welded to arm B's by one constraint (14 velocities, 6 constraint rows); or
-``constraints``, the cube free and welded to each tool by a constraint (20 velocities, 12
-rows: the benchmark's fixed reference plant). The same rigid grasp; the first is the
-station's (docs/performance.md measures both)."""
 CUBE_RGBA = np.array([0.1, 0.35, 0.95, 1.0])
 """The cube's colour: a blue no arm part has (the arms are orange and grey)."""
 
@@ -96,12 +88,6 @@ class Station:
             .translation() for a in ARMS])
 
     @property
-    def cube_is_free(self) -> bool:
-        """Whether the cube has its own (floating) state; otherwise it is welded to arm A's
-        tool by a joint and its pose follows arm A's joint positions."""
-        return self.object_body is not None and self.object_body.is_floating_base_body()
-
-    @property
     def tool_mass(self) -> float:
         """The tool body's mass: the sensor reads its weight too."""
         return self.tools["iiwa_a"].default_mass()
@@ -115,17 +101,13 @@ def add_cube_visual(plant: MultibodyPlant, body: RigidBody, side: float) -> None
 
 
 def add_station(builder: DiagramBuilder, config: StationConfig,
-                squeeze_N: float | None = None, weld_formulation: str = "joint") -> Station:
+                squeeze_N: float | None = None) -> Station:
     """Add the finalized station plant to ``builder`` and set its default state to q_start.
 
-    ``config.grasp``: ``weld`` holds the cube rigidly, as ``weld_formulation`` says
-    (``WELD_FORMULATIONS``); ``friction`` puts a pad on each tool, pressed into the cube so
-    that the contact's normal force is ``squeeze_N`` (default: the impedance's default desired
-    internal force) at the start.
+    ``config.grasp``: ``weld`` holds the cube with two weld constraints; ``friction`` puts a
+    pad on each tool, pressed into the cube so that the contact's normal force is
+    ``squeeze_N`` (default: the impedance's default desired internal force) at the start.
     """
-    if weld_formulation not in WELD_FORMULATIONS:
-        raise ValueError(f"weld_formulation: '{weld_formulation}' is not one of "
-                         f"{WELD_FORMULATIONS}")
     plant, scene_graph = AddMultibodyPlant(config.plant_config, builder)
     plant.mutable_gravity_field().set_gravity_vector(np.asarray(config.gravity, float))
     arms = add_iiwa_arms(plant, config)
@@ -149,16 +131,7 @@ def add_station(builder: DiagramBuilder, config: StationConfig,
                 squeeze_N = ImpedanceConfig().F_eId[friction.SQUEEZE_AXIS]
             pads = add_pads(plant, config, tools, object_body, X_WO, X_WF, squeeze_N)
         else:
-            constrained = ARMS
-            if weld_formulation == "joint":
-                # The cube is a body of arm A's tree (its pose follows q), and one constraint
-                # closes the chain at arm B: fewer velocities and constraint rows for SAP.
-                arm = ARMS[0]
-                plant.AddJoint(WeldJoint("cube_weld", tools[arm].body_frame(),
-                                         object_body.body_frame(),
-                                         X_WF[arm].inverse() @ X_WO))
-                constrained = ARMS[1:]
-            for arm in constrained:
+            for arm in ARMS:
                 weld_ids.append(
                     plant.AddWeldConstraint(
                         tools[arm], RigidTransform(), object_body, X_WO.inverse() @ X_WF[arm]
@@ -168,7 +141,7 @@ def add_station(builder: DiagramBuilder, config: StationConfig,
     q0 = arm_q_start(config)
     for arm in ARMS:
         plant.SetDefaultPositions(arms[arm], q0[arm])
-    if object_body is not None and object_body.is_floating_base_body():
+    if object_body is not None:
         plant.SetDefaultFloatingBaseBodyPose(object_body, X_WO)
     q_index, v_index = [], []
     for arm in ARMS:
@@ -226,7 +199,6 @@ def make_station(
     sensor_noise: SensorNoiseConfig | None = None,
     control_delay_ticks: int = 0,
     name: str = "station",
-    weld_formulation: str = "joint",
 ) -> Station:
     """The station Diagram (``Station.diagram``): the plant and what is physically part of it.
 
@@ -234,8 +206,8 @@ def make_station(
     pad contact sensing of the friction grasp (``pads.PadContactSensing``), the disturbance
     source (``disturbance``, when enabled), the wrist sensors' error (``sensor_noise``, when
     given: sampled every ``control_period``) and the actuation path's delay of
-    ``control_delay_ticks`` control periods. ``config``, ``squeeze_N`` and
-    ``weld_formulation`` are ``add_station``'s.
+    ``control_delay_ticks`` control periods. ``config`` and ``squeeze_N`` are
+    ``add_station``'s.
 
     .. pydrake_system::
 
@@ -264,7 +236,7 @@ def make_station(
     ``disturbance.EndEffectorDisturbance``'s.
     """
     builder = DiagramBuilder()
-    station = add_station(builder, config, squeeze_N, weld_formulation)
+    station = add_station(builder, config, squeeze_N)
     plant = station.plant
     needs_period = sensor_noise is not None or control_delay_ticks > 0
     if needs_period and control_period is None:
@@ -297,7 +269,7 @@ def make_station(
         add_sensor_noise(builder, sensor_noise, float(control_period), wrist.wrench_noise)
         builder.ExportOutput(wrist.wrist_wrench_true, "wrist_wrench_true")
 
-    if station.cube_is_free:
+    if station.object_body is not None:
         # The cube's 7 floating positions, picked from the state by a C++ Demultiplexer.
         start = station.object_body.floating_positions_start()
         nx = plant.num_multibody_states()
@@ -305,13 +277,6 @@ def make_station(
         pick = builder.AddNamedSystem("object_pose", Demultiplexer(sizes))
         builder.Connect(plant.get_state_output_port(), pick.get_input_port())
         builder.ExportOutput(pick.get_output_port(1 if start > 0 else 0), "object_pose")
-    elif station.object_body is not None:
-        # The cube's pose follows arm A's joints: read from the plant's body poses, in
-        # Python, only where it is asked for (the LCM station's motion capture).
-        pose = builder.AddNamedSystem("object_pose", BodyPose(
-            int(station.object_body.index()), plant.num_bodies()))
-        builder.Connect(plant.get_body_poses_output_port(), pose.body_poses)
-        builder.ExportOutput(pose.pose, "object_pose")
     builder.ExportOutput(plant.get_net_actuation_output_port(), "net_actuation")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     if station.pads is not None:

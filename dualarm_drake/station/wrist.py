@@ -1,11 +1,8 @@
-"""The wrist force/torque sensors' readings as one 12-vector (the station's ``wrist_wrench``),
-and a body's pose as a 7-vector (the station's ``object_pose`` of a welded cube)."""
+"""The wrist force/torque sensors' readings as one 12-vector (the station's ``wrist_wrench``)."""
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.common.value import Value
-from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import BasicVector, Context
 
@@ -71,35 +68,3 @@ class WristWrenches(TickSystem):
         self._calc(context, out)
         r = out.get_mutable_value()
         r += self._noise_of(context).reshape(2, 2, 3)[:, ::-1].ravel()  # [f; n] -> [n; f]
-
-
-def pose_vector(X: RigidTransform) -> np.ndarray:
-    """[quaternion (w, x, y, z), position] of a pose: a floating body's 7 positions."""
-    q = X.rotation().ToQuaternion()
-    return np.r_[q.w(), q.x(), q.y(), q.z(), X.translation()]
-
-
-class BodyPose(TickSystem):
-    """One body's pose from the plant's ``body_poses``, as ``pose`` (7: quaternion (w, x, y,
-    z), position), the layout of a floating body's positions.
-
-    .. pydrake_system::
-
-        name: BodyPose
-        input_ports:
-        - body_poses
-        output_ports:
-        - pose
-    """
-
-    def __init__(self, body_index: int, num_bodies: int) -> None:
-        super().__init__()
-        self._index = int(body_index)
-        self.body_poses = self.DeclareAbstractInputPort(
-            "body_poses", Value([RigidTransform()] * num_bodies))
-        self.pose = self.DeclareVectorOutputPort(
-            "pose", 7, self._calc,
-            {self.input_port_ticket(self.body_poses.get_index())})
-
-    def _calc(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(pose_vector(self.body_poses.Eval(context)[self._index]))
