@@ -1,0 +1,143 @@
+"""What the closed loop cannot go below, and the rejected weld chain (issue #25), measured in
+pairs against the station's plant alone (``dualarm bench``'s reference).
+
+    python scripts/bench_floor.py [--duration 1.0] [--repeats 6]
+
+Each repeat runs, in turn:
+
+- ``plant``: the station's plant (two weld constraints) with zero torque, as ``bench``;
+- ``chain``: the cube instead a child of arm A's tool by a weld joint, held at arm B's tool
+  by one weld constraint (14 velocities and 6 constraint rows instead of 20 and 12). Rejected
+  as the station's grasp: it changes the squeeze loop's discrete response (docs/performance.md);
+- ``one_callback``: the plant with the least a Python controller needs, one periodic update
+  that reads the plant state and writes the torque (zero);
+- ``one_callback_wrist``: the same callback also reading the two wrist reactions from the
+  plant's reaction-force port (pydrake converts all 19 joints' forces to Python objects).
+
+It prints each one's min / median / max ratio to ``plant`` and its microseconds per tick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from pydrake.common.value import Value
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.multibody.tree import SpatialInertia, UnitInertia, WeldJoint
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from dualarm_drake.base.systems import TickSystem
+from dualarm_drake.robot.arms import (
+    add_iiwa_arms,
+    arm_q_start,
+    flange_poses_at_start,
+    object_pose_at_start,
+)
+from dualarm_drake.robot.iiwa import ARMS, SENSOR_JOINT, TOOL_BODY
+from dualarm_drake.scenario.schema import StationConfig
+from dualarm_drake.station.station import add_station
+
+
+class OneCallback(TickSystem):
+    """A periodic update that reads the plant state (and the wrist reactions) and writes a
+    zero torque: the least per-tick Python a controller of the station needs."""
+
+    def __init__(self, num_states: int, num_joints: int, joints: tuple[int, int],
+                 wrist: bool, period: float) -> None:
+        super().__init__()
+        self.state = self.DeclareVectorInputPort("state", num_states)
+        self.forces = self.DeclareAbstractInputPort(
+            "reaction_forces", Value([SpatialForce()] * num_joints))
+        self._tau = self.DeclareDiscreteState(np.zeros(14))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.torque = self.DeclareStateOutputPort("torque", self._tau)
+        self._joints, self._wrist = joints, wrist
+        self._x_of, self._forces_of = self.state.Eval, self.forces.EvalAbstract
+        self._reading = np.zeros(12)
+
+    def _update(self, context, state) -> None:
+        self._x_of(context)
+        if self._wrist:
+            forces = self._forces_of(context).get_value()
+            self._reading[:6] = forces[self._joints[0]].get_coeffs()
+            self._reading[6:] = forces[self._joints[1]].get_coeffs()
+        state.get_mutable_value(self._tau)[:] = 0.0
+
+
+def chain_plant(builder: DiagramBuilder, config: StationConfig):
+    """The station's arms and cube with the cube welded to arm A's tool by a joint and to
+    arm B's by one constraint."""
+    plant, _ = AddMultibodyPlant(config.plant_config, builder)
+    plant.mutable_gravity_field().set_gravity_vector(np.asarray(config.gravity, float))
+    arms = add_iiwa_arms(plant, config)
+    tools = {a: plant.GetBodyByName(TOOL_BODY, arms[a]) for a in ARMS}
+    X_WO, X_WF = object_pose_at_start(config), flange_poses_at_start(config)
+    side = config.object_side
+    cube = plant.AddRigidBody("cube", plant.AddModelInstance("object"), SpatialInertia(
+        config.object_mass, np.zeros(3), UnitInertia.SolidBox(side, side, side)))
+    plant.AddJoint(WeldJoint("cube_weld", tools[ARMS[0]].body_frame(), cube.body_frame(),
+                             X_WF[ARMS[0]].inverse() @ X_WO))
+    plant.AddWeldConstraint(tools[ARMS[1]], RigidTransform(), cube,
+                            X_WO.inverse() @ X_WF[ARMS[1]])
+    plant.Finalize()
+    q0 = arm_q_start(config)
+    for arm in ARMS:
+        plant.SetDefaultPositions(arms[arm], q0[arm])
+    return plant, arms
+
+
+def run(kind: str, duration: float) -> float:
+    """Wall seconds of ``duration`` simulated seconds of ``kind`` (AdvanceTo only)."""
+    config = StationConfig()
+    builder = DiagramBuilder()
+    if kind == "chain":
+        plant, arms = chain_plant(builder, config)
+    else:
+        station = add_station(builder, config)
+        plant, arms = station.plant, station.arms
+    if kind.startswith("one_callback"):
+        joints = tuple(int(plant.GetJointByName(SENSOR_JOINT, arms[a]).index()) for a in ARMS)
+        ctrl = builder.AddSystem(OneCallback(
+            plant.num_multibody_states(), plant.num_joints(), joints,
+            kind == "one_callback_wrist", config.plant_config.time_step))
+        builder.Connect(plant.get_state_output_port(), ctrl.state)
+        builder.Connect(plant.get_reaction_forces_output_port(), ctrl.forces)
+        builder.Connect(ctrl.torque, plant.get_actuation_input_port())
+    else:
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(14)))
+        builder.Connect(zero.get_output_port(), plant.get_actuation_input_port())
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - start
+
+
+KINDS = ("plant", "chain", "one_callback", "one_callback_wrist")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=1.0, help="simulated seconds")
+    parser.add_argument("--repeats", type=int, default=6)
+    args = parser.parse_args()
+    times: dict[str, list[float]] = {k: [] for k in KINDS}
+    for _ in range(args.repeats):
+        for kind in KINDS:
+            times[kind].append(run(kind, args.duration))
+    ticks = args.duration / StationConfig().plant_config.time_step
+    for kind in KINDS:
+        ratio = [a / p for a, p in zip(times[kind], times["plant"], strict=True)]
+        print(f"{kind:20s} / plant: {min(ratio):.2f} {statistics.median(ratio):.2f} "
+              f"{max(ratio):.2f}   {statistics.median(times[kind]) / ticks * 1e6:.0f} us/tick")
+
+
+if __name__ == "__main__":
+    main()
