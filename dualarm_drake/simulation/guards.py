@@ -5,7 +5,10 @@ after ``Initialize`` and after every plant step; it reads the plant state, the a
 actuation and the sensing outputs from the diagram context, the subsystems' contexts found from
 the root with ``GetMyContextFromRoot`` (nothing in the diagram changes)
 and returns ``EventStatus.ReachedTermination`` when a guard trips, so ``AdvanceTo`` returns
-early with every logger holding its samples up to that moment.
+early with every logger holding its samples up to that moment. On the fused controller path,
+when every plant step is a tick, the same checks run on the tick's own arrays
+(``check_tick``, called by the tick) and the monitor only ends the run after the step: the
+same trips at the same times with the same logs (tests/test_fused.py).
 
 Guards (bounds from ``Scenario.guards``, ``GuardConfig``):
 
