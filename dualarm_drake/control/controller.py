@@ -88,6 +88,10 @@ def make_controller(
         - bundle (with the cube)
         - held (tracking controllers)
 
+    ``path``: one of ``CONTROLLER_PATHS`` (``auto``: ``fused`` wherever
+    ``fused_does_not_apply`` says nothing, else ``blocks``); the fused path also exports
+    ``logged`` (97: [torque, held, bundle]) and ``model_vector`` (the flat model, a vector).
+
     ``state`` is the station's plant state, ``wrist_wrench`` its 12 wrist readings
     (``WristSensing``'s input); ``torque`` (14) the joint torques for the station's
     ``actuation``; ``model`` the shared evaluation (``ModelEvaluator``); ``bundle`` (27) the
@@ -96,15 +100,16 @@ def make_controller(
     """
     if controller not in CONTROLLERS:
         raise ValueError(f"controller: unknown controller '{controller}' (known: {CONTROLLERS})")
-    if path not in CONTROLLER_PATHS[1:]:
-        raise ValueError(f"controller_path: '{path}' is not one of {CONTROLLER_PATHS[1:]}")
+    if path not in CONTROLLER_PATHS:
+        raise ValueError(f"controller_path: '{path}' is not one of {CONTROLLER_PATHS}")
     trajectory = TrajectoryConfig() if trajectory is None else trajectory
     impedance = ImpedanceConfig() if impedance is None else impedance
     sliding_mode = SlidingModeConfig() if sliding_mode is None else sliding_mode
-    if path == "fused":
-        why = fused_does_not_apply(station, controller, trajectory, model_backend, F_d_input)
-        if why:
-            raise ValueError(f"controller_path: fused does not apply here: {why}")
+    why = fused_does_not_apply(station, controller, trajectory, model_backend, F_d_input)
+    if path == "auto":
+        path = "blocks" if why else "fused"
+    elif path == "fused" and why:
+        raise ValueError(f"controller_path: fused does not apply here: {why}")
     builder = DiagramBuilder()
     plant = station.plant
     evaluator = ModelEvaluator(

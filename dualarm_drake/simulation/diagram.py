@@ -15,10 +15,9 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
-from dualarm_drake.control import CONTROLLER_PATHS, kernels
+from dualarm_drake.control import kernels
 from dualarm_drake.control.controller import (
     Controller,
-    fused_does_not_apply,
     make_controller,
     wrist_sensing,
 )
@@ -181,9 +180,6 @@ def make_diagram(scenario: Scenario, controller_path: str = "auto") -> DualArmDi
     gives the squeeze the welds really carry (``F_eI_true``). ``controller_path``: one of
     ``CONTROLLER_PATHS`` (``auto``: fused wherever it applies).
     """
-    if controller_path not in CONTROLLER_PATHS:
-        raise ValueError(f"controller_path: '{controller_path}' is not one of "
-                         f"{CONTROLLER_PATHS}")
     scenario = resolve(scenario)
     if scenario.controller not in CONTROLLERS:
         raise ValueError(
@@ -198,10 +194,6 @@ def make_diagram(scenario: Scenario, controller_path: str = "auto") -> DualArmDi
     has_impedance = (scenario.controller != "gravity_compensation"
                      and scenario.trajectory.kind != "joint_sine")
     known_F_d = dist.enabled and dist.known_to_impedance and has_impedance
-    if controller_path == "auto":
-        controller_path = "blocks" if fused_does_not_apply(
-            station, scenario.controller, scenario.trajectory, scenario.model_backend,
-            known_F_d) else "fused"
     controller = make_controller(
         station, model, scenario.controller, period, trajectory=scenario.trajectory,
         impedance=scenario.impedance, sliding_mode=scenario.sliding_mode,
