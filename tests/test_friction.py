@@ -61,6 +61,53 @@ def test_pads_start_the_cube_at_the_desired_squeeze():
             assert s.total_area() == pytest.approx(0.06 * 0.06, rel=1e-6)
 
 
+def _loop_normal(surface):
+    n = sum(surface.area(f) * surface.face_normal(f) for f in range(surface.num_faces()))
+    return n / np.linalg.norm(n)
+
+
+def test_pad_sensing_mean_normal_is_the_area_weighted_one():
+    """``pads.mean_normal`` (the sensor's shortcut for a planar surface) is the area-weighted
+    mean of the face normals: on the station's pads at the start (planar), and on a pad
+    pressed across one of the cube's edges (two faces: the per-face sum is used)."""
+    from pydrake.geometry import Box, HydroelasticContactRepresentation
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.multibody.tree import SpatialInertia
+    from pydrake.systems.framework import DiagramBuilder
+
+    from dualarm_drake.station import pads
+
+    built = make_diagram(scenario("hold"))
+    context = built.diagram.CreateDefaultContext()
+    sg = built.station.diagram.GetSubsystemByName("scene_graph")
+    query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(context))
+    for s in query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon):
+        np.testing.assert_allclose(pads.mean_normal(s), _loop_normal(s), atol=1e-10)
+
+    cfg = StationConfig().friction
+    builder = DiagramBuilder()
+    plant, sg = AddMultibodyPlantSceneGraph(builder, 0.0)
+    side = 0.15
+    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(),
+                                    Box(side, side, side), "cube", pads.cube_properties(cfg))
+    pad = plant.AddRigidBody("pad", SpatialInertia.SolidBoxWithMass(1.0, *cfg.pad_size))
+    plant.RegisterCollisionGeometry(pad, RigidTransform(), Box(*cfg.pad_size), "pad",
+                                    pads.pad_properties(cfg))
+    plant.Finalize()
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    # The pad turned 30 degrees about z over the cube's (+x, -y) edge, 1 mm into it.
+    X = RigidTransform(RotationMatrix.MakeZRotation(np.pi / 6),
+                       [0.5 * side - 0.003, -0.5 * side - 0.004, 0.0])
+    plant.SetFreeBodyPose(plant.GetMyContextFromRoot(context), pad, X)
+    query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(context))
+    (s,) = query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon)
+    normals = np.array([s.face_normal(f) for f in range(s.num_faces())])
+    assert np.ptp(normals, axis=0).max() > 0.5  # on two faces of the cube
+    np.testing.assert_allclose(pads.mean_normal(s), _loop_normal(s), atol=1e-12)
+
+
 def test_static_hold_keeps_the_cube(hold):
     """2 s at the 15 N squeeze: slip under 1 mm, the squeeze regulated, the weight carried
     by friction with margin (|f_t| / (mu f_n) = m g / (2 mu N) = 0.55)."""

@@ -109,6 +109,31 @@ def pad_penetration(cfg: FrictionGraspConfig, side: float, squeeze: float) -> fl
                      f"(last {f1:.6g} N at {d1:.3g} m)")
 
 
+PLANAR_TOL_M = 1e-9
+"""[m] How far the contact surface's centroid may lie off its first face's plane for the
+surface to count as planar (``mean_normal``)."""
+
+
+def mean_normal(surface) -> np.ndarray:
+    """The area-weighted mean unit normal of a hydroelastic contact surface.
+
+    A pad's surface lies on the rigid cube's mesh, so it is planar while the pad presses one
+    face: then every face normal is the first one (to 1e-11) and the per-face loop (about
+    0.5 ms a tick in Python for a pad's 45 polygons) is skipped. Planar is checked, not
+    assumed: the cube is convex, so a positive area on another of its faces would move the
+    surface's centroid off the first face's plane; and the last face's normal must agree.
+    """
+    n0 = surface.face_normal(0)  # unit (Drake's)
+    d_last = surface.face_normal(surface.num_faces() - 1) - n0
+    off_plane = n0.dot(surface.centroid() - surface.centroid(0))
+    if abs(off_plane) <= PLANAR_TOL_M and d_last.dot(d_last) <= 1e-12:
+        return n0
+    n = np.zeros(3)
+    for face in range(surface.num_faces()):
+        n += surface.area(face) * surface.face_normal(face)
+    return n / np.linalg.norm(n)
+
+
 @dc.dataclass
 class PadGeometry:
     """The friction grasp's geometry ids (station.py registers them)."""
@@ -149,20 +174,16 @@ class PadContactSensing(TickSystem):
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
-            ids = (surface.id_M(), surface.id_N())
-            k = self._pad_index.get(ids[0], self._pad_index.get(ids[1]))
-            if k is None or self._cube not in ids:
-                continue
+            id_m, id_n = surface.id_M(), surface.id_N()
             # F_Ac_W acts on body A, the body of id_M; the face normals point out of N into M.
-            f = info.F_Ac_W().translational()
-            n = np.zeros(3)
-            for face in range(surface.num_faces()):
-                n += surface.area(face) * surface.face_normal(face)
-            n /= np.linalg.norm(n)
-            if ids[0] == self._cube:  # M is the cube: the force is on the cube, n into it
-                f_cube, n_cube = f, n
-            else:  # M is the pad: the force on the cube is -f, and n points into the pad
-                f_cube, n_cube = -f, -n
-            y[6 * k: 6 * k + 3] += f_cube
-            y[6 * k + 3: 6 * k + 6] = n_cube
+            if id_m == self._cube:  # M is the cube: the force is on the cube, n into it
+                k, sign = self._pad_index.get(id_n), 1.0
+            elif id_n == self._cube:  # M is the pad: the force on the cube is -f, n into the pad
+                k, sign = self._pad_index.get(id_m), -1.0
+            else:
+                continue
+            if k is None:
+                continue
+            y[6 * k: 6 * k + 3] += sign * info.F_Ac_W().translational()
+            y[6 * k + 3: 6 * k + 6] = sign * mean_normal(surface)
         out.SetFromVector(y)
