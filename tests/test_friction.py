@@ -40,6 +40,15 @@ def below():
     return s, run_simulation(s)
 
 
+def pad_contact_area(built) -> float:
+    """The contact surface's area of a pad at its initial depth (see ``pads.pad_shape``)."""
+    f = built.scenario.station.friction
+    area = f.pad_size[0] * f.pad_size[2]
+    if f.pad_geometry == "pyramid":
+        return area * (1 - built.station.pads.depth_m / (0.5 * f.pad_size[1])) ** 2
+    return area
+
+
 def test_pads_start_the_cube_at_the_desired_squeeze():
     """The station's own contact surfaces at the initial state integrate to the squeeze."""
     from pydrake.geometry import HydroelasticContactRepresentation
@@ -56,9 +65,10 @@ def test_pads_start_the_cube_at_the_desired_squeeze():
             mesh, e = s.poly_mesh_W(), s.poly_e_MN()
             force = sum(mesh.area(f) * e.EvaluateCartesian(f, mesh.element_centroid(f))
                         for f in range(mesh.num_elements()))
-            # Both pads press the face over their whole area (60 x 60 mm).
+            # Both pads press the face over their whole area (60 x 60 mm); a pyramid pad's
+            # surface stops where its sides slope away: the face shrunk by (1 - d / h).
             assert force == pytest.approx(squeeze, rel=1e-5)
-            assert s.total_area() == pytest.approx(0.06 * 0.06, rel=1e-6)
+            assert s.total_area() == pytest.approx(pad_contact_area(built), rel=1e-6)
 
 
 def _loop_normal(surface):
@@ -106,6 +116,86 @@ def test_pad_sensing_mean_normal_is_the_area_weighted_one():
     normals = np.array([s.face_normal(f) for f in range(s.num_faces())])
     assert np.ptp(normals, axis=0).max() > 0.5  # on two faces of the cube
     np.testing.assert_allclose(pads.mean_normal(s), _loop_normal(s), atol=1e-12)
+
+
+def _sap_faces(surface) -> list[int]:
+    """The faces SAP makes contact constraints of (area and normal pressure gradient
+    above 1e-14, as Drake's DiscreteUpdateManager)."""
+    out = []
+    for f in range(surface.num_faces()):
+        n = surface.face_normal(f)
+        g = (surface.EvaluateGradE_M_W(f).dot(n) if surface.HasGradE_M()
+             else -surface.EvaluateGradE_N_W(f).dot(n))
+        if surface.area(f) > 1e-14 and g > 1e-14:
+            out.append(f)
+    return out
+
+
+def _probe_wrench(surface, p_WC) -> tuple[np.ndarray, np.ndarray]:
+    """Force and moment about p_WC of a contact surface's pressure, one point per polygon
+    (its centroid: as SAP places its contact points)."""
+    mesh, e = surface.poly_mesh_W(), surface.poly_e_MN()
+    force, moment = np.zeros(3), np.zeros(3)
+    for f in range(mesh.num_elements()):
+        c = mesh.element_centroid(f)
+        fn = mesh.area(f) * e.EvaluateCartesian(f, c) * surface.face_normal(f)
+        force += fn
+        moment += np.cross(c - p_WC, fn)
+    return force, moment
+
+
+@pytest.mark.parametrize("geometry", ["convex", "pyramid"])
+def test_pad_geometries_press_like_the_box(geometry):
+    """The cheaper pad shapes (``pads.pad_shape``) have the box's four contact triangles
+    and its stiffness (the depth of the 15 N squeeze). Tipped by 0.05 mrad (and twisted by
+    50 mrad on the face, so that the cube's diagonal cuts the triangles differently) they
+    give the box's force and its tipping moment to 8 % (one contact point per polygon, as
+    SAP places them; measured: convex -7 %, pyramid -2 to -5 %, while the box itself is 30 %
+    under the continuous (E / h) theta a^4 / 12 = 54 mN m), with fewer contact constraints
+    (the pyramid none at the rim)."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from dualarm_drake.station import pads
+
+    side = StationConfig().object_side
+    box = StationConfig().friction
+    other = StationConfig().friction
+    other.pad_geometry = geometry
+    d_box = pads.pad_penetration(box, side, 15.0)
+    d = pads.pad_penetration(other, side, 15.0)
+    assert d == pytest.approx(d_box, rel=2e-3)
+    assert pads.hydroelastic_normal_force(other, side, d) == pytest.approx(15.0, rel=1e-9)
+    (s_box,) = pads.probe_contact_surfaces(box, side, d_box)
+    (s,) = pads.probe_contact_surfaces(other, side, d)
+    big = [sorted((round(x.area(f) * 1e6, 1), *np.round(x.centroid(f) * 1e3, 1))
+                  for f in range(x.num_faces()) if x.area(f) > 1e-5) for x in (s_box, s)]
+    assert big[1] == big[0] and len(big[0]) == 4  # mm^2 and mm, rounded to 0.1
+    p_WC = np.array([0.004, -0.5 * side, 0.003])  # the face centre of the shifted pad
+    for R in (RotationMatrix.MakeXRotation(5e-5), RotationMatrix.MakeZRotation(5e-5),
+              RotationMatrix.MakeYRotation(0.05) @ RotationMatrix.MakeXRotation(5e-5)):
+        X = RigidTransform(p_WC) @ RigidTransform(R) @ RigidTransform(-p_WC) @ RigidTransform(
+            p_WC - [0.0, -0.5 * side, 0.0])
+        (s_box,) = pads.probe_contact_surfaces(box, side, d_box, X)
+        (s,) = pads.probe_contact_surfaces(other, side, d, X)
+        f_box, m_box = _probe_wrench(s_box, p_WC)
+        f, m = _probe_wrench(s, p_WC)
+        np.testing.assert_allclose(f, f_box, rtol=1e-3, atol=1e-6)
+        tip = np.abs(m_box).argmax()
+        assert abs(m_box[tip]) > 0.03  # N m: 0.05 mrad tips the 15 N pad
+        assert m[tip] == pytest.approx(m_box[tip], rel=0.08)
+        n_big = sum(s.area(f) > 1e-5 for f in range(s.num_faces()))
+        assert len(_sap_faces(s)) < len(_sap_faces(s_box))
+        if geometry == "pyramid":
+            assert len(_sap_faces(s)) == n_big  # no constraint at the rim
+
+
+def test_pad_geometry_bad_input():
+    from dualarm_drake.station import pads
+
+    cfg = StationConfig().friction
+    cfg.pad_geometry = "sphere"
+    with pytest.raises(ValueError, match="pad_geometry: 'sphere' is not one of"):
+        pads.pad_shape(cfg)
 
 
 def test_static_hold_keeps_the_cube(hold):

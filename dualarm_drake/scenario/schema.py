@@ -105,6 +105,11 @@ class FrictionGraspConfig:
     """[m] Mesh refinement hint of the compliant pads (Drake ignores it for boxes)."""
     pad_size: list[float] = dc.field(default_factory=lambda: [0.06, 0.01, 0.06])
     """[m] Pad box: width, thickness (along the squeeze), height."""
+    pad_geometry: str = "box"
+    """The pad's collision shape (``station.pads.pad_shape``): ``box`` (Drake's compliant
+    Box, its medial-axis mesh), ``convex`` (a Convex of the same box) or ``pyramid`` (a Convex
+    pyramid on the contact face): the same contact triangles and pressure E d / h under the
+    face, fewer tetrahedra and contact constraints (docs/friction_grasp.md)."""
     relaxation_time: float = 0.001
     """[s] SAP's linear (Kelvin-Voigt) dissipation of the pads and the cube."""
     hunt_crossley_dissipation: float = 10.0

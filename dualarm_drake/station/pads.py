@@ -11,13 +11,16 @@ from __future__ import annotations
 import dataclasses as dc
 
 import numpy as np
+from pydrake.common import MemoryFile
 from pydrake.common.value import Value
 from pydrake.geometry import (
     AddCompliantHydroelasticProperties,
     AddContactMaterial,
     AddRigidHydroelasticProperties,
     Box,
+    Convex,
     HydroelasticContactRepresentation,
+    InMemoryMesh,
     ProximityProperties,
 )
 from pydrake.math import RigidTransform
@@ -33,6 +36,43 @@ from dualarm_drake.base.systems import TickSystem
 from dualarm_drake.scenario.schema import FrictionGraspConfig
 
 PROBE_DEPTH_M = 1e-5
+
+
+PAD_GEOMETRIES = ("box", "convex", "pyramid")
+
+
+def pad_shape(cfg: FrictionGraspConfig, facing: float = 1.0) -> Box | Convex:
+    """The pad's collision shape (``cfg.pad_geometry``); ``facing`` (+1 or -1): the pad's
+    contact face is its face at y = facing * thickness / 2 (in the pad's frame, the box's
+    centre).
+
+    - ``box``: Drake's compliant Box, its medial-axis mesh (44 tetrahedra); the contact face
+      is cut into 4 triangles about its centre, each the base of a tetrahedron whose far
+      vertex lies a half-thickness h behind it: pressure E d / h.
+    - ``convex``: a Convex of the same box. Drake fans each face from its centre to one
+      interior vertex, the box's centre (16 tetrahedra): the same 4 triangles and the same
+      pressure E d / h under them; only the rim (a strip d h / (width / 2) wide) differs.
+    - ``pyramid``: a Convex square pyramid on the contact face, its apex 4 h behind it, so
+      that the interior vertex (the volume centroid) again lies h behind the face: the same
+      4 triangles and pressure under them, 8 tetrahedra, and the rim's sloped faces give no
+      contact constraints. ``facing`` matters only for it.
+    """
+    hx, hy, hz = (0.5 * float(a) for a in cfg.pad_size)
+    if cfg.pad_geometry == "box":
+        return Box(*cfg.pad_size)
+    if cfg.pad_geometry == "convex":
+        vertices = [(sx * hx, sy * hy, sz * hz)
+                    for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    elif cfg.pad_geometry == "pyramid":
+        y0 = facing * hy
+        vertices = [(sx * hx, y0, sz * hz) for sx in (-1, 1) for sz in (-1, 1)]
+        vertices.append((0.0, y0 - facing * 4 * hy, 0.0))
+    else:
+        raise ValueError(f"station.friction.pad_geometry: '{cfg.pad_geometry}' is not one "
+                         f"of {PAD_GEOMETRIES}")
+    # Drake's Convex is the hull of the vertices (an OBJ without faces).
+    obj = "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in vertices)
+    return Convex(InMemoryMesh(mesh_file=MemoryFile(obj, ".obj", f"pad_{cfg.pad_geometry}.obj")))
 
 
 def pad_properties(cfg: FrictionGraspConfig) -> ProximityProperties:
@@ -64,25 +104,34 @@ def pad_center_offset(side: float, cfg: FrictionGraspConfig, depth: float) -> fl
     return 0.5 * side + 0.5 * cfg.pad_size[1] - depth
 
 
-def hydroelastic_normal_force(cfg: FrictionGraspConfig, side: float, depth: float) -> float:
-    """Normal force [N] of one pad pressed ``depth`` into a rigid cube face, from Drake's
-    contact surface (pressure integrated over its polygons; exact for the linear field)."""
+def probe_contact_surfaces(cfg: FrictionGraspConfig, side: float, depth: float,
+                           X_offset: RigidTransform | None = None) -> list:
+    """Drake's contact surfaces (polygons) of one pad pressed ``depth`` into the -y face of
+    a rigid cube of ``side`` at the origin, in a probe scene; ``X_offset`` moves the pad
+    further (tests)."""
     builder = DiagramBuilder()
     plant, sg = AddMultibodyPlantSceneGraph(builder, 0.0)
     plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(),
                                     Box(side, side, side), "cube", cube_properties(cfg))
     pad = plant.AddRigidBody("pad", SpatialInertia.SolidBoxWithMass(1.0, *cfg.pad_size))
-    plant.RegisterCollisionGeometry(pad, RigidTransform(), Box(*cfg.pad_size), "pad",
+    # The pad at -y of the cube: its +y face presses the cube's -y face.
+    plant.RegisterCollisionGeometry(pad, RigidTransform(), pad_shape(cfg, facing=1.0), "pad",
                                     pad_properties(cfg))
     plant.Finalize()
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
-    plant.SetFreeBodyPose(plant.GetMyContextFromRoot(context), pad, RigidTransform(
-        [0.0, -pad_center_offset(side, cfg, depth), 0.0]))
+    X = RigidTransform([0.0, -pad_center_offset(side, cfg, depth), 0.0])
+    plant.SetFreeBodyPose(plant.GetMyContextFromRoot(context), pad,
+                          X if X_offset is None else X_offset @ X)
     query = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(context))
-    surfaces = query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon)
+    return query.ComputeContactSurfaces(HydroelasticContactRepresentation.kPolygon)
+
+
+def hydroelastic_normal_force(cfg: FrictionGraspConfig, side: float, depth: float) -> float:
+    """Normal force [N] of one pad pressed ``depth`` into a rigid cube face, from Drake's
+    contact surface (pressure integrated over its polygons; exact for the linear field)."""
     total = 0.0
-    for s in surfaces:
+    for s in probe_contact_surfaces(cfg, side, depth):
         mesh, e = s.poly_mesh_W(), s.poly_e_MN()
         total += sum(mesh.area(f) * e.EvaluateCartesian(f, mesh.element_centroid(f))
                      for f in range(mesh.num_elements()))
