@@ -1,0 +1,180 @@
+"""Profile and time the friction-grasp circle against the weld circle (issue #25).
+
+``pairs``: weld circle then friction circle, alternated in one process; prints each pair's
+wall times and the min/median/max of the friction/weld ratio. ``--set`` overrides the
+friction scenario (YAML flow text merged into ``msmic_tanh``), to time a candidate setting.
+
+``perf``: builds the friction circle, writes the pid to ``--pid-file``, sleeps ``--wait``
+seconds (attach ``perf record -F 999 -g -p PID`` then) and runs the AdvanceTo only.
+
+    python scripts/profile_friction.py pairs --duration 2 --repeats 4
+    python scripts/profile_friction.py pairs --set "{station: {plant_config: \\
+        {contact_surface_representation: triangle}}}"
+    python scripts/profile_friction.py perf --pid-file /tmp/fr.pid --wait 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+from dualarm_drake.app.bench import CIRCLE, FRICTION
+from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.simulation.simulate import simulate
+
+
+def friction_scenario(duration: float, overrides: str | None, name: str = "msmic_tanh"):
+    text = f"{{duration: {duration}}}"
+    return load_scenario(FRICTION, name, _merge(text, overrides) if overrides else text)
+
+
+def _merge(a: str, b: str) -> str:
+    """Two YAML flow mappings as one (the second's keys win at the top level only)."""
+    return "{" + a.strip()[1:-1] + ", " + b.strip()[1:-1] + "}"
+
+
+def station_uses_pad_shape(cube: str = "box") -> None:
+    """Until station.py registers ``pads.pad_shape(cfg)`` for the pads (it registers
+    ``Box(*cfg.pad_size)``): route the station's pad-sized boxes through ``pad_shape``, so
+    that ``station.friction.pad_geometry`` takes effect. ``cube`` (an experiment): the
+    cube's collision box as Drake's ``box``, a rigid ``convex`` hull of it, or ``faces``, a
+    rigid mesh of only its two faces the pads press (station and placement probe alike)."""
+    import dualarm_drake.station.station as station_module
+    from dualarm_drake.station import pads
+
+    if not hasattr(pads, "pad_shape"):  # an older tree: nothing to route
+        return
+    box = pads.Box
+    current = {}
+
+    def shape(*size):
+        cfg, side = current.get("cfg"), current.get("side")
+        size = list(map(float, size))
+        if cfg is not None and size == list(map(float, cfg.pad_size)):
+            # add_pads registers arm A's pad (at -y of the cube: its +y face presses) first.
+            current["pads"] += 1
+            return pads.pad_shape(cfg, facing=1.0 if current["pads"] == 1 else -1.0)
+        if cube != "box" and side is not None and size == [side] * 3:
+            return cube_shape(cube, side)
+        return box(*size)
+
+    original = station_module.add_pads
+
+    def add_pads(plant, config, *args, **kwargs):
+        current["cfg"], current["side"] = config.friction, float(config.object_side)
+        current["pads"] = 0
+        try:
+            return original(plant, config, *args, **kwargs)
+        finally:
+            current["cfg"] = None
+
+    station_module.Box = shape
+    station_module.add_pads = add_pads
+    if cube != "box":
+        original_probe = pads.hydroelastic_normal_force
+
+        def probe(cfg, side, depth):
+            current["side"] = float(side)
+            return original_probe(cfg, side, depth)
+
+        pads.Box = shape
+        pads.hydroelastic_normal_force = probe
+
+
+def cube_shape(kind: str, side: float):
+    from pydrake.common import MemoryFile
+    from pydrake.geometry import Convex, InMemoryMesh, Mesh
+
+    h = 0.5 * side
+    if kind == "convex":
+        obj = "".join(f"v {sx * h!r} {sy * h!r} {sz * h!r}\n"
+                      for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1))
+        return Convex(InMemoryMesh(mesh_file=MemoryFile(obj, ".obj", "cube.obj")))
+    if kind == "faces":  # the two faces normal to y (the squeeze axis), outward normals
+        v, f = [], []
+        for sy in (-1, 1):
+            b = len(v) + 1
+            v += [(-h, sy * h, -h), (h, sy * h, -h), (h, sy * h, h), (-h, sy * h, h)]
+            tris = [(b, b + 1, b + 2), (b, b + 2, b + 3)]
+            f += tris if sy < 0 else [(a, c, bb) for a, bb, c in tris]
+        obj = ("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in v)
+               + "".join(f"f {a} {b} {c}\n" for a, b, c in f))
+        return Mesh(InMemoryMesh(mesh_file=MemoryFile(obj, ".obj", "faces.obj")))
+    raise ValueError(f"--cube: {kind}")
+
+
+def timed(scenario) -> tuple[float, object]:
+    logs = simulate(scenario)
+    if not logs.complete:
+        print(f"  (stopped: {logs.stop_reason})", flush=True)
+    return logs.wall_time_s, logs
+
+
+def pairs(args: argparse.Namespace) -> None:
+    """Every candidate as its own pair: the weld circle, then the candidate's friction circle
+    right after it (so a change in the machine's load hits both)."""
+    weld_s = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {args.duration}}}")
+    cands = ([None] if not args.no_base else []) + list(args.set or [])
+    rows = {c: [] for c in cands}
+    for k in range(args.repeats):
+        line = [f"[{k + 1}]"]
+        for c in cands:
+            w, _ = timed(weld_s)
+            f, _ = timed(friction_scenario(args.duration, c))
+            rows[c].append(f / w)
+            line.append(f"{'base' if c is None else c[:40]}: {w:5.2f} {f:5.2f} ({f / w:4.2f}x)")
+        print("  ".join(line), flush=True)
+    for c, r in rows.items():
+        print(f"{'base' if c is None else c}: friction/weld min {min(r):.2f} median "
+              f"{statistics.median(r):.2f} max {max(r):.2f} ({len(r)} pairs)")
+
+
+def perf(args: argparse.Namespace) -> None:
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+
+    from dualarm_drake.simulation.diagram import make_diagram
+    from dualarm_drake.simulation.guards import GuardMonitor
+
+    scenario = (load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {args.duration}}}")
+                if args.weld else friction_scenario(args.duration, (args.set or [None])[0]))
+    built = make_diagram(scenario)
+    simulator = Simulator(built.diagram)
+    context = simulator.get_mutable_context()
+    built.prepare_context(context)
+    simulator.set_monitor(GuardMonitor(built, built.scenario, context))
+    simulator.Initialize()
+    with open(args.pid_file, "w") as f:
+        f.write(str(os.getpid()))
+    print(f"pid {os.getpid()}: sleeping {args.wait} s", file=sys.stderr, flush=True)
+    time.sleep(args.wait)
+    start = time.perf_counter()
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        simulator.AdvanceTo(args.duration)
+    print(f"AdvanceTo({args.duration}) {time.perf_counter() - start:.2f} s", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("mode", choices=("pairs", "perf"))
+    parser.add_argument("--duration", type=float, default=2.0)
+    parser.add_argument("--repeats", type=int, default=4)
+    parser.add_argument("--set", action="append",
+                        help="YAML flow overrides of the friction scenario (repeatable)")
+    parser.add_argument("--cube", choices=("box", "convex", "faces"), default="box",
+                        help="the cube's collision shape (an experiment, see cube_shape)")
+    parser.add_argument("--no-base", action="store_true",
+                        help="pairs: only the --set candidates, not the scenario as it is")
+    parser.add_argument("--weld", action="store_true", help="perf: the weld circle instead")
+    parser.add_argument("--pid-file", default="/tmp/profile_friction.pid")
+    parser.add_argument("--wait", type=float, default=5.0)
+    args = parser.parse_args()
+    station_uses_pad_shape(args.cube)
+    pairs(args) if args.mode == "pairs" else perf(args)
+
+
+if __name__ == "__main__":
+    main()
