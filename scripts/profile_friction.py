@@ -20,10 +20,16 @@ import os
 import statistics
 import sys
 import time
+from pathlib import Path
 
-from dualarm_drake.app.bench import CIRCLE, FRICTION
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.simulation.simulate import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+CIRCLE = ROOT / "diagrams" / "circle_transport.yaml"
+FRICTION = ROOT / "diagrams" / "friction_grasp.yaml"
+"""This tree's scenario files (``bench.CIRCLE`` and ``bench.FRICTION`` are the installed
+package's, which from a git worktree are the main checkout's)."""
 
 
 def friction_scenario(duration: float, overrides: str | None, name: str = "msmic_tanh"):
