@@ -6,9 +6,10 @@
 # controller's model still carries half the cube on each arm. Only the station differs:
 # station.grasp: friction (dualarm_drake/station/pads.py, dualarm_drake/model/friction.py).
 # - Pads: 60 x 10 x 60 mm boxes, compliant hydroelastic, modulus 5e6 Pa (a rubber's Young's
-#   modulus), resolution hint 0.01 m, against the rigid hydroelastic cube. Drake's compliant
-#   box has the pressure E d / (half-thickness), so a pad is 3.6e6 N/m stiff: the 15 N
-#   squeeze is 4.2 um of penetration, placed so at the start (computed, not settled).
+#   modulus), resolution hint 0.01 m (ignored for boxes), against the rigid hydroelastic
+#   cube. Drake's compliant box has the pressure E d / (half-thickness), so a pad is
+#   3.6e6 N/m stiff: the 15 N squeeze is 4.2 um of penetration, placed so at the start
+#   (computed, not settled).
 # - Friction mu = 2.0 static and dynamic on pads and cube (soft rubber on a dry hard face).
 #   The smallest squeeze that holds the 3.375 kg cube, m (g + a_max) / (2 mu): 8.27 N at
 #   rest, 8.50 N on the circle (a_max = 0.28 m/s^2); the paper's 15 N is 1.76x that.
@@ -23,7 +24,15 @@
 #   15 N (N a / 2 = 0.45 N m): the pads tip (friction.face_grasp_internal_wrench).
 # - Dissipation: SAP's relaxation time 1 ms (the pads' Kelvin-Voigt damping k tau).
 # - Plant: Drake's MultibodyPlantConfig, SAP at 1 ms, strict hydroelastic contact (point
-#   contact, box on box, dropped the cube at every squeeze tried).
+#   contact, box on box, dropped the cube at every squeeze tried); polygon contact surfaces
+#   (Drake's default; triangles multiply the contact points). The other plant settings tried
+#   for speed (SAP's near-rigid threshold, the lagged and similar approximations) are not
+#   used: docs/friction_grasp.md, "Speed (issue #25)".
+# - Pad shape: station.friction.pad_geometry (station/pads.py::pad_shape). `pyramid` presses
+#   the cube like the box (the same four contact triangles, pressure E d / h) with fewer
+#   tetrahedra and SAP constraints, and is the choice of issue #25; it takes effect only once
+#   station.py registers pads.pad_shape for the pads, so until then these scenarios keep
+#   Drake's compliant box (the default).
 
 msmic_tanh: &base
   controller: msmic_tanh
