@@ -28,11 +28,11 @@
 #   (Drake's default; triangles multiply the contact points). The other plant settings tried
 #   for speed (SAP's near-rigid threshold, the lagged and similar approximations) are not
 #   used: docs/friction_grasp.md, "Speed (issue #25)".
-# - Pad shape: station.friction.pad_geometry (station/pads.py::pad_shape). `pyramid` presses
-#   the cube like the box (the same four contact triangles, pressure E d / h) with fewer
-#   tetrahedra and SAP constraints, and is the choice of issue #25; it takes effect only once
-#   station.py registers pads.pad_shape for the pads, so until then these scenarios keep
-#   Drake's compliant box (the default).
+# - Pad shape: station.friction.pad_geometry: pyramid (station/pads.py::pad_shape), a Convex
+#   pyramid on the contact face. It presses the cube like Drake's compliant box (the same four
+#   contact triangles, pressure E d / h) with 8 tetrahedra instead of 44 and no rim
+#   constraints for SAP: the friction circle in about half the box's time, with the same
+#   grasp results (docs/friction_grasp.md, "Speed (issue #25)").
 
 msmic_tanh: &base
   controller: msmic_tanh
@@ -49,6 +49,7 @@ msmic_tanh: &base
       pad_hydroelastic_modulus: 5.0e+6
       pad_resolution_hint: 0.01
       pad_size: [0.06, 0.01, 0.06]
+      pad_geometry: pyramid
       relaxation_time: 0.001
   trajectory: {kind: circle, radius: 0.2, period: 10.0}
   sliding_mode: &sliding_mode

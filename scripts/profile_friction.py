@@ -42,52 +42,39 @@ def _merge(a: str, b: str) -> str:
     return "{" + a.strip()[1:-1] + ", " + b.strip()[1:-1] + "}"
 
 
-def station_uses_pad_shape(cube: str = "box") -> None:
-    """Until station.py registers ``pads.pad_shape(cfg)`` for the pads (it registers
-    ``Box(*cfg.pad_size)``): route the station's pad-sized boxes through ``pad_shape``, so
-    that ``station.friction.pad_geometry`` takes effect. ``cube`` (an experiment): the
-    cube's collision box as Drake's ``box``, a rigid ``convex`` hull of it, or ``faces``, a
-    rigid mesh of only its two faces the pads press (station and placement probe alike)."""
+def use_cube_shape(cube: str) -> None:
+    """An experiment: the cube's collision box as a rigid ``convex`` hull of it, or ``faces``,
+    a rigid mesh of only the two faces the pads press (station and placement probe alike);
+    ``box`` leaves the station as it is."""
+    if cube == "box":
+        return
     import dualarm_drake.station.station as station_module
     from dualarm_drake.station import pads
 
-    if not hasattr(pads, "pad_shape"):  # an older tree: nothing to route
-        return
     box = pads.Box
     current = {}
 
     def shape(*size):
-        cfg, side = current.get("cfg"), current.get("side")
-        size = list(map(float, size))
-        if cfg is not None and size == list(map(float, cfg.pad_size)):
-            # add_pads registers arm A's pad (at -y of the cube: its +y face presses) first.
-            current["pads"] += 1
-            return pads.pad_shape(cfg, facing=1.0 if current["pads"] == 1 else -1.0)
-        if cube != "box" and side is not None and size == [side] * 3:
+        side = current.get("side")
+        if side is not None and list(map(float, size)) == [side] * 3:
             return cube_shape(cube, side)
         return box(*size)
+
+    original_probe = pads.hydroelastic_normal_force
+
+    def probe(cfg, side, depth):
+        current["side"] = float(side)
+        return original_probe(cfg, side, depth)
 
     original = station_module.add_pads
 
     def add_pads(plant, config, *args, **kwargs):
-        current["cfg"], current["side"] = config.friction, float(config.object_side)
-        current["pads"] = 0
-        try:
-            return original(plant, config, *args, **kwargs)
-        finally:
-            current["cfg"] = None
+        current["side"] = float(config.object_side)
+        return original(plant, config, *args, **kwargs)
 
-    station_module.Box = shape
+    station_module.Box = pads.Box = shape
     station_module.add_pads = add_pads
-    if cube != "box":
-        original_probe = pads.hydroelastic_normal_force
-
-        def probe(cfg, side, depth):
-            current["side"] = float(side)
-            return original_probe(cfg, side, depth)
-
-        pads.Box = shape
-        pads.hydroelastic_normal_force = probe
+    pads.hydroelastic_normal_force = probe
 
 
 def cube_shape(kind: str, side: float):
@@ -178,7 +165,7 @@ def main() -> None:
     parser.add_argument("--pid-file", default="/tmp/profile_friction.pid")
     parser.add_argument("--wait", type=float, default=5.0)
     args = parser.parse_args()
-    station_uses_pad_shape(args.cube)
+    use_cube_shape(args.cube)
     pairs(args) if args.mode == "pairs" else perf(args)
 
 

@@ -159,6 +159,7 @@ def test_pad_geometries_press_like_the_box(geometry):
 
     side = StationConfig().object_side
     box = StationConfig().friction
+    box.pad_geometry = "box"
     other = StationConfig().friction
     other.pad_geometry = geometry
     d_box = pads.pad_penetration(box, side, 15.0)
@@ -196,6 +197,10 @@ def test_pad_geometry_bad_input():
     cfg.pad_geometry = "sphere"
     with pytest.raises(ValueError, match="pad_geometry: 'sphere' is not one of"):
         pads.pad_shape(cfg)
+    # A scenario says so when it is loaded, naming the field, before any station is built.
+    with pytest.raises(ScenarioError, match=r"station\.friction\.pad_geometry.*sphere"):
+        load_scenario(ROOT / "diagrams/friction_grasp.yaml", "msmic_tanh",
+                      "{station: {friction: {pad_geometry: sphere}}}")
 
 
 def test_static_hold_keeps_the_cube(hold):

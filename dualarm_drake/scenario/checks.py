@@ -40,6 +40,7 @@ from dualarm_drake.scenario.schema import (
     GRASPS,
     IMPEDANCE_CONTROLLERS,
     MODEL_BACKENDS,
+    PAD_GEOMETRIES,
     RENAMED_KEYS,
     TRACKING_CONTROLLERS,
     Scenario,
@@ -481,6 +482,7 @@ def _check_friction_grasp(s: Scenario, c: _Checker) -> None:
                blame=("station.with_object",))
     for name in ("mu_static", "mu_dynamic", "pad_hydroelastic_modulus", "pad_resolution_hint"):
         c.positive(f"station.friction.{name}", getattr(f, name))
+    c.one_of("station.friction.pad_geometry", f.pad_geometry, PAD_GEOMETRIES, "pad geometry")
     c.non_negative("station.friction.relaxation_time", f.relaxation_time)
     c.non_negative("station.friction.hunt_crossley_dissipation", f.hunt_crossley_dissipation)
     size = c.vector("station.friction.pad_size", f.pad_size, 3,

@@ -29,6 +29,8 @@ LABELS = {"msmic_tanh": "MSMIC(tanh)", "smic_sgn": "SMIC(sgn)", "ifc": "IFC",
 """Each controller's name in figures and tables."""
 
 
+PAD_GEOMETRIES = ("box", "convex", "pyramid")
+"""The friction grasp's pad shapes (``FrictionGraspConfig.pad_geometry``)."""
 MODEL_BACKENDS = ("fast", "drake")
 """How the controller's model is evaluated each tick (``Scenario.model_backend``)."""
 
@@ -105,11 +107,13 @@ class FrictionGraspConfig:
     """[m] Mesh refinement hint of the compliant pads (Drake ignores it for boxes)."""
     pad_size: list[float] = dc.field(default_factory=lambda: [0.06, 0.01, 0.06])
     """[m] Pad box: width, thickness (along the squeeze), height."""
-    pad_geometry: str = "box"
-    """The pad's collision shape (``station.pads.pad_shape``): ``box`` (Drake's compliant
-    Box, its medial-axis mesh), ``convex`` (a Convex of the same box) or ``pyramid`` (a Convex
-    pyramid on the contact face): the same contact triangles and pressure E d / h under the
-    face, fewer tetrahedra and contact constraints (docs/friction_grasp.md)."""
+    pad_geometry: str = "pyramid"
+    """The pad's collision shape (``station.pads.pad_shape``, one of ``PAD_GEOMETRIES``):
+    ``box`` (Drake's compliant Box, its medial-axis mesh), ``convex`` (a Convex of the same
+    box) or ``pyramid`` (a Convex pyramid on the contact face): the same contact triangles and
+    pressure E d / h under the face; the pyramid has the fewest tetrahedra and contact
+    constraints, and the friction circle runs in about half the box's time
+    (docs/friction_grasp.md)."""
     relaxation_time: float = 0.001
     """[s] SAP's linear (Kelvin-Voigt) dissipation of the pads and the cube."""
     hunt_crossley_dissipation: float = 10.0

@@ -33,12 +33,9 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import Context, DiagramBuilder
 
 from dualarm_drake.base.systems import TickSystem
-from dualarm_drake.scenario.schema import FrictionGraspConfig
+from dualarm_drake.scenario.schema import PAD_GEOMETRIES, FrictionGraspConfig
 
 PROBE_DEPTH_M = 1e-5
-
-
-PAD_GEOMETRIES = ("box", "convex", "pyramid")
 
 
 def pad_shape(cfg: FrictionGraspConfig, facing: float = 1.0) -> Box | Convex:

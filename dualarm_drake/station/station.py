@@ -185,8 +185,10 @@ def add_pads(plant: MultibodyPlant, config: StationConfig, tools: dict[str, Rigi
         # aligned with the cube, which starts world-aligned.
         p_WP = X_WO.translation() + sign * offset * np.eye(3)[friction.SQUEEZE_AXIS]
         X_TP = X_WF[arm].inverse() @ RigidTransform(X_WO.rotation(), p_WP)
+        # Arm A's pad presses with its +y face, arm B's with its -y face.
         pad_ids[arm] = plant.RegisterCollisionGeometry(
-            tools[arm], X_TP, Box(*cfg.pad_size), f"pad_{arm}", pads.pad_properties(cfg))
+            tools[arm], X_TP, pads.pad_shape(cfg, facing=-sign), f"pad_{arm}",
+            pads.pad_properties(cfg))
     return PadGeometry(pads=pad_ids, cube=cube_id, depth_m=depth, squeeze_N=float(squeeze_N))
 
 
