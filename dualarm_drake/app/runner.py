@@ -219,13 +219,19 @@ def _warm_up() -> None:
     _WARM = True
     # Lazy: Dask workers import this module, and Drake must load only where runs happen.
     from dualarm_drake.app.run import run_to_folder
+    from dualarm_drake.base.resources import diagrams_dir
     from dualarm_drake.model.feasibility import load_scenario
 
-    # make_diagram loads every kernel (kernels.warm_up), whichever controller later runs use.
+    # make_diagram loads the blocks' kernels (kernels.warm_up); the circle also loads the
+    # fused path's controller_tick, which every circle child would otherwise load itself.
+    circle = diagrams_dir() / "circle_transport.yaml"
     with tempfile.TemporaryDirectory(prefix="dualarm-warm-") as tmp:
         try:  # the whole run path: simulation, metrics, stability analysis, figures
-            run_to_folder(load_scenario(None, None, "{duration: 0.01}"), Path(tmp) / "warm",
-                          progress=False, figures=True)
+            for k, scenario in enumerate((load_scenario(None, None, "{duration: 0.01}"),
+                                          load_scenario(circle, "msmic_tanh",
+                                                        "{duration: 0.01}"))):
+                run_to_folder(scenario, Path(tmp) / f"warm{k}", progress=False,
+                              figures=k == 0)  # one set of figures warms matplotlib
         except Exception as err:  # a warm-up problem only makes the children slower
             print(f"run helper: warm-up failed: {err}", file=sys.stderr)
 
