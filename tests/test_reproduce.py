@@ -28,12 +28,13 @@ def test_reproduce_short(tmp_path):
                 continue  # eq. 32-37 are derived for the tanh law only
             assert (out / name / f).exists(), (name, f)
     rows = json.loads((out / "claims.json").read_text())["claims"]
-    assert len(rows) == 15
+    assert len(rows) == 22
     for row in rows:
         assert row["measured"].strip() and row["verdict"] in VERDICTS
         assert row["rule"].count(";") >= 1 and "(" in row["rule"], row["rule"]
     text = (out / "RESULTS.md").read_text()
-    assert text.count("\n| §") == 15
+    assert text.count("\n| §") == 22
+    assert "**Figs. 17-19, both pairings.**" in text
     for rel in ("circle_msmic_tanh/object_path.png", "fig17_19_disturbance.png"):
         assert f"]({rel})" in text and (out / rel).exists()
     assert "drake" in text and "dualarm reproduce" in text
@@ -79,7 +80,9 @@ def test_two_sided_time():
 
 
 def test_rule_fig8():
-    assert R.claim_fig8(None, 2.7).verdict == "agree"
+    """IFC has no force target: it cannot track 15 N by design (not testable); a squeeze of
+    its own is a fault of the reproduction (differs)."""
+    assert R.claim_fig8(None, 2.7).verdict == R.NOT_TESTABLE
     assert R.claim_fig8(None, 8.0).verdict == "differs"
     assert R.claim_fig8(3.0, 2.7).verdict == "differs"
     assert R.claim_fig8(None, 2.7).reason != R.claim_fig8(3.0, 2.7).reason
@@ -92,55 +95,84 @@ def test_rule_fig9():
 
 
 def test_rule_figs11_12():
-    assert R.claim_figs11_12(0.06, 3.0).verdict == "agree"
-    assert R.claim_figs11_12(0.04, 3.0).verdict == "differs"
-    assert "Cartesian" in R.claim_figs11_12(0.06, 3.0).measured
+    # ripple threshold: 1 % of the largest reference speed (1.6 rad/s here)
+    assert R.claim_figs11_12(0.06, 3.0, 7.5e-5, 1.6, 0.2).verdict == "agree"
+    assert R.claim_figs11_12(0.04, 3.0, 7.5e-5, 1.6, 0.2).verdict == "differs"
+    chatter = R.claim_figs11_12(0.06, 3.0, 0.017, 1.6, 0.2)
+    assert chatter.verdict == "differs" and "chatter" in chatter.reason
+    assert R.claim_figs11_12(0.06, 3.0, 0.015, 1.6, 0.2).verdict == "agree"
+    assert "Cartesian" in R.claim_figs11_12(0.06, 3.0, 7.5e-5, 1.6, 0.2).measured
 
 
 def test_rule_figs13_14():
-    assert R.claim_figs13_14(0.005, 0.03).verdict == "differs (better)"
-    assert R.claim_figs13_14(0.12, 0.03).verdict == "agree"
-    assert R.claim_figs13_14(0.6, 0.03).verdict == "differs (worse)"
-    assert R.claim_figs13_14(None, 0.03).verdict == "differs (worse)"
-    assert "no start transient" in R.claim_figs13_14(0.005, 0.03).reason
-    assert "no start transient" not in R.claim_figs13_14(0.12, 0.03).reason
+    start = R.claim_figs13_14_start(9.7, 0.06)
+    assert start.verdict == R.NOT_TESTABLE and "gravity torque" in start.reason
+    assert R.claim_figs13_14_steady(0.002, 0.03).verdict == "agree"
+    assert R.claim_figs13_14_steady(0.44, 0.03).verdict == "agree"
+    assert R.claim_figs13_14_steady(0.46, 0.03).verdict == "differs (worse)"
+    assert R.claim_figs13_14_steady(None, 3.0).verdict == "differs (worse)"
 
 
 def test_rule_fig15():
-    assert R.claim_fig15(1.9e-3, 3e-3, 9e-3).verdict == "agree"
-    assert R.claim_fig15(2.1e-3, 3e-3, 9e-3).verdict == "differs"
+    assert R.claim_fig15(1.9e-3, 3e-3, 9e-3, 5.0).verdict == "agree"
+    assert R.claim_fig15(2.1e-3, 3e-3, 9e-3, 5.0).verdict == "differs"
+    # "better than SMIC" is qualified by the k it holds at, and by SMIC's best point.
+    plain = R.claim_fig15(1.1e-3, 3e-3, 8.75e-3, 5.0)
+    assert "at the same k = 5" in plain.reason and "not at every k" not in plain.reason
+    best = R.claim_fig15(1.1e-3, 3e-3, 8.75e-3, 5.0, (12.4, 2.1e-5), (5.0, 2.1e-4))
+    assert "not at every k" in best.reason and "k = 12.4" in best.reason
 
 
 def test_rule_fig16():
-    better = R.claim_fig16(0.005, 0.04, 0.34)
-    assert better.verdict == "differs (better)" and "feed-forward" in better.reason
-    assert R.claim_fig16(1.0, 0.04, 0.34).verdict == "agree"
-    assert R.claim_fig16(6.0, 0.04, 0.34).verdict == "differs (worse)"
-    assert R.claim_fig16(None, None, None).verdict == "differs (worse)"
+    """Judged on eq. 29 as printed (no feed-forward); the feed-forward run is reported."""
+    better = R.claim_fig16(0.34, 0.1, 0.005)
+    assert better.verdict == "differs (better)" and "eq. 29" in better.measured
+    assert "feed-forward, which eq. 29 does not have" in better.measured
+    assert R.claim_fig16(1.0, 0.04, 0.005).verdict == "agree"
+    assert R.claim_fig16(6.0, 0.04, 0.005).verdict == "differs (worse)"
+    assert R.claim_fig16(None, None, 0.005).verdict == "differs (worse)"
+
+
+SAME_K, OWN = R.PAIRINGS
+
+
+def _d(q=None, v=None, hf=None, step=None) -> dict:
+    return {"q_err_rms_after_rad": q, "q_err_max_after_rad": q, "v_err_rms_after_rad_s": v,
+            "tau_hf_p2p_Nm": hf, "dtau_max_Nm": step if step is not None else hf,
+            "tau_hf_frac": 0.5}
 
 
 def test_rule_fig17a():
-    for claim in (lambda a, b: R.claim_fig17a_same_k(a, b, 5.0),
-                  lambda a, b: R.claim_fig17a_own_tuning(a, b, 9.0, 1.0)):
+    for p in R.PAIRINGS:
+        def claim(a, b, p=p):
+            return R.claim_fig17a(p, "gains", _d(a, step=225.0), _d(b, step=2.0))
         assert claim(0.5, 0.002).verdict == "agree"  # ratio 250
         assert claim(0.0051, 0.001).verdict == "agree" and claim(0.0049, 0.001).verdict == (
             "partly")  # the printed threshold, 5
         assert claim(7e-5, 2e-3).verdict == "differs"  # ratio 1/29
         assert claim(3e-3, 2e-3).verdict == "partly"
-    assert "not only in sgn/tanh" in R.claim_fig17a_same_k(0.5, 0.002, 5.0).measured
-    assert "225 N·m" in R.claim_fig17a_own_tuning(7e-5, 2e-3, 225.0, 2.0).reason
+        assert claim(0.5, 0.002).where.endswith(f"({p.label})")
+    assert "225 N·m" in R.claim_fig17a(OWN, "g", _d(7e-5, step=225.0), _d(2e-3)).reason
 
 
-def test_fig17a_same_k_row_compares_equal_gains():
-    """The same-k row's two scenarios really share one k (read from disturbance.yaml)."""
-    assert R._common_gain("smic_sgn_k5", "msmic_tanh") == 5.0
+def test_pairings_compare_what_they_say():
+    """The same-k pairing's two scenarios share one k on every joint; the own-tuning pairing's
+    SMIC has the reaching-condition gain on A2 and its MSMIC does not need it
+    (diagrams/disturbance.yaml)."""
+    assert R._common_gain(*(r.removeprefix("disturbance_") for r in (SAME_K.smic,
+                                                                      SAME_K.msmic))) == 5.0
     with pytest.raises(ValueError, match="do not share one switching gain"):
-        R._common_gain("smic_sgn", "msmic_tanh")
+        R._common_gain(OWN.smic.removeprefix("disturbance_"), OWN.msmic.removeprefix(
+            "disturbance_"))
+    assert R._gains(OWN.smic)[1] == 55.0 and R._gains(OWN.msmic)[1] == 5.0
+    assert "the same k = 5" in R.pairing_gains(SAME_K)
+    assert "[5, 55, 8, 8, 70, 87, 53]" in R.pairing_gains(OWN)
+    assert {SAME_K.smic, SAME_K.msmic, OWN.smic, OWN.msmic} <= {name for name, _, _ in RUNS}
 
 
 def test_rule_fig17b():
-    assert R.claim_fig17b(0.009, 0.02).verdict == "agree"
-    assert R.claim_fig17b(0.011, 0.02).verdict == "differs"
+    assert R.claim_fig17b(SAME_K, _d(0.009)).verdict == "agree"
+    assert R.claim_fig17b(OWN, _d(0.011)).verdict == "differs"
 
 
 def _joints(rms: dict[str, float], j2: float) -> dict:
@@ -156,26 +188,27 @@ def _joints(rms: dict[str, float], j2: float) -> dict:
 
 def test_rule_all_joints():
     smic = _joints({}, 1e-4)
-    assert R.claim_all_joints(_joints({"A2": 0.009}, 0.009), smic).verdict == "agree"
-    partly = R.claim_all_joints(_joints({"A6": 0.04}, 0.002), smic)
+    assert R.claim_all_joints(SAME_K, smic, _joints({"A2": 0.009}, 0.009)).verdict == "agree"
+    partly = R.claim_all_joints(SAME_K, smic, _joints({"A6": 0.04}, 0.002))
     assert partly.verdict == "partly" and "A6" in partly.reason
-    assert R.claim_all_joints(_joints({"A2": 0.02}, 0.02), smic).verdict == "differs"
+    assert R.claim_all_joints(OWN, smic, _joints({"A2": 0.02}, 0.02)).verdict == "differs"
 
 
 def test_rule_fig18():
-    assert R.claim_fig18(0.03, 0.004).verdict == "agree"
-    assert R.claim_fig18(0.007, 0.004).verdict == "differs"
+    assert R.claim_fig18(SAME_K, _d(v=0.03), _d(v=0.004)).verdict == "agree"
+    assert R.claim_fig18(OWN, _d(v=0.007), _d(v=0.004)).verdict == "differs"
 
 
 def test_rule_fig19():
-    def d(p2p):
-        return {"tau_hf_p2p_Nm": p2p, "dtau_max_Nm": p2p, "tau_hf_frac": 0.5}
-
-    assert R.claim_fig19(d(250.0), d(0.05)).verdict == "agree"
-    assert R.claim_fig19(d(41.0), d(4.0)).verdict == "agree"  # > 40 N m, MSMIC < 10 %
-    assert R.claim_fig19(d(41.0), d(4.2)).verdict == "differs"  # MSMIC above 10 % of SMIC
-    assert R.claim_fig19(d(39.0), d(0.05)).verdict == "partly"  # below the paper's 40 N m
-    assert R.claim_fig19(d(11.0), d(2.0)).verdict == "differs"
+    for p in R.PAIRINGS:
+        def verdict(a, b, p=p):
+            return R.claim_fig19(p, _d(hf=a), _d(hf=b)).verdict
+        assert verdict(250.0, 0.05) == "agree"
+        assert verdict(41.0, 4.0) == "agree"  # > 40 N m, MSMIC < 10 %
+        assert verdict(41.0, 4.2) == "differs"  # MSMIC above 10 % of SMIC
+        assert verdict(39.0, 0.05) == "partly"  # below the paper's 40 N m
+        assert verdict(11.3, 0.045) == "partly"  # the same-k run's numbers
+        assert verdict(11.0, 2.0) == "differs"
 
 
 def test_rule_theorem1():
@@ -183,23 +216,31 @@ def test_rule_theorem1():
     assert R.claim_theorem1(0.2780, 0.6392).verdict == "differs"
 
 
-def _lyap(frac=0.25, checked=0.25, viol=0, V=7.0, limit=0.7):
+def _lyap(frac=0.25, checked=0.25, viol=0, V=7.0, limit=0.7, ratio=1.0, first=None,
+          last=None):
     return {"lyapunov_assumption_holds_fraction": frac, "lyapunov_bound_checked_fraction": checked,
             "lyapunov_bound_violations_where_assumption_holds": viol,
             "lyapunov_bound_max_ratio_after_restart": 0.9,
+            "lyapunov_assumption_first_failure_s": 0.001,
+            "lyapunov_bound_from_start_max_ratio": ratio,
+            "lyapunov_bound_from_start_first_violation_s": first,
+            "lyapunov_bound_from_start_last_violation_s": last,
+            "lyapunov_bound_from_start_violation_fraction": 0.0 if first is None else 0.5,
             "lyapunov_V_final": V, "lyapunov_V_limit_rho_eps_over_2eta": limit}
 
 
 def test_rule_eq37():
-    assert R.claim_eq37_bound(_lyap(frac=1.0, checked=1.0)).verdict == "agree"
-    assert R.claim_eq37_bound(_lyap()).verdict == "partly"
-    # The rule's thresholds as printed: >= 10 % of the run checked is "partly", less "differs".
-    assert R.claim_eq37_bound(_lyap(checked=0.11)).verdict == "partly"
-    assert R.claim_eq37_bound(_lyap(checked=0.09)).verdict == "differs"
-    assert "≥ 10 %" in R.claim_eq37_bound(_lyap()).rule
-    assert R.claim_eq37_bound(_lyap(viol=3)).verdict == "differs"
-    assert R.claim_eq37_limit(_lyap(V=0.5)).verdict == "agree"
-    above = R.claim_eq37_limit(_lyap(V=7.0))
+    """The bound as the paper states it, from t = 0: any excess fails it, however little of
+    the run was checked after restarts (which cannot fail: V/bound is 1 at each)."""
+    assert R.claim_eq37_bound("x", _lyap(frac=1.0, checked=1.0)).verdict == "agree"
+    assert R.claim_eq37_bound("x", _lyap(checked=0.05)).verdict == "agree"
+    bad = R.claim_eq37_bound("x", _lyap(ratio=1.02, first=0.002, last=0.009))
+    assert bad.verdict == "differs" and "0.002 and 0.009 s" in bad.reason
+    assert "restarted there" in bad.reason
+    assert "restarted there" not in R.claim_eq37_bound("x", _lyap(ratio=9.0, first=0.002,
+                                                                  last=5.0, viol=3)).reason
+    assert R.claim_eq37_limit("x", _lyap(V=0.5)).verdict == "agree"
+    above = R.claim_eq37_limit("x", _lyap(V=7.0))
     assert above.verdict == "differs" and "10x" in above.reason
 
 

@@ -102,6 +102,32 @@ def unmodelled_torque(
     return tau_star, Minv
 
 
+def bound_from_start(t: np.ndarray, V: np.ndarray, eta: float, epsilon: float,
+                     tol: float = 1e-6) -> dict:
+    """Eq. 37 as the paper states it: V(t) against the bound from the run's start V(t_0).
+
+    t_0 is the first sample with V > 0: a log's first sample is the law block's initial state
+    (s = 0) before its first update. Returns ``max_ratio`` (largest V / bound over the run),
+    ``first_violation_s`` (first t with V > (1 + tol) bound, None if none),
+    ``last_violation_s`` (the last such t) and ``violation_fraction`` (share of the samples
+    from t_0 above it). Unlike the restarted check of ``analyze`` this can fail wherever the
+    eq. 36 assumption does.
+    """
+    t, V = np.asarray(t, float), np.asarray(V, float)
+    live = np.flatnonzero(V > 0)
+    if live.size == 0:
+        return {"max_ratio": 0.0, "first_violation_s": None, "last_violation_s": None,
+                "violation_fraction": 0.0}
+    k0 = int(live[0])
+    bound = lyapunov_bound(t[k0:], V[k0], eta, epsilon, t[k0])
+    ratio = V[k0:] / np.maximum(bound, 1e-300)
+    over = ratio > 1.0 + tol
+    return {"max_ratio": float(ratio.max()),
+            "first_violation_s": float(t[k0:][over][0]) if over.any() else None,
+            "last_violation_s": float(t[k0:][over][-1]) if over.any() else None,
+            "violation_fraction": float(np.mean(over))}
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) index pairs of the runs of True in ``mask``."""
     edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
@@ -123,7 +149,9 @@ def analyze(
     inequality holds, so on every interval of at least ``min_run_s`` where the assumption
     under eq. 36 holds, the bound of eq. 37 is restarted at the interval's start and V is
     checked against it there (``bound_max_ratio_after_restart``: the largest V/bound after
-    each interval's first sample, where it is 1 by construction). Returns (summary, series)
+    each interval's first sample, where it is 1 by construction): where the theorem applies.
+    The paper's claim itself, the bound from the start (``bound_from_start``), is the
+    ``bound_from_start_*`` keys. Returns (summary, series)
     where series has ``t``, ``V``, ``assumption_holds`` and ``margin`` per state (the last
     sample has no qdd, so N - 1).
     """
@@ -150,6 +178,7 @@ def analyze(
         checked += b - a
         violations += int(np.count_nonzero(ratio > 1.0 + 1e-6))
     fails = tk[~holds]
+    start = bound_from_start(tk, V, eta, epsilon)
     summary = {
         "assumption_holds_fraction": float(np.mean(holds)),
         "assumption_first_failure_s": float(fails[0]) if len(fails) else None,
@@ -157,6 +186,10 @@ def analyze(
         "bound_checked_fraction": checked / n,
         "bound_max_ratio_after_restart": worst,
         "bound_violations_where_assumption_holds": violations,
+        "bound_from_start_max_ratio": start["max_ratio"],
+        "bound_from_start_first_violation_s": start["first_violation_s"],
+        "bound_from_start_last_violation_s": start["last_violation_s"],
+        "bound_from_start_violation_fraction": start["violation_fraction"],
         "V_limit_rho_eps_over_2eta": RHO * epsilon / (2 * eta),
         "V_final": float(V[-1]),
     }
