@@ -71,7 +71,7 @@ smic_sgn_k5:
 # assumption under eq. 36, -||s^T M^-1 K|| + s^T M^-1 tau* <= 0, holds when each K_i exceeds
 # the disturbance torque it must reject, |M^-1 tau*|_i < k_i; the eta s term does the reaching,
 # so A2 needs no more than that. The same 1.5 x the bound as smic_sgn's, at least the
-# circle's 5: k = [5, 5, 8, 8, 70, 87, 53] on arm A, 5 on arm B. Fig. 17a compares it with
+# circle's 5: k = [5, 5, 8, 8, 70, 87, 53] on arm A, 5 on arm B. Figs. 17-19 compare it with
 # smic_sgn (each law by its own condition), and msmic_tanh with smic_sgn_k5 (the same k).
 msmic_tanh_eq36:
   duration: 10.0
