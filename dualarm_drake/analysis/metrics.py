@@ -29,6 +29,9 @@ N_JOINTS = N_Q
 """Columns of the joint arrays: the scores use the iiwa14's limits and names, so the
 iiwa14 pair's joint count."""
 CHATTER_CUTOFF_HZ = 10.0
+CHATTER_STEP_NM = 1.0
+"""The chatter line: a tick-to-tick torque step of 1 N m is visible on the paper's Fig. 9 and
+Figs. 13-14 scales (tens of N m)."""
 SATURATION_FRACTION = 0.999
 SETTLING_TOLERANCE = 0.05
 DEFAULT_TRANSIENT_S = 0.2

@@ -91,9 +91,7 @@ NOT_TESTABLE = "not testable here"
 TIME_FACTOR = 3.0
 """A time read off one of the paper's plots agrees within this factor either way (reading
 accuracy of a plot, and gains the paper does not print)."""
-CHATTER_STEP_NM = 1.0
-"""The chatter line: a tick-to-tick torque step of 1 N·m is visible on the paper's Fig. 9 and
-Figs. 13-14 scales (tens of N·m)."""
+CHATTER_STEP_NM = metrics.CHATTER_STEP_NM
 SMOOTH_FRACTION = 0.01
 """Figs. 11-12's "smooth": the joint velocity's part above 10 Hz stays below this share of the
 largest reference joint speed (a ripple below 1 % of the curve's scale does not show)."""
@@ -241,7 +239,7 @@ def claim_figs11_12(margin_rad: float, tool_err_max_mm: float | None, v_hf_rad_s
         "agree" if inside and smooth else "differs", reason,
         _rule("smallest margin limit - |q| over joints and time; largest peak-to-peak over "
               "joints of v above 10 Hz after 0.2 s",
-              f"agree if the margin > 0.05 rad and the ripple < {SMOOTH_FRACTION:.0%} of "
+              f"agree if the margin > 0.05 rad and the ripple < {SMOOTH_FRACTION * 100:g} % of "
               "max |v_d|", "3 degrees: a joint that close is clipped by the limit; a ripple "
               "below 1 % of a curve's scale does not show on the paper's plots"))
 
