@@ -188,7 +188,7 @@ def test_summary_names_the_pairing_that_matches():
     logs["disturbance_smic_sgn"] = disturbance_log(q_err=1e-4, v_err=0.03, chatter_Nm=120.0)
     text = R.pairing_summary(list(rows(logs).values()))
     assert "match the *same k* pairing in full" in text
-    assert "Fig. 17a differs" in text  # own tuning's verdicts are listed
+    assert "Fig. 17a: differs" in text  # own tuning's verdicts are listed
 
 
 def test_eq37_bound_is_checked_from_the_start_not_only_restarted():

@@ -110,8 +110,8 @@ class Pairing:
 
 PAIRINGS = (
     Pairing("same k", "disturbance_smic_sgn_k5", "disturbance_msmic_tanh",
-            "both laws with the same switching gain k on every joint (the paper prints one "
-            "gain matrix)"),
+            "both laws with the same switching gain k on every joint, as the paper prints one "
+            "gain matrix"),
     Pairing("own tuning", "disturbance_smic_sgn", "disturbance_msmic_tanh_eq36",
             "SMIC's k by its reaching condition, MSMIC's by the assumption under eq. 36"),
 )
@@ -470,8 +470,8 @@ def pairing_summary(rows: list[Claim]) -> str:
     def row(c: Claim, label: str) -> str:
         return c.where.removeprefix("§5, ").removesuffix(f" ({label})")
 
-    parts = [f"*{p.label}* ({p.how}): " + ", ".join(f"{row(c, p.label)} {c.verdict}"
-                                                      for c in by[p.label]) for p in PAIRINGS]
+    parts = [f"- *{p.label}* ({p.how}): " + "; ".join(f"{row(c, p.label)}: {c.verdict}"
+                                                        for c in by[p.label]) for p in PAIRINGS]
     short = [row(c, best) for c in by[best] if c.verdict != "agree"]
     if tie:
         verdict = "Neither pairing matches the paper's figures better than the other."
@@ -480,7 +480,7 @@ def pairing_summary(rows: list[Claim]) -> str:
     else:
         verdict = (f"The paper's figures match the *{best}* pairing best, not in full "
                    f"(short of agree: {'; '.join(short)}).")
-    return "**Figs. 17-19, both pairings.** " + "; ".join(parts) + ". " + verdict
+    return "\n".join(["**Figs. 17-19, both pairings.** " + verdict, "", *parts])
 
 
 def claim_theorem1(rho: float, u_star: float) -> Claim:
