@@ -116,14 +116,20 @@ def paper_like() -> dict[str, dict]:
     }
 
 
-def rows(logs: dict[str, dict]) -> dict[str, R.Claim]:
-    m = {name: score(name, log) for name, log in logs.items()}
+def rows(logs: dict[str, dict], scores: dict[str, dict] | None = None) -> dict[str, R.Claim]:
+    """The report's rows from ``logs``; ``scores``: metrics already computed for some runs."""
+    m = {name: (scores or {}).get(name) or score(name, log) for name, log in logs.items()}
     return {c.where: c for c in R.claims(m, logs)}
 
 
 @pytest.fixture(scope="module")
-def paper_rows() -> dict[str, R.Claim]:
-    return rows(paper_like())
+def paper_scores() -> dict[str, dict]:
+    return {name: score(name, log) for name, log in paper_like().items()}
+
+
+@pytest.fixture(scope="module")
+def paper_rows(paper_scores) -> dict[str, R.Claim]:
+    return rows(paper_like(), paper_scores)
 
 
 def test_paper_like_logs_pass_every_testable_row(paper_rows):
@@ -169,11 +175,11 @@ WRONG = [
 
 @pytest.mark.parametrize("where, run, wrong, verdict", WRONG,
                          ids=[f"{w[0]}:{w[2]}" for w in WRONG])
-def test_a_wrong_log_fails_its_row(paper_rows, where, run, wrong, verdict):
+def test_a_wrong_log_fails_its_row(paper_scores, paper_rows, where, run, wrong, verdict):
     """Each wrong log fails its row, and changes no row of the other pairing."""
     logs = paper_like()
     logs[run] = (circle_log if run.startswith("circle_") else disturbance_log)(**wrong)
-    new = rows(logs)
+    new = rows(logs, {name: m for name, m in paper_scores.items() if name != run})
     assert new[where].verdict == verdict, (new[where].measured, new[where].reason)
     assert new[where].reason != paper_rows[where].reason
     for p in R.PAIRINGS:  # a disturbance run belongs to one pairing: the other's rows hold
@@ -183,10 +189,11 @@ def test_a_wrong_log_fails_its_row(paper_rows, where, run, wrong, verdict):
                     assert c.verdict == paper_rows[w].verdict, w
 
 
-def test_summary_names_the_pairing_that_matches():
+def test_summary_names_the_pairing_that_matches(paper_scores):
     logs = paper_like()
     logs["disturbance_smic_sgn"] = disturbance_log(q_err=1e-4, v_err=0.03, chatter_Nm=120.0)
-    text = R.pairing_summary(list(rows(logs).values()))
+    scores = {name: m for name, m in paper_scores.items() if name != "disturbance_smic_sgn"}
+    text = R.pairing_summary(list(rows(logs, scores).values()))
     assert "match the *same k* pairing in full" in text
     assert "Fig. 17a: differs" in text  # own tuning's verdicts are listed
 
