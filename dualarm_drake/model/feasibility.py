@@ -54,15 +54,23 @@ def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
     if reach:
         _check_reach(scenario, check)
     if not allow_unstable:
-        for row in squeeze_loop_margins(scenario):
+        rows = squeeze_loop_margins(scenario)
+        if rows and rows[0].limit <= 0:
+            lim = squeeze_limit(resolve(scenario))
+            raise UnstableScenarioError(
+                f"{where('control_period')}: the squeeze loop: "
+                f"{no_stable_mass_advice(scenario, lim)} (--allow-unstable runs it anyway and "
+                "the guards stop it)")
+        for row in rows:
             if row.ratio >= row.limit:
                 label = where("impedance.M_m")
                 raise UnstableScenarioError(
                     f"{label}: impedance.M_m[{row.index}]: the squeeze loop "
                     f"on {row.axis} is unstable at the control period: K_eId M_X / M_m = "
                     f"{row.K_eId:g} x {row.M_X:.3g} kg / {row.M_m:g} kg = {row.ratio:.3g} >= "
-                    f"{row.limit:.3g} (needs M_m > {row.M_m_min:.3g} kg; "
-                    "--allow-unstable runs it anyway and the guards stop it)")
+                    f"{row.limit:.3g} (needs M_m > {row.M_m_min:.3g} kg, or K_eId < "
+                    f"{row.K_eId_max:.3g}; --allow-unstable runs it anyway and the guards "
+                    "stop it)")
 
 
 def load_scenario(
@@ -88,12 +96,12 @@ class UnstableScenarioError(ScenarioError):
 
 
 SQUEEZE_RATIO_LIMIT = 2.0
-"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m when the control period
-is the plant step: 9 % on the safe side of the derived (``model.squeeze_loop``) and measured
-limit 2.19 (docs/DESIGN.md §6, its home)."""
+"""The cap on the limit on r = K_eId M_X / M_m, and the limit itself where the one-tick map
+does not model the loop (a control delay): 9 % on the safe side of the derived and measured
+limit 2.19 at a 1 ms control period and plant step (docs/DESIGN.md §6, its home)."""
 SQUEEZE_SAFETY = 0.9
-"""With a control period longer than the plant step the limit is the derived one
-(``squeeze_loop.critical_ratio``) times this, as 2 is of 2.19 at 1 ms."""
+"""The limit is the derived one (``squeeze_loop.critical_ratio`` at the scenario's control
+period and plant step) times this, at most ``SQUEEZE_RATIO_LIMIT``."""
 
 
 @dc.dataclass
@@ -107,7 +115,7 @@ class SqueezeMargin:
     M_X: float
     """The controller model's task-space mass on this axis, (J^+T M J^+)_ii at q_start [kg]."""
     limit: float = SQUEEZE_RATIO_LIMIT
-    """The limit on r at the scenario's control period (``squeeze_ratio_limit``)."""
+    """The limit on r at the scenario's control period (``squeeze_limit``)."""
 
     @property
     def ratio(self) -> float:
@@ -119,28 +127,75 @@ class SqueezeMargin:
         return self.K_eId * self.M_X / self.limit if self.limit > 0 else float("inf")
 
     @property
+    def K_eId_max(self) -> float:
+        """The K_eId at which r reaches the limit, at this M_m."""
+        return self.limit * self.M_m / self.M_X
+
+    @property
     def margin(self) -> float:
         """How many times r fits under the limit (> 1: stable)."""
         return self.limit / self.ratio
 
 
-def squeeze_ratio_limit(scenario: Scenario) -> float:
-    """The limit on r = K_eId M_X / M_m for ``scenario``'s control period: the rule
-    ``SQUEEZE_RATIO_LIMIT`` at one plant step per tick; with a torque held over several
-    plant steps the weld's spread no longer cancels and the limit falls (1.26 at 2 ms, 1.10
-    at 3 ms, docs/DESIGN.md §6), so it is derived: ``SQUEEZE_SAFETY`` x
-    ``squeeze_loop.critical_ratio``, 0 when the loop is unstable whatever M_m."""
-    h = scenario.station.plant_config.time_step
-    if abs(scenario.control_period - h) <= 1e-9 * h:
-        return SQUEEZE_RATIO_LIMIT
+@dc.dataclass(frozen=True)
+class SqueezeLimit:
+    """The squeeze loop's limit on r for a scenario (``squeeze_limit``)."""
+
+    limit: float
+    """The limit on r = K_eId M_X / M_m; 0 when no M_m is stable."""
+    derived: float | None = None
+    """The map's r at spectral radius 1 (None: not derived, or no r is stable)."""
+    motion_radius: float | None = None
+    """The map's spectral radius with no force feedback: >= 1, the servo alone diverges."""
+    switching_scale: float | None = None
+    """When the servo alone diverges: the largest factor on MSMIC's tanh slope K^2 / epsilon
+    that it holds (``squeeze_loop.largest_stable_switching_scale``; 0: none)."""
+
+
+def squeeze_limit(scenario: Scenario) -> SqueezeLimit:
+    """The limit on r = K_eId M_X / M_m for ``scenario``'s control period and plant step:
+    ``SQUEEZE_SAFETY`` x the r at which the one-tick map (``model.squeeze_loop``, the plant
+    stepped ``control_period / time_step`` times under the held torque) reaches spectral
+    radius 1, capped at ``SQUEEZE_RATIO_LIMIT`` (2.19 x 0.9 = 1.97 at 1 ms; 1.13 at 2 ms,
+    docs/DESIGN.md §6). Limit 0 when the loop is unstable whatever M_m: the servo itself
+    diverges at that period (``motion_radius`` >= 1). Where the map does not model the loop
+    (a control delay) the rule ``SQUEEZE_RATIO_LIMIT``."""
     try:
         loop = SL.squeeze_loop(scenario)
-    except ValueError:  # what the map does not model (a control delay): the rule
-        return SQUEEZE_RATIO_LIMIT
-    try:
-        return SQUEEZE_SAFETY * SL.critical_ratio(loop, lo=0.05)
     except ValueError:
-        return 0.0
+        return SqueezeLimit(SQUEEZE_RATIO_LIMIT)
+    motion = SL.motion_radius(loop)
+    if motion >= 1.0:
+        return SqueezeLimit(0.0, None, motion, SL.largest_stable_switching_scale(loop))
+    try:
+        derived = SL.critical_ratio(loop, lo=0.05, hi=20.0)
+    except ValueError:  # stable at r = 20 (no real loop is) or unstable at r = 0.05
+        stable_high = SL.spectral_radius(loop, 20.0) < 1.0
+        return SqueezeLimit(SQUEEZE_RATIO_LIMIT if stable_high else 0.0, None, motion)
+    return SqueezeLimit(min(SQUEEZE_RATIO_LIMIT, SQUEEZE_SAFETY * derived), derived, motion)
+
+
+def squeeze_ratio_limit(scenario: Scenario) -> float:
+    """``squeeze_limit(scenario).limit``."""
+    return squeeze_limit(scenario).limit
+
+
+def no_stable_mass_advice(scenario: Scenario, lim: SqueezeLimit) -> str:
+    """Why no M_m is stable and what to change: the periods, the servo's radius and the
+    switching gain or epsilon at which MSMIC's tanh holds (``lim.switching_scale``)."""
+    P, h = scenario.control_period, scenario.station.plant_config.time_step
+    why = (f"no M_m is stable at a {P:g} s control period with a {h:g} s plant step: the "
+           f"servo alone (K_eId = 0) is unstable there (spectral radius "
+           f"{lim.motion_radius:.3g} of the one-tick map)")
+    c = lim.switching_scale or 0.0
+    ctrl = scenario.controller
+    if c > 0 and hasattr(ctrl, "switching_gain") and hasattr(ctrl, "epsilon"):
+        k = max(float(x) for x in ctrl.switching_gain)
+        return (f"{why}; the tanh term's slope K^2/epsilon holds at {c:.3g} x its value: use "
+                f"controller.switching_gain <= {k * np.sqrt(c):.3g} (largest now {k:g}) or "
+                f"controller.epsilon >= {float(ctrl.epsilon) / c:.3g} (now "
+                f"{float(ctrl.epsilon):g}), or a shorter control_period")
+    return f"{why}; use a shorter control_period"
 
 
 def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
@@ -168,7 +223,7 @@ def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
     J_pinv = damped_pinv(ev.J, scenario.impedance.pinv_sigma0,
                          scenario.impedance.pinv_lambda_max)
     M_X = np.diag(task_space_dynamics(ev, J_pinv)[0])
-    limit = squeeze_ratio_limit(scenario)
+    limit = squeeze_limit(scenario).limit
     return [SqueezeMargin(int(i), AXIS_NAMES[i], float(K_eId[i]), float(M_m[i]), float(M_X[i]),
                           limit) for i in np.flatnonzero(K_eId > 0)]
 

@@ -315,3 +315,58 @@ def nyquist_gain(kernel: np.ndarray) -> float:
     pure force loop 1 + r H(z) = 0 at z = -1, where it first goes unstable (r = 1 / H(-1))."""
     c = np.asarray(kernel, float)
     return float(np.sum(c * (-1.0) ** np.arange(c.size)))
+
+
+def with_squeeze_mass(loop: SqueezeLoop, M_m: float) -> SqueezeLoop:
+    """``loop`` with M_m = ``M_m`` on every axis with K_eId > 0 (others unchanged): the same
+    mass on both arms, as a scenario sets it."""
+    return dc.replace(loop, M_m=np.where(loop.K_eId > 0, float(M_m), loop.M_m))
+
+
+def critical_mass(loop: SqueezeLoop, tol: float = 1e-4) -> float:
+    """M_m* [kg]: the M_m (the same on every axis with K_eId > 0) at which
+    ``spectral_radius`` reaches 1, stable above (bisection in log M_m to ``tol`` relative).
+    inf when the loop is unstable at every M_m (``motion_radius`` >= 1); raises ValueError
+    when it is stable at every M_m down to 10^-6 of the force axes' K_eId M_X."""
+    force = loop.K_eId > 0
+    if not np.any(force):
+        raise ValueError("critical_mass: no axis with K_eId > 0")
+    scale = float(np.max(loop.K_eId[force] * loop.M_X[force]))
+    lo, hi = 1e-6 * scale, 1e3 * scale  # r from 10^6 down to 10^-3
+    if spectral_radius(with_squeeze_mass(loop, hi)) >= 1.0:
+        return float("inf")
+    if spectral_radius(with_squeeze_mass(loop, lo)) < 1.0:
+        raise ValueError("critical_mass: stable at every M_m")
+    while hi / lo > 1.0 + tol:
+        mid = np.sqrt(lo * hi)
+        if spectral_radius(with_squeeze_mass(loop, mid)) < 1.0:
+            hi = mid
+        else:
+            lo = mid
+    return float(np.sqrt(lo * hi))
+
+
+def motion_radius(loop: SqueezeLoop) -> float:
+    """The loop's spectral radius with no force feedback (K_eId = 0): above 1 the servo
+    itself (eq. 24-29 at the control period) is unstable and no M_m or K_eId can help."""
+    return spectral_radius(dc.replace(loop, K_eId=np.zeros_like(loop.K_eId)))
+
+
+def largest_stable_switching_scale(loop: SqueezeLoop, tol: float = 1e-3) -> float:
+    """The largest c in [0, 1] for which the loop with no force feedback and MSMIC's tanh
+    slope scaled by c (``tanh_gain`` ~ K^2 / epsilon: c = (k'/k)^2 = epsilon/epsilon') is
+    stable; 0 when it is unstable even without the tanh, 1 when it is stable as it is."""
+    free = dc.replace(loop, K_eId=np.zeros_like(loop.K_eId))
+
+    def radius(c: float) -> float:
+        return spectral_radius(dc.replace(free, tanh_gain=c * loop.tanh_gain))
+
+    if radius(1.0) < 1.0:
+        return 1.0
+    if not np.any(loop.tanh_gain) or radius(0.0) >= 1.0:
+        return 0.0
+    lo, hi = 0.0, 1.0
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if radius(mid) < 1.0 else (lo, mid)
+    return lo
