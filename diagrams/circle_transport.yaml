@@ -34,6 +34,29 @@ msmic_tanh:
     K_eId: [0, 5, 0, 0, 0, 0, 0, 5, 0, 0, 0, 0]
     F_eId: [0, 15, 0, 0, 0, 0, 0, -15, 0, 0, 0, 0]
 
+# MSMIC(tanh) at the paper's own sampling period (its section 5: dt = 0.01 s), as control
+# period and plant step. The paper's eta = 2, epsilon = 10 and K_eId = 5 and our M_m = 100 kg
+# hold there; our switching gain k = 5 does not: at 10 ms the tanh's slope K^2 / epsilon
+# makes the servo alone unstable (the one-tick map holds k <= 3.5; `dualarm run` refuses
+# k = 5 and names that bound), and the torque chatters tick by tick. k = 3 keeps 0.85 of the
+# bound. docs/studies.md#the-paper-s-sampling-period has the runs.
+msmic_tanh_paper_period:
+  duration: 10.0
+  control_period: 0.01
+  station: {plant_config: {time_step: 0.01}}
+  trajectory: {kind: circle, radius: 0.2, period: 10.0}
+  controller: !Msmic
+    eta: 2.0
+    epsilon: 10.0
+    Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
+    switching_gain: [3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3]
+  impedance:
+    M_m: [1, 100, 1, 1, 1, 1, 1, 100, 1, 1, 1, 1]
+    B_m: [40, 100, 40, 40, 40, 40, 40, 100, 40, 40, 40, 40]
+    K_m: [400, 0, 400, 400, 400, 400, 400, 0, 400, 400, 400, 400]
+    K_eId: [0, 5, 0, 0, 0, 0, 0, 5, 0, 0, 0, 0]
+    F_eId: [0, 15, 0, 0, 0, 0, 0, -15, 0, 0, 0, 0]
+
 smic_sgn:
   duration: 10.0
   trajectory: {kind: circle, radius: 0.2, period: 10.0}

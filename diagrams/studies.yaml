@@ -72,7 +72,9 @@ robustness: !MonteCarlo
 sensitivity: !Sensitivity
   description: >
     The squeeze-axis (y) impedance of both arms: K_eId, M_m, B_m one at a time around
-    (5, 100 kg, 100 N s/m), and a K_eId x M_m map. Base: MSMIC(tanh) without the J^T F_eId
+    (5, 100 kg, 100 N s/m), a K_eId x M_m map, and the boundary in M_m bracketed by
+    bisection at each K_eId against the derived limit M_m* (the one-tick map at the runs'
+    own control period and plant step). Base: MSMIC(tanh) without the J^T F_eId
     feed-forward, so the squeeze comes from the impedance loop alone (with the feed-forward
     the force is at its target from the first ticks whatever these gains are). Stable: the
     run completes (no guard trips) and ends with the squeeze within 50 % of 15 N; the settling time is the first time after which it stays inside +-5 %.
@@ -84,6 +86,19 @@ sensitivity: !Sensitivity
   B_m: [0, 25, 50, 100, 200, 400, 800]
   map_K_eId: [1, 2, 4, 8]
   map_M_m: [5, 10, 20, 30, 40, 60, 80]
+  # The boundary in M_m by bisection to +-2 % at each K_eId, against the derived M_m*: at the
+  # project's 1 ms (5 s runs: near the limit the period-2 mode grows or decays by e within
+  # a few hundred ticks), and at the paper's 0.01 s control period and plant step with the
+  # switching gain of scenario msmic_tanh_paper_period (at k = 5 no M_m is stable there).
+  boundaries:
+    - label: "1 ms"
+      K_eId: [1, 2, 4, 5, 8]
+      scenario_text: "{duration: 5.0}"
+    - label: "10 ms"
+      K_eId: [2, 5, 8]
+      scenario_text: >-
+        {control_period: 0.01, station: {plant_config: {time_step: 0.01}},
+        controller: {switching_gain: [3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3]}}
 
 comparison: !Comparison
   description: >

@@ -108,23 +108,29 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
             sys.stderr.write(f"study {name}: {len(runs)} runs into {output}\n")
         staged = hasattr(kind, "plan_next")
         if staged and not force:
-            # A resumed study in stages: the next stage of whatever finished its first is
+            # A resumed study in stages: each next stage of whatever finished its last is
             # planned from what is on disk, so that the runner sees the whole study.
-            done = [{"name": r.name, **r.params,
-                     "metrics": _read_metrics(output / "runs" / r.name / "metrics.json")}
-                    for r in runs]
-            runs = runs + kind.plan_next(study, done, runs, output, scenario_text)
+            while True:
+                done = [{"name": r.name, **r.params,
+                         "metrics": _read_metrics(output / "runs" / r.name / "metrics.json")}
+                        for r in runs]
+                more = kind.plan_next(study, done, runs, output, scenario_text)
+                if not more:
+                    break
+                runs = runs + more
         rows = run_planned(runs, output / "runs", workers=workers, scheduler=scheduler,
                            force=force, progress=progress)
         # A kind in stages (``comparison``: the tuning, then each law at its operating
-        # point) plans the next runs from these rows; the finished ones are kept (resumed).
+        # point; ``sensitivity``: one bisection step per stage) plans the next runs from
+        # these rows until it plans none; the finished ones are kept (resumed).
         more = kind.plan_next(study, rows, runs, output, scenario_text) if staged else []
-        if more:
+        while more:
             if progress:
                 sys.stderr.write(f"study {name}: {len(more)} more runs\n")
             runs = runs + more
             rows = run_planned(runs, output / "runs", workers=workers, scheduler=scheduler,
                                force=False, progress=progress)
+            more = kind.plan_next(study, rows, runs, output, scenario_text)
         analysis = kind.analyze(study, rows, runs, output)
         for figure, data in analysis.figures.items():
             kind.FIGURES[figure](data, output / figure)

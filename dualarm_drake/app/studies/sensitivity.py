@@ -1,8 +1,12 @@
 """The ``!Sensitivity`` study: internal-force settling time and path error against K_eId,
-M_m and B_m on the squeeze axis, one at a time and as a K_eId x M_m map, with the stability
-boundary found and compared with the project's stability rule
-(``model.feasibility.SQUEEZE_RATIO_LIMIT``): M_m > K_eId x the arm's task-space mass along
-the squeeze / the limit."""
+M_m and B_m on the squeeze axis, one at a time and as a K_eId x M_m map, and the stability
+boundary in M_m bracketed by bisection at each of its ``boundaries``' K_eId values and
+compared with the derived limit M_m* (``model.squeeze_loop.critical_mass``: the one-tick
+map at the runs' own control period and plant step, docs/DESIGN.md §6).
+
+The bisection is in stages (``plan_next``): each K_eId's series runs one M_m at a time, the
+series of different K_eId side by side; a series ends when its bracket (the largest unstable
+M_m, the smallest stable one above it) is within +-``boundary_tolerance``."""
 
 # No "from __future__ import annotations": Drake's yaml_load_typed reads the field types.
 
@@ -14,16 +18,19 @@ import numpy as np
 
 from dualarm_drake.analysis.study_stats import as_float, short
 from dualarm_drake.app.studies.common import (
+    SQUEEZE_AXES,
     Analysis,
     Fail,
     PlannedRun,
     StudyBase,
     completed,
+    override,
     resolve,
     squeeze_vector,
 )
+from dualarm_drake.model import squeeze_loop as SL
 from dualarm_drake.model.dynamics import DualArmModel
-from dualarm_drake.model.feasibility import SQUEEZE_RATIO_LIMIT, load_scenario
+from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.report import study_report
 from dualarm_drake.scenario.loading import dump_scenario
 
@@ -39,6 +46,22 @@ FIGURES = {"sensitivity_oat.png": study_report.sensitivity_oat_figure,
 drawing function."""
 
 
+BOUNDARY_START = 0.1
+"""A bisection series starts at M_m* x (1 -+ this), the derived limit's two sides."""
+BOUNDARY_EXPAND = 1.25
+"""A series with no unstable (no stable) point yet steps down (up) by this factor."""
+
+
+@dc.dataclass
+class Boundary:
+    """Bisection series for the stability boundary in M_m: one per K_eId, all under
+    ``scenario_text`` (over the study's), labelled ``label`` (e.g. the control period)."""
+
+    label: str = ""
+    K_eId: list[float] = dc.field(default_factory=list)
+    scenario_text: str = "{}"
+
+
 @dc.dataclass
 class Sensitivity(StudyBase):
     """A ``!Sensitivity`` study of ``diagrams/studies.yaml``: the squeeze axis of both arms
@@ -51,6 +74,12 @@ class Sensitivity(StudyBase):
     """(K_eId, M_m, B_m) held while another is varied."""
     map_K_eId: list[float] = dc.field(default_factory=list)
     map_M_m: list[float] = dc.field(default_factory=list)
+    boundaries: list[Boundary] = dc.field(default_factory=list)
+    boundary_tolerance: float = 0.02
+    """A bracket [lo, hi] is closed when (hi - lo) / (hi + lo) <= this (+-2 % about its
+    middle)."""
+    boundary_max_runs: int = 12
+    """A series stops after this many runs, closed or not."""
 
 
 def check(s: Sensitivity, fail: Fail) -> None:
@@ -63,8 +92,17 @@ def check(s: Sensitivity, fail: Fail) -> None:
             fail(field, "M_m must be positive (eq. 21 divides by it)")
     if len(s.nominal) != 3 or s.nominal[1] <= 0:
         fail("nominal", "must be [K_eId, M_m, B_m] with M_m > 0")
-    if not (s.K_eId or s.M_m or s.B_m or (s.map_K_eId and s.map_M_m)):
-        fail("K_eId", "give at least one axis (K_eId, M_m, B_m) or the map axes")
+    if not (s.K_eId or s.M_m or s.B_m or (s.map_K_eId and s.map_M_m) or s.boundaries):
+        fail("K_eId", "give at least one axis (K_eId, M_m, B_m), the map axes or boundaries")
+    for b in s.boundaries:
+        if not b.K_eId or any(not (math.isfinite(v) and v > 0) for v in b.K_eId):
+            fail("boundaries", f"{b.label or 'a boundary'}: K_eId needs positive values")
+    if len({b.label for b in s.boundaries}) != len(s.boundaries):
+        fail("boundaries", "each boundary needs its own label")
+    if not 0 < s.boundary_tolerance < 0.5:
+        fail("boundary_tolerance", "must be in (0, 0.5)")
+    if s.boundary_max_runs < 2:
+        fail("boundary_max_runs", "must be at least 2 (one run each side)")
 
 
 def plan(study: Sensitivity, scenario_text: str = "{}") -> list[PlannedRun]:
@@ -93,7 +131,124 @@ def plan(study: Sensitivity, scenario_text: str = "{}") -> list[PlannedRun]:
     grid = [(K, M) for K in study.map_K_eId for M in study.map_M_m]
     for i, (K, M) in enumerate(grid):
         point("map", i, K, M, B0)
+    for series in boundary_series(study, scenario_text):
+        for n, M in enumerate(series.start()):
+            runs.append(series.run(study, n, M, scenario_text))
     return runs
+
+
+@dc.dataclass
+class Series:
+    """One bisection series: a boundary's K_eId, its derived limit and how to plan a run."""
+
+    boundary: int
+    label: str
+    K_eId: float
+    B_m: float
+    M_m_star: float
+    """The derived limit [kg] (inf: no M_m is stable; the series is not run)."""
+    r_c: float
+    """K_eId M_X / M_m* on arm A's squeeze axis."""
+    text: str
+
+    @property
+    def key(self) -> str:
+        return f"b{self.boundary}_K{short(self.K_eId)}"
+
+    def start(self) -> list[float]:
+        """The first two M_m: either side of M_m* (none when M_m* is inf)."""
+        if not math.isfinite(self.M_m_star):
+            return []
+        return [self.M_m_star * (1 - BOUNDARY_START), self.M_m_star * (1 + BOUNDARY_START)]
+
+    def run(self, study: "Sensitivity", n: int, M: float, scenario_text: str) -> PlannedRun:
+        base = resolve(study, self.key, self.text, scenario_text=scenario_text,
+                       allow_unstable=True)
+        imp = base.impedance
+        over = {"impedance": {"K_eId": squeeze_vector(imp.K_eId, self.K_eId),
+                              "M_m": squeeze_vector(imp.M_m, M)}}
+        name = f"bnd_{self.key}_{n:02d}"
+        s = resolve(study, name, self.text, over, scenario_text=scenario_text,
+                    allow_unstable=True)
+        params = {"group": "boundary", "boundary": self.label, "K_eId": self.K_eId,
+                  "M_m": float(M), "B_m": self.B_m, "M_m_star": self.M_m_star,
+                  "r_c": self.r_c, "series": self.key, "probe": n}
+        return PlannedRun(name, params, dump_scenario(s), allow_unstable=True)
+
+
+def boundary_series(study: "Sensitivity", scenario_text: str = "{}") -> list[Series]:
+    """Every boundary's series, each with M_m* from the one-tick map of its scenario."""
+    out = []
+    for b, boundary in enumerate(study.boundaries):
+        for K in boundary.K_eId:
+            base = resolve(study, f"boundary {boundary.label}", boundary.scenario_text,
+                           scenario_text=scenario_text, allow_unstable=True)
+            over = {"impedance": {"K_eId": squeeze_vector(base.impedance.K_eId, K)}}
+            s = resolve(study, f"boundary {boundary.label}", boundary.scenario_text, over,
+                        scenario_text=scenario_text, allow_unstable=True)
+            loop = SL.squeeze_loop(s)
+            M_star = SL.critical_mass(loop)
+            B = float(s.impedance.B_m[SQUEEZE_AXES[0]])
+            r_c = K * float(loop.M_X[SQUEEZE_AXES[0]]) / M_star
+            out.append(Series(b, boundary.label, float(K), B, M_star, r_c,
+                              override(boundary.scenario_text)))
+    return out
+
+
+def next_probe(points: list[tuple[float, bool]], tolerance: float,
+               max_runs: int) -> float | None:
+    """The next M_m of a bisection series from its (M_m, stable) points so far, or None
+    when it is done: closed (``bracket``) or at ``max_runs``. Below every stable point
+    when none is unstable yet (and above every unstable one when none is stable), by
+    ``BOUNDARY_EXPAND``; else the geometric middle of the bracket."""
+    if not points or len(points) >= max_runs:
+        return None
+    lo, hi, _ = bracket(points)
+    if lo is None:
+        return min(M for M, _ in points) / BOUNDARY_EXPAND
+    if hi is None:
+        return max(M for M, _ in points) * BOUNDARY_EXPAND
+    if (hi - lo) / (hi + lo) <= tolerance:
+        return None
+    return math.sqrt(lo * hi)
+
+
+def bracket(points: list[tuple[float, bool]]) -> tuple[float | None, float | None, bool]:
+    """(the largest unstable M_m, the smallest stable M_m above it, whether a stable point
+    lies below an unstable one): the observed boundary; None for a side not observed."""
+    unstable = [M for M, ok in points if not ok]
+    lo = max(unstable, default=None)
+    hi = min((M for M, ok in points if ok and (lo is None or M > lo)), default=None)
+    inconsistent = lo is not None and any(ok and M < lo for M, ok in points)
+    return lo, hi, inconsistent
+
+
+def _series_of(study: "Sensitivity", params: dict) -> Series:
+    """The series a boundary run's ``params`` belong to (its M_m* as planned)."""
+    b = next(i for i, x in enumerate(study.boundaries) if x.label == params["boundary"])
+    return Series(b, params["boundary"], params["K_eId"], params["B_m"], params["M_m_star"],
+                  params["r_c"], override(study.boundaries[b].scenario_text))
+
+
+def plan_next(study: "Sensitivity", rows: list[dict], runs: list[PlannedRun], folder: Path,
+              scenario_text: str = "{}") -> list[PlannedRun]:
+    """The next probe of every bisection series whose runs are all in (``rows`` with their
+    metrics): one run per unfinished series, the series side by side."""
+    finished = {r["name"]: r for r in rows if r.get("metrics")}
+    by_series: dict[str, list[PlannedRun]] = {}
+    for r in runs:
+        if r.params.get("group") == "boundary":
+            by_series.setdefault(r.params["series"], []).append(r)
+    out = []
+    for mine in by_series.values():
+        if not all(r.name in finished for r in mine):
+            continue
+        points = [(r.params["M_m"], _stable(finished[r.name])) for r in mine]
+        M = next_probe(points, study.boundary_tolerance, study.boundary_max_runs)
+        if M is not None:
+            out.append(_series_of(study, mine[0].params).run(study, len(mine), M,
+                                                           scenario_text))
+    return out
 
 
 def force_settling(m: dict) -> float:
@@ -129,16 +284,64 @@ def _path_mm(row: dict) -> float:
     return as_float(row["metrics"].get("pos_err_rms_m")) * 1e3 if completed(row) else np.nan
 
 
+def boundary_table(study: Sensitivity, rows: list[dict]) -> list[dict]:
+    """Each bisection series against its derived limit, in numbers (from the rows' params
+    and metrics alone): the bracket, its half-width, whether both sides were observed and
+    whether the bracket holds M_m* (``agrees``: lo < M_m* <= hi, both sides observed)."""
+    out = []
+    series: dict[str, list[dict]] = {}
+    for r in rows:
+        if r.get("group") == "boundary":
+            series.setdefault(r["series"], []).append(r)
+    for mine in series.values():
+        mine = sorted(mine, key=lambda r: r["probe"])
+        points = [(float(r["M_m"]), _stable(r)) for r in mine]
+        lo, hi, inconsistent = bracket(points)
+        M_star = float(mine[0]["M_m_star"])
+        both = lo is not None and hi is not None
+        half = (hi - lo) / (hi + lo) if both else None
+        out.append({
+            "boundary": mine[0]["boundary"], "K_eId": float(mine[0]["K_eId"]),
+            "B_m": float(mine[0]["B_m"]), "M_m_star_kg": M_star,
+            "r_c": float(mine[0]["r_c"]), "largest_unstable_M_m": lo,
+            "smallest_stable_M_m": hi, "half_width": half, "runs": len(points),
+            "both_sides": both, "closed": both and half <= study.boundary_tolerance,
+            "inconsistent": inconsistent,
+            "agrees": bool(both and lo < M_star <= hi and not inconsistent),
+            "points": [[M, ok] for M, ok in points]})
+    return out
+
+
+def _boundary_headline(b: dict) -> dict:
+    verdict = "yes" if b["agrees"] else "no"
+    if not b["both_sides"]:
+        verdict += " (one side not observed)"
+    elif not b["closed"]:
+        verdict += " (not closed)"
+    if b["inconsistent"]:
+        verdict += " (stable below an unstable point)"
+    return {"period": b["boundary"], "K_eId": short(b["K_eId"]),
+            "derived M_m* [kg]": short(b["M_m_star_kg"], 4), "r_c": short(b["r_c"]),
+            "largest unstable M_m": short(b["largest_unstable_M_m"], 4),
+            "smallest stable M_m": short(b["smallest_stable_M_m"], 4),
+            "bracket +- [%]": short(None if b["half_width"] is None else 100 * b["half_width"]),
+            "runs": str(b["runs"]),
+            "agrees": verdict}
+
+
 def analyze(study: Sensitivity, rows: list[dict], runs: list[PlannedRun],
             folder: Path) -> Analysis:
-    """One-at-a-time curves, the K_eId x M_m map and the boundary against the project's
-    stability rule r = K_eId m / M_m < ``SQUEEZE_RATIO_LIMIT`` (docs/DESIGN.md §6), m the
-    task-space mass of the first run's scenario (``task_space_mass``)."""
+    """One-at-a-time curves, the K_eId x M_m map and the bisection brackets against the
+    derived limit M_m* (``boundary_table``; docs/DESIGN.md §6), m the task-space mass of
+    the first run's scenario (``task_space_mass``)."""
 
     mass = task_space_mass(runs[0].scenario_text)
     m = mass["held"]
-    limit = SQUEEZE_RATIO_LIMIT
-    rule = f"K_eId m / {limit:g}"
+    boundaries = boundary_table(study, rows)
+    first = [b["r_c"] for b in boundaries if b["boundary"] == study.boundaries[0].label] \
+        if boundaries else []
+    limit = float(np.mean(first)) if first else math.nan
+    rule = f"K_eId m / {limit:.3g} (derived)"
     groups = [g for g in ("K_eId", "M_m", "B_m") if any(r["group"] == g for r in rows)]
     figures: dict[str, dict] = {}
     headline = []
@@ -157,7 +360,6 @@ def analyze(study: Sensitivity, rows: list[dict], runs: list[PlannedRun],
     if curves:
         figures["sensitivity_oat.png"] = {"curves": curves, "nominal": list(study.nominal),
                                           "mass_kg": m, "limit": limit, "rule": rule}
-    boundary = []
     maprows = [r for r in rows if r["group"] == "map"]
     if maprows:
         Ks = sorted({r["K_eId"] for r in maprows})
@@ -171,19 +373,14 @@ def analyze(study: Sensitivity, rows: list[dict], runs: list[PlannedRun],
                              "settling [s]": short(s_), "path RMS [mm]": short(_path_mm(r))})
         figures["sensitivity_map.png"] = {"K_eId": Ks, "M_m": Ms, "settling": Z,
                                           "mass_kg": m, "limit": limit}
-        for K in Ks:
-            col = {r["M_m"]: _stable(r) for r in maprows if r["K_eId"] == K}
-            unstable = [M for M, ok in col.items() if not ok]
-            stable = [M for M, ok in col.items() if ok]
-            lo = max(unstable) if unstable else None
-            hi = min([M for M in stable if lo is None or M > lo], default=None)
-            inconsistent = any(ok for M, ok in col.items() if lo is not None and M < lo)
-            boundary.append({
-                "K_eId": short(K), f"predicted M_m > {rule}": short(K * m / limit),
-                "largest unstable M_m": short(lo), "smallest stable M_m above it": short(hi),
-                "agrees": ("yes" if (lo is None or lo <= K * m / limit * 1.0001) and
-                           (hi is None or hi >= K * m / limit * 0.9999) else "no")
-                + (" (stable below an unstable point)" if inconsistent else ""),
-            })
-    return Analysis(rows, {"headline": boundary or headline, "points": headline,
-                           "figures": list(figures), "task_space_mass_kg": mass}, figures)
+    for r in rows:
+        if r["group"] == "boundary":
+            headline.append({"varied": f"boundary {r['boundary']}", "K_eId": short(r["K_eId"]),
+                             "M_m": short(r["M_m"]), "B_m": short(r["B_m"]),
+                             "stable": "yes" if _stable(r) else "no",
+                             "settling [s]": short(force_settling(r["metrics"])),
+                             "path RMS [mm]": short(_path_mm(r))})
+    table = [_boundary_headline(b) for b in boundaries]
+    return Analysis(rows, {"headline": table or headline, "points": headline,
+                           "boundaries": boundaries, "figures": list(figures),
+                           "task_space_mass_kg": mass}, figures)
