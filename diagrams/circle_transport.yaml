@@ -37,9 +37,10 @@ msmic_tanh:
 # MSMIC(tanh) at the paper's own sampling period (its section 5: dt = 0.01 s), as control
 # period and plant step. The paper's eta = 2, epsilon = 10 and K_eId = 5 and our M_m = 100 kg
 # hold there; our switching gain k = 5 does not: at 10 ms the tanh's slope K^2 / epsilon
-# makes the servo alone unstable (the one-tick map holds k <= 3.5; `dualarm run` refuses
-# k = 5 and names that bound), and the torque chatters tick by tick. k = 3 keeps 0.85 of the
-# bound. docs/studies.md#the-paper-s-sampling-period has the runs.
+# makes the servo alone unstable (the one-tick map at q_start holds k <= 3.5; `dualarm run`
+# refuses k = 5 and names that bound) and the torque chatters tick by tick. Along the circle
+# the arms' mass matrix steepens that slope (k = 3 chatters near t = 3.5 s); k = 2.5 keeps
+# every torque step under 0.4 N m. docs/studies.md#the-papers-sampling-period has the runs.
 msmic_tanh_paper_period:
   duration: 10.0
   control_period: 0.01
@@ -49,7 +50,7 @@ msmic_tanh_paper_period:
     eta: 2.0
     epsilon: 10.0
     Lambda: [60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60, 60]
-    switching_gain: [3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3]
+    switching_gain: [2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5]
   impedance:
     M_m: [1, 100, 1, 1, 1, 1, 1, 100, 1, 1, 1, 1]
     B_m: [40, 100, 40, 40, 40, 40, 40, 100, 40, 40, 40, 40]

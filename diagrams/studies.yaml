@@ -98,7 +98,7 @@ sensitivity: !Sensitivity
       K_eId: [2, 5, 8]
       scenario_text: >-
         {control_period: 0.01, station: {plant_config: {time_step: 0.01}},
-        controller: {switching_gain: [3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3]}}
+        controller: {switching_gain: [2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5]}}
 
 comparison: !Comparison
   description: >

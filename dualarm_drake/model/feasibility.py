@@ -96,12 +96,12 @@ class UnstableScenarioError(ScenarioError):
 
 
 SQUEEZE_RATIO_LIMIT = 2.0
-"""The cap on the limit on r = K_eId M_X / M_m, and the limit itself where the one-tick map
-does not model the loop (a control delay): 9 % on the safe side of the derived and measured
-limit 2.19 at a 1 ms control period and plant step (docs/DESIGN.md §6, its home)."""
+"""The limit on r = K_eId M_X / M_m where the one-tick map does not model the loop (a control
+delay): 9 % on the safe side of the derived and measured limit 2.19 at a 1 ms control period
+and plant step (docs/DESIGN.md §6, its home)."""
 SQUEEZE_SAFETY = 0.9
 """The limit is the derived one (``squeeze_loop.critical_ratio`` at the scenario's control
-period and plant step) times this, at most ``SQUEEZE_RATIO_LIMIT``."""
+period and plant step) times this."""
 
 
 @dc.dataclass
@@ -156,10 +156,10 @@ def squeeze_limit(scenario: Scenario) -> SqueezeLimit:
     """The limit on r = K_eId M_X / M_m for ``scenario``'s control period and plant step:
     ``SQUEEZE_SAFETY`` x the r at which the one-tick map (``model.squeeze_loop``, the plant
     stepped ``control_period / time_step`` times under the held torque) reaches spectral
-    radius 1, capped at ``SQUEEZE_RATIO_LIMIT`` (2.19 x 0.9 = 1.97 at 1 ms; 1.13 at 2 ms,
-    docs/DESIGN.md §6). Limit 0 when the loop is unstable whatever M_m: the servo itself
-    diverges at that period (``motion_radius`` >= 1). Where the map does not model the loop
-    (a control delay) the rule ``SQUEEZE_RATIO_LIMIT``."""
+    radius 1 (docs/DESIGN.md §6 has its values). Limit 0 when the loop is unstable whatever
+    M_m: the servo itself diverges at that period (``motion_radius`` >= 1). Where the map
+    does not model the loop (a control delay), and for a loop stable up to r = 20, the rule
+    ``SQUEEZE_RATIO_LIMIT``."""
     try:
         loop = SL.squeeze_loop(scenario)
     except ValueError:
@@ -172,7 +172,7 @@ def squeeze_limit(scenario: Scenario) -> SqueezeLimit:
     except ValueError:  # stable at r = 20 (no real loop is) or unstable at r = 0.05
         stable_high = SL.spectral_radius(loop, 20.0) < 1.0
         return SqueezeLimit(SQUEEZE_RATIO_LIMIT if stable_high else 0.0, None, motion)
-    return SqueezeLimit(min(SQUEEZE_RATIO_LIMIT, SQUEEZE_SAFETY * derived), derived, motion)
+    return SqueezeLimit(SQUEEZE_SAFETY * derived, derived, motion)
 
 
 def squeeze_ratio_limit(scenario: Scenario) -> float:

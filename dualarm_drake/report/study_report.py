@@ -137,7 +137,7 @@ def sensitivity_oat_figure(data: dict, path: Path) -> None:
                 ax.axvline(K0 * m / limit, color="k", ls=":", lw=1, label=data["rule"])
             if g == "K_eId":
                 ax.axvline(limit * M0 / m, color="k", ls=":", lw=1,
-                           label=f"{limit:g} M_m / m")
+                           label=f"{limit:.3g} M_m / m")
         axs[0, j].set_ylabel("squeeze settling time [s]")
         axs[1, j].set_ylabel("object path error RMS [mm]")
         axs[0, j].legend(fontsize=7)
@@ -164,13 +164,50 @@ def sensitivity_map_figure(data: dict, path: Path) -> None:
     ax.plot(np.interp(kk, Ks, np.arange(len(Ks)) + 0.5),
             np.interp(kk * m / limit, Ms, np.arange(len(Ms)) + 0.5, left=np.nan,
                       right=np.nan),
-            "w--", label=f"M_m = K_eId × {m:.2f} kg / {limit:g}")
+            "w--", label=f"M_m = K_eId × {m:.2f} kg / {limit:.3g}")
     ax.set_xticks(np.arange(len(Ks)) + 0.5, [short(k) for k in Ks])
     ax.set_yticks(np.arange(len(Ms)) + 0.5, [short(x) for x in Ms])
     ax.set_xlabel("K_eId (squeeze axis)")
     ax.set_ylabel("M_m (squeeze axis) [kg]")
     ax.legend(fontsize=7, loc="upper left")
     ax.set_title("Stability map of the squeeze loop")
+    fig.tight_layout()
+    plotting.save(fig, path)
+
+
+def sensitivity_boundary_figure(data: dict, path: Path) -> None:
+    """The bisection brackets of the squeeze loop's boundary against the derived M_m*: in kg
+    against K_eId (left) and relative to M_m* (right), one colour per boundary."""
+    rows = data["boundaries"]
+    labels = list(dict.fromkeys(b["boundary"] for b in rows))
+    fig, axs = plotting.subplots(1, 2, figsize=(10, 4.2))
+    for i, label in enumerate(labels):
+        mine = sorted((b for b in rows if b["boundary"] == label), key=lambda b: b["K_eId"])
+        K = np.array([b["K_eId"] for b in mine])
+        star = np.array([b["M_m_star_kg"] for b in mine])
+        lo = np.array([np.nan if b["largest_unstable_M_m"] is None
+                       else b["largest_unstable_M_m"] for b in mine])
+        hi = np.array([np.nan if b["smallest_stable_M_m"] is None
+                       else b["smallest_stable_M_m"] for b in mine])
+        color = f"C{i}"
+        axs[0].plot(K, star, "-", color=color, label=f"{label}: derived M_m*")
+        axs[0].vlines(K, lo, hi, color=color, lw=4, alpha=0.6)
+        axs[0].plot(K, lo, "x", color=color, label=f"{label}: largest unstable run")
+        axs[0].plot(K, hi, "o", mfc="none", color=color, label=f"{label}: smallest stable run")
+        x = K * (1 + 0.04 * (i - (len(labels) - 1) / 2))
+        axs[1].vlines(x, lo / star, hi / star, color=color, lw=4, alpha=0.6, label=label)
+        axs[1].plot(x, lo / star, "x", x, hi / star, "o", color=color, mfc="none")
+    axs[1].axhline(1.0, color="k", lw=1)
+    axs[1].axhspan(0.98, 1.02, color="0.85", zorder=0, label="±2 % of M_m*")
+    axs[0].set_ylabel("M_m (squeeze axis) [kg]")
+    axs[1].set_ylabel("observed bracket / derived M_m*")
+    for ax in axs:
+        ax.set_xlabel("K_eId (squeeze axis)")
+        ax.set_xscale("log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axs[0].set_yscale("log")
+    fig.suptitle("The squeeze loop's stability boundary: bisection brackets against M_m*")
     fig.tight_layout()
     plotting.save(fig, path)
 

@@ -41,9 +41,10 @@ STABLE_FORCE_ERROR = 0.5
 the 200 N internal-force guard within tens of ms) and ends with its squeeze within this
 fraction of the target (a slow loop that has not settled yet is still stable)."""
 FIGURES = {"sensitivity_oat.png": study_report.sensitivity_oat_figure,
-           "sensitivity_map.png": study_report.sensitivity_map_figure}
-"""The figures this kind may draw (the one-at-a-time curves, the map), each with its
-drawing function."""
+           "sensitivity_map.png": study_report.sensitivity_map_figure,
+           "sensitivity_boundary.png": study_report.sensitivity_boundary_figure}
+"""The figures this kind may draw (the one-at-a-time curves, the map, the bisection
+brackets), each with its drawing function."""
 
 
 BOUNDARY_START = 0.1
@@ -380,6 +381,8 @@ def analyze(study: Sensitivity, rows: list[dict], runs: list[PlannedRun],
                              "stable": "yes" if _stable(r) else "no",
                              "settling [s]": short(force_settling(r["metrics"])),
                              "path RMS [mm]": short(_path_mm(r))})
+    if boundaries:
+        figures["sensitivity_boundary.png"] = {"boundaries": boundaries}
     table = [_boundary_headline(b) for b in boundaries]
     return Analysis(rows, {"headline": table or headline, "points": headline,
                            "boundaries": boundaries, "figures": list(figures),
