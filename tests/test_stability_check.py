@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from dualarm_drake.app.cli import main
@@ -41,9 +42,9 @@ def test_margins_of_the_paper_circle():
 
 
 def test_limit_separates_measured_stable_and_diverging_runs():
-    """M_m = 24 (r = 1.99) is accepted and settles; M_m = 20 (r = 2.39) is refused, and run
+    """M_m = 25 (r = 1.91) is accepted and settles; M_m = 20 (r = 2.39) is refused, and run
     anyway it diverges (the guard stops it at 20 ms)."""
-    ok = load_scenario(CIRCLE, "msmic_tanh", _m_m(24).replace("}}", "}, duration: 0.3}"))
+    ok = load_scenario(CIRCLE, "msmic_tanh", _m_m(25).replace("}}", "}, duration: 0.3}"))
     logs = run_simulation(ok)
     assert logs.complete and abs(logs["F_eI"][-1, 1] - 15.0) < 0.1
     with pytest.raises(feasibility.UnstableScenarioError, match=r"impedance.M_m\[1\]: the squeeze"):
@@ -62,7 +63,9 @@ def test_cli_refuses_with_exit_2_and_runs_with_allow_unstable(tmp_path, capsys):
             "1, 1, 1]}}", "--output", str(tmp_path / "out")]
     assert main(args) == 2
     err = capsys.readouterr().err
-    assert "K_eId M_X / M_m = 5 x 9.54 kg / 1 kg = 47.7 >= 2 (needs M_m > 23.9 kg" in err
+    # The limit is 0.9 x the derived 2.19 at 1 ms; what to change: M_m, or K_eId at this M_m.
+    assert "K_eId M_X / M_m = 5 x 9.54 kg / 1 kg = 47.7 >= 1.97 (needs M_m > 24.2 kg, or " \
+        "K_eId < 0.206" in err
     assert not (tmp_path / "out").exists()
     assert main(args + ["--allow-unstable"]) == 3  # the guards stop it
     out = capsys.readouterr().out
@@ -85,3 +88,85 @@ def test_a_slower_control_period_lowers_the_limit():
     ok = _m_m(60).replace("}}", "}, control_period: 0.002, duration: 0.4}")
     logs = run_simulation(load_scenario(CIRCLE, "msmic_tanh_no_ff", ok))
     assert logs.complete
+
+
+# --------------------------------------------------------------------- the paper's 10 ms
+
+PAPER_PERIOD = "msmic_tanh_paper_period"  # control period and plant step 0.01 s, k = 2.5
+
+
+def _paper(text: str = "{}", **kw):
+    return load_scenario(CIRCLE, PAPER_PERIOD, text, **kw)
+
+
+def _no_ff(M_m: float, duration: float, more: str = "") -> str:
+    return (f"{{duration: {duration}, impedance: {{internal_force_feedforward: false, "
+            f"M_m: [1, {M_m:g}, 1, 1, 1, 1, 1, {M_m:g}, 1, 1, 1, 1]}}{more}}}")
+
+
+def _squeeze_ok(logs) -> bool:
+    return bool(logs.complete) and abs(logs["F_eI"][-1, 1] - 15.0) < 0.1
+
+
+def test_the_limit_at_ten_ms_is_derived_for_ten_ms():
+    """At a 10 ms control period and plant step the derived limit (r_c = 2.52 at K_eId = 5,
+    M_m* = 18.9 kg) lies above the 1 ms one (2.19, 21.8 kg). M_m = 21.5 kg (r = 2.22) is
+    between: the 10 ms check accepts it and it settles at 10 ms; the same gains at 1 ms are
+    refused and diverge. So the check uses the scenario's own periods, not the 1 ms limit
+    (nor the rule r < 2, which refuses 21.5 kg at both)."""
+    text = _no_ff(21.5, 3.0)
+    (row, _) = feasibility.squeeze_loop_margins(_paper(text))
+    assert 2.0 < row.ratio < row.limit < 2.3
+    logs = run_simulation(_paper(text))
+    assert _squeeze_ok(logs)
+    at_1ms = text.replace("duration: 3.0", "duration: 0.3, control_period: 0.001, "
+                          "station: {plant_config: {time_step: 0.001}}")
+    with pytest.raises(feasibility.UnstableScenarioError, match=r">= 1\.97"):
+        _paper(at_1ms)
+    logs = run_simulation(_paper(at_1ms, allow_unstable=True), allow_unstable=True)
+    assert not logs.complete and logs.stopped_by == "internal_force"
+
+
+def test_below_the_ten_ms_limit_the_squeeze_diverges_at_ten_ms():
+    """M_m = 18.3 kg, 3 % under the derived 10 ms limit: refused, and run anyway the squeeze
+    alternates tick by tick with a growing amplitude until the guard stops it; 19.5 kg
+    (3 % over) settles. (The check keeps 10 % on the safe side, so it refuses 19.5 kg too.)"""
+    with pytest.raises(feasibility.UnstableScenarioError, match=r"impedance.M_m\[1\]"):
+        _paper(_no_ff(18.3, 10.0))
+    bad = run_simulation(_paper(_no_ff(18.3, 10.0), allow_unstable=True),
+                         allow_unstable=True)
+    assert not bad.complete and bad.stopped_by == "internal_force"
+    good = run_simulation(_paper(_no_ff(19.5, 10.0), allow_unstable=True),
+                          allow_unstable=True)
+    assert _squeeze_ok(good)
+
+
+def _switching(k: float) -> str:
+    return f", controller: {{switching_gain: {[round(k, 4)] * 14}}}"
+
+
+def test_no_stable_m_m_at_ten_ms_names_the_switching_gain_that_holds(tmp_path, capsys):
+    """With k = 5 at 10 ms the servo alone is unstable (MSMIC's tanh slope), so no M_m
+    helps: the refusal says so and names the largest k that holds. Under that k (0.9 x) the
+    torque is smooth; over it (1.1 x) it chatters tick by tick (the tanh flips like sgn)."""
+    with pytest.raises(feasibility.UnstableScenarioError) as err:
+        _paper(_no_ff(100, 2.0, _switching(5)))
+    msg = str(err.value)
+    assert "no M_m is stable at a 0.01 s control period with a 0.01 s plant step" in msg
+    bound = float(msg.split("controller.switching_gain <= ")[1].split(" ")[0])
+    assert 3.0 < bound < 4.0
+    steps = {}
+    for factor in (0.9, 1.1):
+        logs = run_simulation(_paper(_no_ff(100, 2.0, _switching(factor * bound)),
+                                     allow_unstable=True), allow_unstable=True)
+        t, tau = logs["t"], logs["tau"]
+        steps[factor] = float(np.abs(np.diff(tau[t >= 0.5], axis=0)).max())
+    assert steps[0.9] < 0.2 and steps[1.1] > 2.0
+    # With the plant left at 1 ms the same: no M_m; the K_eId bound would not help.
+    args = ["run", "--scenario_file", str(CIRCLE), "--scenario_name", "msmic_tanh",
+            "--scenario_text", "{duration: 0.1, control_period: 0.01}",
+            "--output", str(tmp_path / "out")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "no M_m is stable at a 0.01 s control period with a 0.001 s plant step" in err
+    assert "controller.switching_gain <= 3.89 (largest now 5)" in err
