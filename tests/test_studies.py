@@ -46,6 +46,14 @@ sens2: !Sensitivity
   scenario_text: "{{duration: 0.3}}"
   map_K_eId: [5]
   map_M_m: [20, 30, 100]
+  boundary_tolerance: 0.05
+  boundaries:
+    - label: "10 ms"
+      K_eId: [5]
+      scenario_text: >-
+        {{duration: 2.0, control_period: 0.01, station: {{plant_config: {{time_step: 0.01}}}},
+        controller: {{switching_gain: [2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5,
+        2.5, 2.5, 2.5]}}}}
 """
 
 
@@ -85,7 +93,7 @@ def test_every_shipped_study_plans_whole_runs():
     disturbance = plan(load_study("pareto_disturbance"))
     assert load_scenario(None, None, disturbance[0].scenario_text).disturbance.enabled
     sens = plan(load_study("sensitivity"))
-    assert {r.params["group"] for r in sens} == {"K_eId", "M_m", "B_m", "map"}
+    assert {r.params["group"] for r in sens} == {"K_eId", "M_m", "B_m", "map", "boundary"}
     # Only the squeeze axis (y of both arms) is varied.
     r = next(r for r in sens if r.params["group"] == "M_m" and r.params["M_m"] == 20)
     M_m = load_scenario(None, None, r.scenario_text, allow_unstable=True).impedance.M_m
@@ -230,13 +238,25 @@ def test_sensitivity_study_end_to_end_finds_the_boundary(mini, tmp_path):
     assert cli.main(["study", "sens2", "--file", str(mini), "--output", str(out),
                      "--workers", "1"]) == 0
     study = json.loads((out / "study.json").read_text())
-    (row,) = study["headline"]
-    # r = K_eId m / M_m with m = 9.5 kg: M_m = 20 (r = 2.4) diverges; M_m = 30 (r = 1.6) is
-    # stable, which the naive one-tick rule r < 1 would call unstable; 100 (r = 0.48) too.
+    # r = K_eId m / M_m with m = 9.5 kg: on the 1 ms map M_m = 20 (r = 2.4) diverges; M_m = 30
+    # (r = 1.6) is stable, which the naive one-tick rule r < 1 would call unstable; 100 too.
     assert 9.0 < study["task_space_mass_kg"]["held"] < 10.0
-    assert row["largest unstable M_m"] == "20" and row["smallest stable M_m above it"] == "30"
-    assert row["agrees"] == "yes"
+    stable = {p["M_m"]: p["stable"] for p in study["points"] if p["varied"] == "map"}
+    assert stable == {"20": "no", "30": "yes", "100": "yes"}
+    # The bisection at 10 ms, in stages (one run per stage after the first two), brackets
+    # the boundary with a run on each side and holds the 10 ms M_m*, not the 1 ms 21.8 kg.
+    (b,) = study["boundaries"]
+    assert 18.5 < b["M_m_star_kg"] < 19.5 and b["both_sides"] and b["closed"]
+    assert b["largest_unstable_M_m"] < b["M_m_star_kg"] <= b["smallest_stable_M_m"]
+    assert b["agrees"] and b["runs"] >= 3 and study["headline"][0]["agrees"] == "yes"
+    assert len(study["points"]) == study["runs"] == 3 + b["runs"]
     assert (out / "sensitivity_map.png").stat().st_size > 10_000
+    assert (out / "sensitivity_boundary.png").stat().st_size > 10_000
+    # Resumed, the stages are re-planned from the runs on disk: nothing new to run.
+    assert cli.main(["study", "sens2", "--file", str(mini), "--output", str(out),
+                     "--workers", "1"]) == 0
+    again = json.loads((out / "study.json").read_text())
+    assert again["boundaries"] == study["boundaries"] and again["runs"] == study["runs"]
 
 
 def test_studies_file_is_the_default():
