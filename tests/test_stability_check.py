@@ -145,28 +145,50 @@ def _switching(k: float) -> str:
     return f", controller: {{switching_gain: {[round(k, 4)] * 14}}}"
 
 
-def test_no_stable_m_m_at_ten_ms_names_the_switching_gain_that_holds(tmp_path, capsys):
-    """With k = 5 at 10 ms the servo alone is unstable (MSMIC's tanh slope), so no M_m
-    helps: the refusal says so and names the largest k that holds. Under that k (0.9 x) the
-    torque is smooth; over it (1.1 x) it chatters tick by tick (the tanh flips like sgn)."""
-    with pytest.raises(feasibility.UnstableScenarioError) as err:
-        _paper(_no_ff(100, 2.0, _switching(5)))
-    msg = str(err.value)
-    assert "no M_m is stable at a 0.01 s control period with a 0.01 s plant step" in msg
-    bound = float(msg.split("controller.switching_gain <= ")[1].split(" ")[0])
-    assert 3.0 < bound < 4.0
+def _largest_step(logs, after: float = 0.5) -> float:
+    t, tau = logs["t"], logs["tau"]
+    return float(np.abs(np.diff(tau[t >= after], axis=0)).max())
+
+
+def test_a_tanh_too_steep_for_ten_ms_is_flagged_with_the_gain_that_holds():
+    """With k = 5 at 10 ms MSMIC's tanh slope makes the servo alone unstable: the tanh
+    flips every tick as sgn would. The check says so and names the largest k that holds,
+    and derives the squeeze limit with the slope left out (as SMIC's sgn). Under that k
+    (0.9 x) the torque is smooth; over it (1.1 x) it chatters tick by tick, bounded by the
+    tanh's saturation: the squeeze does not diverge."""
+    rows = feasibility.squeeze_loop_margins(_paper(_no_ff(100, 2.0, _switching(5))))
+    note = rows[0].switching
+    assert note and "at a 0.01 s control period with a 0.01 s plant step" in note
+    bound = float(note.split("controller.switching_gain <= ")[1].split(" ")[0])
+    assert 3.0 < bound < 4.0 and rows[0].ratio < rows[0].limit
+    assert feasibility.squeeze_loop_margins(_paper(_no_ff(100, 2.0, _switching(
+        0.9 * bound))))[0].switching is None
     steps = {}
     for factor in (0.9, 1.1):
         logs = run_simulation(_paper(_no_ff(100, 2.0, _switching(factor * bound)),
                                      allow_unstable=True), allow_unstable=True)
-        t, tau = logs["t"], logs["tau"]
-        steps[factor] = float(np.abs(np.diff(tau[t >= 0.5], axis=0)).max())
+        assert logs.complete
+        steps[factor] = _largest_step(logs)
     assert steps[0.9] < 0.2 and steps[1.1] > 2.0
-    # With the plant left at 1 ms the same: no M_m; the K_eId bound would not help.
+
+
+def test_no_stable_m_m_names_what_to_change(tmp_path, capsys):
+    """Lambda = 300 at a 10 ms control period (plant at 1 ms, k = 2.5 so that the tanh
+    holds): the servo alone diverges, so no M_m (nor K_eId) helps. The refusal says so with
+    both periods and what to change; run anyway, the torque flips between the effort limits
+    tick by tick or a guard stops the run."""
+    gains = "switching_gain: [2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, 2.5, " \
+        "2.5, 2.5]"
+    text = f"{{duration: 1.0, control_period: 0.01, controller: {{Lambda: {[300] * 14}, {gains}}}}}"
     args = ["run", "--scenario_file", str(CIRCLE), "--scenario_name", "msmic_tanh",
-            "--scenario_text", "{duration: 0.1, control_period: 0.01}",
-            "--output", str(tmp_path / "out")]
+            "--scenario_text", text, "--output", str(tmp_path / "out")]
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "no M_m is stable at a 0.01 s control period with a 0.001 s plant step" in err
-    assert "controller.switching_gain <= 3.89 (largest now 5)" in err
+    assert "neither M_m nor K_eId helps; use a shorter control_period" in err
+    logs = run_simulation(load_scenario(CIRCLE, "msmic_tanh", text, allow_unstable=True),
+                          allow_unstable=True)
+    assert not logs.complete or _largest_step(logs, 0.2) > 100.0
+    # The same gains at 1 ms are accepted: it is the period, not the gains alone.
+    ok = text.replace("control_period: 0.01", "control_period: 0.001")
+    assert feasibility.squeeze_loop_margins(load_scenario(CIRCLE, "msmic_tanh", ok))[0].limit > 1

@@ -59,11 +59,14 @@ def _print_squeeze_margins(scenario) -> None:
     """The squeeze loop's discrete stability margin per force axis (``model.feasibility``)."""
     from dualarm_drake.model.feasibility import squeeze_loop_margins
 
-    for row in squeeze_loop_margins(scenario):
+    rows = squeeze_loop_margins(scenario)
+    for row in rows:
         state = "stable" if row.ratio < row.limit else "UNSTABLE (--allow-unstable)"
         print(f"squeeze loop {row.axis}: K_eId M_X / M_m = {row.K_eId:g} x {row.M_X:.3g} kg / "
               f"{row.M_m:g} kg = {row.ratio:.3g} (limit {row.limit:.3g}, margin "
               f"{row.margin:.2f}x): {state}")
+    if rows and rows[0].switching:
+        print(f"warning: {rows[0].switching}")
 
 
 EXIT_BAD_INPUT = exitcodes.BAD_INPUT

@@ -116,6 +116,9 @@ class SqueezeMargin:
     """The controller model's task-space mass on this axis, (J^+T M J^+)_ii at q_start [kg]."""
     limit: float = SQUEEZE_RATIO_LIMIT
     """The limit on r at the scenario's control period (``squeeze_limit``)."""
+    switching: str | None = None
+    """Where MSMIC's tanh switches like sgn at this period: why, and what would hold
+    (``switching_advice``); the limit is then derived with its slope left out."""
 
     @property
     def ratio(self) -> float:
@@ -146,33 +149,43 @@ class SqueezeLimit:
     derived: float | None = None
     """The map's r at spectral radius 1 (None: not derived, or no r is stable)."""
     motion_radius: float | None = None
-    """The map's spectral radius with no force feedback: >= 1, the servo alone diverges."""
-    switching_scale: float | None = None
-    """When the servo alone diverges: the largest factor on MSMIC's tanh slope K^2 / epsilon
-    that it holds (``squeeze_loop.largest_stable_switching_scale``; 0: none)."""
+    """The map's spectral radius with no force feedback (and, where ``switching_scale`` < 1,
+    with the switching's slope left out): >= 1, the servo alone diverges."""
+    switching_scale: float = 1.0
+    """Below 1: MSMIC's tanh slope K^2 / epsilon makes the servo alone unstable at this
+    period, so the tanh flips every tick as sgn would (the torque chatters; its saturation
+    bounds it) and the limit is derived with the slope left out, as SMIC's sgn; the factor
+    on the slope that would hold (``squeeze_loop.largest_stable_scale``)."""
 
 
 def squeeze_limit(scenario: Scenario) -> SqueezeLimit:
     """The limit on r = K_eId M_X / M_m for ``scenario``'s control period and plant step:
     ``SQUEEZE_SAFETY`` x the r at which the one-tick map (``model.squeeze_loop``, the plant
     stepped ``control_period / time_step`` times under the held torque) reaches spectral
-    radius 1 (docs/DESIGN.md §6 has its values). Limit 0 when the loop is unstable whatever
-    M_m: the servo itself diverges at that period (``motion_radius`` >= 1). Where the map
-    does not model the loop (a control delay), and for a loop stable up to r = 20, the rule
-    ``SQUEEZE_RATIO_LIMIT``."""
+    radius 1 (docs/DESIGN.md §6 has its values). A tanh too steep for the period (the servo
+    alone unstable with it) switches like sgn: its slope is left out and ``switching_scale``
+    says so. Limit 0 when the servo alone diverges even then (``motion_radius`` >= 1). Where
+    the map does not model the loop (a control delay), and for a loop stable up to r = 20,
+    the rule ``SQUEEZE_RATIO_LIMIT``."""
     try:
         loop = SL.squeeze_loop(scenario)
     except ValueError:
         return SqueezeLimit(SQUEEZE_RATIO_LIMIT)
+    switching = 1.0
     motion = SL.motion_radius(loop)
+    if motion >= 1.0 and np.any(loop.tanh_gain):
+        switching = SL.largest_stable_scale(loop, "tanh_gain")
+        loop = SL.without_switching(loop)
+        motion = SL.motion_radius(loop)
     if motion >= 1.0:
-        return SqueezeLimit(0.0, None, motion, SL.largest_stable_switching_scale(loop))
+        return SqueezeLimit(0.0, None, motion, switching)
     try:
         derived = SL.critical_ratio(loop, lo=0.05, hi=20.0)
     except ValueError:  # stable at r = 20 (no real loop is) or unstable at r = 0.05
         stable_high = SL.spectral_radius(loop, 20.0) < 1.0
-        return SqueezeLimit(SQUEEZE_RATIO_LIMIT if stable_high else 0.0, None, motion)
-    return SqueezeLimit(SQUEEZE_SAFETY * derived, derived, motion)
+        return SqueezeLimit(SQUEEZE_RATIO_LIMIT if stable_high else 0.0, None, motion,
+                            switching)
+    return SqueezeLimit(SQUEEZE_SAFETY * derived, derived, motion, switching)
 
 
 def squeeze_ratio_limit(scenario: Scenario) -> float:
@@ -180,22 +193,34 @@ def squeeze_ratio_limit(scenario: Scenario) -> float:
     return squeeze_limit(scenario).limit
 
 
+def _periods(scenario: Scenario) -> str:
+    return (f"at a {scenario.control_period:g} s control period with a "
+            f"{scenario.station.plant_config.time_step:g} s plant step")
+
+
+def switching_advice(scenario: Scenario, lim: SqueezeLimit) -> str | None:
+    """None when MSMIC's tanh holds at the scenario's period; else that it switches like sgn
+    there and the switching gain or epsilon at which it would hold."""
+    c, ctrl = lim.switching_scale, scenario.controller
+    if c >= 1.0 or not (hasattr(ctrl, "switching_gain") and hasattr(ctrl, "epsilon")):
+        return None
+    k, eps = max(float(x) for x in ctrl.switching_gain), float(ctrl.epsilon)
+    fix = (f"controller.switching_gain <= {k * np.sqrt(c):.3g} (largest now {k:g}) or "
+           f"controller.epsilon >= {eps / c:.3g} (now {eps:g})" if c > 0 else
+           "no switching gain")
+    return (f"the tanh term (K^2/epsilon) is too steep {_periods(scenario)}: the servo alone "
+            f"is unstable with it, so it flips every tick as sgn does and the torque "
+            f"chatters; it holds with {fix}")
+
+
 def no_stable_mass_advice(scenario: Scenario, lim: SqueezeLimit) -> str:
-    """Why no M_m is stable and what to change: the periods, the servo's radius and the
-    switching gain or epsilon at which MSMIC's tanh holds (``lim.switching_scale``)."""
-    P, h = scenario.control_period, scenario.station.plant_config.time_step
-    why = (f"no M_m is stable at a {P:g} s control period with a {h:g} s plant step: the "
-           f"servo alone (K_eId = 0) is unstable there (spectral radius "
-           f"{lim.motion_radius:.3g} of the one-tick map)")
-    c = lim.switching_scale or 0.0
-    ctrl = scenario.controller
-    if c > 0 and hasattr(ctrl, "switching_gain") and hasattr(ctrl, "epsilon"):
-        k = max(float(x) for x in ctrl.switching_gain)
-        return (f"{why}; the tanh term's slope K^2/epsilon holds at {c:.3g} x its value: use "
-                f"controller.switching_gain <= {k * np.sqrt(c):.3g} (largest now {k:g}) or "
-                f"controller.epsilon >= {float(ctrl.epsilon) / c:.3g} (now "
-                f"{float(ctrl.epsilon):g}), or a shorter control_period")
-    return f"{why}; use a shorter control_period"
+    """Why no M_m is stable and what to change: the servo alone (K_eId = 0, any switching
+    slope left out) diverges at the scenario's periods, so neither M_m nor K_eId helps.
+    (The map's own bound on Lambda is not given: at 10 ms runs chatter below it.)"""
+    return (f"no M_m is stable {_periods(scenario)}: the servo alone (K_eId = 0, no "
+            f"switching slope) is unstable there (spectral radius {lim.motion_radius:.3g} of "
+            f"the one-tick map), so neither M_m nor K_eId helps; use a shorter control_period "
+            f"or smaller controller gains (Lambda, eta)")
 
 
 def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
@@ -223,9 +248,10 @@ def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
     J_pinv = damped_pinv(ev.J, scenario.impedance.pinv_sigma0,
                          scenario.impedance.pinv_lambda_max)
     M_X = np.diag(task_space_dynamics(ev, J_pinv)[0])
-    limit = squeeze_limit(scenario).limit
+    lim = squeeze_limit(scenario)
+    note = switching_advice(scenario, lim)
     return [SqueezeMargin(int(i), AXIS_NAMES[i], float(K_eId[i]), float(M_m[i]), float(M_X[i]),
-                          limit) for i in np.flatnonzero(K_eId > 0)]
+                          lim.limit, note) for i in np.flatnonzero(K_eId > 0)]
 
 
 def _check_reach(s: Scenario, c: _Checker) -> None:

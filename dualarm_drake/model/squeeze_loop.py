@@ -352,20 +352,28 @@ def motion_radius(loop: SqueezeLoop) -> float:
     return spectral_radius(dc.replace(loop, K_eId=np.zeros_like(loop.K_eId)))
 
 
-def largest_stable_switching_scale(loop: SqueezeLoop, tol: float = 1e-3) -> float:
-    """The largest c in [0, 1] for which the loop with no force feedback and MSMIC's tanh
-    slope scaled by c (``tanh_gain`` ~ K^2 / epsilon: c = (k'/k)^2 = epsilon/epsilon') is
-    stable; 0 when it is unstable even without the tanh, 1 when it is stable as it is."""
+def without_switching(loop: SqueezeLoop) -> SqueezeLoop:
+    """``loop`` with MSMIC's tanh slope left out, as SMIC's sgn is: the loop a switching
+    term that flips every tick (saturated, no slope on average) leaves."""
+    return dc.replace(loop, tanh_gain=np.zeros_like(loop.tanh_gain))
+
+
+def largest_stable_scale(loop: SqueezeLoop, field: str, tol: float = 1e-3) -> float:
+    """The largest c in [0, 1] for which the servo alone (K_eId = 0) with ``field``
+    (``"tanh_gain"``: MSMIC's slope K^2 / epsilon, so c = (k'/k)^2 = epsilon / epsilon')
+    scaled by c is stable: 1 when it is stable as it is, 0 when not even
+    at c -> 0."""
     free = dc.replace(loop, K_eId=np.zeros_like(loop.K_eId))
+    value = np.asarray(getattr(loop, field), float)
 
     def radius(c: float) -> float:
-        return spectral_radius(dc.replace(free, tanh_gain=c * loop.tanh_gain))
+        return spectral_radius(dc.replace(free, **{field: c * value}))
 
     if radius(1.0) < 1.0:
         return 1.0
-    if not np.any(loop.tanh_gain) or radius(0.0) >= 1.0:
+    if not np.any(value) or radius(tol) >= 1.0:
         return 0.0
-    lo, hi = 0.0, 1.0
+    lo, hi = tol, 1.0
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if radius(mid) < 1.0 else (lo, mid)
