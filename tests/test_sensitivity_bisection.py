@@ -5,11 +5,14 @@ start does not bracket the boundary, and says "agrees" only when the bracket hol
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
 
 from dualarm_drake.app.studies import sensitivity as S
+from dualarm_drake.report.study_report import sensitivity_boundary_markdown
+from tests.conftest import ROOT
 
 
 def _bisect(true_limit: float, start: list[float], tol: float = 0.02,
@@ -85,3 +88,34 @@ def test_the_series_start_either_side_of_the_derived_limit():
     lo, hi = series.start()
     assert lo < 21.84 < hi and math.isclose(hi / lo, 1.1 / 0.9)
     assert S.Series(0, "10 ms", 5.0, 100.0, math.inf, 0.0, "{}").start() == []
+
+
+def test_the_committed_boundaries_agree_and_the_docs_table_is_the_json():
+    """docs/study_sensitivity.json: >= 4 K_eId at 1 ms, one crossing the one-at-a-time M_m
+    grid, each series closed to +-2 % with a run on each side; docs/studies.md's table is
+    the JSON's, not a copy by hand."""
+    summary = json.loads((ROOT / "docs/study_sensitivity.json").read_text())
+    rows = summary["boundaries"]
+    one_ms = [b for b in rows if b["boundary"] == "1 ms"]
+    assert len(one_ms) >= 4 and any(b["boundary"] == "10 ms" for b in rows)
+    for b in rows:
+        assert b["both_sides"] and b["closed"] and b["half_width"] <= 0.02
+        lo, hi = b["largest_unstable_M_m"], b["smallest_stable_M_m"]
+        assert b["agrees"] == (lo < b["M_m_star_kg"] <= hi and not b["inconsistent"])
+        assert b["runs"] == len(b["points"])
+    grid = sorted(float(p["M_m"]) for p in summary["points"] if p["varied"] == "M_m")
+    assert any(b["K_eId"] == summary_nominal_K(summary) and
+               any(a < b["M_m_star_kg"] < c for a, c in zip(grid, grid[1:], strict=False))
+               for b in one_ms)
+    page = (ROOT / "docs/studies.md").read_text()
+    start = page.index("<!-- sensitivity boundary: from docs/study_sensitivity.json -->\n")
+    end = page.index("\n<!-- end sensitivity boundary -->")
+    embedded = page[start:end].split("\n", 1)[1]
+    assert embedded == sensitivity_boundary_markdown(summary), \
+        "docs/studies.md's boundary table differs from docs/study_sensitivity.json"
+
+
+def summary_nominal_K(summary: dict) -> float:
+    """The K_eId the one-at-a-time M_m runs hold (their points' K_eId)."""
+    (K,) = {float(p["K_eId"]) for p in summary["points"] if p["varied"] == "M_m"}
+    return K

@@ -232,6 +232,17 @@ def _times(summary: dict) -> str:
             "s wall time)")
 
 
+BOUNDARY_COLUMNS = ("period", "K_eId", "derived M_m* [kg]", "r_c", "largest unstable M_m",
+                    "smallest stable M_m", "bracket +- [%]", "runs", "agrees")
+"""The sensitivity study's boundary table (its ``headline``), in docs/studies.md's order."""
+
+
+def sensitivity_boundary_markdown(summary: dict) -> str:
+    """The sensitivity study's bisection brackets against M_m*, as docs/studies.md embeds
+    them (a test checks the page against ``docs/study_sensitivity.json``)."""
+    return markdown_table(summary["headline"], BOUNDARY_COLUMNS)
+
+
 def summary_markdown(summary: dict) -> str:
     """A study's ``summary.md`` from its ``study.json`` (also a section of RESULTS.md): the
     headline table, the switching check, the degradation and attribution tables, the
