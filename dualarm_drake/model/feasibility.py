@@ -228,8 +228,8 @@ def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
 
     The admittance (eq. 21) feeds xi'' = K_eId (F_eId - F_eI) / M_m into the acceleration
     reference; on a rigid grasp that acceleration becomes force through the arm's task-space
-    mass M_X within a tick: the loop gain per tick is r = K_eId M_X / M_m, and the
-    limit is ``SQUEEZE_RATIO_LIMIT`` (docs/DESIGN.md §6). Empty when the loop is not run (no
+    mass M_X within a tick: the loop gain per tick is r = K_eId M_X / M_m, and the limit is
+    ``squeeze_limit``'s (docs/DESIGN.md §6). Empty when the loop is not run (no
     cube, IFC, joint references, gravity compensation). Distributions (a ``!Uniform`` payload
     scale) are drawn first, as the run draws them (``stochastic.resolve``, same seed).
     """

@@ -14,8 +14,8 @@ and ``analyze`` (plain data: rows, fronts, intervals; its figures are drawn by
   (``scenario.stochastic``) per controller, the success rate and the empirical CDFs of the
   metrics.
 - ``sensitivity`` (``!Sensitivity``): internal-force settling time and path error against
-  K_eId, M_m and B_m on the squeeze axis, and the stability boundary against the project's
-  rule (``model.feasibility.SQUEEZE_RATIO_LIMIT``).
+  K_eId, M_m and B_m on the squeeze axis, and the stability boundary in M_m bisected at
+  each K_eId against the derived limit (``model.squeeze_loop.critical_mass``), in stages.
 
 Shared: ``common`` (the common fields, the planned run, planning helpers), ``kinds`` (the
 study file, a kind's module looked up from its config type), ``running`` (the runner,
