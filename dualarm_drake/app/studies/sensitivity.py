@@ -107,7 +107,8 @@ def check(s: Sensitivity, fail: Fail) -> None:
 
 
 def plan(study: Sensitivity, scenario_text: str = "{}") -> list[PlannedRun]:
-    """K_eId, M_m, B_m one at a time around ``nominal``, then the K_eId x M_m map; every
+    """K_eId, M_m, B_m one at a time around ``nominal``, the K_eId x M_m map, and the first
+    two runs of each bisection series (``Series.start``; ``plan_next`` plans the rest); every
     run may cross the squeeze loop's stability boundary (``allow_unstable``)."""
     base = resolve(study, "base", scenario_text=scenario_text, allow_unstable=True)
     imp = base.impedance
