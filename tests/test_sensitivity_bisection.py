@@ -24,6 +24,10 @@ def _bisect(true_limit: float, start: list[float], tol: float = 0.02,
     return points
 
 
+def _table(study, rows):
+    return S.boundary_table(study, S.boundary_records(rows))
+
+
 def _rows(points, M_star: float, K: float = 5.0, label: str = "1 ms") -> list[dict]:
     """Rows as the runner hands them to ``analyze``: a stable run completes and ends at its
     target, an unstable one is stopped by the guard."""
@@ -66,19 +70,19 @@ def test_bisection_stops_at_max_runs():
 def test_agrees_only_when_the_bracket_holds_the_derived_limit():
     study = S.Sensitivity(boundaries=[S.Boundary(label="1 ms", K_eId=[5.0])])
     points = _bisect(21.84, [19.66, 24.02])
-    (right,) = S.boundary_table(study, _rows(points, M_star=21.84))
+    (right,) = _table(study, _rows(points, M_star=21.84))
     assert right["agrees"] and right["both_sides"] and right["closed"]
     assert right["largest_unstable_M_m"] < 21.84 <= right["smallest_stable_M_m"]
     # A derived limit 5 % off (what the rule r < 2 would predict, 23.9 kg) lies outside the
     # +-2 % bracket of the same runs: "no".
-    (wrong,) = S.boundary_table(study, _rows(points, M_star=23.9))
+    (wrong,) = _table(study, _rows(points, M_star=23.9))
     assert not wrong["agrees"] and wrong["closed"]
     # One side never observed (every run stable): not "agrees", whatever M_m*.
-    (open_,) = S.boundary_table(study, _rows([(30.0, True), (40.0, True)], M_star=21.84))
+    (open_,) = _table(study, _rows([(30.0, True), (40.0, True)], M_star=21.84))
     assert not open_["agrees"] and not open_["both_sides"] and open_["half_width"] is None
     # A stable run below an unstable one is flagged and not counted as agreement.
     odd = [(18.0, True), (21.0, False), (22.5, True)]
-    (flagged,) = S.boundary_table(study, _rows(odd, M_star=21.84))
+    (flagged,) = _table(study, _rows(odd, M_star=21.84))
     assert flagged["inconsistent"] and not flagged["agrees"]
     assert "stable below an unstable point" in S._boundary_headline(flagged)["agrees"]
 
@@ -107,6 +111,10 @@ def test_the_committed_boundaries_agree_and_the_docs_table_is_the_json():
     assert any(b["K_eId"] == summary_nominal_K(summary) and
                any(a < b["M_m_star_kg"] < c for a, c in zip(grid, grid[1:], strict=False))
                for b in one_ms)
+    # The table is a function of the points: remade from their records, it is the same.
+    records = [p["record"] for p in summary["points"] if "record" in p]
+    study = S.Sensitivity(boundaries=[S.Boundary(label=b["boundary"]) for b in rows[:1]])
+    assert S.boundary_table(study, records) == rows
     page = (ROOT / "docs/studies.md").read_text()
     start = page.index("<!-- sensitivity boundary: from docs/study_sensitivity.json -->\n")
     end = page.index("\n<!-- end sensitivity boundary -->")

@@ -286,18 +286,26 @@ def _path_mm(row: dict) -> float:
     return as_float(row["metrics"].get("pos_err_rms_m")) * 1e3 if completed(row) else np.nan
 
 
-def boundary_table(study: Sensitivity, rows: list[dict]) -> list[dict]:
-    """Each bisection series against its derived limit, in numbers (from the rows' params
-    and metrics alone): the bracket, its half-width, whether both sides were observed and
-    whether the bracket holds M_m* (``agrees``: lo < M_m* <= hi, both sides observed)."""
+def boundary_records(rows: list[dict]) -> list[dict]:
+    """The bisection runs of ``rows`` as plain records (the runs' params and whether each
+    was stable): what ``boundary_table`` reads, and what study.json's points keep of them."""
+    keys = ("boundary", "series", "probe", "K_eId", "B_m", "M_m", "M_m_star", "r_c")
+    return [{**{k: r[k] for k in keys}, "stable": _stable(r)}
+            for r in rows if r.get("group") == "boundary"]
+
+
+def boundary_table(study: Sensitivity, records: list[dict]) -> list[dict]:
+    """Each bisection series against its derived limit, in numbers (``boundary_records``:
+    from the runs' params and stability alone): the bracket, its half-width, whether both
+    sides were observed and whether the bracket holds M_m* (``agrees``: lo < M_m* <= hi,
+    both sides observed, no stable run below an unstable one)."""
     out = []
     series: dict[str, list[dict]] = {}
-    for r in rows:
-        if r.get("group") == "boundary":
-            series.setdefault(r["series"], []).append(r)
+    for r in records:
+        series.setdefault(r["series"], []).append(r)
     for mine in series.values():
         mine = sorted(mine, key=lambda r: r["probe"])
-        points = [(float(r["M_m"]), _stable(r)) for r in mine]
+        points = [(float(r["M_m"]), bool(r["stable"])) for r in mine]
         lo, hi, inconsistent = bracket(points)
         M_star = float(mine[0]["M_m_star"])
         both = lo is not None and hi is not None
@@ -339,7 +347,8 @@ def analyze(study: Sensitivity, rows: list[dict], runs: list[PlannedRun],
 
     mass = task_space_mass(runs[0].scenario_text)
     m = mass["held"]
-    boundaries = boundary_table(study, rows)
+    records = boundary_records(rows)
+    boundaries = boundary_table(study, records)
     first = [b["r_c"] for b in boundaries if b["boundary"] == study.boundaries[0].label] \
         if boundaries else []
     limit = float(np.mean(first)) if first else math.nan
@@ -375,13 +384,13 @@ def analyze(study: Sensitivity, rows: list[dict], runs: list[PlannedRun],
                              "settling [s]": short(s_), "path RMS [mm]": short(_path_mm(r))})
         figures["sensitivity_map.png"] = {"K_eId": Ks, "M_m": Ms, "settling": Z,
                                           "mass_kg": m, "limit": limit}
-    for r in rows:
-        if r["group"] == "boundary":
-            headline.append({"varied": f"boundary {r['boundary']}", "K_eId": short(r["K_eId"]),
-                             "M_m": short(r["M_m"]), "B_m": short(r["B_m"]),
-                             "stable": "yes" if _stable(r) else "no",
-                             "settling [s]": short(force_settling(r["metrics"])),
-                             "path RMS [mm]": short(_path_mm(r))})
+    for r, record in zip([r for r in rows if r["group"] == "boundary"], records, strict=True):
+        # The record beside the cells: the boundary table is remade from the points alone.
+        headline.append({"varied": f"boundary {r['boundary']}", "K_eId": short(r["K_eId"]),
+                         "M_m": short(r["M_m"], 4), "B_m": short(r["B_m"]),
+                         "stable": "yes" if record["stable"] else "no",
+                         "settling [s]": short(force_settling(r["metrics"])),
+                         "path RMS [mm]": short(_path_mm(r)), "record": record})
     if boundaries:
         figures["sensitivity_boundary.png"] = {"boundaries": boundaries}
     table = [_boundary_headline(b) for b in boundaries]
