@@ -54,15 +54,23 @@ def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
     if reach:
         _check_reach(scenario, check)
     if not allow_unstable:
-        for row in squeeze_loop_margins(scenario):
+        rows = squeeze_loop_margins(scenario)
+        if rows and rows[0].limit <= 0:
+            lim = squeeze_limit(resolve(scenario))
+            raise UnstableScenarioError(
+                f"{where('control_period')}: the squeeze loop: "
+                f"{no_stable_mass_advice(scenario, lim)} (--allow-unstable runs it anyway and "
+                "the guards stop it)")
+        for row in rows:
             if row.ratio >= row.limit:
                 label = where("impedance.M_m")
                 raise UnstableScenarioError(
                     f"{label}: impedance.M_m[{row.index}]: the squeeze loop "
                     f"on {row.axis} is unstable at the control period: K_eId M_X / M_m = "
                     f"{row.K_eId:g} x {row.M_X:.3g} kg / {row.M_m:g} kg = {row.ratio:.3g} >= "
-                    f"{row.limit:.3g} (needs M_m > {row.M_m_min:.3g} kg; "
-                    "--allow-unstable runs it anyway and the guards stop it)")
+                    f"{row.limit:.3g} (needs M_m > {row.M_m_min:.3g} kg, or K_eId < "
+                    f"{row.K_eId_max:.3g}; --allow-unstable runs it anyway and the guards "
+                    "stop it)")
 
 
 def load_scenario(
@@ -88,12 +96,12 @@ class UnstableScenarioError(ScenarioError):
 
 
 SQUEEZE_RATIO_LIMIT = 2.0
-"""The squeeze loop's discrete stability limit on r = K_eId M_X / M_m when the control period
-is the plant step: 9 % on the safe side of the derived (``model.squeeze_loop``) and measured
-limit 2.19 (docs/DESIGN.md §6, its home)."""
+"""The limit on r = K_eId M_X / M_m where the one-tick map does not model the loop (a control
+delay): 9 % on the safe side of the derived and measured limit 2.19 at a 1 ms control period
+and plant step (docs/DESIGN.md §6, its home)."""
 SQUEEZE_SAFETY = 0.9
-"""With a control period longer than the plant step the limit is the derived one
-(``squeeze_loop.critical_ratio``) times this, as 2 is of 2.19 at 1 ms."""
+"""The limit is the derived one (``squeeze_loop.critical_ratio`` at the scenario's control
+period and plant step) times this."""
 
 
 @dc.dataclass
@@ -107,7 +115,10 @@ class SqueezeMargin:
     M_X: float
     """The controller model's task-space mass on this axis, (J^+T M J^+)_ii at q_start [kg]."""
     limit: float = SQUEEZE_RATIO_LIMIT
-    """The limit on r at the scenario's control period (``squeeze_ratio_limit``)."""
+    """The limit on r at the scenario's control period (``squeeze_limit``)."""
+    switching: str | None = None
+    """Where MSMIC's tanh switches like sgn at this period: why, and what would hold
+    (``switching_advice``); the limit is then derived with its slope left out."""
 
     @property
     def ratio(self) -> float:
@@ -119,28 +130,97 @@ class SqueezeMargin:
         return self.K_eId * self.M_X / self.limit if self.limit > 0 else float("inf")
 
     @property
+    def K_eId_max(self) -> float:
+        """The K_eId at which r reaches the limit, at this M_m."""
+        return self.limit * self.M_m / self.M_X
+
+    @property
     def margin(self) -> float:
         """How many times r fits under the limit (> 1: stable)."""
         return self.limit / self.ratio
 
 
-def squeeze_ratio_limit(scenario: Scenario) -> float:
-    """The limit on r = K_eId M_X / M_m for ``scenario``'s control period: the rule
-    ``SQUEEZE_RATIO_LIMIT`` at one plant step per tick; with a torque held over several
-    plant steps the weld's spread no longer cancels and the limit falls (1.26 at 2 ms, 1.10
-    at 3 ms, docs/DESIGN.md §6), so it is derived: ``SQUEEZE_SAFETY`` x
-    ``squeeze_loop.critical_ratio``, 0 when the loop is unstable whatever M_m."""
-    h = scenario.station.plant_config.time_step
-    if abs(scenario.control_period - h) <= 1e-9 * h:
-        return SQUEEZE_RATIO_LIMIT
+@dc.dataclass(frozen=True)
+class SqueezeLimit:
+    """The squeeze loop's limit on r for a scenario (``squeeze_limit``)."""
+
+    limit: float
+    """The limit on r = K_eId M_X / M_m; 0 when no M_m is stable."""
+    derived: float | None = None
+    """The map's r at spectral radius 1 (None: not derived, or no r is stable)."""
+    motion_radius: float | None = None
+    """The map's spectral radius with no force feedback (and, where ``switching_scale`` < 1,
+    with the switching's slope left out): >= 1, the servo alone diverges."""
+    switching_scale: float = 1.0
+    """Below 1: MSMIC's tanh slope K^2 / epsilon makes the servo alone unstable at this
+    period, so the tanh flips every tick as sgn would (the torque chatters; its saturation
+    bounds it) and the limit is derived with the slope left out, as SMIC's sgn; the factor
+    on the slope that would hold (``squeeze_loop.largest_stable_scale``)."""
+
+
+def squeeze_limit(scenario: Scenario) -> SqueezeLimit:
+    """The limit on r = K_eId M_X / M_m for ``scenario``'s control period and plant step:
+    ``SQUEEZE_SAFETY`` x the r at which the one-tick map (``model.squeeze_loop``, the plant
+    stepped ``control_period / time_step`` times under the held torque) reaches spectral
+    radius 1 (docs/DESIGN.md §6 has its values). A tanh too steep for the period (the servo
+    alone unstable with it) switches like sgn: its slope is left out and ``switching_scale``
+    says so. Limit 0 when the servo alone diverges even then (``motion_radius`` >= 1). Where
+    the map does not model the loop (a control delay), and for a loop stable up to r = 20,
+    the rule ``SQUEEZE_RATIO_LIMIT``."""
     try:
         loop = SL.squeeze_loop(scenario)
-    except ValueError:  # what the map does not model (a control delay): the rule
-        return SQUEEZE_RATIO_LIMIT
-    try:
-        return SQUEEZE_SAFETY * SL.critical_ratio(loop, lo=0.05)
     except ValueError:
-        return 0.0
+        return SqueezeLimit(SQUEEZE_RATIO_LIMIT)
+    switching = 1.0
+    motion = SL.motion_radius(loop)
+    if motion >= 1.0 and np.any(loop.tanh_gain):
+        switching = SL.largest_stable_scale(loop, "tanh_gain")
+        loop = SL.without_switching(loop)
+        motion = SL.motion_radius(loop)
+    if motion >= 1.0:
+        return SqueezeLimit(0.0, None, motion, switching)
+    try:
+        derived = SL.critical_ratio(loop, lo=0.05, hi=20.0)
+    except ValueError:  # stable at r = 20 (no real loop is) or unstable at r = 0.05
+        stable_high = SL.spectral_radius(loop, 20.0) < 1.0
+        return SqueezeLimit(SQUEEZE_RATIO_LIMIT if stable_high else 0.0, None, motion,
+                            switching)
+    return SqueezeLimit(SQUEEZE_SAFETY * derived, derived, motion, switching)
+
+
+def squeeze_ratio_limit(scenario: Scenario) -> float:
+    """``squeeze_limit(scenario).limit``."""
+    return squeeze_limit(scenario).limit
+
+
+def _periods(scenario: Scenario) -> str:
+    return (f"at a {scenario.control_period:g} s control period with a "
+            f"{scenario.station.plant_config.time_step:g} s plant step")
+
+
+def switching_advice(scenario: Scenario, lim: SqueezeLimit) -> str | None:
+    """None when MSMIC's tanh holds at the scenario's period; else that it switches like sgn
+    there and the switching gain or epsilon at which it would hold."""
+    c, ctrl = lim.switching_scale, scenario.controller
+    if c >= 1.0 or not (hasattr(ctrl, "switching_gain") and hasattr(ctrl, "epsilon")):
+        return None
+    k, eps = max(float(x) for x in ctrl.switching_gain), float(ctrl.epsilon)
+    fix = (f"controller.switching_gain <= {k * np.sqrt(c):.3g} (largest now {k:g}) or "
+           f"controller.epsilon >= {eps / c:.3g} (now {eps:g})" if c > 0 else
+           "no switching gain")
+    return (f"the tanh term (K^2/epsilon) is too steep {_periods(scenario)}: the servo alone "
+            f"is unstable with it, so it flips every tick as sgn does and the torque "
+            f"chatters; it holds with {fix}")
+
+
+def no_stable_mass_advice(scenario: Scenario, lim: SqueezeLimit) -> str:
+    """Why no M_m is stable and what to change: the servo alone (K_eId = 0, any switching
+    slope left out) diverges at the scenario's periods, so neither M_m nor K_eId helps.
+    (The map's own bound on Lambda is not given: at 10 ms runs chatter below it.)"""
+    return (f"no M_m is stable {_periods(scenario)}: the servo alone (K_eId = 0, no "
+            f"switching slope) is unstable there (spectral radius {lim.motion_radius:.3g} of "
+            f"the one-tick map), so neither M_m nor K_eId helps; use a shorter control_period "
+            f"or smaller controller gains (Lambda, eta)")
 
 
 def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
@@ -148,8 +228,8 @@ def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
 
     The admittance (eq. 21) feeds xi'' = K_eId (F_eId - F_eI) / M_m into the acceleration
     reference; on a rigid grasp that acceleration becomes force through the arm's task-space
-    mass M_X within a tick: the loop gain per tick is r = K_eId M_X / M_m, and the
-    limit is ``SQUEEZE_RATIO_LIMIT`` (docs/DESIGN.md §6). Empty when the loop is not run (no
+    mass M_X within a tick: the loop gain per tick is r = K_eId M_X / M_m, and the limit is
+    ``squeeze_limit``'s (docs/DESIGN.md §6). Empty when the loop is not run (no
     cube, IFC, joint references, gravity compensation). Distributions (a ``!Uniform`` payload
     scale) are drawn first, as the run draws them (``stochastic.resolve``, same seed).
     """
@@ -168,9 +248,10 @@ def squeeze_loop_margins(scenario: Scenario) -> list[SqueezeMargin]:
     J_pinv = damped_pinv(ev.J, scenario.impedance.pinv_sigma0,
                          scenario.impedance.pinv_lambda_max)
     M_X = np.diag(task_space_dynamics(ev, J_pinv)[0])
-    limit = squeeze_ratio_limit(scenario)
+    lim = squeeze_limit(scenario)
+    note = switching_advice(scenario, lim)
     return [SqueezeMargin(int(i), AXIS_NAMES[i], float(K_eId[i]), float(M_m[i]), float(M_X[i]),
-                          limit) for i in np.flatnonzero(K_eId > 0)]
+                          lim.limit, note) for i in np.flatnonzero(K_eId > 0)]
 
 
 def _check_reach(s: Scenario, c: _Checker) -> None:

@@ -315,3 +315,66 @@ def nyquist_gain(kernel: np.ndarray) -> float:
     pure force loop 1 + r H(z) = 0 at z = -1, where it first goes unstable (r = 1 / H(-1))."""
     c = np.asarray(kernel, float)
     return float(np.sum(c * (-1.0) ** np.arange(c.size)))
+
+
+def with_squeeze_mass(loop: SqueezeLoop, M_m: float) -> SqueezeLoop:
+    """``loop`` with M_m = ``M_m`` on every axis with K_eId > 0 (others unchanged): the same
+    mass on both arms, as a scenario sets it."""
+    return dc.replace(loop, M_m=np.where(loop.K_eId > 0, float(M_m), loop.M_m))
+
+
+def critical_mass(loop: SqueezeLoop, tol: float = 1e-4) -> float:
+    """M_m* [kg]: the M_m (the same on every axis with K_eId > 0) at which
+    ``spectral_radius`` reaches 1, stable above (bisection in log M_m to ``tol`` relative).
+    inf when the loop is unstable at every M_m (``motion_radius`` >= 1); raises ValueError
+    when it is stable at every M_m down to 10^-6 of the force axes' K_eId M_X."""
+    force = loop.K_eId > 0
+    if not np.any(force):
+        raise ValueError("critical_mass: no axis with K_eId > 0")
+    scale = float(np.max(loop.K_eId[force] * loop.M_X[force]))
+    lo, hi = 1e-6 * scale, 1e3 * scale  # r from 10^6 down to 10^-3
+    if spectral_radius(with_squeeze_mass(loop, hi)) >= 1.0:
+        return float("inf")
+    if spectral_radius(with_squeeze_mass(loop, lo)) < 1.0:
+        raise ValueError("critical_mass: stable at every M_m")
+    while hi / lo > 1.0 + tol:
+        mid = np.sqrt(lo * hi)
+        if spectral_radius(with_squeeze_mass(loop, mid)) < 1.0:
+            hi = mid
+        else:
+            lo = mid
+    return float(np.sqrt(lo * hi))
+
+
+def motion_radius(loop: SqueezeLoop) -> float:
+    """The loop's spectral radius with no force feedback (K_eId = 0): above 1 the servo
+    itself (eq. 24-29 at the control period) is unstable and no M_m or K_eId can help."""
+    return spectral_radius(dc.replace(loop, K_eId=np.zeros_like(loop.K_eId)))
+
+
+def without_switching(loop: SqueezeLoop) -> SqueezeLoop:
+    """``loop`` with MSMIC's tanh slope left out, as SMIC's sgn is: the loop a switching
+    term that flips every tick (saturated, no slope on average) leaves."""
+    return dc.replace(loop, tanh_gain=np.zeros_like(loop.tanh_gain))
+
+
+def largest_stable_scale(loop: SqueezeLoop, field: str, tol: float = 1e-3) -> float:
+    """The largest c in [0, 1] for which the servo alone (K_eId = 0) with ``field``
+    (``"tanh_gain"``: MSMIC's slope K^2 / epsilon, so c = (k'/k)^2 = epsilon / epsilon')
+    scaled by c is stable: 1 when it is stable as it is, 0 when not even
+    at c -> 0."""
+    free = dc.replace(loop, K_eId=np.zeros_like(loop.K_eId))
+    value = np.asarray(getattr(loop, field), float)
+
+    def radius(c: float) -> float:
+        return spectral_radius(dc.replace(free, **{field: c * value}))
+
+    if radius(1.0) < 1.0:
+        return 1.0
+    if not np.any(value) or radius(tol) >= 1.0:
+        return 0.0
+    lo, hi = tol, 1.0
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if radius(mid) < 1.0 else (lo, mid)
+    return lo
