@@ -302,8 +302,11 @@ def _load_lcm(args: argparse.Namespace) -> Scenario:
 
     from pydrake.lcm import DrakeLcmParams
 
+    from dualarm_drake.scenario.lcm_urls import probe_lcm_url
     from dualarm_drake.scenario.schema import ScenarioError
 
+    if args.lcm_url is not None:  # before the scenario is built: one line, nothing written
+        probe_lcm_url(args.lcm_url, "--lcm_url")
     scenario = _load(args)
     lcm = scenario.lcm
     if args.lcm_url is not None and lcm.lcm_bus in lcm.lcm_buses:  # else: the check says so

@@ -42,6 +42,7 @@ from dualarm_drake.laws.super_twisting import DISCRETISATIONS, SuperTwisting
 from dualarm_drake.robot.catalog import ARM_DESCRIPTIONS
 from dualarm_drake.robot.iiwa import ARMS
 from dualarm_drake.robot.layouts import N_WRENCH
+from dualarm_drake.scenario.lcm_urls import channel_problem, lcm_url_problem
 from dualarm_drake.scenario.schema import (
     GRASPS,
     MODEL_BACKENDS,
@@ -122,7 +123,29 @@ def check_scenario(scenario: Scenario, source: str | Where = "scenario") -> Scen
     _check_values(scenario, check)
     _check_disturbance_routing(scenario, check)
     _check_cameras(scenario, check)
+    _check_lcm_names(scenario, check)
     return scenario
+
+
+def _check_lcm_names(s: Scenario, c: _Checker) -> None:
+    """Every bus's ``lcm_url`` and every channel (with each bus's suffix) of ``lcm``
+    (``scenario.lcm_urls``): a scenario file is untrusted input, and LCM's ``file://``
+    writes a file wherever its URL says."""
+    cfg = s.lcm
+    channels = {"status_channel": cfg.status_channel, "command_channel": cfg.command_channel,
+                "telemetry_channel": cfg.telemetry_channel,
+                "object_pose_channel": cfg.object_pose_channel,
+                **{f"wrench_channels[{k}]": name
+                   for k, name in enumerate(cfg.wrench_channels)}}
+    for bus, params in cfg.lcm_buses.items():
+        where = f"lcm.lcm_buses.{bus}"
+        problem = lcm_url_problem(params.lcm_url)
+        if problem is not None:
+            c.fail(f"{where}.lcm_url", problem)
+        for field, name in channels.items():
+            problem = channel_problem(name, params.channel_suffix)
+            if problem is not None:
+                c.fail(f"lcm.{field}", problem, blame=(f"{where}.channel_suffix",))
 
 
 class _Checker:

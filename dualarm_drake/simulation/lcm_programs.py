@@ -54,6 +54,7 @@ from dualarm_drake.laws.registry import LAWS
 from dualarm_drake.model.dynamics import DualArmModel
 from dualarm_drake.robot.arms import arm_description
 from dualarm_drake.robot.iiwa import ARMS
+from dualarm_drake.scenario.lcm_urls import probe_lcm_url
 from dualarm_drake.scenario.schema import LcmConfig, Scenario, ScenarioError
 from dualarm_drake.scenario.stochastic import resolve
 from dualarm_drake.simulation.diagram import (
@@ -112,8 +113,10 @@ def bus_params(config: LcmConfig) -> DrakeLcmParams:
 
 def make_lcm(scenario: Scenario) -> DrakeLcm:
     """The scenario's LCM bus (Drake's ``DrakeLcm`` of its ``DrakeLcmParams``); a URL LCM
-    cannot open is a ``ScenarioError`` naming it."""
+    cannot open is a ``ScenarioError`` naming it, and so is an unreachable ``tcpq://``
+    server (``probe_lcm_url``), before the programs wait for a peer."""
     params = bus_params(scenario.lcm)
+    probe_lcm_url(params.lcm_url, f"lcm.lcm_buses.{scenario.lcm.lcm_bus}.lcm_url")
     try:
         return DrakeLcm(params)
     except RuntimeError as err:
