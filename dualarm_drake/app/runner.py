@@ -484,11 +484,15 @@ class Progress:
 
 
 class _Signals:
-    """SIGINT / SIGTERM set ``received`` (first signal) instead of raising."""
+    """SIGINT / SIGTERM set ``received`` (first signal) instead of raising, once runs are out
+    (``running``): they are then stopped and their partial results kept. Before that (the
+    command still connecting to a scheduler or starting its cluster, waits with no run to
+    save) the first signal raises ``Interrupted`` at once, whatever the wait."""
 
     def __init__(self) -> None:
         self.received: int | None = None
         self.count = 0
+        self.running = False
 
     @contextlib.contextmanager
     def installed(self) -> Iterator[_Signals]:
@@ -498,6 +502,8 @@ class _Signals:
 
         def handler(signum, _frame):
             self.count += 1
+            if not self.running:
+                raise Interrupted(signum)
             if self.received is None:
                 self.received = signum
                 sys.stderr.write(f"\n  {signal.Signals(signum).name}: stopping the runs "
@@ -555,22 +561,28 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
         with client:
             yield client
         return
-    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
-        cluster = LocalCluster(n_workers=local_workers(workers), threads_per_worker=1,
-                               processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR)
+    # Dask's scratch (``temporary-directory``, by default ``dask-scratch-space`` in the
+    # shared temporary folder, locked with ``flock``) is a private folder of this command:
+    # another user's folder of that name, or a lock held on it, cannot stall or redirect it.
+    scratch = tempfile.mkdtemp(prefix="dualarm-dask-")
     log = logging.getLogger("distributed")
     level = log.level
     try:
-        with cluster, Client(cluster) as client:
-            try:
-                yield client
-            finally:
-                # What Dask logs while its comms shut down after the work is done or stopped
-                # (a scheduler gone before a client's read) is no news to the user.
-                log.setLevel(logging.CRITICAL)
+        with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
+                              "temporary-directory": scratch}):
+            cluster = LocalCluster(n_workers=local_workers(workers), threads_per_worker=1,
+                                   processes=True, dashboard_address=":0",
+                                   local_directory=scratch, silence_logs=logging.ERROR)
+            with cluster, Client(cluster) as client:
+                try:
+                    yield client
+                finally:
+                    # What Dask logs while its comms shut down after the work is done or
+                    # stopped (a scheduler gone before a client's read) is no news to the user.
+                    log.setLevel(logging.CRITICAL)
     finally:
         log.setLevel(level)
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _check_jobs(jobs: list[Job]) -> None:
@@ -694,6 +706,7 @@ def _stopping(signals: _Signals) -> Callable[[], int]:
 def _run_here(jobs: list[Job], specs: list[dict], workers: int, signals: _Signals,
               finish: Callable[[Job, dict], None]) -> None:
     """The jobs on this machine: ``_run_jobs`` in this process, ``workers`` at once."""
+    signals.running = True
 
     def report(k: int, result: dict) -> None:
         result["worker_pid"] = os.getpid()  # the process that handed the run out
@@ -709,6 +722,7 @@ def _run_on_cluster(client, jobs: list[Job], specs: list[dict], isolate: bool,
     from distributed import Event, wait
 
     stop = Event(f"dualarm-stop-{uuid.uuid4().hex}", client=client)
+    signals.running = True  # from the first task out, a signal stops them (the event)
     futures = {client.submit(run_task, spec, stop.name, isolate, pure=False,
                              key=f"dualarm-{job.name}-{uuid.uuid4().hex[:8]}"): job
                for job, spec in zip(jobs, specs, strict=True)}
