@@ -83,6 +83,6 @@ def test_graph_writes_dot(tmp_path):
     rc = main(["graph", "--scenario_file", str(ROOT / "diagrams/circle_transport.yaml"),
                "--scenario_name", "msmic_tanh", "--output", str(tmp_path)])
     assert rc == 0
-    text = (tmp_path / "circle_transport.dot").read_text()
+    text = (tmp_path / "msmic_tanh.dot").read_text()
     for system in ("trajectory", "impedance", "law", "sensing", "plant"):
         assert f"name={system}" in text

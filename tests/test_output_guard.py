@@ -313,19 +313,19 @@ def test_render_writes_only_into_a_marked_folder_and_over_its_own_pictures(run_d
 def test_graph_replaces_only_the_graphs_it_wrote(tmp_path, capsys):
     args = ["graph", "--scenario_file", STATION, "--scenario_name", "hold",
             "--output", str(tmp_path)]
-    (tmp_path / "station.dot").write_text("digraph mine { a -> b }\n")
+    (tmp_path / "hold.dot").write_text("digraph mine { a -> b }\n")
     before = tree(tmp_path)
     assert main(args) == 2
-    one_line(capsys, "station.dot: will not replace it: dualarm did not write it")
+    one_line(capsys, "hold.dot: will not replace it: dualarm did not write it")
     assert tree(tmp_path) == before
-    (tmp_path / "station.dot").unlink()
+    (tmp_path / "hold.dot").unlink()
     assert main(args) == 0  # writes, then replaces its own graphs
     assert main(args) == 0
-    assert (tmp_path / "station.dot").read_text().startswith("// Written by `dualarm graph`")
-    if (tmp_path / "station.svg").exists():
-        (tmp_path / "station.svg").write_text("<svg>mine</svg>")
+    assert (tmp_path / "hold.dot").read_text().startswith("// Written by `dualarm graph`")
+    if (tmp_path / "hold.svg").exists():
+        (tmp_path / "hold.svg").write_text("<svg>mine</svg>")
         assert main(args) == 2
-        assert (tmp_path / "station.svg").read_text() == "<svg>mine</svg>"
+        assert (tmp_path / "hold.svg").read_text() == "<svg>mine</svg>"
 
 
 def test_bench_refuses_a_file_it_did_not_write_before_measuring(tmp_path, capsys):

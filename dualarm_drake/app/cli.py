@@ -134,14 +134,19 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
-    """Write the scenario's diagram as Graphviz to ``--output`` (default diagrams/)."""
+    """Write the scenario's diagram as Graphviz to ``--output`` (default: the current
+    folder), named after the scenario (``--stem``: a file name)."""
     from dualarm_drake.report.graph import check_graph_targets, write_graph
+    from dualarm_drake.scenario.schema import ScenarioError
     from dualarm_drake.simulation.diagram import make_diagram
 
+    if args.stem is not None and (args.stem in ("", ".", "..") or "/" in args.stem
+                                  or "\0" in args.stem):
+        raise ScenarioError(f"--stem: a file name (no folder), got {args.stem!r}")
     scenario = _load(args)
-    # Named after the scenario file (diagrams/circle_transport.dot), as `make graphs` does.
-    name = Path(args.scenario_file).stem if args.scenario_file else "default"
-    stem = Path(args.output) / (args.stem or name)
+    # Named after the scenario (ifc.dot): the graphs of two scenarios of one file never
+    # share a name, and the committed diagrams (`make graphs`) are never the default target.
+    stem = Path(args.output) / (args.stem or args.scenario_name or "default")
     check_graph_targets(stem)  # a .dot/.svg dualarm did not write is refused before the build
     # The paper's blocks, one system each (the run's own diagram.dot shows the path it ran).
     for path in write_graph(make_diagram(scenario, "blocks").diagram, stem):
@@ -405,8 +410,10 @@ def build_parser() -> argparse.ArgumentParser:
     ren.set_defaults(func=cmd_render)
     graph = sub.add_parser("graph", help="export the diagram as Graphviz (.dot, .svg)")
     add_scenario_args(graph)
-    graph.add_argument("--output", type=Path, default=DIAGRAMS_DIR)
-    graph.add_argument("--stem", help="file name without suffix (default: the file's stem)")
+    graph.add_argument("--output", type=Path, default=Path("."),
+                       help="the folder to write into (default: the current folder)")
+    graph.add_argument("--stem", help="file name without suffix (default: the scenario's "
+                       "name)")
     graph.set_defaults(func=cmd_graph)
     rep = sub.add_parser("reproduce", help="run every paper experiment, write RESULTS.md")
     rep.add_argument("--output", required=True, type=Path)

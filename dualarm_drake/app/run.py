@@ -21,9 +21,10 @@ from dualarm_drake.report.graph import write_graph
 from dualarm_drake.report.render import render_run
 from dualarm_drake.scenario.loading import dump_scenario
 from dualarm_drake.scenario.schema import Scenario
-from dualarm_drake.scenario.stochastic import resolve
+from dualarm_drake.scenario.stochastic import offset_active, resolve
 from dualarm_drake.simulation.diagram import make_diagram
 from dualarm_drake.simulation.simulate import Logs, StopRequest, simulate
+from dualarm_drake.station.initial import offset_start
 
 
 class ProgressBar:
@@ -315,6 +316,8 @@ def run_to_folder(
     output = Path(output)
     # Distributions drawn here, so scenario.yaml holds the numbers that ran (a replay).
     scenario = resolve(scenario)
+    if offset_active(scenario):  # an offset the grasp cannot follow: refused, nothing written
+        offset_start(scenario)
     with results.output_folder(output, force=force) as tmp:
         results.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
         logs = derive_logs(simulate(scenario, progress=progress_bar if progress else None,

@@ -167,7 +167,9 @@ def replace_refusal(path: str | Path) -> str | None:
     return None
 
 
-def _check_target(path: Path, shown: Path, force: bool) -> None:
+def _check_target(path: Path, shown: Path, force: bool, held: bool = False) -> None:
+    """Refuse ``path`` unless absent or, with ``force``, replaceable and not locked by another
+    command (``held``: this command holds its lock already)."""
     if not os.path.lexists(path):
         return
     if not force:
@@ -177,7 +179,7 @@ def _check_target(path: Path, shown: Path, force: bool) -> None:
     if why is not None:
         raise OutputExistsError(f"{shown}: --force will not replace it: {why}; choose another "
                                 "--output, or move it away yourself")
-    if _locked_by_another(path):
+    if not held and _locked_by_another(path):
         raise OutputBusyError(f"{shown}: another dualarm command is working in it now (it is "
                               "locked); wait for it to end, or choose another --output")
 
@@ -209,6 +211,8 @@ def _check_parent(parent: Path, shown: Path) -> None:
 
 _LOCK_FDS: set[int] = set()
 """Descriptors this process holds a folder lock on (``_lock``)."""
+_REPLACING: set[int] = set()
+"""Those of them that lock a result ``output_folder`` replaces (``_hold_target``)."""
 
 
 def _drop_inherited_locks() -> None:
@@ -222,6 +226,7 @@ def _drop_inherited_locks() -> None:
         except OSError:
             pass
     _LOCK_FDS.clear()
+    _REPLACING.clear()
     _HELD.clear()
 
 
@@ -237,9 +242,37 @@ def _lock(fd: int) -> bool:
     return True
 
 
+@contextmanager
+def folder_locked(folder: str | Path) -> Iterator[int]:
+    """Hold the lock of the result folder ``folder`` for the block (the lock ``run --force``
+    holds on the result it replaces, and ``claim_folder`` on a sweep's folder): a reader that
+    writes into a result (``dualarm render``) and a command replacing it exclude each other.
+    Shared when this process holds it already (``run`` rendering into its own work folder);
+    ``OutputBusyError`` when another command does. Yields the folder's descriptor."""
+    folder = Path(folder)
+    try:
+        fd = _open_dir(folder)
+    except FileNotFoundError as err:
+        raise FileNotFoundError(errno.ENOENT, "no such folder", str(folder)) from err
+    except OSError as err:
+        raise _refuse(folder, "it is not a folder (or a symbolic link to one)") from err
+    try:
+        st = os.fstat(fd)
+        # (a result this process is replacing is not shared: it is about to go away)
+        mine = any((h.st_dev, h.st_ino) == (st.st_dev, st.st_ino)
+                   for h in map(os.fstat, list(_LOCK_FDS - _REPLACING)))
+        if not mine and not _lock(fd):
+            raise OutputBusyError(f"{folder}: another dualarm command is working in it now (it "
+                                  "is locked); wait for it to end")
+        yield fd
+    finally:
+        _close(fd)
+
+
 def _close(fd: int) -> None:
     """Close ``fd`` (and with it a lock held on it)."""
     _LOCK_FDS.discard(fd)
+    _REPLACING.discard(fd)
     os.close(fd)
 
 
@@ -306,7 +339,7 @@ def _dir_mode() -> int:
     return 0o777 & ~_umask() & ~stat.S_IWOTH
 
 
-def _reserve(work: Path, shown: Path) -> int:
+def _reserve(work: Path, shown: Path, parent_fd: int) -> int:
     """Create (or take over from a killed run) the work folder ``work`` and lock it.
 
     The lock is held until the result is in place, so a second writer of the same output is
@@ -322,7 +355,7 @@ def _reserve(work: Path, shown: Path) -> int:
     busy = OutputBusyError(f"{shown}: another dualarm process is writing it now (its work "
                            f"folder {work} is locked); wait for it or choose another --output")
     try:
-        os.mkdir(work, 0o700)
+        os.mkdir(work.name, 0o700, dir_fd=parent_fd)
         created = True
     except FileExistsError:
         created = False
@@ -330,7 +363,7 @@ def _reserve(work: Path, shown: Path) -> int:
         raise OSError(err.errno, f"cannot write into {work.parent}: {err.strerror}",
                       str(shown)) from err
     try:
-        fd = _open_dir(work)
+        fd = _open_dir(Path(work.name), dir_fd=parent_fd)
     except OSError as err:
         raise OutputExistsError(f"{work}: exists and is not a dualarm work folder; remove "
                                 "it") from err
@@ -366,8 +399,9 @@ def _seal(folder: Path, kind: str, versions: dict) -> None:
     _write_marker(folder, kind, files, versions)
 
 
-def _exchange(a: Path, b: Path) -> bool:
-    """Atomically swap two folders (Linux renameat2 RENAME_EXCHANGE); False if unsupported."""
+def _exchange(a: str, b: str, dir_fd: int) -> bool:
+    """Atomically swap the entries ``a`` and ``b`` of the folder open as ``dir_fd`` (Linux
+    renameat2 RENAME_EXCHANGE); False if unsupported."""
     import ctypes
 
     try:
@@ -375,8 +409,8 @@ def _exchange(a: Path, b: Path) -> bool:
         renameat2 = libc.renameat2
     except (OSError, AttributeError):
         return False
-    at_fdcwd, rename_exchange = -100, 2
-    rc = renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange)
+    rename_exchange = 2
+    rc = renameat2(dir_fd, os.fsencode(a), dir_fd, os.fsencode(b), rename_exchange)
     if rc != 0:
         err = ctypes.get_errno()
         if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
@@ -417,22 +451,32 @@ def output_folder(path: str | Path, force: bool = False, kind: str = "run") -> I
     path = Path(os.path.abspath(shown))
     if path == path.parent:
         raise OutputExistsError(f"{shown}: cannot be an output folder (the file system root)")
+    _check_length(path, shown)
     _check_target(path, shown, force)
     _check_parent(path.parent, shown)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise OSError(err.errno, f"cannot create the folder {err.filename or path.parent}: "
-                      f"{err.strerror}", str(shown)) from err
+    made = _make_parents(path.parent, shown)
     work = path.with_name(f".{path.name}{WORK_SUFFIX}")
-    fd = _reserve(work, shown)
+    pfd = target_fd = fd = None
+    try:
+        pfd = _open_parent(path.parent, shown)
+        target_fd = _hold_target(pfd, path.name, shown) if force else None
+        fd = _reserve(work, shown, pfd)
+    except BaseException:
+        for d in (target_fd, pfd):
+            if d is not None:
+                _close(d)
+        _remove_parents(made)
+        raise
     try:
         try:
-            _check_target(path, shown, force)  # again: a writer may have finished meanwhile
+            # again: a writer may have finished meanwhile
+            _check_target(path, shown, force, held=target_fd is not None)
             versions = provenance()
             _write_marker(work, kind, [], versions)
         except BaseException:
-            shutil.rmtree(work, ignore_errors=True)
+            _clear(fd)
+            os.rmdir(work.name, dir_fd=pfd)
+            _remove_parents(made)
             raise
         try:
             yield work
@@ -445,7 +489,7 @@ def output_folder(path: str | Path, force: bool = False, kind: str = "run") -> I
             try:
                 os.fchmod(fd, _dir_mode())  # published for the user to read, like a result
                 partial = _free_partial(path)
-                os.rename(work, partial)
+                _rename_own(pfd, fd, work.name, partial.name, shown)
             except OSError:
                 partial = work
             if isinstance(err, OSError) and str(err.filename or "").startswith(f"{work}/"):
@@ -453,41 +497,161 @@ def output_folder(path: str | Path, force: bool = False, kind: str = "run") -> I
             err.add_note(f"what was written is kept in {partial}")
             raise
         os.fchmod(fd, _dir_mode())  # built private (0o700), published readable
-        _finish(work, path, shown, force)
+        _finish(pfd, fd, target_fd, work.name, path, shown, force)
     finally:
-        _close(fd)
+        for d in (fd, target_fd, pfd):
+            if d is not None:
+                _close(d)
 
 
-def _finish(work: Path, path: Path, shown: Path, force: bool) -> None:
-    """Put the sealed ``work`` folder at ``path`` (held: the lock on ``work``)."""
-    if not os.path.lexists(path):
-        os.rename(work, path)
+PATH_SLACK = 64
+"""Bytes an output's path must leave below the system's limit for what is written inside it
+(``.NAME.dualarm-tmp/.log.npz.XXXXXXXX``, ``.partial.N``)."""
+
+
+def _check_length(path: Path, shown: Path) -> None:
+    """Refuse a path the system cannot hold (``ENAMETOOLONG``) before any folder is made:
+    found only at its deepest parent, it would leave the others behind."""
+    raw = os.fsencode(path)
+    try:
+        path_max = os.pathconf("/", "PC_PATH_MAX")
+        name_max = os.pathconf("/", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        path_max, name_max = 4096, 255
+    longest = max(len(os.fsencode(part)) for part in path.parts)
+    last = len(os.fsencode(path.name)) + len(WORK_SUFFIX) + 1
+    if len(raw) + PATH_SLACK >= path_max or longest > name_max or last > name_max:
+        raise OSError(errno.ENAMETOOLONG,
+                      f"path too long ({len(raw)} bytes, a name of up to {max(longest, last)}; "
+                      f"the system takes {path_max - PATH_SLACK} and {name_max} for an "
+                      "output)", str(shown))
+
+
+def _unsafe_folder(st: os.stat_result) -> str | None:
+    """Why a folder with status ``st`` cannot hold a result safely: another user (not root)
+    owns it, or others may write into it without the sticky bit (they could rename the
+    result or its work folder away and put their own in its place)."""
+    if st.st_uid not in (os.geteuid(), 0):
+        return f"it belongs to another user (uid {st.st_uid})"
+    if st.st_mode & stat.S_IWOTH and not st.st_mode & stat.S_ISVTX:
+        return (f"others can write into it and it is not sticky (mode "
+                f"{stat.S_IMODE(st.st_mode):o})")
+    return None
+
+
+def _open_parent(parent: Path, shown: Path) -> int:
+    """The parent folder's descriptor, checked (``_unsafe_folder``), it and every folder
+    above it: every later step of the transaction is relative to it."""
+    try:
+        pfd = os.open(parent, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
+    except OSError as err:
+        raise OSError(err.errno, f"cannot open the folder {parent}: {err.strerror}",
+                      str(shown)) from err
+    try:
+        why = _unsafe_folder(os.fstat(pfd))
+        where = parent
+        if why is None:
+            try:  # the folder the descriptor is: where a link on the way led
+                real = Path(os.readlink(f"/proc/self/fd/{pfd}"))
+            except OSError:
+                real = Path(os.path.realpath(parent))
+            for above in real.parents:
+                why = _unsafe_folder(os.stat(above))
+                if why is not None:
+                    where = above
+                    break
+        if why is not None:
+            shown_where = "its parent" if where == parent else f"the folder {where} above it"
+            raise OutputExistsError(f"{shown}: will not write there: {shown_where} is not "
+                                    f"safe to publish a result in ({why}); choose another "
+                                    "--output")
+    except BaseException:
+        os.close(pfd)
+        raise
+    return pfd
+
+
+def _hold_target(pfd: int, name: str, shown: Path) -> int | None:
+    """Lock the existing result ``name`` that ``--force`` replaces, for the whole command:
+    ``dualarm render`` (which takes the same lock) cannot write into it meanwhile, nor this
+    command replace it under a render. None when there is nothing there yet."""
+    try:
+        tfd = _open_dir(Path(name), dir_fd=pfd)
+    except FileNotFoundError:
+        return None
+    except OSError:
+        return None  # not a folder: ``_check_target`` has said why
+    if not _lock(tfd):
+        _close(tfd)
+        raise OutputBusyError(f"{shown}: another dualarm command is working in it now (it is "
+                              "locked); wait for it to end, or choose another --output")
+    _REPLACING.add(tfd)
+    return tfd
+
+
+def _same_entry(pfd: int, name: str, fd: int) -> bool:
+    """Whether ``name`` in the folder ``pfd`` is still the folder open as ``fd``."""
+    try:
+        st = os.stat(name, dir_fd=pfd, follow_symlinks=False)
+    except FileNotFoundError:
+        return False
+    here = os.fstat(fd)
+    return (st.st_dev, st.st_ino) == (here.st_dev, here.st_ino)
+
+
+def _rename_own(pfd: int, fd: int, src: str, dst: str, shown: Path) -> None:
+    """Rename ``src`` to ``dst`` in ``pfd``, only if ``src`` is still this command's work
+    folder (``fd``): a folder put in its place is never published."""
+    if not _same_entry(pfd, src, fd):
+        raise OutputExistsError(f"{shown}: its work folder {src} was replaced while the "
+                                "command worked; nothing is published")
+    os.rename(src, dst, src_dir_fd=pfd, dst_dir_fd=pfd)
+
+
+def _finish(pfd: int, fd: int, target_fd: int | None, work: str, path: Path, shown: Path,
+            force: bool) -> None:
+    """Put the sealed work folder (``fd``, named ``work`` in the parent ``pfd``; held: the
+    lock on it) at ``path``; ``target_fd``: the replaced result, locked since the start."""
+    name = path.name
+    if not _same_entry(pfd, work, fd):
+        raise OutputExistsError(f"{shown}: its work folder {work} was replaced while the "
+                                "command worked; nothing is published")
+    try:
+        os.stat(name, dir_fd=pfd, follow_symlinks=False)
+    except FileNotFoundError:
+        os.rename(work, name, src_dir_fd=pfd, dst_dir_fd=pfd)
         return
     why = "output exists" if not force else replace_refusal(path)
     if why is not None:  # created meanwhile by something other than dualarm
         partial = _free_partial(path)
-        os.rename(work, partial)
+        _rename_own(pfd, fd, work, partial.name, shown)
         raise OutputExistsError(f"{shown}: appeared while this run worked and is not "
                                 f"replaced ({why}); this result is in {partial}")
-    old_fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    if target_fd is not None and _same_entry(pfd, name, target_fd):
+        old_fd, opened = target_fd, False
+    else:
+        old_fd, opened = _open_dir(Path(name), dir_fd=pfd), True
     try:
         # Lock the old result too: after the swap it sits at the work name, and no other
         # writer may take that over while it is being deleted; a command working in it wins.
-        if not _lock(old_fd):
+        if opened and not _lock(old_fd):
             partial = _free_partial(path)
-            os.rename(work, partial)
+            _rename_own(pfd, fd, work, partial.name, shown)
             raise OutputBusyError(f"{shown}: another dualarm command is working in it now; "
                                   f"it is not replaced, and this result is in {partial}")
-        if _exchange(work, path):
-            shutil.rmtree(work)
+        if _exchange(work, name, pfd):
+            _clear(old_fd)
+            os.rmdir(work, dir_fd=pfd)
             return
         # A fresh name: an existing ``.NAME.dualarm-old`` may be anyone's (a shared /tmp).
-        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.dualarm-old.", dir=path.parent))
-        os.rename(path, old)  # onto the empty folder just made
-        os.rename(work, path)
-        shutil.rmtree(old)
+        old = Path(tempfile.mkdtemp(prefix=f".{name}.dualarm-old.", dir=path.parent))
+        os.rename(name, old.name, src_dir_fd=pfd, dst_dir_fd=pfd)  # onto the empty folder
+        os.rename(work, name, src_dir_fd=pfd, dst_dir_fd=pfd)
+        _clear(old_fd)
+        os.rmdir(old.name, dir_fd=pfd)
     finally:
-        _close(old_fd)
+        if opened:
+            _close(old_fd)
 
 
 # ------------------------------------------------------------ folders commands work in
@@ -633,7 +797,7 @@ def _make_parents(parent: Path, shown: Path) -> list[Path]:
         p = p.parent
     try:
         for p in reversed(made):
-            os.mkdir(p, 0o775)
+            os.mkdir(p, _dir_mode())
     except FileExistsError:
         pass
     except OSError as err:
@@ -674,13 +838,18 @@ def claim_folder(path: str | Path, kind: str, names: Iterable[str] = ()) -> Iter
     names = list(names)
     if path == path.parent:
         raise OutputExistsError(f"{shown}: cannot be an output folder (the file system root)")
+    _check_length(path, shown)
     _check_parent(path.parent, shown)
     made = _make_parents(path.parent, shown)
     try:
-        os.mkdir(path, 0o775)
+        os.close(_open_parent(path.parent, shown))
+        os.mkdir(path, _dir_mode())
         created = True
     except FileExistsError:
         created = False
+    except OutputExistsError:
+        _remove_parents(made)
+        raise
     except OSError as err:
         _remove_parents(made)
         raise OSError(err.errno, f"cannot create {shown}: {err.strerror}", str(shown)) from err

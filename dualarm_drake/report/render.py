@@ -412,6 +412,14 @@ def render_run(folder: str | Path, times: str | Sequence[float] | None = None,
     times are in 1/100 s, so ``fps`` must divide 100). ``camera``: the animation's camera
     (default: the first). Each file is written atomically, replacing an earlier render.
     """
+    # Locked for the whole render: a command replacing the folder (``run --force``) cannot
+    # swap it between what is read here and the pictures written into it.
+    with results.folder_locked(folder):
+        return _render_locked(folder, times, gif, strip, fps, camera, scenario_text, progress)
+
+
+def _render_locked(folder, times, gif, strip, fps, camera, scenario_text,
+                   progress) -> RenderReport:
     run = load_run(folder, scenario_text)
     t_end = float(run.logs["t"][-1])
     default = times is None

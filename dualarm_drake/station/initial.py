@@ -34,7 +34,8 @@ def offset_start(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray
     qb, err = ik_dls(qb, base_b, Xb_d[:3, 3], Xb_d[:3, :3], P.POSITION_LIMITS)
     if err is not None:
         raise ScenarioError(f"initial_offset: arm B cannot keep its grasp with arm A offset "
-                            f"by {list(np.round(o.q_a, 4))} rad ({err})")
+                            f"by [{', '.join(f'{x:.4g}' for x in np.asarray(o.q_a, float))}] rad "
+                            f"({err})")
     return qa, qb, Xa @ np.linalg.solve(Xa0, Xo0)
 
 
