@@ -186,3 +186,19 @@ def test_graph_without_output_writes_the_scenarios_name_here_and_never_the_commi
         one_line(capsys, "--stem")
     assert not (tmp_path.parent / "x.dot").exists() and not Path("/tmp/x.dot").exists()
     assert {p.stem for p in tmp_path.iterdir()} == {"ifc"}
+
+
+def test_a_planted_model_in_the_cache_is_replaced_not_loaded(tmp_path, monkeypatch):
+    import hashlib
+
+    from dualarm_drake.robot import urdf
+    from dualarm_drake.robot.catalog import IIWA14_6R
+
+    monkeypatch.setenv("DUALARM_MODEL_CACHE", str(tmp_path / "cache"))
+    text = urdf.generate_urdf(IIWA14_6R)
+    name = f"{IIWA14_6R.name}_{hashlib.sha256(text.encode()).hexdigest()[:16]}.urdf"
+    (tmp_path / "cache").mkdir()
+    (tmp_path / "cache" / name).write_text("<robot name='planted'/>")
+    path = urdf.arm_urdf(IIWA14_6R)
+    assert path.read_text() == text
+    assert urdf.arm_urdf(IIWA14_6R) == path  # then reused as it is

@@ -153,7 +153,7 @@ def write_copies(folder: str | Path, copies: Mapping[str, bytes], command: str) 
     results._check_parent(path.parent, shown)
     results._make_parents(path.parent, shown)
     try:
-        os.mkdir(path, 0o775)
+        os.mkdir(path, results._dir_mode())
     except FileExistsError:
         pass
     except OSError as err:

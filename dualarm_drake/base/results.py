@@ -806,6 +806,16 @@ def _make_parents(parent: Path, shown: Path) -> list[Path]:
     return made
 
 
+def make_folders(folder: str | Path) -> list[Path]:
+    """Create ``folder`` and its missing parents as the output transaction does (the umask,
+    less others' write; a path the system cannot hold refused first): for the folder of a
+    single-file output (``dualarm graph``) or a cache. The folders made, deepest first."""
+    folder = Path(os.path.abspath(folder))
+    _check_length(folder, folder)
+    _check_parent(folder, folder)
+    return _make_parents(folder, folder)
+
+
 def _remove_parents(made: list[Path]) -> None:
     for p in made:
         try:

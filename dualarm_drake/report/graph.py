@@ -82,8 +82,8 @@ def write_graph(diagram: Diagram, stem: Path) -> list[Path]:
     an existing file of either name is replaced only if this tool wrote it
     (``check_graph_targets``)."""
     stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
     check_graph_targets(stem)
+    results.make_folders(stem.parent)
     dot_path = stem.with_suffix(".dot")
     text = dot_text(diagram)
     results.replace_own_file(dot_path, text, is_graph_output)

@@ -30,11 +30,12 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
+import stat
 from pathlib import Path
 
 import numpy as np
 
+from dualarm_drake.base import results
 from dualarm_drake.robot.arm_description import ArmDescription, dh_row_constant, rot_z
 
 # iiwa_stack iiwa14.xacro: joint origins (xyz, rpy) of joints 1..7, and per link
@@ -313,8 +314,10 @@ def cache_dir() -> Path:
 def arm_urdf(arm: ArmDescription) -> Path:
     """The URDF file of ``arm``: its committed one, else one generated into ``cache_dir``.
 
-    A generated file is named by its content's hash and written to a temporary file first
-    and renamed, so concurrent runs never read a partly written model.
+    A generated file is named by its content's hash and written atomically
+    (``results.write_text_atomic``), so concurrent runs never read a partly written model.
+    A cached file is used only if it holds exactly that content: a file planted under the
+    name (a cache folder others can write) is replaced, never loaded.
     """
     if arm.urdf is not None:
         return arm.urdf
@@ -322,15 +325,21 @@ def arm_urdf(arm: ArmDescription) -> Path:
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
     folder = cache_dir()
     path = folder / f"{arm.name}_{digest}.urdf"
-    if path.is_file():
+    if _holds(path, text.encode()):
         return path
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{arm.name}_", suffix=".urdf", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    results.make_folders(folder)
+    results.write_text_atomic(path, text)
     return path
+
+
+def _holds(path: Path, data: bytes) -> bool:
+    """Whether ``path`` is a regular file of this user holding exactly ``data``."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError:
+        return False
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode) or st.st_uid != os.geteuid():
+            return False
+        return f.read(len(data) + 1) == data
