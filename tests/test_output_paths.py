@@ -153,8 +153,8 @@ def test_a_render_while_a_forced_run_replaces_the_folder_is_refused(tmp_path, ca
 def test_a_path_over_path_max_is_refused_before_any_folder_is_made(tmp_path, capsys):
     deep = tmp_path.joinpath(*(["d" * 250] * 20), "run")
     assert main(["run", *_hold(0.01), "--output", str(deep), "--no-render"]) == 2
+    assert list(tmp_path.iterdir()) == []  # no parent left behind
     one_line(capsys, "path too long")
-    assert list(tmp_path.iterdir()) == []
     long_name = tmp_path / ("n" * 250)  # fits NAME_MAX, but not with the work folder's suffix
     assert main(["run", *_hold(0.01), "--output", str(long_name), "--no-render"]) == 2
     one_line(capsys, "path too long")
