@@ -527,11 +527,11 @@ def _check_length(path: Path, shown: Path) -> None:
                       "output)", str(shown))
 
 
-def _unsafe_folder(st: os.stat_result) -> str | None:
+def _unsafe_folder(st: os.stat_result, owner: bool = True) -> str | None:
     """Why a folder with status ``st`` cannot hold a result safely: another user (not root)
-    owns it, or others may write into it without the sticky bit (they could rename the
-    result or its work folder away and put their own in its place)."""
-    if st.st_uid not in (os.geteuid(), 0):
+    owns it (checked if ``owner``), or others may write into it without the sticky bit (they
+    could rename the result or its work folder away and put their own in its place)."""
+    if owner and st.st_uid not in (os.geteuid(), 0):
         return f"it belongs to another user (uid {st.st_uid})"
     if st.st_mode & stat.S_IWOTH and not st.st_mode & stat.S_ISVTX:
         return (f"others can write into it and it is not sticky (mode "
@@ -540,8 +540,9 @@ def _unsafe_folder(st: os.stat_result) -> str | None:
 
 
 def _open_parent(parent: Path, shown: Path) -> int:
-    """The parent folder's descriptor, checked (``_unsafe_folder``), it and every folder
-    above it: every later step of the transaction is relative to it."""
+    """The parent folder's descriptor, checked (``_unsafe_folder``; the folders above it
+    only for others' write, as a shared project folder may belong to its admin): every later
+    step of the transaction is relative to it."""
     try:
         pfd = os.open(parent, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
     except OSError as err:
@@ -556,7 +557,7 @@ def _open_parent(parent: Path, shown: Path) -> int:
             except OSError:
                 real = Path(os.path.realpath(parent))
             for above in real.parents:
-                why = _unsafe_folder(os.stat(above))
+                why = _unsafe_folder(os.stat(above), owner=False)
                 if why is not None:
                     where = above
                     break
