@@ -151,10 +151,16 @@ def test_a_render_while_a_forced_run_replaces_the_folder_is_refused(tmp_path, ca
 
 
 def test_a_path_over_path_max_is_refused_before_any_folder_is_made(tmp_path, capsys):
-    deep = tmp_path.joinpath(*(["d" * 250] * 20), "run")
-    assert main(["run", *_hold(0.01), "--output", str(deep), "--no-render"]) == 2
-    assert list(tmp_path.iterdir()) == []  # no parent left behind
-    one_line(capsys, "path too long")
+    # Parents the system can hold, an output it can just hold, a work folder beside it it
+    # cannot: refused before the parents are made, not after.
+    parents = tmp_path.joinpath(*(["d" * 200] * ((4000 - len(str(tmp_path))) // 201)))
+    just = parents / ("r" * (4090 - len(str(parents)) - 1))
+    assert len(str(just)) == 4090
+    deeper = tmp_path.joinpath(*(["d" * 250] * 20), "run")
+    for out in (just, deeper):
+        assert main(["run", *_hold(0.01), "--output", str(out), "--no-render"]) == 2
+        assert list(tmp_path.iterdir()) == []  # no parent left behind
+        one_line(capsys, "path too long")
     long_name = tmp_path / ("n" * 250)  # fits NAME_MAX, but not with the work folder's suffix
     assert main(["run", *_hold(0.01), "--output", str(long_name), "--no-render"]) == 2
     one_line(capsys, "path too long")
