@@ -191,6 +191,12 @@ def test_graph_without_output_writes_the_scenarios_name_here_and_never_the_commi
                      "--stem", stem]) == 2
         one_line(capsys, "--stem")
     assert not (tmp_path.parent / "x.dot").exists() and not Path("/tmp/x.dot").exists()
+    hostile = tmp_path / "names.yaml"  # a scenario named like a path: not a file name
+    hostile.write_text("'../evil': {}\n")
+    assert main(["graph", "--scenario_file", str(hostile), "--scenario_name", "../evil"]) == 2
+    one_line(capsys, "--scenario_name", "give --stem")
+    hostile.unlink()
+    assert not (tmp_path.parent / "evil.dot").exists()
     assert {p.stem for p in tmp_path.iterdir()} == {"ifc"}
 
 

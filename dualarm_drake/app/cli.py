@@ -140,13 +140,15 @@ def cmd_graph(args: argparse.Namespace) -> int:
     from dualarm_drake.scenario.schema import ScenarioError
     from dualarm_drake.simulation.diagram import make_diagram
 
-    if args.stem is not None and (args.stem in ("", ".", "..") or "/" in args.stem
-                                  or "\0" in args.stem):
-        raise ScenarioError(f"--stem: a file name (no folder), got {args.stem!r}")
-    scenario = _load(args)
     # Named after the scenario (ifc.dot): the graphs of two scenarios of one file never
     # share a name, and the committed diagrams (`make graphs`) are never the default target.
-    stem = Path(args.output) / (args.stem or args.scenario_name or "default")
+    flag, name = (("--stem", args.stem) if args.stem is not None else
+                  ("--scenario_name", args.scenario_name or "default"))
+    if name in ("", ".", "..") or "/" in name or "\0" in name:
+        raise ScenarioError(f"{flag}: the graph's file name must be a name, not a path, got "
+                            f"{name!r}" + (" (give --stem)" if flag != "--stem" else ""))
+    scenario = _load(args)
+    stem = Path(args.output) / name
     check_graph_targets(stem)  # a .dot/.svg dualarm did not write is refused before the build
     # The paper's blocks, one system each (the run's own diagram.dot shows the path it ran).
     for path in write_graph(make_diagram(scenario, "blocks").diagram, stem):
