@@ -3,12 +3,15 @@ signal ends a command whatever it waits on (``app.runner``)."""
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -21,16 +24,24 @@ CIRCLE = ROOT / "diagrams/circle_transport.yaml"
 DUALARM = Path(sys.executable).with_name("dualarm")
 
 
-def _hostile_tmpdir(tmp_path: Path):
+@pytest.fixture
+def hostile_tmpdir():
     """A temporary folder holding what another user could plant there: Dask's default
-    scratch folder, open to everyone, its lock held (by this process); (tmpdir, lock fd)."""
-    tmpdir = tmp_path / "tmp"
+    scratch folder, open to everyone, its lock held (by this process); (tmpdir, lock fd).
+    A short path of its own (the run processes' forkserver puts its socket there, and a
+    socket's path is limited to 107 bytes)."""
+    tmpdir = Path(tempfile.mkdtemp(prefix="dualarm-t-"))
     scratch = tmpdir / "dask-scratch-space"
-    scratch.mkdir(parents=True)
+    scratch.mkdir()
     os.chmod(scratch, 0o777)
     fd = os.open(scratch / "global.lock", os.O_CREAT | os.O_RDWR, 0o666)
     fcntl.flock(fd, fcntl.LOCK_EX)
-    return tmpdir, fd
+    try:
+        yield tmpdir, fd
+    finally:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+        shutil.rmtree(tmpdir, ignore_errors=True)
 
 
 CLUSTER = textwrap.dedent("""
@@ -43,15 +54,13 @@ CLUSTER = textwrap.dedent("""
 
 
 def test_a_planted_locked_dask_scratch_folder_neither_stalls_nor_receives_the_cluster(
-        tmp_path):
-    tmpdir, fd = _hostile_tmpdir(tmp_path)
+        hostile_tmpdir):
+    tmpdir, fd = hostile_tmpdir
     try:
         res = subprocess.run([sys.executable, "-c", CLUSTER], capture_output=True, text=True,
                              timeout=120, env={**os.environ, "TMPDIR": str(tmpdir)})
     except subprocess.TimeoutExpired as err:
         raise AssertionError("the local cluster waited on the planted lock") from err
-    finally:
-        os.close(fd)
     assert res.returncode == 0, res.stderr[-2000:]
     used = Path(res.stdout.strip().splitlines()[-1])
     scratch = tmpdir / "dask-scratch-space"
@@ -62,17 +71,15 @@ def test_a_planted_locked_dask_scratch_folder_neither_stalls_nor_receives_the_cl
     assert sorted(p.name for p in scratch.iterdir()) == ["global.lock"]
 
 
-def test_a_sweep_is_unaffected_by_a_planted_locked_dask_scratch_folder(tmp_path):
-    tmpdir, fd = _hostile_tmpdir(tmp_path)
-    try:
-        res = subprocess.run([str(DUALARM), "sweep", "--scenario_file", str(CIRCLE),
-                              "--scenario_name", "msmic_tanh",
-                              "--scenario_text", "{duration: 0.02}", "--set",
-                              "control_delay_ticks=0", "--output", str(tmp_path / "sw"),
-                              "--no-progress"], capture_output=True, text=True, timeout=300,
-                             env={**os.environ, "TMPDIR": str(tmpdir)})
-    finally:
-        os.close(fd)
+def test_a_sweep_is_unaffected_by_a_planted_locked_dask_scratch_folder(tmp_path,
+                                                                       hostile_tmpdir):
+    tmpdir, _ = hostile_tmpdir
+    res = subprocess.run([str(DUALARM), "sweep", "--scenario_file", str(CIRCLE),
+                          "--scenario_name", "msmic_tanh",
+                          "--scenario_text", "{duration: 0.02}", "--set",
+                          "control_delay_ticks=0", "--output", str(tmp_path / "sw"),
+                          "--no-progress"], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "TMPDIR": str(tmpdir)})
     assert res.returncode == 0, res.stderr[-2000:]
     assert (tmp_path / "sw/point0000/log.npz").is_file()
     assert sorted(p.name for p in (tmpdir / "dask-scratch-space").iterdir()) == [
