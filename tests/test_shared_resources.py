@@ -112,6 +112,6 @@ def test_ctrl_c_ends_a_sweep_waiting_for_a_scheduler_that_never_answers(tmp_path
         proc.kill()
         server.close()
     assert proc.returncode == 130, err[-1500:]
-    assert waited < 6.0, waited  # well inside the connect timeout (10 s) it used to wait out
+    assert waited < 6.0, waited  # well inside the client's 10 s connect timeout
     assert "SIGINT" in err and "Traceback" not in err, err[-1500:]
     assert not out.exists()
