@@ -115,3 +115,28 @@ def test_ctrl_c_ends_a_sweep_waiting_for_a_scheduler_that_never_answers(tmp_path
     assert waited < 6.0, waited  # well inside the client's 10 s connect timeout
     assert "SIGINT" in err and "Traceback" not in err, err[-1500:]
     assert not out.exists()
+
+
+@pytest.mark.serial
+def test_a_scheduler_that_accepts_and_never_answers_is_one_line_within_its_bound(tmp_path):
+    from dualarm_drake.app.runner import SCHEDULER_ANSWER_S
+
+    server = socket.create_server(("127.0.0.1", 0))  # the kernel accepts; nobody answers
+    out = tmp_path / "sw"
+    try:
+        start = time.monotonic()
+        res = subprocess.run([str(DUALARM), "sweep", "--scenario_file", str(CIRCLE),
+                              "--scenario_name", "msmic_tanh", "--set",
+                              "control_delay_ticks=0", "--output", str(out), "--scheduler",
+                              f"tcp://127.0.0.1:{server.getsockname()[1]}", "--no-progress"],
+                             capture_output=True, text=True, timeout=120)
+        took = time.monotonic() - start
+    except subprocess.TimeoutExpired as err:
+        raise AssertionError("the sweep waited on a silent scheduler without a bound") from err
+    finally:
+        server.close()
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1, res.stderr[-1500:]
+    assert "--scheduler" in lines[0] and "no answer within" in lines[0], lines
+    assert took < SCHEDULER_ANSWER_S + 30  # the bound, plus the command's start-up
+    assert not out.exists()

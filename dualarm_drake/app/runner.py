@@ -554,6 +554,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
+        _check_scheduler_answers(scheduler)
         try:
             client = Client(scheduler, timeout=10)
         except (OSError, TimeoutError, ValueError) as err:
@@ -583,6 +584,47 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     finally:
         log.setLevel(level)
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+SCHEDULER_ANSWER_S = 10.0
+"""How long a ``--scheduler`` has to answer an identity request before the command gives up."""
+
+
+def _check_scheduler_answers(scheduler: str, timeout_s: float = SCHEDULER_ANSWER_S) -> None:
+    """Raise ``RunnerError`` naming ``--scheduler`` unless a Dask scheduler answers at
+    ``scheduler`` within ``timeout_s``: a peer that accepts the connection and never speaks
+    would hold ``Client`` past its own timeout (it bounds only the connection)."""
+    import asyncio
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.core import rpc
+
+    async def identity() -> dict:
+        remote = rpc(scheduler)
+        try:
+            return await remote.identity()
+        finally:
+            await remote.close_rpc()
+
+    try:
+        scheme, where = parse_address(scheduler)
+        if scheme in ("tcp", "tls"):  # a refused connection is said at once, not retried
+            import socket
+
+            socket.create_connection(parse_host_port(where), timeout=timeout_s).close()
+        answer = asyncio.run(asyncio.wait_for(identity(), timeout_s))
+    except TimeoutError as err:
+        raise RunnerError(f"--scheduler {scheduler}: no answer within {timeout_s:g} s (is a "
+                          "Dask scheduler listening there?)") from err
+    except OSError as err:  # refused, unreachable, no such host
+        raise RunnerError(f"--scheduler {scheduler}: cannot connect "
+                          f"({err.strerror or err})") from err
+    except Exception as err:  # an unknown scheme, a bad address
+        raise RunnerError(f"--scheduler {scheduler}: cannot connect ({type(err).__name__}: "
+                          f"{' '.join(str(err).split())[:200]})") from err
+    if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
+        raise RunnerError(f"--scheduler {scheduler}: what answers there is not a Dask "
+                          "scheduler")
 
 
 def _check_jobs(jobs: list[Job]) -> None:
