@@ -484,11 +484,15 @@ class Progress:
 
 
 class _Signals:
-    """SIGINT / SIGTERM set ``received`` (first signal) instead of raising."""
+    """SIGINT / SIGTERM set ``received`` (first signal) instead of raising, once runs are out
+    (``running``): they are then stopped and their partial results kept. Before that (the
+    command still connecting to a scheduler or starting its cluster, waits with no run to
+    save) the first signal raises ``Interrupted`` at once, whatever the wait."""
 
     def __init__(self) -> None:
         self.received: int | None = None
         self.count = 0
+        self.running = False
 
     @contextlib.contextmanager
     def installed(self) -> Iterator[_Signals]:
@@ -498,6 +502,8 @@ class _Signals:
 
         def handler(signum, _frame):
             self.count += 1
+            if not self.running:
+                raise Interrupted(signum)
             if self.received is None:
                 self.received = signum
                 sys.stderr.write(f"\n  {signal.Signals(signum).name}: stopping the runs "
@@ -548,6 +554,7 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
+        _check_scheduler_answers(scheduler)
         try:
             client = Client(scheduler, timeout=10)
         except (OSError, TimeoutError, ValueError) as err:
@@ -555,22 +562,69 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
         with client:
             yield client
         return
-    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn"}):
-        cluster = LocalCluster(n_workers=local_workers(workers), threads_per_worker=1,
-                               processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR)
+    # Dask's scratch (``temporary-directory``, by default ``dask-scratch-space`` in the
+    # shared temporary folder, locked with ``flock``) is a private folder of this command:
+    # another user's folder of that name, or a lock held on it, cannot stall or redirect it.
+    scratch = tempfile.mkdtemp(prefix="dualarm-dask-")
     log = logging.getLogger("distributed")
     level = log.level
     try:
-        with cluster, Client(cluster) as client:
-            try:
-                yield client
-            finally:
-                # What Dask logs while its comms shut down after the work is done or stopped
-                # (a scheduler gone before a client's read) is no news to the user.
-                log.setLevel(logging.CRITICAL)
+        with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
+                              "temporary-directory": scratch}):
+            cluster = LocalCluster(n_workers=local_workers(workers), threads_per_worker=1,
+                                   processes=True, dashboard_address=":0",
+                                   local_directory=scratch, silence_logs=logging.ERROR)
+            with cluster, Client(cluster) as client:
+                try:
+                    yield client
+                finally:
+                    # What Dask logs while its comms shut down after the work is done or
+                    # stopped (a scheduler gone before a client's read) is no news to the user.
+                    log.setLevel(logging.CRITICAL)
     finally:
         log.setLevel(level)
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+SCHEDULER_ANSWER_S = 10.0
+"""How long a ``--scheduler`` has to answer an identity request before the command gives up."""
+
+
+def _check_scheduler_answers(scheduler: str, timeout_s: float = SCHEDULER_ANSWER_S) -> None:
+    """Raise ``RunnerError`` naming ``--scheduler`` unless a Dask scheduler answers at
+    ``scheduler`` within ``timeout_s``: a peer that accepts the connection and never speaks
+    would hold ``Client`` past its own timeout (it bounds only the connection)."""
+    import asyncio
+
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.core import rpc
+
+    async def identity() -> dict:
+        remote = rpc(scheduler)
+        try:
+            return await remote.identity()
+        finally:
+            await remote.close_rpc()
+
+    try:
+        scheme, where = parse_address(scheduler)
+        if scheme in ("tcp", "tls"):  # a refused connection is said at once, not retried
+            import socket
+
+            socket.create_connection(parse_host_port(where), timeout=timeout_s).close()
+        answer = asyncio.run(asyncio.wait_for(identity(), timeout_s))
+    except TimeoutError as err:
+        raise RunnerError(f"--scheduler {scheduler}: no answer within {timeout_s:g} s (is a "
+                          "Dask scheduler listening there?)") from err
+    except OSError as err:  # refused, unreachable, no such host
+        raise RunnerError(f"--scheduler {scheduler}: cannot connect "
+                          f"({err.strerror or err})") from err
+    except Exception as err:  # an unknown scheme, a bad address
+        raise RunnerError(f"--scheduler {scheduler}: cannot connect ({type(err).__name__}: "
+                          f"{' '.join(str(err).split())[:200]})") from err
+    if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
+        raise RunnerError(f"--scheduler {scheduler}: what answers there is not a Dask "
+                          "scheduler")
 
 
 def _check_jobs(jobs: list[Job]) -> None:
@@ -694,6 +748,7 @@ def _stopping(signals: _Signals) -> Callable[[], int]:
 def _run_here(jobs: list[Job], specs: list[dict], workers: int, signals: _Signals,
               finish: Callable[[Job, dict], None]) -> None:
     """The jobs on this machine: ``_run_jobs`` in this process, ``workers`` at once."""
+    signals.running = True
 
     def report(k: int, result: dict) -> None:
         result["worker_pid"] = os.getpid()  # the process that handed the run out
@@ -709,6 +764,7 @@ def _run_on_cluster(client, jobs: list[Job], specs: list[dict], isolate: bool,
     from distributed import Event, wait
 
     stop = Event(f"dualarm-stop-{uuid.uuid4().hex}", client=client)
+    signals.running = True  # from the first task out, a signal stops them (the event)
     futures = {client.submit(run_task, spec, stop.name, isolate, pure=False,
                              key=f"dualarm-{job.name}-{uuid.uuid4().hex[:8]}"): job
                for job, spec in zip(jobs, specs, strict=True)}
