@@ -26,14 +26,17 @@ CIRCLE = ROOT / "diagrams/circle_transport.yaml"
 DUALARM = Path(sys.executable).with_name("dualarm")
 
 
-def _lock_step_and_reference(text: str):
+def _lock_step_and_reference(text: str, controller_path: str = "auto"):
     scenario = load_scenario(CIRCLE, "msmic_tanh", text)
-    logs, station, controller = run_lock_step(scenario)
+    logs, station, controller = run_lock_step(scenario, controller_path)
     return logs, run_simulation(scenario), station, controller
 
 
-def test_lock_step_over_memq_equals_dualarm_run():
-    logs, ref, station, controller = _lock_step_and_reference("{duration: 1.0}")
+@pytest.mark.parametrize("path", ["auto", "blocks"])
+def test_lock_step_over_memq_equals_dualarm_run(path):
+    logs, ref, station, controller = _lock_step_and_reference("{duration: 1.0}", path)
+    # auto is the fused tick here, as in dualarm run (whose reference ran fused too).
+    assert controller["controller_path"] == ("fused" if path == "auto" else "blocks")
     assert logs.complete and len(logs.t) == len(ref.t) == 1001
     assert station["deadline_misses"] == 0 and station["held_steps"] == 0
     assert controller["statuses_answered"] == 1001 and controller["statuses_skipped"] == 0
@@ -46,6 +49,15 @@ def test_lock_step_over_memq_equals_dualarm_run():
         # the wrist readings (1e-10 N). The zero-gravity test below removes it.
         np.testing.assert_allclose(logs[key], ref[key], rtol=0, atol=1e-9, err_msg=key)
     assert np.abs(logs["tau"] - logs["tau_command"]).max() > 10.0  # g(q) was subtracted
+    # The answer time, per status k >= 1 (status 0 initializes the controller: apart): from
+    # the status's arrival to its command's publish; the tick alone is a part of it.
+    answer, compute = controller["answer_time"], controller["compute_time"]
+    assert answer["count"] == compute["count"] == 1000
+    assert 0 < answer["median_ms"] <= answer["p99_ms"] <= answer["max_ms"] < 1e3
+    assert 0 < compute["median_ms"] <= answer["median_ms"]
+    assert compute["max_ms"] <= answer["max_ms"]
+    assert controller["first_answer_ms"] > 0
+    assert station["step_time"]["count"] == 1000 and station["step_time"]["median_ms"] > 0
 
 
 @pytest.mark.parametrize("extra", [
@@ -65,11 +77,47 @@ def test_lock_step_with_the_stations_noise_or_offset_start_equals_dualarm_run(ex
         assert logs["q"][0, 0] - Q_START_A[0] == pytest.approx(0.01, abs=1e-6)
 
 
-def test_lock_step_is_bit_identical_without_gravity():
-    logs, ref, *_ = _lock_step_and_reference(
-        "{duration: 0.2, station: {gravity: [0, 0, 0]}}")
-    for key in ("q", "v", "p_obj", "F_eI", "tau", "s"):
+@pytest.mark.parametrize("path", ["fused", "blocks"])
+def test_lock_step_is_bit_identical_without_gravity(path):
+    logs, ref, _, controller = _lock_step_and_reference(
+        "{duration: 0.2, station: {gravity: [0, 0, 0]}}", path)
+    assert controller["controller_path"] == path
+    for key in ("q", "v", "p_obj", "F_eI", "tau", "s", "q_d", "tau_law", "F_A", "F_B"):
         assert np.array_equal(logs[key], ref[key]), key
+    assert np.abs(ref["tau"]).max() > 1.0  # torques that would show a difference
+
+
+def _recorded_station(text: str):
+    """A lock-step run of the MSMIC circle over memq://: (its scenario on memq, the
+    station's log, the controller's logs)."""
+    from dualarm_drake.simulation.lcm_loops import lock_step, memq_loops
+
+    lcm, st, ct = memq_loops(load_scenario(CIRCLE, "msmic_tanh", text))
+    lock_step(st, ct, lcm)
+    return st.program.scenario, st.logs(), ct.logs()
+
+
+def test_a_replayed_station_log_gives_the_controller_the_same_run_bit_for_bit():
+    """The replay sends what the station sent: a fresh controller fed the recorded log
+    answers each status with the torque it answered in the live run."""
+    from pydrake.lcm import DrakeLcm
+
+    from dualarm_drake.simulation.lcm_loops import ControllerLoop, ReplayLoop, replay_lock_step
+    from dualarm_drake.simulation.lcm_programs import make_controller_program
+
+    scenario, station_log, live = _recorded_station("{duration: 0.2}")
+    lcm = DrakeLcm("memq://")
+    controller = ControllerLoop(make_controller_program(scenario, lcm), lcm)
+    replay = ReplayLoop(station_log, scenario, lcm)
+    replay_lock_step(replay, controller, lcm)
+    logs = controller.logs()
+    assert logs.complete and len(logs.t) == len(live.t) == 201
+    for key in ("q", "v", "p_obj", "F_A", "F_B", "F_eI", "s", "tau", "tau_command"):
+        assert np.array_equal(logs[key], live[key]), key
+    summary = replay.summary()
+    assert summary["statuses"] == 200 and summary["answered_on_time"] == 200
+    assert summary["round_trip"]["count"] == 200
+    assert controller.summary()["answer_time"]["count"] == 200
 
 
 def _memq_loops(text: str):
@@ -367,6 +415,79 @@ def test_a_killed_station_stops_the_controller_with_a_partial_result(tmp_path):
     assert 0.05 < metrics["stop_time_s"] < 2.9
     log = np.load(tmp_path / "control/log.npz")
     assert len(log["t"]) == metrics["samples"] > 50
+
+
+@pytest.mark.serial
+@needs_netns
+def test_the_controller_answers_a_replay_at_1khz_and_reports_its_answer_time(tmp_path):
+    """A third process (``dualarm replay``) publishes a recorded station log at 1 kHz of wall
+    time; the controller answers it, and says how fast (metrics.json, its last line)."""
+    from dualarm_drake.base import results
+    from dualarm_drake.scenario.loading import dump_scenario
+
+    text = "{duration: 0.5}"
+    _, station_log, live = _recorded_station(text)
+    folder = tmp_path / "recorded"
+    folder.mkdir()
+    (folder / "scenario.yaml").write_text(dump_scenario(load_scenario(CIRCLE, "msmic_tanh",
+                                                                      text)))
+    results.save_logs(folder / "log.npz", station_log)
+    driver = textwrap.dedent("""
+        import json, subprocess, sys
+        cfg = json.loads(sys.argv[1])
+        ct = subprocess.Popen([cfg["dualarm"], "control", "--scenario_file", cfg["file"],
+                               "--scenario_name", "msmic_tanh", "--scenario_text", cfg["text"],
+                               "--output", cfg["ct"], "--no-figures"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        rp = subprocess.run([cfg["dualarm"], "replay", cfg["rec"], "--output", cfg["rp"]],
+                            capture_output=True, text=True, timeout=600)
+        out, err = ct.communicate(timeout=600)
+        print(json.dumps({"control": [ct.returncode, out, err],
+                          "replay": [rp.returncode, rp.stdout, rp.stderr]}))
+    """)
+    cfg = {"dualarm": str(DUALARM), "file": str(CIRCLE), "text": text, "rec": str(folder),
+           "ct": str(tmp_path / "control"), "rp": str(tmp_path / "replay")}
+    res = subprocess.run(["unshare", "-n", sys.executable, "-c", NETNS, sys.executable, "-c",
+                          driver, json.dumps(cfg)], capture_output=True, text=True,
+                         timeout=900)
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = json.loads(res.stdout.strip().splitlines()[-1])
+    assert out["control"][0] == 0, out["control"][2][-1500:]
+    assert out["replay"][0] in (0, 3), out["replay"][2][-1500:]
+    metrics = json.loads((tmp_path / "control/metrics.json").read_text())
+    replay = json.loads((tmp_path / "replay/replay.json").read_text())
+    info = metrics["lcm"]
+    assert metrics["complete"] and info["controller_path"] == "fused"
+    answer = info["answer_time"]
+    # Every status the controller answered (status 0 apart) has its answer time; one it
+    # skipped (a newer one had come meanwhile: on this shared machine a process can lose
+    # its core for milliseconds) has none. The replay heard back from each answer it
+    # was still listening for.
+    assert answer["count"] == info["statuses_answered"] - 1, info
+    assert info["statuses_answered"] + info["statuses_skipped"] == 501, info
+    assert answer["count"] >= 100 and 0 < answer["median_ms"] <= answer["p99_ms"] <= (
+        answer["max_ms"]), info
+    last = out["control"][1].strip().splitlines()[-1]
+    assert last.startswith("control: answer time (fused tick) median ") and "p99" in last
+    assert replay["statuses"] == 500 and 0 < replay["answered"] <= answer["count"], replay
+    # Paced by the wall clock at 1 kHz, not by the controller.
+    assert 0.8 < replay["realtime_rate_achieved"] <= 1.01, replay
+    if info["statuses_skipped"] == 0:  # the same inputs: the same torques as the live run
+        control = np.load(tmp_path / "control/log.npz")
+        np.testing.assert_array_equal(control["tau"], live["tau"])
+
+
+def test_bad_cpu_and_station_folder_are_one_line_exit_2(tmp_path):
+    res = subprocess.run([str(DUALARM), "control", "--scenario_file", str(CIRCLE),
+                          "--scenario_name", "msmic_tanh", "--lcm_url", "memq://",
+                          "--cpu", "4096", "--output", str(tmp_path / "c")],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and "--cpu: 4096" in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and not (tmp_path / "c").exists()
+    res = subprocess.run([str(DUALARM), "replay", str(tmp_path)], capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 2 and "scenario.yaml" in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("program, text, field", [

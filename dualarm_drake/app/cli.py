@@ -1,5 +1,5 @@
 """The ``dualarm`` command: run | render | graph | reproduce | sweep | study | station |
-control | bench."""
+control | replay | bench."""
 
 from __future__ import annotations
 
@@ -298,13 +298,17 @@ def cmd_study(args: argparse.Namespace) -> int:
 def _load_lcm(args: argparse.Namespace) -> Scenario:
     """The scenario, with ``--lcm_url``, ``--lock-step`` and ``--realtime_rate`` applied to
     its ``lcm`` (the URL replaces that of the bus ``lcm.lcm_bus`` names)."""
+    return _apply_lcm_flags(_load(args), args)
+
+
+def _apply_lcm_flags(scenario: Scenario, args: argparse.Namespace) -> Scenario:
+    """``_load_lcm``'s flags applied to ``scenario``."""
     import dataclasses as dc
 
     from pydrake.lcm import DrakeLcmParams
 
     from dualarm_drake.scenario.schema import ScenarioError
 
-    scenario = _load(args)
     lcm = scenario.lcm
     if args.lcm_url is not None and lcm.lcm_bus in lcm.lcm_buses:  # else: the check says so
         old = lcm.lcm_buses[lcm.lcm_bus]
@@ -325,6 +329,7 @@ def cmd_station(args: argparse.Namespace) -> int:
     silent), 130 / 143 when a signal stopped it."""
     from dualarm_drake.app.lcm_run import station_to_folder
 
+    _pin(args)
     scenario = _load_lcm(args)
     with StopOnSignal("flag") as stop:
         out, summary = station_to_folder(scenario, args.output, force=args.force,
@@ -341,6 +346,51 @@ def cmd_station(args: argparse.Namespace) -> int:
         exitcodes.INCOMPLETE)
 
 
+def _pin(args: argparse.Namespace) -> None:
+    """``--cpu N``: this process on core N alone (``os.sched_setaffinity``), before any
+    thread starts; a core this process may not use is one line, exit 2."""
+    import os
+
+    from dualarm_drake.scenario.schema import ScenarioError
+
+    if getattr(args, "cpu", None) is None:
+        return
+    allowed = sorted(os.sched_getaffinity(0))
+    if args.cpu not in allowed:
+        raise ScenarioError(f"--cpu: {args.cpu} is not a core this process may use "
+                            f"({allowed})")
+    os.sched_setaffinity(0, {args.cpu})
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """A station folder's statuses and wrist readings at the control period over LCM
+    (``app.lcm_run.replay``): exit 0 when every status was answered, 3 otherwise."""
+    import dataclasses as dc
+
+    from dualarm_drake.app.lcm_run import read_station_folder, replay
+    from dualarm_drake.model.feasibility import load_scenario
+
+    _pin(args)
+    text, arrays = read_station_folder(args.station_dir)
+    scenario = load_scenario(scenario_text=text, validate=False,
+                             text_label=str(args.station_dir / "scenario.yaml"))
+    scenario = _apply_lcm_flags(scenario, args)
+    if scenario.lcm.lock_step:  # the recorded run's mode; a replay keeps the wall clock's
+        scenario = dc.replace(scenario, lcm=dc.replace(scenario.lcm, lock_step=False))
+    with StopOnSignal("flag") as stop:
+        summary = replay(scenario, arrays, args.output, force=args.force, should_stop=stop)
+    rt = summary["round_trip"]
+    say(f"replay: {summary['statuses']} statuses in {summary['wall_time_s']:.2f} s "
+        f"({summary['realtime_rate_achieved'] or 0:.3f} x real time); "
+        f"{summary['answered_on_time']} answered on time, {summary['unanswered']} not at all; "
+        f"round trip median {_ms(rt['median_ms'])}, p99 {_ms(rt['p99_ms'])}, "
+        f"max {_ms(rt['max_ms'])}")
+    if stop.signum is not None:
+        return exitcodes.for_signal(stop.signum)
+    return exitcodes.OK if summary["complete"] and not summary["unanswered"] else (
+        exitcodes.INCOMPLETE)
+
+
 def _ms(value) -> str:
     return "-" if value is None else f"{value:.3g} ms"
 
@@ -350,15 +400,23 @@ def cmd_control(args: argparse.Namespace) -> int:
     (3: the station fell silent; the partial result is written)."""
     from dualarm_drake.app.lcm_run import control_to_folder
 
+    _pin(args)
     scenario = _load_lcm(args)
     with StopOnSignal("flag") as stop:
         out, metrics = control_to_folder(scenario, args.output, force=args.force,
-                                         should_stop=stop, figures=not args.no_figures)
-    lat = metrics["lcm"]["one_way_latency"]
-    say(f"control: {metrics['lcm']['statuses_answered']} statuses answered, "
-        f"{metrics['lcm']['statuses_skipped']} skipped; one-way latency median "
+                                         should_stop=stop, figures=not args.no_figures,
+                                         controller_path=args.controller_path)
+    info = metrics["lcm"]
+    lat, ans = info["one_way_latency"], info["answer_time"]
+    say(f"control: {info['statuses_answered']} statuses answered, "
+        f"{info['statuses_skipped']} skipped; one-way latency median "
         f"{_ms(lat['median_ms'])}, max {_ms(lat['max_ms'])}")
-    return report_run(out, stop.signum)
+    code = report_run(out, stop.signum)
+    # Last: the controller's own answer time (a status's arrival to its command's publish).
+    say(f"control: answer time ({info['controller_path']} tick) median "
+        f"{_ms(ans['median_ms'])}, p99 {_ms(ans['p99_ms'])}, max {_ms(ans['max_ms'])} "
+        f"over {ans['count']} statuses")
+    return code
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -448,6 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
         lcm.add_argument("--force", action="store_true",
                          help="replace an existing output folder")
         lcm.add_argument("--lcm_url", help="the LCM URL (default: the scenario's lcm_buses)")
+        lcm.add_argument("--cpu", type=int, help="run on this core alone "
+                         "(os.sched_setaffinity; e.g. the station on 0, the controller on 1)")
         if name == "station":
             lcm.add_argument("--lock-step", dest="lock_step", action="store_true",
                              help="step only when the step's command has arrived")
@@ -456,7 +516,19 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             lcm.add_argument("--no-figures", action="store_true",
                              help="skip the figures and the diagram export")
+            lcm.add_argument("--controller_path", choices=CONTROLLER_PATHS, default="auto",
+                             help="the controller's tick: fused or blocks (default auto: "
+                             "fused wherever it applies, as dualarm run)")
         lcm.set_defaults(func=func)
+    replay = sub.add_parser("replay", help="a station folder's statuses and wrist readings at "
+                         "the control period over LCM (the controller's answer time alone)")
+    replay.add_argument("station_dir", type=Path, help="a folder `dualarm station` wrote")
+    replay.add_argument("--output", type=Path, help="also write OUTPUT/replay.json")
+    replay.add_argument("--force", action="store_true", help="replace an existing output folder")
+    replay.add_argument("--lcm_url", help="the LCM URL (default: the recorded scenario's)")
+    replay.add_argument("--realtime_rate", type=float, help="the pace (default 1)")
+    replay.add_argument("--cpu", type=int, help="run on this core alone (os.sched_setaffinity)")
+    replay.set_defaults(func=cmd_replay)
     from dualarm_drake.app.bench_flags import add_arguments as add_bench_args
 
     bench = sub.add_parser("bench", help="benchmarks of this machine, writes bench.json")

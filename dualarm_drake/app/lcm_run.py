@@ -17,12 +17,17 @@ from pathlib import Path
 
 from dualarm_drake.analysis.logs import derive_logs
 from dualarm_drake.app.run import json_safe, progress_bar, quiet_if, write_result
-from dualarm_drake.base import results
+from dualarm_drake.base import reading, results
 from dualarm_drake.report.graph import write_graph
 from dualarm_drake.scenario.loading import dump_scenario
 from dualarm_drake.scenario.schema import Scenario
 from dualarm_drake.scenario.stochastic import resolve
-from dualarm_drake.simulation.lcm_loops import ControllerLoop, StationLoop
+from dualarm_drake.simulation.lcm_loops import (
+    REPLAY_ARRAYS,
+    ControllerLoop,
+    ReplayLoop,
+    StationLoop,
+)
 from dualarm_drake.simulation.lcm_programs import (
     check_lcm_scenario,
     make_controller_program,
@@ -88,13 +93,19 @@ def station_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
 
 def control_to_folder(scenario: Scenario, output: str | Path, force: bool = False,
                       should_stop: StopRequest | None = None, progress: bool = True,
-                      figures: bool = True) -> tuple[Path, dict]:
+                      figures: bool = True, controller_path: str = "auto"
+                      ) -> tuple[Path, dict]:
     """Run the controller over LCM into ``output`` (a run folder); returns (folder,
-    metrics)."""
+    metrics). ``controller_path``: the tick's (``make_controller``'s; ``auto``: fused
+    wherever it applies, as ``dualarm run``)."""
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
     output = Path(output)
-    with _program_folder(scenario, output, force, make_controller_program,
+
+    def make_program(scenario, lcm):
+        return make_controller_program(scenario, lcm, controller_path)
+
+    with _program_folder(scenario, output, force, make_program,
                          ControllerLoop, "run") as (tmp, program, loop):
         bar = _Progress(loop, scenario.duration) if progress else None
         logs = derive_logs(loop.run(should_stop=_stop_and_progress(bar, should_stop)))
@@ -104,3 +115,39 @@ def control_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
             write_result(scenario, logs, tmp, figures, diagram=program.diagram,
                          extra={"lcm": loop.summary()})
     return output, json.loads((output / "metrics.json").read_text())
+
+
+def read_station_folder(folder: str | Path) -> tuple[str, dict]:
+    """A station folder's ``scenario.yaml`` text and the ``log.npz`` arrays a replay sends
+    (``REPLAY_ARRAYS``), checked: a missing file or array is one line naming it
+    (``reading.InputFileError``)."""
+    folder = Path(folder)
+    text = reading.read_text_limited(folder / "scenario.yaml", what="scenario file")
+    log = folder / "log.npz"
+    arrays = reading.read_logs(log, ("t", *REPLAY_ARRAYS))
+    missing = [k for k in ("t", *REPLAY_ARRAYS) if k not in arrays]
+    if missing:
+        raise reading.InputFileError(f"{log}: not a station log (no {', '.join(missing)}): "
+                                     "give a folder `dualarm station` wrote")
+    n = len(arrays["t"])
+    short = [k for k in REPLAY_ARRAYS if arrays[k].ndim != 2 or len(arrays[k]) != n]
+    if short or n < 2:
+        raise reading.InputFileError(f"{log}: damaged station log ({short or 't'}: not one "
+                                     "row per sample of t, or fewer than 2 samples)")
+    return text, arrays
+
+
+def replay(scenario: Scenario, arrays: dict, output: str | Path | None = None,
+           force: bool = False, should_stop: StopRequest | None = None) -> dict:
+    """Publish a station log's messages at the control period (``ReplayLoop``) on the
+    scenario's LCM bus; returns the replay's summary, also written to ``output``/replay.json
+    when given."""
+    scenario = resolve(scenario)
+    check_lcm_scenario(scenario)
+    lcm = make_lcm(scenario)
+    if output is None:
+        return ReplayLoop(arrays, scenario, lcm).run(should_stop=should_stop)
+    with results.output_folder(Path(output), force=force, kind="replay") as tmp:
+        summary = ReplayLoop(arrays, scenario, lcm).run(should_stop=should_stop)
+        results.save_json(tmp / "replay.json", json_safe(summary))
+    return summary

@@ -102,6 +102,8 @@ class StationLoop(_Loop):
         self.holding = False
         self.published_wall: float | None = None
         self.round_trip: list[float] = []
+        self.step_time: list[float] = []
+        """Wall seconds of each step's ``AdvanceTo`` (the plant and the cabinets alone)."""
         self.deadline_misses = 0
         self.invalid_commands = 0
         self.held_steps = 0
@@ -186,7 +188,9 @@ class StationLoop(_Loop):
             self.held_steps += 1
         self.applied = torque
         self._command.FixValue(self.context, torque)
+        start = self.clock()
         self.simulator.AdvanceTo((self.k + 1) * self.period)
+        self.step_time.append(self.clock() - start)
         self.k += 1
 
     def _wait(self, seconds: float) -> None:
@@ -255,7 +259,8 @@ class StationLoop(_Loop):
                 "lock_step": self.config.lock_step, "deadline_misses": self.deadline_misses,
                 "invalid_commands": self.invalid_commands, "held_steps": self.held_steps,
                 "hold_events": self.hold_events,
-                "round_trip": latency_summary(self.round_trip)}
+                "round_trip": latency_summary(self.round_trip),
+                "step_time": latency_summary(self.step_time)}
 
 
 @dc.dataclass
@@ -287,6 +292,13 @@ class ControllerLoop(_Loop):
         self.invalid_messages = 0
         self.latency: list[float] = []
         self.arrivals: list[float] = []
+        self.answer: list[float] = []
+        """Per answered status k >= 1: wall seconds from its arrival (its callback) to the
+        publish of its command (the controller's answer time)."""
+        self.compute: list[float] = []
+        """Per answered status k >= 1: wall seconds from the last of its messages (its
+        tick's start) to the publish (the tick and the command's encoding alone)."""
+        self.first_answer_s: float | None = None
         self.last_status_wall: float | None = None
         self.started_wall: float | None = None
         self.stop_reason = ""
@@ -371,6 +383,7 @@ class ControllerLoop(_Loop):
         if self.k < 0 and k != 0:
             raise ConnectionError(f"control: the station is already running (first status "
                                   f"at t = {k * self.period:.4g} s); restart the station")
+        start = self.clock()
         for sub, sub_context in self._subscribers:
             sub.ExecuteForcedEvents(sub_context)
         self._wrench.FixValue(self.context, self.seen.wrench_value)
@@ -383,6 +396,12 @@ class ControllerLoop(_Loop):
             self.skipped += k - self.k - 1
             self.simulator.AdvanceTo(k * self.period)
         self._command_publisher.ForcedPublish(self._command_context)
+        sent = self.clock()
+        if self.k < 0:
+            self.first_answer_s = sent - self.last_status_wall
+        else:
+            self.answer.append(sent - self.last_status_wall)
+            self.compute.append(sent - start)
         self.k = k
         self.ticks += 1
 
@@ -436,12 +455,162 @@ class ControllerLoop(_Loop):
 
     def summary(self) -> dict:
         """Latency (station's wall clock at the status to its arrival here; one host) and
-        jitter of the status arrivals, statuses skipped."""
+        jitter of the status arrivals, statuses skipped; the answer time (a status's
+        arrival to its command's publish, statuses k >= 1; status 0's apart: it initializes
+        the controller) and the tick's share of it (``compute``)."""
         gaps = np.diff(self.arrivals) if len(self.arrivals) > 1 else np.zeros(0)
+        first = self.first_answer_s
         return {"statuses_answered": self.ticks, "statuses_skipped": self.skipped,
                 "invalid_messages": self.invalid_messages,
+                "controller_path": self.program.controller_path,
+                "answer_time": latency_summary(self.answer),
+                "compute_time": latency_summary(self.compute),
+                "first_answer_ms": None if first is None else 1e3 * first,
                 "one_way_latency": latency_summary(self.latency),
                 "arrival_jitter_ms": float(1e3 * np.std(gaps)) if len(gaps) else None}
+
+
+REPLAY_ARRAYS = ("q", "v", "quat_obj", "p_obj", "wrist_wrench", "tau_cabinet", "tau_applied")
+"""What ``ReplayLoop`` reads of a station's ``log.npz`` (besides ``t``)."""
+
+
+def status_message(q: np.ndarray, v: np.ndarray, tau_commanded: np.ndarray,
+                   tau_measured: np.ndarray, utime_us: int) -> lcmt_iiwa_status:
+    """Both arms' ``lcmt_iiwa_status`` as the station's ``IiwaStatusSender`` fills it in
+    torque-only mode: the commanded position is the measured one, no external torque."""
+    msg = lcmt_iiwa_status()
+    msg.utime, msg.num_joints = int(utime_us), PAIR_JOINTS
+    q = [float(x) for x in q]
+    msg.joint_position_measured = q
+    msg.joint_position_commanded = q
+    msg.joint_position_ipo = [math.nan] * PAIR_JOINTS
+    msg.joint_velocity_estimated = [float(x) for x in v]
+    msg.joint_torque_commanded = [float(x) for x in tau_commanded]
+    msg.joint_torque_measured = [float(x) for x in tau_measured]
+    msg.joint_torque_external = [0.0] * PAIR_JOINTS
+    return msg
+
+
+class ReplayLoop:
+    """A recorded station log's messages, published at the control period (``dualarm
+    replay``): status k (the logged q, v and torques of sample k), both wrists' readings,
+    the cube's pose and the telemetry, as ``StationLoop.publish`` sends them, on the wall
+    clock's schedule (one period / ``realtime_rate`` a status) whatever the commands say.
+    So the controller's answer time is measured without the station's step. As the
+    station, it repeats status 0 until the controller answers it, and counts the commands
+    that came back: on time (before the next status went out), late, or never.
+    """
+
+    def __init__(self, arrays: dict[str, np.ndarray], scenario: Scenario, lcm: DrakeLcm,
+                 say: Say = _stderr, clock: Callable[[], float] = time.monotonic) -> None:
+        self.lcm, self.say, self.clock = lcm, say, clock
+        self.config = scenario.lcm
+        self.channels = Channels.of(self.config)
+        self.period = scenario.control_period
+        self.arrays = arrays
+        samples = len(arrays["t"])
+        self.steps = min(samples - 1, int(round(scenario.duration / self.period)))
+        self.k = 0
+        self.published_wall = np.full(self.steps + 1, np.nan)
+        self.command_wall = np.full(self.steps + 1, np.nan)
+        self.lateness: list[float] = []
+        self.invalid_commands = 0
+        self.started_wall: float | None = None
+        self._subscription = lcm.Subscribe(self.channels.command, self._on_command)
+
+    def _on_command(self, data: bytes) -> None:
+        wall = self.clock()
+        try:
+            msg = lcmt_iiwa_command.decode(data)
+        except (ValueError, IndexError, OSError):
+            self.invalid_commands += 1
+            return
+        k = int(round(msg.utime / (1e6 * self.period)))
+        if msg.num_torques != PAIR_JOINTS or not 0 <= k <= self.steps:
+            self.invalid_commands += 1
+        elif np.isnan(self.command_wall[k]):
+            self.command_wall[k] = wall
+
+    def publish(self, k: int) -> None:
+        """The messages of sample k."""
+        a, u = self.arrays, utime(k * self.period)
+        self.lcm.Publish(self.channels.status, status_message(
+            a["q"][k], a["v"][k], a["tau_cabinet"][k], a["tau_applied"][k], u).encode())
+        w = a["wrist_wrench"][k]
+        for j, channel in enumerate(self.channels.wrench):
+            self.lcm.Publish(channel, wrench_message(w[N_TWIST * j:N_TWIST * (j + 1)], u)
+                             .encode())
+        self.lcm.Publish(self.channels.object_pose,
+                         pose_message(np.r_[a["quat_obj"][k], a["p_obj"][k]], u).encode())
+        tele = lcmt_iiwa_status_telemetry()
+        tele.iiwa_utime = u
+        tele.host_utime = time.time_ns() // 1000
+        tele.estimated_dt_host_minus_iiwa = tele.host_utime - tele.iiwa_utime
+        self.lcm.Publish(self.channels.telemetry, tele.encode())
+        self.published_wall[k] = self.clock()
+
+    def _until(self, deadline: float) -> None:
+        """Handle commands until the wall clock reaches ``deadline`` (sleeping in steps of
+        at most 0.2 ms below the last millisecond: ``HandleSubscriptions`` waits whole
+        milliseconds)."""
+        self.lcm.HandleSubscriptions(0)
+        while (left := deadline - self.clock()) > 0:
+            if left > 2e-3:
+                self.lcm.HandleSubscriptions(int(1e3 * left) - 1)
+            else:
+                time.sleep(min(left, 2e-4))
+                self.lcm.HandleSubscriptions(0)
+
+    def run(self, should_stop: Callable[[], object] | None = None) -> dict:
+        """Every status of the log (up to the scenario's duration); returns ``summary()``.
+        Waits up to ``lcm.startup_timeout_s`` for the answer to status 0."""
+        give_up = self.clock() + self.config.startup_timeout_s
+        while np.isnan(self.command_wall[0]):
+            if self.clock() > give_up:
+                raise TimeoutError(f"replay: no command on {self.channels.command} within "
+                                   f"{self.config.startup_timeout_s:g} s of the first status")
+            if should_stop is not None and should_stop():
+                return self.summary(stopped="interrupted")
+            self.publish(0)
+            self._until(self.clock() + self.period)
+        self.say("replay: the controller answered; replaying")
+        pace = self.period / self.config.realtime_rate
+        self.started_wall = start = self.clock()
+        for k in range(1, self.steps + 1):
+            due = start + k * pace
+            self._until(due)
+            self.lateness.append(self.clock() - due)
+            self.publish(k)
+            self.k = k
+            if should_stop is not None and should_stop():
+                return self.summary(stopped="interrupted")
+        for _ in range(3):  # the last status again (UDP), as the station does
+            self._until(self.clock() + pace)
+            if not np.isnan(self.command_wall[self.steps]):
+                break
+            self.publish(self.steps)
+        self._until(self.clock() + max(pace, 0.05))
+        return self.summary()
+
+    def summary(self, stopped: str = "") -> dict:
+        """Statuses sent; commands back on time (before the next status), late or missing;
+        the round trip (status out to its command in); the replay's own lateness against
+        its schedule; the pace achieved."""
+        n = self.k
+        wall = (self.clock() - self.started_wall) if self.started_wall is not None else 0.0
+        answered = ~np.isnan(self.command_wall[1:n + 1])
+        on_time = answered.copy()
+        on_time[:-1] &= self.command_wall[1:n] < self.published_wall[2:n + 1]
+        round_trip = (self.command_wall[1:n + 1] - self.published_wall[1:n + 1])[answered]
+        return {"complete": not stopped and n >= self.steps, "stopped_by": stopped,
+                "statuses": n, "answered": int(answered.sum()),
+                "answered_on_time": int(on_time.sum()),
+                "unanswered": int(n - answered.sum()),
+                "invalid_commands": self.invalid_commands,
+                "round_trip": latency_summary(list(round_trip)),
+                "replay_lateness": latency_summary(self.lateness),
+                "wall_time_s": wall,
+                "realtime_rate_achieved": n * self.period / wall if wall > 0 else None}
 
 
 def lock_step(station: StationLoop, controller: ControllerLoop, lcm: DrakeLcm) -> None:
@@ -464,8 +633,26 @@ def lock_step(station: StationLoop, controller: ControllerLoop, lcm: DrakeLcm) -
         station.advance()
 
 
-def memq_loops(scenario: Scenario) -> tuple[DrakeLcm, StationLoop, ControllerLoop]:
-    """Both programs of ``scenario`` on one ``memq://`` bus, in lock-step mode."""
+def replay_lock_step(replay: ReplayLoop, controller: ControllerLoop, lcm: DrakeLcm) -> None:
+    """Every status of ``replay`` to ``controller`` in this thread over one ``memq://`` bus,
+    each answered before the next goes out; raises RuntimeError if a message does not
+    arrive."""
+    for k in range(replay.steps + 1):
+        replay.publish(k)
+        replay.k = k
+        lcm.HandleSubscriptions(0)
+        if controller.ready() != k:
+            raise RuntimeError(f"replay: status {k} did not reach the controller")
+        controller.tick(k)
+        lcm.HandleSubscriptions(0)
+        if np.isnan(replay.command_wall[k]):
+            raise RuntimeError(f"replay: no command for status {k}")
+
+
+def memq_loops(scenario: Scenario, controller_path: str = "auto"
+               ) -> tuple[DrakeLcm, StationLoop, ControllerLoop]:
+    """Both programs of ``scenario`` on one ``memq://`` bus, in lock-step mode (the
+    controller's tick: ``controller_path``, ``make_controller_program``'s)."""
     from pydrake.lcm import DrakeLcmParams
 
     scenario = dc.replace(scenario, lcm=dc.replace(
@@ -473,16 +660,17 @@ def memq_loops(scenario: Scenario) -> tuple[DrakeLcm, StationLoop, ControllerLoo
         lock_step=True))
     lcm = DrakeLcm("memq://")
     return (lcm, StationLoop(make_station_program(scenario, lcm), lcm),
-            ControllerLoop(make_controller_program(scenario, lcm), lcm))
+            ControllerLoop(make_controller_program(scenario, lcm, controller_path), lcm))
 
 
-def run_lock_step(scenario: Scenario) -> tuple[Logs, dict, dict]:
+def run_lock_step(scenario: Scenario, controller_path: str = "auto"
+                  ) -> tuple[Logs, dict, dict]:
     """The station and the controller in one process over ``memq://``, in lock-step: the
     controller's logs, the station's summary and the controller's summary."""
-    lcm, station, controller = memq_loops(scenario)
+    lcm, station, controller = memq_loops(scenario, controller_path)
     lock_step(station, controller, lcm)
     return controller.logs(), station.summary(), controller.summary()
 
 
-__all__ = ["ControllerLoop", "StationLoop", "latency_summary", "lock_step", "memq_loops",
-           "run_lock_step"]
+__all__ = ["ControllerLoop", "ReplayLoop", "StationLoop", "latency_summary", "lock_step",
+           "memq_loops", "replay_lock_step", "run_lock_step", "status_message"]

@@ -188,6 +188,8 @@ class Program:
     status_bus: DrakeLcm | None = None
     """The controller's private bus of its status subscriber: the loop forwards only the
     statuses it has checked."""
+    controller_path: str = ""
+    """The controller's tick (``fused`` or ``blocks``); empty for the station."""
 
     def read_logs(self, context) -> dict[str, np.ndarray]:
         """Every logged array (N x k, ``t`` N), as ``DualArmDiagram.read_logs``."""
@@ -282,10 +284,12 @@ def make_station_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
                    subscribers={}, loggers=loggers, columns=columns, cabinet_plants=plants)
 
 
-def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
+def make_controller_program(scenario: Scenario, lcm: DrakeLcm,
+                            controller_path: str = "auto") -> Program:
     """The controller program: subscribers and receivers -> ``make_controller`` -> minus the
     cabinets' gravity compensation -> ``IiwaCommandSender`` -> publisher, with the loggers
-    of ``dualarm run``.
+    of ``dualarm run``. ``controller_path``: ``make_controller``'s (``auto``: the fused tick
+    wherever it applies, as ``dualarm run``).
 
     .. pydrake_system::
 
@@ -313,7 +317,7 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     controller = make_controller(
         station, model, scenario.controller, period, trajectory=scenario.trajectory,
         impedance=scenario.impedance,
-        model_backend=scenario.model_backend, F_d_input=False)
+        model_backend=scenario.model_backend, F_d_input=False, path=controller_path)
     builder = DiagramBuilder()
     status_bus = DrakeLcm("memq://")
     subs = {"status": builder.AddNamedSystem("iiwa_status_subscriber", LcmSubscriberSystem.Make(
@@ -387,4 +391,4 @@ def make_controller_program(scenario: Scenario, lcm: DrakeLcm) -> Program:
     return Program(diagram=diagram, station=station, scenario=scenario, publishers=pubs,
                    subscribers=subs, loggers=loggers, columns=columns, constants=constants,
                    object_motion=controller.object_motion, cabinet_plants=plants,
-                   status_bus=status_bus)
+                   status_bus=status_bus, controller_path=controller.path)
