@@ -38,13 +38,23 @@ from dualarm_drake.scenario.schema import StationConfig
 from dualarm_drake.simulation.simulate import simulate
 from dualarm_drake.station.station import add_station
 
-CIRCLE = diagrams_dir() / "circle_transport.yaml"
-FRICTION = diagrams_dir() / "friction_grasp.yaml"
+
+def tree_diagrams() -> Path:
+    """The scenario files of the tree this module runs from: a source checkout's
+    ``diagrams/`` beside the package (a git worktree's own, not those of the checkout its
+    environment was installed from), else the installed package's."""
+    here = Path(__file__).resolve().parents[2] / "diagrams"
+    return here if (here / "circle_transport.yaml").is_file() else diagrams_dir()
+
+
+CIRCLE = tree_diagrams() / "circle_transport.yaml"
+FRICTION = tree_diagrams() / "friction_grasp.yaml"
 TARGETS = {"ratio": 1.2, "controller_us_per_tick": 30.0, "friction_over_weld": 2.0,
-           "sweep_speedup": 1.65}
+           "sweep_speedup": 1.65, "answer_p99_ms": 0.3}
 """Acceptance targets (issue #25): the circle against the (two-constraint) plant alone, the
 fused controller's callback per tick, the friction circle against the weld circle, and the
-sweep's speedup no worse than before it (1.65, docs/performance.md)."""
+sweep's speedup no worse than before it (1.65, docs/performance.md); the LCM controller's
+answer time's 99th percentile against the replay (``bench_lcm``)."""
 
 PIECES = (
     ("model", "dualarm_drake.control.model", "ModelEvaluator", "_calc_model"),
@@ -466,11 +476,68 @@ def main(argv: list[str] | None = None) -> int:
     return run(add_arguments(parser).parse_args(argv))
 
 
+def lcm_and_drake_ends(args: argparse.Namespace, say: Callable[[str], None]) -> dict:
+    """``bench_lcm``'s entries: ``lcm`` (the answer time against the replay, the pinned
+    pair) and ``drake_ends`` (both ends of the Drake range)."""
+    from dualarm_drake.app import bench_lcm
+
+    quick = args.quick
+    say("the LCM controller's answer time against dualarm replay (1 kHz), a core each")
+    lcm = bench_lcm.lcm_bench(CIRCLE, 0.5 if quick else args.lcm_duration,
+                              1 if quick else args.repeats, say)
+    say("both ends of the Drake range: the circle ratio and the controller, in turn")
+    ends = bench_lcm.drake_ends(CIRCLE, 1.0 if quick else args.duration,
+                                1 if quick else args.repeats, say)
+    return {"lcm": lcm, "drake_ends": ends}
+
+
+def print_lcm_and_drake_ends(result: dict) -> None:
+    """``lcm_and_drake_ends``' headline lines."""
+    lcm, ends = result["lcm"], result["drake_ends"]
+    if "skipped" in lcm:
+        print(f"LCM: not measured ({lcm['skipped']})")
+    else:
+        p99, med, mx = (lcm[f"answer_{k}_ms"]["median"] for k in ("p99", "median", "max"))
+        print(f"LCM answer time against the replay (medians of runs): median {med:.3f}, "
+              f"p99 {p99:.3f} (target {TARGETS['answer_p99_ms']}), max {mx:.3f} ms")
+        pair = lcm["pinned_pair"]
+        one = pair["runs"][0]
+        print(f"pinned pair at rate 1 (cores {pair['cores']}): {one['deadline_misses']} "
+              f"misses of {one['steps']} steps, pace {one['realtime_rate_achieved']:.3f}, "
+              f"station step median {one['step_time']['median_ms']:.3f} / p99 "
+              f"{one['step_time']['p99_ms']:.3f} ms; fastest rate under "
+              f"{100 * pair['miss_limit']:g} % misses: {pair['fastest_rate_under_limit']}")
+    for name in ("this", "newest"):
+        if name in ends:
+            e = ends[name]
+            print(f"Drake {e['drake']} (Python {e['python']}): ratio "
+                  f"{e['ratio']['median']:.3f} ({e['ratio']['min']:.3f}-"
+                  f"{e['ratio']['max']:.3f}), controller "
+                  f"{e['controller_us_per_tick']['median']:.1f} us a tick")
+    if "newest_missing" in ends:
+        print(ends["newest_missing"])
+    elif "newest_over_this_circle" in ends:
+        print(f"newest over this end, circle wall time: "
+              f"{ends['newest_over_this_circle']['median']:.3f}")
+
+
+def lcm_only(args: argparse.Namespace) -> int:
+    """``--lcm-only``: the LCM controller's timings and both Drake ends, one run."""
+    say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    result = {**lcm_and_drake_ends(args, say), "targets": TARGETS}
+    write_result(args.output, result)
+    print_lcm_and_drake_ends(result)
+    print(f"wrote {args.output}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """``main`` on parsed arguments (``add_arguments``'s flags)."""
     results.check_own_file(args.output, is_bench_output)  # before minutes of measuring
     if args.friction_only:
         return friction_only(args)
+    if args.lcm_only:
+        return lcm_only(args)
     if args.quick:
         args.repeats, args.duration, args.sweep_duration, args.memory_runs = 1, 1.0, 0.3, 4
     r = args.repeats
@@ -527,6 +594,7 @@ def run(args: argparse.Namespace) -> int:
     one = sweep_sequential(8, args.sweep_duration)  # beside the warm 1-worker figure
     costs["dask_overhead_per_run_s"] = (costs["dask_warm_1worker_s"] - one) / 8
     parent_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    lcm_ends = lcm_and_drake_ends(args, say)
     result = {
         **{key: stats(v) for key, v in runs.items()},
         "ratio": stats(ratios),
@@ -554,6 +622,7 @@ def run(args: argparse.Namespace) -> int:
         "memory_runs": args.memory_runs,
         **costs,
         "bench_process_peak_rss_mb": parent_rss,
+        **lcm_ends,
         "simulated_s": args.duration,
         "targets": TARGETS,
     }
@@ -592,6 +661,7 @@ def run(args: argparse.Namespace) -> int:
         m = costs[f"worker_rss_mb_{tag}"]
         print(f"worker RSS, {m['runs']} runs, {tag:6s}: {m['first']:.0f} -> {m['last']:.0f} MB"
               f" ({m['growth_per_run_mb']:+.2f} MB per run)")
+    print_lcm_and_drake_ends(result)
     print(f"wrote {args.output}")
     return 0
 

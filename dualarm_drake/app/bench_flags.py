@@ -21,4 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true", help="1 repeat, short runs (smoke)")
     parser.add_argument("--friction-only", action="store_true",
                         help="only friction_circle_s against msmic_circle_s (the weld grasp)")
+    parser.add_argument("--lcm-only", action="store_true",
+                        help="only the LCM controller's answer time (against dualarm replay), "
+                        "the pinned station-controller pair, and both ends of the Drake range")
+    parser.add_argument("--lcm-duration", type=float, default=2.0,
+                        help="simulated seconds of each LCM run")
     return parser

@@ -139,15 +139,17 @@ class StationLoop(_Loop):
         return self.latest is not None and self.latest[0] == utime(self.t)
 
     def publish(self) -> None:
-        """Status, wrist wrenches, cube pose and telemetry of the current step."""
-        for pub, pub_context in self._publishers:
-            pub.ForcedPublish(pub_context)
+        """Wrist wrenches, cube pose, status and telemetry of the current step. The status
+        goes last but for the telemetry: the controller's step is ready when it arrives, so
+        its answer time is its own (not the encoding of the other messages here)."""
         u = utime(self.t)
         w = self._wrench.Eval(self.context)
         for k, channel in enumerate(self.channels.wrench):
             self.lcm.Publish(channel, wrench_message(w[N_TWIST * k:N_TWIST * (k + 1)], u).encode())
         self.lcm.Publish(self.channels.object_pose,
                          pose_message(self._pose.Eval(self.context), u).encode())
+        for pub, pub_context in self._publishers:
+            pub.ForcedPublish(pub_context)
         tele = lcmt_iiwa_status_telemetry()
         tele.iiwa_utime = utime(self.t)
         tele.host_utime = time.time_ns() // 1000
@@ -532,16 +534,16 @@ class ReplayLoop:
             self.command_wall[k] = wall
 
     def publish(self, k: int) -> None:
-        """The messages of sample k."""
+        """The messages of sample k, in ``StationLoop.publish``'s order."""
         a, u = self.arrays, utime(k * self.period)
-        self.lcm.Publish(self.channels.status, status_message(
-            a["q"][k], a["v"][k], a["tau_cabinet"][k], a["tau_applied"][k], u).encode())
         w = a["wrist_wrench"][k]
         for j, channel in enumerate(self.channels.wrench):
             self.lcm.Publish(channel, wrench_message(w[N_TWIST * j:N_TWIST * (j + 1)], u)
                              .encode())
         self.lcm.Publish(self.channels.object_pose,
                          pose_message(np.r_[a["quat_obj"][k], a["p_obj"][k]], u).encode())
+        self.lcm.Publish(self.channels.status, status_message(
+            a["q"][k], a["v"][k], a["tau_cabinet"][k], a["tau_applied"][k], u).encode())
         tele = lcmt_iiwa_status_telemetry()
         tele.iiwa_utime = u
         tele.host_utime = time.time_ns() // 1000
