@@ -500,13 +500,22 @@ def print_lcm_and_drake_ends(result: dict) -> None:
         p99, med, mx = (lcm[f"answer_{k}_ms"]["median"] for k in ("p99", "median", "max"))
         print(f"LCM answer time against the replay (medians of runs): median {med:.3f}, "
               f"p99 {p99:.3f} (target {TARGETS['answer_p99_ms']}), max {mx:.3f} ms")
-        pair = lcm["pinned_pair"]
-        one = pair["runs"][0]
-        print(f"pinned pair at rate 1 (cores {pair['cores']}): {one['deadline_misses']} "
-              f"misses of {one['steps']} steps, pace {one['realtime_rate_achieved']:.3f}, "
-              f"station step median {one['step_time']['median_ms']:.3f} / p99 "
-              f"{one['step_time']['p99_ms']:.3f} ms; fastest rate under "
-              f"{100 * pair['miss_limit']:g} % misses: {pair['fastest_rate_under_limit']}")
+        if "replay_fifo" in lcm:
+            a = lcm["replay_fifo"]["control"]["answer_time"]
+            print(f"  the controller at SCHED_FIFO: median {a['median_ms']:.3f}, p99 "
+                  f"{a['p99_ms']:.3f}, max {a['max_ms']:.3f} ms")
+        step = lcm["station_step_alone"]
+        print(f"the station's step alone: median {step['median_ms']:.3f}, p99 "
+              f"{step['p99_ms']:.3f} ms (the period: 1 ms)")
+        for key, tag in (("pinned_pair", "normal priority"), ("pinned_pair_fifo", "FIFO")):
+            if key not in lcm:
+                continue
+            pair = lcm[key]
+            one = pair["runs"][0]
+            print(f"pinned pair at rate 1, {tag} (cores {pair['cores']}): "
+                  f"{one['deadline_misses']} misses of {one['steps']} steps, pace "
+                  f"{one['realtime_rate_achieved']:.3f}; fastest rate under "
+                  f"{100 * pair['miss_limit']:g} % misses: {pair['fastest_rate_under_limit']}")
     for name in ("this", "newest"):
         if name in ends:
             e = ends[name]

@@ -31,6 +31,8 @@ TREE = Path(__file__).resolve().parents[2]
 """The tree this module runs from (a source checkout holds diagrams/ beside the package)."""
 NEWEST_VENV = TREE / ".venv-newest"
 """The newest end's interpreter (``make test-newest`` creates it)."""
+RT_PRIORITY = 50
+"""The controller's SCHED_FIFO priority in the runs that use one (where allowed)."""
 MISS_LIMIT = 0.01
 """The deadline misses a pace may cost (``pair_rates``): under 1 % of the steps."""
 PAIR_RATES = (1.0, 0.7, 0.5, 0.35, 0.25, 0.18, 0.125, 0.09, 0.0625)
@@ -91,9 +93,11 @@ def _cpu(core: int | None) -> list[str]:
     return [] if core is None else ["--cpu", str(core)]
 
 
-def record_station(folder: Path, circle: Path, duration: float) -> None:
+def record_station(folder: Path, circle: Path, duration: float) -> dict:
     """A station folder (scenario.yaml, log.npz) of a lock-step run of the msmic_tanh circle
-    over ``memq://`` in this process: what ``dualarm replay`` sends."""
+    over ``memq://`` in this process: what ``dualarm replay`` sends. Returns the station's
+    step time there (``AdvanceTo`` of one control period, unpaced: the step alone) and the
+    controller's answer time (in process, no network)."""
     from dualarm_drake.base import results
     from dualarm_drake.model.feasibility import load_scenario
     from dualarm_drake.scenario.loading import dump_scenario
@@ -105,18 +109,34 @@ def record_station(folder: Path, circle: Path, duration: float) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     results.write_text_atomic(folder / "scenario.yaml", dump_scenario(scenario))
     results.save_logs(folder / "log.npz", station.logs())
+    return {"station_step": station.summary()["step_time"],
+            "answer_time": controller.summary()["answer_time"]}
+
+
+def _priority(rt_priority: int | None) -> list[str]:
+    return [] if rt_priority is None else ["--rt-priority", str(rt_priority)]
+
+
+def fifo_allowed() -> bool:
+    """Whether this process may take SCHED_FIFO (``dualarm control --rt-priority``)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(RT_PRIORITY))
+    except (PermissionError, AttributeError):
+        return False
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return True
 
 
 def replay_answer_time(recorded: Path, circle: Path, duration: float,
-                       cores: tuple[int, int] | None) -> dict:
+                       cores: tuple[int, int] | None, rt_priority: int | None = None) -> dict:
     """``dualarm control`` against ``dualarm replay`` of ``recorded`` at 1 kHz (the replay on
-    ``cores[0]``, the controller on ``cores[1]``): the controller's ``lcm`` metrics and the
-    replay's summary."""
+    ``cores[0]``, the controller on ``cores[1]``, at ``rt_priority`` if given): the
+    controller's ``lcm`` metrics and the replay's summary."""
     with tempfile.TemporaryDirectory() as tmp:
         control = [_dualarm(), "control", "--scenario_file", str(circle), "--scenario_name",
                    "msmic_tanh", "--scenario_text", f"{{duration: {duration}}}",
                    "--output", f"{tmp}/control", "--no-figures",
-                   *_cpu(cores and cores[1])]
+                   *_cpu(cores and cores[1]), *_priority(rt_priority)]
         replay = [_dualarm(), "replay", str(recorded), "--output", f"{tmp}/replay",
                   *_cpu(cores and cores[0])]
         (c_code, _, c_err), (r_code, _, r_err) = in_private_network([control, replay])
@@ -129,47 +149,53 @@ def replay_answer_time(recorded: Path, circle: Path, duration: float,
 
 
 def pinned_pair(rate: float, circle: Path, duration: float,
-                cores: tuple[int, int] | None) -> dict:
+                cores: tuple[int, int] | None, rt_priority: int | None = None) -> dict:
     """``dualarm station`` (on ``cores[0]``, paced at ``rate``) and ``dualarm control`` (on
-    ``cores[1]``): the station's misses, pace and step time, the controller's answer time."""
+    ``cores[1]``), both at ``rt_priority`` if given: the station's misses, pace and step
+    time, the controller's answer time."""
     common = ["--scenario_file", str(circle), "--scenario_name", "msmic_tanh",
               "--scenario_text", f"{{duration: {duration}}}"]
     with tempfile.TemporaryDirectory() as tmp:
         station = [_dualarm(), "station", *common, "--output", f"{tmp}/station",
-                   "--realtime_rate", str(rate), *_cpu(cores and cores[0])]
+                   "--realtime_rate", str(rate), *_cpu(cores and cores[0]),
+                   *_priority(rt_priority)]
         control = [_dualarm(), "control", *common, "--output", f"{tmp}/control",
-                   "--no-figures", *_cpu(cores and cores[1])]
+                   "--no-figures", *_cpu(cores and cores[1]), *_priority(rt_priority)]
         (s_code, _, s_err), (c_code, _, c_err) = in_private_network([station, control])
         if s_code not in (0, 3) or c_code != 0:  # 3: the cabinets held (counted below)
             raise RuntimeError(f"pair at rate {rate}: station exit {s_code}: {s_err[-800:]}; "
                                f"control exit {c_code}: {c_err[-800:]}")
         st = json.loads(Path(f"{tmp}/station/station.json").read_text())
         lcm = json.loads(Path(f"{tmp}/control/metrics.json").read_text())["lcm"]
-    return {"rate": rate, "steps": st["steps"], "deadline_misses": st["deadline_misses"],
+    return {"rate": rate, "rt_priority": rt_priority, "steps": st["steps"],
+            "deadline_misses": st["deadline_misses"],
             "miss_fraction": st["deadline_misses"] / max(st["steps"], 1),
             "realtime_rate_achieved": st["realtime_rate_achieved"],
             "held_steps": st["held_steps"], "holds": len(st["hold_events"]) // 2 + len(
                 st["hold_events"]) % 2,
             "step_time": st["step_time"], "round_trip": st["round_trip"],
-            "answer_time": lcm["answer_time"], "statuses_skipped": lcm["statuses_skipped"]}
+            "answer_time": lcm["answer_time"], "statuses_skipped": lcm["statuses_skipped"],
+            "one_way_latency": lcm["one_way_latency"]}
 
 
 def pair_rates(circle: Path, duration: float, cores: tuple[int, int] | None,
-               say: Say) -> dict:
+               say: Say, rt_priority: int | None = None) -> dict:
     """The pinned pair at rate 1, then at each slower ``PAIR_RATES`` until one keeps the
     misses under ``MISS_LIMIT``: every run, and that fastest rate (None if none did)."""
     runs, fastest = [], None
     for rate in PAIR_RATES:
-        runs.append(pinned_pair(rate, circle, duration, cores))
+        runs.append(pinned_pair(rate, circle, duration, cores, rt_priority))
         r = runs[-1]
         say(f"      rate {rate:g}: {r['deadline_misses']} misses of {r['steps']} steps, "
-            f"pace {r['realtime_rate_achieved']:.3f}, station step median "
-            f"{r['step_time']['median_ms']:.3f} ms")
+            f"pace {r['realtime_rate_achieved']:.3f}, round trip median "
+            f"{r['round_trip']['median_ms'] or 0:.3f} ms, controller answer p99 "
+            f"{r['answer_time']['p99_ms'] or 0:.3f} ms")
         if r["miss_fraction"] < MISS_LIMIT:
             fastest = rate
             break
-    return {"cores": list(cores) if cores else None, "simulated_s": duration,
-            "miss_limit": MISS_LIMIT, "runs": runs, "fastest_rate_under_limit": fastest}
+    return {"cores": list(cores) if cores else None, "rt_priority": rt_priority,
+            "simulated_s": duration, "miss_limit": MISS_LIMIT, "runs": runs,
+            "fastest_rate_under_limit": fastest}
 
 
 def lcm_bench(circle: Path, duration: float, repeats: int, say: Say) -> dict:
@@ -184,22 +210,42 @@ def lcm_bench(circle: Path, duration: float, repeats: int, say: Say) -> dict:
     out: dict = {"cores": list(cores) if cores else None}
     with tempfile.TemporaryDirectory() as tmp:
         say(f"recording a {duration:g} s lock-step station log for the replay")
-        record_station(Path(tmp) / "recorded", circle, duration)
+        recorded = record_station(Path(tmp) / "recorded", circle, duration)
+        out["station_step_alone"] = recorded["station_step"]
+        out["answer_time_in_process"] = recorded["answer_time"]
+        say(f"      the station's step alone (lock-step, unpaced): median "
+            f"{recorded['station_step']['median_ms']:.3f}, p99 "
+            f"{recorded['station_step']['p99_ms']:.3f} ms a control period")
         runs = []
         for k in range(repeats):
             runs.append(replay_answer_time(Path(tmp) / "recorded", circle, duration, cores))
-            a = runs[-1]["control"]["answer_time"]
-            say(f"      [{k + 1}/{repeats}] answer time against the replay: median "
-                f"{a['median_ms']:.3f}, p99 {a['p99_ms']:.3f}, max {a['max_ms']:.3f} ms; "
-                f"{runs[-1]['control']['statuses_skipped']} statuses skipped")
+            _say_replay(runs[-1], f"[{k + 1}/{repeats}]", say)
+        fifo = fifo_allowed()
+        if fifo:
+            say(f"      and once with the controller at SCHED_FIFO {RT_PRIORITY}")
+            out["replay_fifo"] = replay_answer_time(Path(tmp) / "recorded", circle, duration,
+                                                    cores, RT_PRIORITY)
+            _say_replay(out["replay_fifo"], "FIFO", say)
     out["replay_runs"] = runs
     for key in ("median_ms", "p99_ms", "max_ms"):
         out[f"answer_{key}"] = _stats([r["control"]["answer_time"][key] for r in runs])
     out["answer_compute_median_ms"] = _stats([r["control"]["compute_time"]["median_ms"]
                                              for r in runs])
+    out["skipped_fraction"] = _stats([r["control"]["statuses_skipped"] / (
+        r["control"]["statuses_skipped"] + r["control"]["statuses_answered"]) for r in runs])
     say("the pair on a core each: station and controller at rate 1, then slower")
     out["pinned_pair"] = pair_rates(circle, duration, cores, say)
+    if fifo:
+        say(f"      and with both at SCHED_FIFO {RT_PRIORITY}")
+        out["pinned_pair_fifo"] = pair_rates(circle, duration, cores, say, RT_PRIORITY)
     return out
+
+
+def _say_replay(run: dict, tag: str, say: Say) -> None:
+    a, c = run["control"]["answer_time"], run["control"]
+    say(f"      {tag}: answer time median {a['median_ms']:.3f}, p99 {a['p99_ms']:.3f}, max "
+        f"{a['max_ms']:.3f} ms; {c['statuses_skipped']} of "
+        f"{c['statuses_skipped'] + c['statuses_answered']} statuses skipped")
 
 
 _END_CODE = """

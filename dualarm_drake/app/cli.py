@@ -333,7 +333,7 @@ def cmd_station(args: argparse.Namespace) -> int:
     scenario = _load_lcm(args)
     with StopOnSignal("flag") as stop:
         out, summary = station_to_folder(scenario, args.output, force=args.force,
-                                         should_stop=stop)
+                                         should_stop=stop, rt_priority=args.rt_priority)
     rt = summary["round_trip"]
     say(f"station: {summary['simulated_s']:.4g} s simulated in {summary['wall_time_s']:.1f} s "
         f"wall ({'lock-step' if summary['lock_step'] else 'real time'}); "
@@ -405,7 +405,8 @@ def cmd_control(args: argparse.Namespace) -> int:
     with StopOnSignal("flag") as stop:
         out, metrics = control_to_folder(scenario, args.output, force=args.force,
                                          should_stop=stop, figures=not args.no_figures,
-                                         controller_path=args.controller_path)
+                                         controller_path=args.controller_path,
+                                         rt_priority=args.rt_priority)
     info = metrics["lcm"]
     lat, ans = info["one_way_latency"], info["answer_time"]
     say(f"control: {info['statuses_answered']} statuses answered, "
@@ -508,6 +509,9 @@ def build_parser() -> argparse.ArgumentParser:
         lcm.add_argument("--lcm_url", help="the LCM URL (default: the scenario's lcm_buses)")
         lcm.add_argument("--cpu", type=int, help="run on this core alone "
                          "(os.sched_setaffinity; e.g. the station on 0, the controller on 1)")
+        lcm.add_argument("--rt-priority", dest="rt_priority", type=int,
+                         help="run the loop at this SCHED_FIFO priority (1-99), as a real "
+                         "cell runs its controller (needs CAP_SYS_NICE)")
         if name == "station":
             lcm.add_argument("--lock-step", dest="lock_step", action="store_true",
                              help="step only when the step's command has arrived")
@@ -519,6 +523,7 @@ def build_parser() -> argparse.ArgumentParser:
             lcm.add_argument("--controller_path", choices=CONTROLLER_PATHS, default="auto",
                              help="the controller's tick: fused or blocks (default auto: "
                              "fused wherever it applies, as dualarm run)")
+
         lcm.set_defaults(func=func)
     replay = sub.add_parser("replay", help="a station folder's statuses and wrist readings at "
                          "the control period over LCM (the controller's answer time alone)")

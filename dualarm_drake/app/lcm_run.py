@@ -10,6 +10,7 @@ applied) and ``station.json`` (steps, deadline misses, holds, round-trip latency
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -20,7 +21,7 @@ from dualarm_drake.app.run import json_safe, progress_bar, quiet_if, write_resul
 from dualarm_drake.base import reading, results
 from dualarm_drake.report.graph import write_graph
 from dualarm_drake.scenario.loading import dump_scenario
-from dualarm_drake.scenario.schema import Scenario
+from dualarm_drake.scenario.schema import Scenario, ScenarioError
 from dualarm_drake.scenario.stochastic import resolve
 from dualarm_drake.simulation.lcm_loops import (
     REPLAY_ARRAYS,
@@ -72,18 +73,56 @@ def _program_folder(scenario: Scenario, output: Path, force: bool, make_program,
         yield tmp, program, loop_class(program, lcm)
 
 
+def check_realtime_priority(priority: int | None) -> None:
+    """``--rt-priority``: a SCHED_FIFO priority this process may take, else one line
+    (``ScenarioError``, exit 2) before anything is built."""
+    if priority is None:
+        return
+    low, high = (os.sched_get_priority_min(os.SCHED_FIFO),
+                 os.sched_get_priority_max(os.SCHED_FIFO))
+    if not low <= priority <= high:
+        raise ScenarioError(f"--rt-priority: {priority} is not a SCHED_FIFO priority "
+                            f"({low}-{high})")
+    try:  # try it (and drop it again) now, not after the start-up
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError as err:
+        raise ScenarioError(f"--rt-priority: this process may not use SCHED_FIFO "
+                            f"({err.strerror}; needs CAP_SYS_NICE or an rtprio limit)") from err
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+@contextmanager
+def realtime_priority(priority: int | None) -> Iterator[None]:
+    """A program's loop at SCHED_FIFO ``priority`` (as a real cell runs its controller: no
+    process of lower priority takes its core while a status waits), its start-up and the
+    writing of results at the normal policy. The controller's loop blocks while no message
+    waits, so it holds its core only for its answers; a station behind its schedule holds
+    its core for the whole run. None: unchanged."""
+    if priority is None:
+        yield
+        return
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 def station_to_folder(scenario: Scenario, output: str | Path, force: bool = False,
-                      should_stop: StopRequest | None = None, progress: bool = True
-                      ) -> tuple[Path, dict]:
-    """Run the simulated station over LCM into ``output``; returns (folder, summary)."""
+                      should_stop: StopRequest | None = None, progress: bool = True,
+                      rt_priority: int | None = None) -> tuple[Path, dict]:
+    """Run the simulated station over LCM into ``output``; returns (folder, summary).
+    ``rt_priority``: ``realtime_priority``'s, for the loop alone."""
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
+    check_realtime_priority(rt_priority)
     output = Path(output)
     with _program_folder(scenario, output, force, make_station_program, StationLoop,
                          "station") as (tmp, program, loop):
         bar = _Progress(loop, scenario.duration) if progress else None
         try:
-            summary = loop.run(should_stop=_stop_and_progress(bar, should_stop))
+            with realtime_priority(rt_priority):
+                summary = loop.run(should_stop=_stop_and_progress(bar, should_stop))
         finally:
             results.save_logs(tmp / "log.npz", loop.logs())
         results.save_json(tmp / "station.json", json_safe(summary))
@@ -93,13 +132,15 @@ def station_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
 
 def control_to_folder(scenario: Scenario, output: str | Path, force: bool = False,
                       should_stop: StopRequest | None = None, progress: bool = True,
-                      figures: bool = True, controller_path: str = "auto"
-                      ) -> tuple[Path, dict]:
+                      figures: bool = True, controller_path: str = "auto",
+                      rt_priority: int | None = None) -> tuple[Path, dict]:
     """Run the controller over LCM into ``output`` (a run folder); returns (folder,
     metrics). ``controller_path``: the tick's (``make_controller``'s; ``auto``: fused
-    wherever it applies, as ``dualarm run``)."""
+    wherever it applies, as ``dualarm run``); ``rt_priority``: ``realtime_priority``'s,
+    for the loop alone."""
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
+    check_realtime_priority(rt_priority)
     output = Path(output)
 
     def make_program(scenario, lcm):
@@ -108,7 +149,9 @@ def control_to_folder(scenario: Scenario, output: str | Path, force: bool = Fals
     with _program_folder(scenario, output, force, make_program,
                          ControllerLoop, "run") as (tmp, program, loop):
         bar = _Progress(loop, scenario.duration) if progress else None
-        logs = derive_logs(loop.run(should_stop=_stop_and_progress(bar, should_stop)))
+        with realtime_priority(rt_priority):
+            logs = loop.run(should_stop=_stop_and_progress(bar, should_stop))
+        logs = derive_logs(logs)
         if progress and not logs.complete:
             sys.stderr.write("\n")
         with quiet_if(not logs.complete):
