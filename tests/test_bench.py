@@ -7,6 +7,7 @@ the benchmark measures what it says and that a Dask worker's memory stays flat.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -38,3 +39,55 @@ def test_bench_quick_writes_every_figure(tmp_path):
     ab = bench["runner_ab"]
     if ab:  # empty only outside a git checkout holding that commit
         assert 0.5 < ab["pool_over_zygote_8_runs"]["median"] < 2.0
+
+
+def test_bench_reads_the_scenario_files_of_the_tree_it_runs_from(tmp_path):
+    """A copy of the package run by this environment (whose install points elsewhere): the
+    bench's circle and friction files are the copy's, not the installed package's."""
+    import shutil
+
+    from tests.conftest import ROOT
+
+    ignore = shutil.ignore_patterns("__pycache__")
+    shutil.copytree(ROOT / "dualarm_drake", tmp_path / "dualarm_drake", ignore=ignore)
+    shutil.copytree(ROOT / "diagrams", tmp_path / "diagrams", ignore=ignore)
+    code = ("from dualarm_drake.app import bench; from dualarm_drake.base.resources import "
+            "diagrams_dir; print(bench.CIRCLE); print(bench.FRICTION); print(diagrams_dir())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(tmp_path)})
+    circle, friction, installed = out.stdout.split()
+    assert circle == str(tmp_path / "diagrams/circle_transport.yaml")
+    assert friction == str(tmp_path / "diagrams/friction_grasp.yaml")
+    assert not installed.startswith(str(tmp_path))  # what bench read before
+
+
+def test_drake_ends_without_the_newest_venv_says_how_and_measures_this_end(monkeypatch,
+                                                                           tmp_path):
+    from dualarm_drake.app import bench_lcm
+
+    calls = []
+
+    def end(python, duration, circle):
+        calls.append((python, duration))
+        return {"drake": "1.51.1", "python": "3.11", "plant_only_s": 1.0,
+                "msmic_circle_s": 1.5, "ratio": 1.5, "controller_us_per_tick": 30.0}
+
+    monkeypatch.setattr(bench_lcm, "NEWEST_VENV", tmp_path / "absent")
+    monkeypatch.setattr(bench_lcm, "_end", end)
+    out = bench_lcm.drake_ends(tmp_path / "c.yaml", 2.0, 3, lambda _: None)
+    assert "make test-newest" in out["newest_missing"] and set(out) == {
+        "newest_missing", "this"}
+    assert out["this"]["ratio"]["n"] == 3 and {p for p, _ in calls} == {sys.executable}
+    assert [d for _, d in calls] == [0.01, 2.0, 2.0, 2.0]  # one untimed warm-up
+
+
+def test_one_drake_end_runs_this_trees_package_in_a_fresh_process():
+    from importlib.metadata import version
+
+    from dualarm_drake.app import bench, bench_lcm
+
+    out = bench_lcm._end(sys.executable, 0.05, bench.CIRCLE)
+    assert out["drake"] == version("drake")
+    assert out["msmic_circle_s"] > 0 and out["plant_only_s"] > 0
+    # 50 ticks of the fused controller: tens of microseconds each, not zero, not a second.
+    assert 1 < out["controller_us_per_tick"] < 1e4
