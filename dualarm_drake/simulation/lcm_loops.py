@@ -60,6 +60,15 @@ def latency_summary(seconds: list[float]) -> dict:
             "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
 
 
+def _low_tail(seconds: list[float]) -> dict:
+    """count, median, 1st percentile and min [ms] of ``seconds`` (None when empty)."""
+    if not seconds:
+        return {"count": 0, "median_ms": None, "p1_ms": None, "min_ms": None}
+    a = 1e3 * np.asarray(seconds, float)
+    return {"count": int(len(a)), "median_ms": float(np.median(a)),
+            "p1_ms": float(np.percentile(a, 1)), "min_ms": float(a.min())}
+
+
 class _Loop:
     """What both loops hold: the program, its LCM, its Simulator, the scenario's timing."""
 
@@ -102,6 +111,9 @@ class StationLoop(_Loop):
         self.holding = False
         self.published_wall: float | None = None
         self.round_trip: list[float] = []
+        self.budget: list[float] = []
+        """Paced: wall seconds from each status's publish to its command's deadline (the
+        controller's budget; negative: the station was already behind its schedule)."""
         self.step_time: list[float] = []
         """Wall seconds of each step's ``AdvanceTo`` (the plant and the cabinets alone)."""
         self.deadline_misses = 0
@@ -237,7 +249,9 @@ class StationLoop(_Loop):
                 else:
                     # The command for step k is due before step k + 1 begins on the wall
                     # clock's schedule: a station behind it misses at once.
-                    self._wait(self.started_wall + (self.k + 1) * pace - self.clock())
+                    due = self.started_wall + (self.k + 1) * pace
+                    self.budget.append(due - self.published_wall)
+                    self._wait(due - self.clock())
             self.advance()
             if should_stop is not None and should_stop():
                 return self.summary(stopped="interrupted")
@@ -262,7 +276,9 @@ class StationLoop(_Loop):
                 "invalid_commands": self.invalid_commands, "held_steps": self.held_steps,
                 "hold_events": self.hold_events,
                 "round_trip": latency_summary(self.round_trip),
-                "step_time": latency_summary(self.step_time)}
+                "step_time": latency_summary(self.step_time),
+                "budget": _low_tail(self.budget),
+                "behind_schedule_steps": int(np.sum(np.asarray(self.budget) <= 0))}
 
 
 @dc.dataclass
