@@ -63,7 +63,7 @@ def test_the_lcm_programs_graphs_show_drakes_iiwa_stack():
         assert system in text, system
     text = export.expected_dot(path, name, control)
     for system in ("iiwa_status_subscriber", "iiwa_status_receiver", "iiwa_command_sender",
-                   "iiwa_command_publisher", "iiwa_a_cabinet_gravity", "name=law",
-                   "name=impedance"):
+                   "iiwa_command_publisher", "iiwa_a_cabinet_gravity",
+                   "name=controller_tick"):  # the fused tick, as dualarm run's
         assert system in text, system
     assert "name=plant" not in text  # the controller never steps a plant
