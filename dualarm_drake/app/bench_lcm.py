@@ -130,7 +130,7 @@ def fifo_allowed() -> bool:
 def replay_answer_time(recorded: Path, circle: Path, duration: float,
                        cores: tuple[int, int] | None, rt_priority: int | None = None) -> dict:
     """``dualarm control`` against ``dualarm replay`` of ``recorded`` at 1 kHz (the replay on
-    ``cores[0]``, the controller on ``cores[1]``, at ``rt_priority`` if given): the
+    ``cores[0]``, the controller on ``cores[1]``, both at ``rt_priority`` if given): the
     controller's ``lcm`` metrics and the replay's summary."""
     with tempfile.TemporaryDirectory() as tmp:
         control = [_dualarm(), "control", "--scenario_file", str(circle), "--scenario_name",
@@ -138,7 +138,7 @@ def replay_answer_time(recorded: Path, circle: Path, duration: float,
                    "--output", f"{tmp}/control", "--no-figures",
                    *_cpu(cores and cores[1]), *_priority(rt_priority)]
         replay = [_dualarm(), "replay", str(recorded), "--output", f"{tmp}/replay",
-                  *_cpu(cores and cores[0])]
+                  *_cpu(cores and cores[0]), *_priority(rt_priority)]
         (c_code, _, c_err), (r_code, _, r_err) = in_private_network([control, replay])
         if c_code != 0 or r_code not in (0, 3):
             raise RuntimeError(f"replay bench: control exit {c_code}: {c_err[-800:]}; "
@@ -222,7 +222,7 @@ def lcm_bench(circle: Path, duration: float, repeats: int, say: Say) -> dict:
             _say_replay(runs[-1], f"[{k + 1}/{repeats}]", say)
         fifo = fifo_allowed()
         if fifo:
-            say(f"      and once with the controller at SCHED_FIFO {RT_PRIORITY}")
+            say(f"      and once with both at SCHED_FIFO {RT_PRIORITY}")
             out["replay_fifo"] = replay_answer_time(Path(tmp) / "recorded", circle, duration,
                                                     cores, RT_PRIORITY)
             _say_replay(out["replay_fifo"], "FIFO", say)

@@ -378,7 +378,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if scenario.lcm.lock_step:  # the recorded run's mode; a replay keeps the wall clock's
         scenario = dc.replace(scenario, lcm=dc.replace(scenario.lcm, lock_step=False))
     with StopOnSignal("flag") as stop:
-        summary = replay(scenario, arrays, args.output, force=args.force, should_stop=stop)
+        summary = replay(scenario, arrays, args.output, force=args.force, should_stop=stop,
+                         rt_priority=args.rt_priority)
     rt = summary["round_trip"]
     say(f"replay: {summary['statuses']} statuses in {summary['wall_time_s']:.2f} s "
         f"({summary['realtime_rate_achieved'] or 0:.3f} x real time); "
@@ -533,6 +534,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--lcm_url", help="the LCM URL (default: the recorded scenario's)")
     replay.add_argument("--realtime_rate", type=float, help="the pace (default 1)")
     replay.add_argument("--cpu", type=int, help="run on this core alone (os.sched_setaffinity)")
+    replay.add_argument("--rt-priority", dest="rt_priority", type=int,
+                        help="pace the statuses at this SCHED_FIFO priority (1-99)")
     replay.set_defaults(func=cmd_replay)
     from dualarm_drake.app.bench_flags import add_arguments as add_bench_args
 

@@ -181,16 +181,25 @@ def read_station_folder(folder: str | Path) -> tuple[str, dict]:
 
 
 def replay(scenario: Scenario, arrays: dict, output: str | Path | None = None,
-           force: bool = False, should_stop: StopRequest | None = None) -> dict:
+           force: bool = False, should_stop: StopRequest | None = None,
+           rt_priority: int | None = None) -> dict:
     """Publish a station log's messages at the control period (``ReplayLoop``) on the
     scenario's LCM bus; returns the replay's summary, also written to ``output``/replay.json
-    when given."""
+    when given. ``rt_priority``: ``realtime_priority``'s, for the loop alone (it sleeps
+    between statuses)."""
     scenario = resolve(scenario)
     check_lcm_scenario(scenario)
+    check_realtime_priority(rt_priority)
     lcm = make_lcm(scenario)
+
+    def run() -> dict:
+        loop = ReplayLoop(arrays, scenario, lcm)
+        with realtime_priority(rt_priority):
+            return loop.run(should_stop=should_stop)
+
     if output is None:
-        return ReplayLoop(arrays, scenario, lcm).run(should_stop=should_stop)
+        return run()
     with results.output_folder(Path(output), force=force, kind="replay") as tmp:
-        summary = ReplayLoop(arrays, scenario, lcm).run(should_stop=should_stop)
+        summary = run()
         results.save_json(tmp / "replay.json", json_safe(summary))
     return summary
