@@ -58,6 +58,7 @@ def test_lock_step_over_memq_equals_dualarm_run(path):
     assert compute["max_ms"] <= answer["max_ms"]
     assert controller["first_answer_ms"] > 0
     assert station["step_time"]["count"] == 1000 and station["step_time"]["median_ms"] > 0
+    assert station["publish_time"]["count"] == 1001  # the last status too
 
 
 @pytest.mark.parametrize("extra", [

@@ -110,6 +110,7 @@ def record_station(folder: Path, circle: Path, duration: float) -> dict:
     results.write_text_atomic(folder / "scenario.yaml", dump_scenario(scenario))
     results.save_logs(folder / "log.npz", station.logs())
     return {"station_step": station.summary()["step_time"],
+            "station_publish": station.summary()["publish_time"],
             "answer_time": controller.summary()["answer_time"]}
 
 
@@ -174,6 +175,8 @@ def pinned_pair(rate: float, circle: Path, duration: float,
             "held_steps": st["held_steps"], "holds": len(st["hold_events"]) // 2 + len(
                 st["hold_events"]) % 2,
             "step_time": st["step_time"], "round_trip": st["round_trip"],
+            "publish_time": st["publish_time"], "budget": st["budget"],
+            "behind_schedule_steps": st["behind_schedule_steps"],
             "answer_time": lcm["answer_time"], "statuses_skipped": lcm["statuses_skipped"],
             "one_way_latency": lcm["one_way_latency"]}
 
@@ -212,10 +215,12 @@ def lcm_bench(circle: Path, duration: float, repeats: int, say: Say) -> dict:
         say(f"recording a {duration:g} s lock-step station log for the replay")
         recorded = record_station(Path(tmp) / "recorded", circle, duration)
         out["station_step_alone"] = recorded["station_step"]
+        out["station_publish_alone"] = recorded["station_publish"]
         out["answer_time_in_process"] = recorded["answer_time"]
         say(f"      the station's step alone (lock-step, unpaced): median "
             f"{recorded['station_step']['median_ms']:.3f}, p99 "
-            f"{recorded['station_step']['p99_ms']:.3f} ms a control period")
+            f"{recorded['station_step']['p99_ms']:.3f} ms a control period; its five messages "
+            f"{recorded['station_publish']['median_ms']:.3f} ms")
         runs = []
         for k in range(repeats):
             runs.append(replay_answer_time(Path(tmp) / "recorded", circle, duration, cores))

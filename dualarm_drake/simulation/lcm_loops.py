@@ -111,6 +111,8 @@ class StationLoop(_Loop):
         self.holding = False
         self.published_wall: float | None = None
         self.round_trip: list[float] = []
+        self.publish_time: list[float] = []
+        """Wall seconds of each ``publish`` (the step's five messages)."""
         self.budget: list[float] = []
         """Paced: wall seconds from each status's publish to its command's deadline (the
         controller's budget; negative: the station was already behind its schedule)."""
@@ -154,6 +156,7 @@ class StationLoop(_Loop):
         """Wrist wrenches, cube pose, status and telemetry of the current step. The status
         goes last but for the telemetry: the controller's step is ready when it arrives, so
         its answer time is its own (not the encoding of the other messages here)."""
+        start = self.clock()
         u = utime(self.t)
         w = self._wrench.Eval(self.context)
         for k, channel in enumerate(self.channels.wrench):
@@ -168,6 +171,7 @@ class StationLoop(_Loop):
         tele.estimated_dt_host_minus_iiwa = tele.host_utime - tele.iiwa_utime
         self.lcm.Publish(self.channels.telemetry, tele.encode())
         self.published_wall = self.clock()
+        self.publish_time.append(self.published_wall - start)
 
     @property
     def expire_s(self) -> float:
@@ -277,6 +281,7 @@ class StationLoop(_Loop):
                 "hold_events": self.hold_events,
                 "round_trip": latency_summary(self.round_trip),
                 "step_time": latency_summary(self.step_time),
+                "publish_time": latency_summary(self.publish_time),
                 "budget": _low_tail(self.budget),
                 "behind_schedule_steps": int(np.sum(np.asarray(self.budget) <= 0))}
 
