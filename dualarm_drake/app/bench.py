@@ -512,6 +512,9 @@ def print_lcm_and_drake_ends(result: dict) -> None:
                 continue
             pair = lcm[key]
             one = pair["runs"][0]
+            if "failed" in one:
+                print(f"pinned pair at rate 1, {tag}: failed ({one['failed'][:200]})")
+                continue
             print(f"pinned pair at rate 1, {tag} (cores {pair['cores']}): "
                   f"{one['deadline_misses']} misses of {one['steps']} steps, pace "
                   f"{one['realtime_rate_achieved']:.3f}; fastest rate under "

@@ -187,7 +187,12 @@ def pair_rates(circle: Path, duration: float, cores: tuple[int, int] | None,
     misses under ``MISS_LIMIT``: every run, and that fastest rate (None if none did)."""
     runs, fastest = [], None
     for rate in PAIR_RATES:
-        runs.append(pinned_pair(rate, circle, duration, cores, rt_priority))
+        try:
+            runs.append(pinned_pair(rate, circle, duration, cores, rt_priority))
+        except RuntimeError as err:  # counted as not under the limit
+            runs.append({"rate": rate, "failed": " ".join(str(err).split())[:600]})
+            say(f"      rate {rate:g}: failed: {runs[-1]['failed']}")
+            continue
         r = runs[-1]
         say(f"      rate {rate:g}: {r['deadline_misses']} misses of {r['steps']} steps, "
             f"pace {r['realtime_rate_achieved']:.3f}, round trip median "
@@ -221,16 +226,29 @@ def lcm_bench(circle: Path, duration: float, repeats: int, say: Say) -> dict:
             f"{recorded['station_step']['median_ms']:.3f}, p99 "
             f"{recorded['station_step']['p99_ms']:.3f} ms a control period; its five messages "
             f"{recorded['station_publish']['median_ms']:.3f} ms")
-        runs = []
+        runs, failed = [], []
         for k in range(repeats):
-            runs.append(replay_answer_time(Path(tmp) / "recorded", circle, duration, cores))
+            try:
+                runs.append(replay_answer_time(Path(tmp) / "recorded", circle, duration,
+                                               cores))
+            except RuntimeError as err:  # on a loaded machine a run can lose its partner
+                failed.append(" ".join(str(err).split())[:600])
+                say(f"      [{k + 1}/{repeats}] failed: {failed[-1]}")
+                continue
             _say_replay(runs[-1], f"[{k + 1}/{repeats}]", say)
+        out["replay_failed"] = failed
+        if not runs:
+            raise RuntimeError(f"every replay run failed: {failed}")
         fifo = fifo_allowed()
         if fifo:
             say(f"      and once with both at SCHED_FIFO {RT_PRIORITY}")
-            out["replay_fifo"] = replay_answer_time(Path(tmp) / "recorded", circle, duration,
-                                                    cores, RT_PRIORITY)
-            _say_replay(out["replay_fifo"], "FIFO", say)
+            try:
+                out["replay_fifo"] = replay_answer_time(Path(tmp) / "recorded", circle,
+                                                        duration, cores, RT_PRIORITY)
+                _say_replay(out["replay_fifo"], "FIFO", say)
+            except RuntimeError as err:
+                out["replay_fifo_failed"] = " ".join(str(err).split())[:600]
+                say(f"      FIFO: failed: {out['replay_fifo_failed']}")
     out["replay_runs"] = runs
     for key in ("median_ms", "p99_ms", "max_ms"):
         out[f"answer_{key}"] = _stats([r["control"]["answer_time"][key] for r in runs])

@@ -607,11 +607,14 @@ class ReplayLoop:
             self.k = k
             if should_stop is not None and should_stop():
                 return self.summary(stopped="interrupted")
-        for _ in range(3):  # the last status again (UDP), as the station does
+        # The last status again until it is answered (UDP: a controller that lost its core
+        # for a while may have lost the messages queued meanwhile), for up to half the
+        # controller's station_timeout_s, then a last wait for late answers.
+        give_up = self.clock() + self.config.station_timeout_s / 2
+        while np.isnan(self.command_wall[self.steps]) and self.clock() < give_up:
             self._until(self.clock() + pace)
-            if not np.isnan(self.command_wall[self.steps]):
-                break
-            self.publish(self.steps)
+            if np.isnan(self.command_wall[self.steps]):
+                self.publish(self.steps)
         self._until(self.clock() + max(pace, 0.05))
         return self.summary()
 
