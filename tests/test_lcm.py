@@ -420,9 +420,12 @@ def test_a_killed_station_stops_the_controller_with_a_partial_result(tmp_path):
 
 @pytest.mark.serial
 @needs_netns
-def test_the_controller_answers_a_replay_at_1khz_and_reports_its_answer_time(tmp_path):
-    """A third process (``dualarm replay``) publishes a recorded station log at 1 kHz of wall
-    time; the controller answers it, and says how fast (metrics.json, its last line)."""
+def test_the_controller_answers_a_replay_and_reports_its_answer_time(tmp_path):
+    """A third process (``dualarm replay``) publishes a recorded station log on the wall
+    clock's schedule; the controller answers it, and says how fast (metrics.json, its last
+    line). Paced at a fifth of real time (5 ms a status): at 1 kHz, on this shared machine,
+    a controller at normal priority can skip most statuses (docs/lcm.md, "Measured here");
+    ``make bench`` measures that pace."""
     from dualarm_drake.base import results
     from dualarm_drake.scenario.loading import dump_scenario
 
@@ -440,8 +443,9 @@ def test_the_controller_answers_a_replay_at_1khz_and_reports_its_answer_time(tmp
                                "--scenario_name", "msmic_tanh", "--scenario_text", cfg["text"],
                                "--output", cfg["ct"], "--no-figures"],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        rp = subprocess.run([cfg["dualarm"], "replay", cfg["rec"], "--output", cfg["rp"]],
-                            capture_output=True, text=True, timeout=600)
+        rp = subprocess.run([cfg["dualarm"], "replay", cfg["rec"], "--output", cfg["rp"],
+                             "--realtime_rate", "0.2"], capture_output=True, text=True,
+                            timeout=600)
         out, err = ct.communicate(timeout=600)
         print(json.dumps({"control": [ct.returncode, out, err],
                           "replay": [rp.returncode, rp.stdout, rp.stderr]}))
@@ -471,8 +475,8 @@ def test_the_controller_answers_a_replay_at_1khz_and_reports_its_answer_time(tmp
     last = out["control"][1].strip().splitlines()[-1]
     assert last.startswith("control: answer time (fused tick) median ") and "p99" in last
     assert replay["statuses"] == 500 and 0 < replay["answered"] <= answer["count"], replay
-    # Paced by the wall clock at 1 kHz, not by the controller.
-    assert 0.8 < replay["realtime_rate_achieved"] <= 1.01, replay
+    # Paced by the wall clock, not by the controller.
+    assert 0.16 < replay["realtime_rate_achieved"] <= 0.202, replay
     if info["statuses_skipped"] == 0:  # the same inputs: the same torques as the live run
         control = np.load(tmp_path / "control/log.npz")
         np.testing.assert_array_equal(control["tau"], live["tau"])
