@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -289,13 +288,9 @@ NETNS = textwrap.dedent("""
 
 
 def _namespace_available() -> str | None:
-    if shutil.which("unshare") is None or shutil.which("ip") is None:
-        return "needs unshare and ip (util-linux, iproute2)"
-    probe = subprocess.run(["unshare", "-n", sys.executable, "-c", NETNS, "true"],
-                           capture_output=True, text=True)
-    if probe.returncode != 0:
-        return f"cannot make a network namespace here: {probe.stderr.strip()[:200]}"
-    return None
+    from dualarm_drake.app.bench_lcm import netns_problem
+
+    return netns_problem()
 
 
 needs_netns = pytest.mark.skipif(_namespace_available() is not None,

@@ -51,22 +51,24 @@ def _stderr(text: str) -> None:
     sys.stderr.flush()
 
 
-def latency_summary(seconds: list[float]) -> dict:
-    """count, median, 99th percentile and max [ms] of ``seconds`` (None when empty)."""
+def latency_summary(seconds: list[float], low: bool = False) -> dict:
+    """count, median, 99th percentile and max [ms] of ``seconds`` (None when empty); ``low``:
+    the 1st percentile and min instead (``p1_ms``, ``min_ms``: a budget's bad tail)."""
+    names = ("p1_ms", "min_ms") if low else ("p99_ms", "max_ms")
     if not seconds:
-        return {"count": 0, "median_ms": None, "p99_ms": None, "max_ms": None}
+        return {"count": 0, "median_ms": None, names[0]: None, names[1]: None}
     a = 1e3 * np.asarray(seconds, float)
     return {"count": int(len(a)), "median_ms": float(np.median(a)),
-            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+            names[0]: float(np.percentile(a, 1 if low else 99)),
+            names[1]: float(a.min() if low else a.max())}
 
 
-def _low_tail(seconds: list[float]) -> dict:
-    """count, median, 1st percentile and min [ms] of ``seconds`` (None when empty)."""
-    if not seconds:
-        return {"count": 0, "median_ms": None, "p1_ms": None, "min_ms": None}
-    a = 1e3 * np.asarray(seconds, float)
-    return {"count": int(len(a)), "median_ms": float(np.median(a)),
-            "p1_ms": float(np.percentile(a, 1)), "min_ms": float(a.min())}
+def command_of(data: bytes) -> lcmt_iiwa_command | None:
+    """The ``lcmt_iiwa_command`` in ``data``, or None when the bytes are not one."""
+    try:
+        return lcmt_iiwa_command.decode(data)
+    except (ValueError, IndexError, OSError):
+        return None
 
 
 class _Loop:
@@ -134,9 +136,8 @@ class StationLoop(_Loop):
 
     def _on_command(self, data: bytes) -> None:
         wall = self.clock()
-        try:
-            msg = lcmt_iiwa_command.decode(data)
-        except (ValueError, IndexError, OSError):
+        msg = command_of(data)
+        if msg is None:
             self.invalid_commands += 1
             return
         torque = np.asarray(msg.joint_torque, float)
@@ -282,7 +283,7 @@ class StationLoop(_Loop):
                 "round_trip": latency_summary(self.round_trip),
                 "step_time": latency_summary(self.step_time),
                 "publish_time": latency_summary(self.publish_time),
-                "budget": _low_tail(self.budget),
+                "budget": latency_summary(self.budget, low=True),
                 "behind_schedule_steps": int(np.sum(np.asarray(self.budget) <= 0))}
 
 
@@ -543,9 +544,8 @@ class ReplayLoop:
 
     def _on_command(self, data: bytes) -> None:
         wall = self.clock()
-        try:
-            msg = lcmt_iiwa_command.decode(data)
-        except (ValueError, IndexError, OSError):
+        msg = command_of(data)
+        if msg is None:
             self.invalid_commands += 1
             return
         k = int(round(msg.utime / (1e6 * self.period)))
