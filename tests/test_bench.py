@@ -27,6 +27,10 @@ def test_bench_quick_writes_every_figure(tmp_path):
         assert {"min", "median", "max"} <= set(bench[key]), key
         assert bench[key]["median"] > 0, key
     assert bench["msmic_circle_s"]["median"] > bench["plant_only_s"]["median"]
+    # Both Drake ends (or this one and how to make the other), the LCM answer time.
+    ends = bench["drake_ends"]
+    assert ends["this"]["ratio"]["median"] > 1 and ("newest" in ends or ends["newest_missing"])
+    assert "skipped" in bench["lcm"] or bench["lcm"]["answer_p99_ms"]["median"] > 0
     assert bench["peak_rss_mb"] > 50
     # A fresh process per run keeps the Dask worker flat; runs inside the worker leak.
     assert bench["worker_rss_mb_fork"]["growth_per_run_mb"] < 0.5
