@@ -20,7 +20,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from dualarm_drake.app import bench_lcm
 from dualarm_drake.app.bench_flags import add_arguments
+from dualarm_drake.app.bench_lcm import stats
 from dualarm_drake.app.run import run_to_folder
 from dualarm_drake.app.runner import (
     Job,
@@ -463,12 +465,6 @@ def write_result(path: Path, result: dict) -> None:
     results.replace_own_file(path, json.dumps(result, indent=2) + "\n", is_bench_output)
 
 
-def stats(values: list[float]) -> dict:
-    """min / median / max of repeated measurements."""
-    return {"min": min(values), "median": statistics.median(values), "max": max(values),
-            "n": len(values)}
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run every benchmark and write ``--output`` (bench.json); ``argv`` as for
     ``dualarm bench``."""
@@ -479,8 +475,6 @@ def main(argv: list[str] | None = None) -> int:
 def lcm_and_drake_ends(args: argparse.Namespace, say: Callable[[str], None]) -> dict:
     """``bench_lcm``'s entries: ``lcm`` (the answer time against the replay, the pinned
     pair) and ``drake_ends`` (both ends of the Drake range)."""
-    from dualarm_drake.app import bench_lcm
-
     quick = args.quick
     say("the LCM controller's answer time against dualarm replay (1 kHz), a core each")
     lcm = bench_lcm.lcm_bench(CIRCLE, 0.5 if quick else args.lcm_duration,

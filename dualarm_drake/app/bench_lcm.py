@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -41,10 +42,10 @@ PAIR_RATES = (1.0, 0.7, 0.5, 0.35, 0.25, 0.18, 0.125, 0.09, 0.0625)
 Say = Callable[[str], None]
 
 
-def _stats(values: list[float]) -> dict:
-    from dualarm_drake.app.bench import stats
-
-    return stats(values)
+def stats(values: list[float]) -> dict:
+    """min / median / max of repeated measurements (every figure of ``bench.json``)."""
+    return {"min": min(values), "median": statistics.median(values), "max": max(values),
+            "n": len(values)}
 
 _NETNS = textwrap.dedent("""
     import json, subprocess, sys
@@ -251,10 +252,10 @@ def lcm_bench(circle: Path, duration: float, repeats: int, say: Say) -> dict:
                 say(f"      FIFO: failed: {out['replay_fifo_failed']}")
     out["replay_runs"] = runs
     for key in ("median_ms", "p99_ms", "max_ms"):
-        out[f"answer_{key}"] = _stats([r["control"]["answer_time"][key] for r in runs])
-    out["answer_compute_median_ms"] = _stats([r["control"]["compute_time"]["median_ms"]
+        out[f"answer_{key}"] = stats([r["control"]["answer_time"][key] for r in runs])
+    out["answer_compute_median_ms"] = stats([r["control"]["compute_time"]["median_ms"]
                                              for r in runs])
-    out["skipped_fraction"] = _stats([r["control"]["statuses_skipped"] / (
+    out["skipped_fraction"] = stats([r["control"]["statuses_skipped"] / (
         r["control"]["statuses_skipped"] + r["control"]["statuses_answered"]) for r in runs])
     say("the pair on a core each: station and controller at rate 1, then slower")
     out["pinned_pair"] = pair_rates(circle, duration, cores, say)
@@ -339,11 +340,11 @@ def drake_ends(circle: Path, duration: float, repeats: int, say: Say) -> dict:
                 f"ratio {r['ratio']:.3f}, controller {r['controller_us_per_tick']:.1f} us")
     for name, rs in runs.items():
         out[name] = {"drake": rs[0]["drake"], "python": rs[0]["python"],
-                     **{key: _stats([r[key] for r in rs]) for key in (
+                     **{key: stats([r[key] for r in rs]) for key in (
                          "plant_only_s", "msmic_circle_s", "ratio",
                          "controller_us_per_tick")}}
     if "newest" in runs:
-        out["newest_over_this_circle"] = _stats([
+        out["newest_over_this_circle"] = stats([
             n["msmic_circle_s"] / t["msmic_circle_s"]
             for n, t in zip(runs["newest"], runs["this"], strict=True)])
     return out
