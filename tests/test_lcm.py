@@ -488,6 +488,19 @@ def test_bad_cpu_and_station_folder_are_one_line_exit_2(tmp_path):
                          text=True, timeout=300)
     assert res.returncode == 2 and "scenario.yaml" in res.stderr, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+    # A station log of one arm's joints: refused, naming the array, before anything is sent.
+    from dualarm_drake.scenario.loading import dump_scenario
+
+    (tmp_path / "scenario.yaml").write_text(dump_scenario(load_scenario(CIRCLE, "msmic_tanh")))
+    n = 5
+    np.savez(tmp_path / "log.npz", t=np.arange(n) * 1e-3, q=np.zeros((n, 7)),
+             v=np.zeros((n, 14)), quat_obj=np.tile([1.0, 0, 0, 0], (n, 1)),
+             p_obj=np.zeros((n, 3)), wrist_wrench=np.zeros((n, 12)),
+             tau_cabinet=np.zeros((n, 14)), tau_applied=np.zeros((n, 14)))
+    res = subprocess.run([str(DUALARM), "replay", str(tmp_path), "--lcm_url", "memq://"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 2 and "damaged station log (q:" in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("program, text, field", [

@@ -16,6 +16,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
+
 from dualarm_drake.analysis.logs import derive_logs
 from dualarm_drake.app.run import json_safe, progress_bar, quiet_if, write_result
 from dualarm_drake.base import reading, results
@@ -173,10 +175,12 @@ def read_station_folder(folder: str | Path) -> tuple[str, dict]:
         raise reading.InputFileError(f"{log}: not a station log (no {', '.join(missing)}): "
                                      "give a folder `dualarm station` wrote")
     n = len(arrays["t"])
-    short = [k for k in REPLAY_ARRAYS if arrays[k].ndim != 2 or len(arrays[k]) != n]
-    if short or n < 2:
-        raise reading.InputFileError(f"{log}: damaged station log ({short or 't'}: not one "
-                                     "row per sample of t, or fewer than 2 samples)")
+    bad = [k for k in REPLAY_ARRAYS if arrays[k].shape != (n, REPLAY_ARRAYS[k])
+           or not np.all(np.isfinite(arrays[k]))]
+    if bad or n < 2:
+        raise reading.InputFileError(
+            f"{log}: damaged station log ({', '.join(bad) or 't'}: not {n} rows of finite "
+            "numbers of the station's widths, or fewer than 2 samples)")
     return text, arrays
 
 

@@ -494,8 +494,10 @@ class ControllerLoop(_Loop):
                 "arrival_jitter_ms": float(1e3 * np.std(gaps)) if len(gaps) else None}
 
 
-REPLAY_ARRAYS = ("q", "v", "quat_obj", "p_obj", "wrist_wrench", "tau_cabinet", "tau_applied")
-"""What ``ReplayLoop`` reads of a station's ``log.npz`` (besides ``t``)."""
+REPLAY_ARRAYS = {"q": PAIR_JOINTS, "v": PAIR_JOINTS, "quat_obj": 4, "p_obj": 3,
+                 "wrist_wrench": WRENCH_SIZE, "tau_cabinet": PAIR_JOINTS,
+                 "tau_applied": PAIR_JOINTS}
+"""What ``ReplayLoop`` reads of a station's ``log.npz`` (besides ``t``), and its columns."""
 
 
 def status_message(q: np.ndarray, v: np.ndarray, tau_commanded: np.ndarray,
