@@ -260,7 +260,13 @@ class StationLoop(_Loop):
             self.advance()
             if should_stop is not None and should_stop():
                 return self.summary(stopped="interrupted")
-        for _ in range(3):  # the final state, which the controller logs (sent 3x: UDP)
+        # The final state, which the controller logs, until it is answered (UDP: a
+        # controller that lost its core for a while may have lost the messages queued
+        # meanwhile), for up to half the controller's station_timeout_s.
+        give_up = self.clock() + self.config.station_timeout_s / 2
+        self.publish()
+        self._wait(self.period)
+        while not self.answered() and self.clock() < give_up:
             self.publish()
             self._wait(self.period)
         return self.summary()
