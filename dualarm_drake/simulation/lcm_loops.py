@@ -51,13 +51,24 @@ def _stderr(text: str) -> None:
     sys.stderr.flush()
 
 
-def latency_summary(seconds: list[float]) -> dict:
-    """count, median, 99th percentile and max [ms] of ``seconds`` (None when empty)."""
+def latency_summary(seconds: list[float], low: bool = False) -> dict:
+    """count, median, 99th percentile and max [ms] of ``seconds`` (None when empty); ``low``:
+    the 1st percentile and min instead (``p1_ms``, ``min_ms``: a budget's bad tail)."""
+    names = ("p1_ms", "min_ms") if low else ("p99_ms", "max_ms")
     if not seconds:
-        return {"count": 0, "median_ms": None, "p99_ms": None, "max_ms": None}
+        return {"count": 0, "median_ms": None, names[0]: None, names[1]: None}
     a = 1e3 * np.asarray(seconds, float)
     return {"count": int(len(a)), "median_ms": float(np.median(a)),
-            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+            names[0]: float(np.percentile(a, 1 if low else 99)),
+            names[1]: float(a.min() if low else a.max())}
+
+
+def command_of(data: bytes) -> lcmt_iiwa_command | None:
+    """The ``lcmt_iiwa_command`` in ``data``, or None when the bytes are not one."""
+    try:
+        return lcmt_iiwa_command.decode(data)
+    except (ValueError, IndexError, OSError):
+        return None
 
 
 class _Loop:
@@ -102,6 +113,13 @@ class StationLoop(_Loop):
         self.holding = False
         self.published_wall: float | None = None
         self.round_trip: list[float] = []
+        self.publish_time: list[float] = []
+        """Wall seconds of each ``publish`` (the step's five messages)."""
+        self.budget: list[float] = []
+        """Paced: wall seconds from each status's publish to its command's deadline (the
+        controller's budget; negative: the station was already behind its schedule)."""
+        self.step_time: list[float] = []
+        """Wall seconds of each step's ``AdvanceTo`` (the plant and the cabinets alone)."""
         self.deadline_misses = 0
         self.invalid_commands = 0
         self.held_steps = 0
@@ -118,9 +136,8 @@ class StationLoop(_Loop):
 
     def _on_command(self, data: bytes) -> None:
         wall = self.clock()
-        try:
-            msg = lcmt_iiwa_command.decode(data)
-        except (ValueError, IndexError, OSError):
+        msg = command_of(data)
+        if msg is None:
             self.invalid_commands += 1
             return
         torque = np.asarray(msg.joint_torque, float)
@@ -137,21 +154,25 @@ class StationLoop(_Loop):
         return self.latest is not None and self.latest[0] == utime(self.t)
 
     def publish(self) -> None:
-        """Status, wrist wrenches, cube pose and telemetry of the current step."""
-        for pub, pub_context in self._publishers:
-            pub.ForcedPublish(pub_context)
+        """Wrist wrenches, cube pose, status and telemetry of the current step. The status
+        goes last but for the telemetry: the controller's step is ready when it arrives, so
+        its answer time is its own (not the encoding of the other messages here)."""
+        start = self.clock()
         u = utime(self.t)
         w = self._wrench.Eval(self.context)
         for k, channel in enumerate(self.channels.wrench):
             self.lcm.Publish(channel, wrench_message(w[N_TWIST * k:N_TWIST * (k + 1)], u).encode())
         self.lcm.Publish(self.channels.object_pose,
                          pose_message(self._pose.Eval(self.context), u).encode())
+        for pub, pub_context in self._publishers:
+            pub.ForcedPublish(pub_context)
         tele = lcmt_iiwa_status_telemetry()
         tele.iiwa_utime = utime(self.t)
         tele.host_utime = time.time_ns() // 1000
         tele.estimated_dt_host_minus_iiwa = tele.host_utime - tele.iiwa_utime
         self.lcm.Publish(self.channels.telemetry, tele.encode())
         self.published_wall = self.clock()
+        self.publish_time.append(self.published_wall - start)
 
     @property
     def expire_s(self) -> float:
@@ -186,7 +207,9 @@ class StationLoop(_Loop):
             self.held_steps += 1
         self.applied = torque
         self._command.FixValue(self.context, torque)
+        start = self.clock()
         self.simulator.AdvanceTo((self.k + 1) * self.period)
+        self.step_time.append(self.clock() - start)
         self.k += 1
 
     def _wait(self, seconds: float) -> None:
@@ -231,11 +254,19 @@ class StationLoop(_Loop):
                 else:
                     # The command for step k is due before step k + 1 begins on the wall
                     # clock's schedule: a station behind it misses at once.
-                    self._wait(self.started_wall + (self.k + 1) * pace - self.clock())
+                    due = self.started_wall + (self.k + 1) * pace
+                    self.budget.append(due - self.published_wall)
+                    self._wait(due - self.clock())
             self.advance()
             if should_stop is not None and should_stop():
                 return self.summary(stopped="interrupted")
-        for _ in range(3):  # the final state, which the controller logs (sent 3x: UDP)
+        # The final state, which the controller logs, until it is answered (UDP: a
+        # controller that lost its core for a while may have lost the messages queued
+        # meanwhile), for up to half the controller's station_timeout_s.
+        give_up = self.clock() + self.config.station_timeout_s / 2
+        self.publish()
+        self._wait(self.period)
+        while not self.answered() and self.clock() < give_up:
             self.publish()
             self._wait(self.period)
         return self.summary()
@@ -255,7 +286,11 @@ class StationLoop(_Loop):
                 "lock_step": self.config.lock_step, "deadline_misses": self.deadline_misses,
                 "invalid_commands": self.invalid_commands, "held_steps": self.held_steps,
                 "hold_events": self.hold_events,
-                "round_trip": latency_summary(self.round_trip)}
+                "round_trip": latency_summary(self.round_trip),
+                "step_time": latency_summary(self.step_time),
+                "publish_time": latency_summary(self.publish_time),
+                "budget": latency_summary(self.budget, low=True),
+                "behind_schedule_steps": int(np.sum(np.asarray(self.budget) <= 0))}
 
 
 @dc.dataclass
@@ -287,6 +322,13 @@ class ControllerLoop(_Loop):
         self.invalid_messages = 0
         self.latency: list[float] = []
         self.arrivals: list[float] = []
+        self.answer: list[float] = []
+        """Per answered status k >= 1: wall seconds from its arrival (its callback) to the
+        publish of its command (the controller's answer time)."""
+        self.compute: list[float] = []
+        """Per answered status k >= 1: wall seconds from the last of its messages (its
+        tick's start) to the publish (the tick and the command's encoding alone)."""
+        self.first_answer_s: float | None = None
         self.last_status_wall: float | None = None
         self.started_wall: float | None = None
         self.stop_reason = ""
@@ -371,6 +413,7 @@ class ControllerLoop(_Loop):
         if self.k < 0 and k != 0:
             raise ConnectionError(f"control: the station is already running (first status "
                                   f"at t = {k * self.period:.4g} s); restart the station")
+        start = self.clock()
         for sub, sub_context in self._subscribers:
             sub.ExecuteForcedEvents(sub_context)
         self._wrench.FixValue(self.context, self.seen.wrench_value)
@@ -383,6 +426,12 @@ class ControllerLoop(_Loop):
             self.skipped += k - self.k - 1
             self.simulator.AdvanceTo(k * self.period)
         self._command_publisher.ForcedPublish(self._command_context)
+        sent = self.clock()
+        if self.k < 0:
+            self.first_answer_s = sent - self.last_status_wall
+        else:
+            self.answer.append(sent - self.last_status_wall)
+            self.compute.append(sent - start)
         self.k = k
         self.ticks += 1
 
@@ -436,12 +485,166 @@ class ControllerLoop(_Loop):
 
     def summary(self) -> dict:
         """Latency (station's wall clock at the status to its arrival here; one host) and
-        jitter of the status arrivals, statuses skipped."""
+        jitter of the status arrivals, statuses skipped; the answer time (a status's
+        arrival to its command's publish, statuses k >= 1; status 0's apart: it initializes
+        the controller) and the tick's share of it (``compute``)."""
         gaps = np.diff(self.arrivals) if len(self.arrivals) > 1 else np.zeros(0)
+        first = self.first_answer_s
         return {"statuses_answered": self.ticks, "statuses_skipped": self.skipped,
                 "invalid_messages": self.invalid_messages,
+                "controller_path": self.program.controller_path,
+                "answer_time": latency_summary(self.answer),
+                "compute_time": latency_summary(self.compute),
+                "first_answer_ms": None if first is None else 1e3 * first,
                 "one_way_latency": latency_summary(self.latency),
                 "arrival_jitter_ms": float(1e3 * np.std(gaps)) if len(gaps) else None}
+
+
+REPLAY_ARRAYS = {"q": PAIR_JOINTS, "v": PAIR_JOINTS, "quat_obj": 4, "p_obj": 3,
+                 "wrist_wrench": WRENCH_SIZE, "tau_cabinet": PAIR_JOINTS,
+                 "tau_applied": PAIR_JOINTS}
+"""What ``ReplayLoop`` reads of a station's ``log.npz`` (besides ``t``), and its columns."""
+
+
+def status_message(q: np.ndarray, v: np.ndarray, tau_commanded: np.ndarray,
+                   tau_measured: np.ndarray, utime_us: int) -> lcmt_iiwa_status:
+    """Both arms' ``lcmt_iiwa_status`` as the station's ``IiwaStatusSender`` fills it in
+    torque-only mode: the commanded position is the measured one, no external torque."""
+    msg = lcmt_iiwa_status()
+    msg.utime, msg.num_joints = int(utime_us), PAIR_JOINTS
+    q = [float(x) for x in q]
+    msg.joint_position_measured = q
+    msg.joint_position_commanded = q
+    msg.joint_position_ipo = [math.nan] * PAIR_JOINTS
+    msg.joint_velocity_estimated = [float(x) for x in v]
+    msg.joint_torque_commanded = [float(x) for x in tau_commanded]
+    msg.joint_torque_measured = [float(x) for x in tau_measured]
+    msg.joint_torque_external = [0.0] * PAIR_JOINTS
+    return msg
+
+
+class ReplayLoop:
+    """A recorded station log's messages, published at the control period (``dualarm
+    replay``): status k (the logged q, v and torques of sample k), both wrists' readings,
+    the cube's pose and the telemetry, as ``StationLoop.publish`` sends them, on the wall
+    clock's schedule (one period / ``realtime_rate`` a status) whatever the commands say.
+    So the controller's answer time is measured without the station's step. As the
+    station, it repeats status 0 until the controller answers it, and counts the commands
+    that came back: on time (before the next status went out), late, or never.
+    """
+
+    def __init__(self, arrays: dict[str, np.ndarray], scenario: Scenario, lcm: DrakeLcm,
+                 say: Say = _stderr, clock: Callable[[], float] = time.monotonic) -> None:
+        self.lcm, self.say, self.clock = lcm, say, clock
+        self.config = scenario.lcm
+        self.channels = Channels.of(self.config)
+        self.period = scenario.control_period
+        self.arrays = arrays
+        samples = len(arrays["t"])
+        self.steps = min(samples - 1, int(round(scenario.duration / self.period)))
+        self.k = 0
+        self.published_wall = np.full(self.steps + 1, np.nan)
+        self.command_wall = np.full(self.steps + 1, np.nan)
+        self.lateness: list[float] = []
+        self.invalid_commands = 0
+        self.started_wall: float | None = None
+        self._subscription = lcm.Subscribe(self.channels.command, self._on_command)
+
+    def _on_command(self, data: bytes) -> None:
+        wall = self.clock()
+        msg = command_of(data)
+        if msg is None:
+            self.invalid_commands += 1
+            return
+        k = int(round(msg.utime / (1e6 * self.period)))
+        if msg.num_torques != PAIR_JOINTS or not 0 <= k <= self.steps:
+            self.invalid_commands += 1
+        elif np.isnan(self.command_wall[k]):
+            self.command_wall[k] = wall
+
+    def publish(self, k: int) -> None:
+        """The messages of sample k, in ``StationLoop.publish``'s order."""
+        a, u = self.arrays, utime(k * self.period)
+        w = a["wrist_wrench"][k]
+        for j, channel in enumerate(self.channels.wrench):
+            self.lcm.Publish(channel, wrench_message(w[N_TWIST * j:N_TWIST * (j + 1)], u)
+                             .encode())
+        self.lcm.Publish(self.channels.object_pose,
+                         pose_message(np.r_[a["quat_obj"][k], a["p_obj"][k]], u).encode())
+        self.lcm.Publish(self.channels.status, status_message(
+            a["q"][k], a["v"][k], a["tau_cabinet"][k], a["tau_applied"][k], u).encode())
+        tele = lcmt_iiwa_status_telemetry()
+        tele.iiwa_utime = u
+        tele.host_utime = time.time_ns() // 1000
+        tele.estimated_dt_host_minus_iiwa = tele.host_utime - tele.iiwa_utime
+        self.lcm.Publish(self.channels.telemetry, tele.encode())
+        self.published_wall[k] = self.clock()
+
+    def _until(self, deadline: float) -> None:
+        """Handle commands until the wall clock reaches ``deadline`` (sleeping in steps of
+        at most 0.2 ms below the last millisecond: ``HandleSubscriptions`` waits whole
+        milliseconds)."""
+        self.lcm.HandleSubscriptions(0)
+        while (left := deadline - self.clock()) > 0:
+            if left > 2e-3:
+                self.lcm.HandleSubscriptions(int(1e3 * left) - 1)
+            else:
+                time.sleep(min(left, 2e-4))
+                self.lcm.HandleSubscriptions(0)
+
+    def run(self, should_stop: Callable[[], object] | None = None) -> dict:
+        """Every status of the log (up to the scenario's duration); returns ``summary()``.
+        Waits up to ``lcm.startup_timeout_s`` for the answer to status 0."""
+        give_up = self.clock() + self.config.startup_timeout_s
+        while np.isnan(self.command_wall[0]):
+            if self.clock() > give_up:
+                raise TimeoutError(f"replay: no command on {self.channels.command} within "
+                                   f"{self.config.startup_timeout_s:g} s of the first status")
+            if should_stop is not None and should_stop():
+                return self.summary(stopped="interrupted")
+            self.publish(0)
+            self._until(self.clock() + self.period)
+        self.say("replay: the controller answered; replaying")
+        pace = self.period / self.config.realtime_rate
+        self.started_wall = start = self.clock()
+        for k in range(1, self.steps + 1):
+            due = start + k * pace
+            self._until(due)
+            self.lateness.append(self.clock() - due)
+            self.publish(k)
+            self.k = k
+            if should_stop is not None and should_stop():
+                return self.summary(stopped="interrupted")
+        # The last status again until it is answered (UDP: a controller that lost its core
+        # for a while may have lost the messages queued meanwhile), for up to half the
+        # controller's station_timeout_s, then a last wait for late answers.
+        give_up = self.clock() + self.config.station_timeout_s / 2
+        while np.isnan(self.command_wall[self.steps]) and self.clock() < give_up:
+            self._until(self.clock() + pace)
+            if np.isnan(self.command_wall[self.steps]):
+                self.publish(self.steps)
+        self._until(self.clock() + max(pace, 0.05))
+        return self.summary()
+
+    def summary(self, stopped: str = "") -> dict:
+        """Statuses sent; commands back on time (before the next status), late or missing;
+        the round trip (status out to its command in); the replay's own lateness against
+        its schedule; the pace achieved."""
+        n = self.k
+        wall = (self.clock() - self.started_wall) if self.started_wall is not None else 0.0
+        answered = ~np.isnan(self.command_wall[1:n + 1])
+        on_time = answered.copy()
+        on_time[:-1] &= self.command_wall[1:n] < self.published_wall[2:n + 1]
+        round_trip = (self.command_wall[1:n + 1] - self.published_wall[1:n + 1])[answered]
+        return {"complete": not stopped and n >= self.steps, "stopped_by": stopped,
+                "statuses": n, "answered": int(answered.sum()),
+                "answered_on_time": int(on_time.sum()),
+                "unanswered": int(n - answered.sum()),
+                "invalid_commands": self.invalid_commands,
+                "round_trip": latency_summary(list(round_trip)),
+                "replay_lateness": latency_summary(self.lateness),
+                "wall_time_s": wall,
+                "realtime_rate_achieved": n * self.period / wall if wall > 0 else None}
 
 
 def lock_step(station: StationLoop, controller: ControllerLoop, lcm: DrakeLcm) -> None:
@@ -464,8 +667,26 @@ def lock_step(station: StationLoop, controller: ControllerLoop, lcm: DrakeLcm) -
         station.advance()
 
 
-def memq_loops(scenario: Scenario) -> tuple[DrakeLcm, StationLoop, ControllerLoop]:
-    """Both programs of ``scenario`` on one ``memq://`` bus, in lock-step mode."""
+def replay_lock_step(replay: ReplayLoop, controller: ControllerLoop, lcm: DrakeLcm) -> None:
+    """Every status of ``replay`` to ``controller`` in this thread over one ``memq://`` bus,
+    each answered before the next goes out; raises RuntimeError if a message does not
+    arrive."""
+    for k in range(replay.steps + 1):
+        replay.publish(k)
+        replay.k = k
+        lcm.HandleSubscriptions(0)
+        if controller.ready() != k:
+            raise RuntimeError(f"replay: status {k} did not reach the controller")
+        controller.tick(k)
+        lcm.HandleSubscriptions(0)
+        if np.isnan(replay.command_wall[k]):
+            raise RuntimeError(f"replay: no command for status {k}")
+
+
+def memq_loops(scenario: Scenario, controller_path: str = "auto"
+               ) -> tuple[DrakeLcm, StationLoop, ControllerLoop]:
+    """Both programs of ``scenario`` on one ``memq://`` bus, in lock-step mode (the
+    controller's tick: ``controller_path``, ``make_controller_program``'s)."""
     from pydrake.lcm import DrakeLcmParams
 
     scenario = dc.replace(scenario, lcm=dc.replace(
@@ -473,16 +694,17 @@ def memq_loops(scenario: Scenario) -> tuple[DrakeLcm, StationLoop, ControllerLoo
         lock_step=True))
     lcm = DrakeLcm("memq://")
     return (lcm, StationLoop(make_station_program(scenario, lcm), lcm),
-            ControllerLoop(make_controller_program(scenario, lcm), lcm))
+            ControllerLoop(make_controller_program(scenario, lcm, controller_path), lcm))
 
 
-def run_lock_step(scenario: Scenario) -> tuple[Logs, dict, dict]:
+def run_lock_step(scenario: Scenario, controller_path: str = "auto"
+                  ) -> tuple[Logs, dict, dict]:
     """The station and the controller in one process over ``memq://``, in lock-step: the
     controller's logs, the station's summary and the controller's summary."""
-    lcm, station, controller = memq_loops(scenario)
+    lcm, station, controller = memq_loops(scenario, controller_path)
     lock_step(station, controller, lcm)
     return controller.logs(), station.summary(), controller.summary()
 
 
-__all__ = ["ControllerLoop", "StationLoop", "latency_summary", "lock_step", "memq_loops",
-           "run_lock_step"]
+__all__ = ["ControllerLoop", "ReplayLoop", "StationLoop", "latency_summary", "lock_step",
+           "memq_loops", "replay_lock_step", "run_lock_step", "status_message"]
