@@ -214,20 +214,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """A grid of overrides of one scenario (``runner.run_many``); exit 3 if any run did not
     complete (the count is printed), 130/143 when interrupted (finished rows kept)."""
     from dualarm_drake.app.runner import RunnerError
-    from dualarm_drake.app.sweep import parse_axis, run_sweep
+    from dualarm_drake.app.sweep import MAX_POINTS, check_axes, parse_axis, run_sweep
     from dualarm_drake.scenario.schema import ScenarioError
 
     if args.scenario_file is None or args.scenario_name is None:
         raise ScenarioError("sweep: --scenario_file and --scenario_name are required")
     if not args.set:
         raise ScenarioError("sweep: give at least one --set key=v1,v2,...")
-    _check_dask_args(args)
     axes = [parse_axis(text) for text in args.set]
+    if args.max_points is None:
+        args.max_points = MAX_POINTS
+    check_axes(axes, args.max_points)  # a grid's size is refused before anything is built
+    _check_dask_args(args)
     try:
         rows = run_sweep(args.scenario_file, args.scenario_name, axes, args.output,
                          base_text=args.scenario_text, workers=args.workers,
                          scheduler=args.scheduler, force=args.force, figures=args.figures,
-                         progress=args.progress)
+                         progress=args.progress, max_points=args.max_points)
     except Interrupted as err:
         return _interrupted(err)
     except RunnerError as err:
@@ -420,6 +423,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--set", action="append", default=[],
                     help="key=v1,v2,... one swept field (repeatable: the grid is the product)")
     sw.add_argument("--output", required=True, type=Path)
+    sw.add_argument("--max-points", dest="max_points", type=int, default=None,
+                    help="the largest grid to run (default 10000: a bigger one is refused "
+                    "before anything is built)")
     add_dask_args(sw)
     sw.add_argument("--figures", action="store_true", help="also draw every run's figures")
     sw.add_argument("--force", action="store_true",

@@ -65,13 +65,15 @@ def experiment_kind(scenario: Scenario) -> str:
     return "disturbance" if scenario.trajectory.kind == "joint_sine" else "circle"
 
 
-def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None) -> dict:
+def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None,
+                    score: bool = True) -> dict:
     """The metrics.json content for this scenario's experiment.
 
     ``lyapunov``: the summary of ``stability_analysis`` when the caller already has it.
     A partial log (a run stopped by a guard) gets the metrics its samples allow: windows
     shrink with the run, and a metric that still cannot be computed (too few samples,
     non-finite values) is reported under ``metrics_error`` instead of failing the run.
+    ``score=False``: only the run's state (samples, stop), for an interrupted run.
     """
     out: dict = {
         "controller": scenario.law.name,
@@ -86,6 +88,9 @@ def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None
         "simulated_s": float(logs.t[-1]) if len(logs.t) else 0.0,
     }
     kind = out["experiment"]
+    if not score:
+        out["metrics_error"] = "not scored: interrupted (the log is kept; a rerun scores it)"
+        return out
     if len(logs.t) < 3:
         if len(logs.t) or not logs.complete:
             out["metrics_error"] = f"only {len(logs.t)} samples logged"
@@ -324,7 +329,7 @@ def run_to_folder(
             sys.stderr.write("\n")
         with quiet_if(not logs.complete):
             write_result(scenario, logs, tmp, figures)
-        if render:
+        if render and logs.stopped_by != "interrupted":  # a signal asks for a quick end
             write_snapshots(tmp)
     return output
 
@@ -349,6 +354,15 @@ def write_result(scenario: Scenario, logs: Logs, tmp: Path, figures: bool = True
     ``diagram``: the Diagram to export (default: ``make_diagram``'s of ``scenario``);
     ``extra``: more metrics.json entries (the LCM controller's link statistics)."""
     results.save_logs(tmp / "log.npz", logs.arrays)
+    if logs.stopped_by == "interrupted":
+        # A signal asks for a quick end (a batch scheduler kills 30 s after SIGTERM): the log
+        # and the run's state only, no scoring or figures, whose time grows with the log
+        # (docs/usage.md, "Input bounds": the measured time). A rerun scores it.
+        result = compute_metrics(scenario, logs, {}, score=False)
+        result["controller_path"] = logs.controller_path
+        result.update(extra or {})
+        results.save_json(tmp / "metrics.json", json_safe(result))
+        return
     summary, series = {}, None
     problems: list[str] = []
     if "s" in logs and len(logs.t) >= 3:

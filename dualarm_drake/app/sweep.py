@@ -5,8 +5,12 @@
 
 Each ``--set key=v1,v2,...`` is one axis (a dotted scenario field; values are YAML, and a
 list value is written ``[1, 2]``, so separate axis values with ``;`` when they contain
-commas). The grid is the product of the axes. Every point is validated before any simulation
-starts. The runs go through ``runner.run_many``: fresh processes on this machine, or an
+commas). The grid is the product of the axes, at most ``--max-points`` (``MAX_POINTS``) points,
+counted before anything is built. A key given twice (or inside another swept key), or a value
+repeated within an axis, is refused: it would run the same points twice. Every value is then
+checked once over the base scenario, alone (``check_values``: an error names ``--set`` and the
+value within seconds, however long the grid), then every point is validated, before any
+simulation starts. The runs go through ``runner.run_many``: fresh processes on this machine, or an
 existing Dask cluster with ``--scheduler tcp://host:8786``; rerunning the same command skips
 the points that finished.
 """
@@ -14,6 +18,9 @@ the points that finished.
 from __future__ import annotations
 
 import itertools
+import math
+import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +30,12 @@ from dualarm_drake.app.runner import Job, run_many
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.scenario.loading import dump_scenario, parse_yaml
 from dualarm_drake.scenario.schema import ScenarioError
+
+
+MAX_POINTS = 10_000
+"""The largest grid ``dualarm sweep`` accepts without ``--max-points``: each point is
+validated before the first run (about 0.1 s a point: 10 000 take a quarter of an hour) and
+runs for seconds to minutes, so a bigger grid is most likely a typo."""
 
 
 @dataclass
@@ -46,7 +59,55 @@ def parse_axis(text: str) -> Axis:
     values = [parse_yaml(p, f"--set {key}", tagged=False) for p in parts]
     if not values or any(v is None for v in values):
         raise ScenarioError(f"--set {key}: every value must be non-empty")
+    seen: list = []
+    for value in values:
+        if value in seen:
+            raise ScenarioError(f"--set {key}: the value {_flow(value)} is given twice (the "
+                                "grid would run the same points twice)")
+        seen.append(value)
     return Axis(key, values)
+
+
+def _flow(value) -> str:
+    """``value`` as one line of YAML."""
+    return yaml.safe_dump(value, default_flow_style=True, width=10**6).strip().removesuffix(
+        "\n...").strip()
+
+
+def check_axes(axes: list[Axis], max_points: int = MAX_POINTS) -> int:
+    """The grid's size, refused (one line naming ``--set`` or ``--max-points``) before
+    anything is built: a key given twice or inside another swept key (the last would win
+    silently, or two axes set one field), or more than ``max_points`` points."""
+    if max_points < 1:
+        raise ScenarioError(f"--max-points: must be 1 or more, got {max_points}")
+    for i, a in enumerate(axes):
+        for b in axes[:i]:
+            if a.key == b.key:
+                raise ScenarioError(f"--set {a.key}: given twice (give every value of a key in "
+                                    "one --set key=v1,v2,...)")
+            outer, inner = sorted((a.key, b.key), key=len)
+            if inner.startswith(outer + "."):
+                raise ScenarioError(f"--set {inner}: inside the swept key --set {outer} (one "
+                                    "axis would override the other)")
+    sizes = [len(a.values) for a in axes]
+    n = math.prod(sizes)
+    if n > max_points:
+        raise ScenarioError(f"--set: the grid has {n:,} points ({' x '.join(map(str, sizes))}), "
+                            f"at most --max-points {max_points:,} (pass a larger --max-points "
+                            "to run it)")
+    return n
+
+
+def check_values(base: str, axes: list[Axis]) -> None:
+    """Every value of every axis applied alone over the ``base`` scenario text and validated,
+    in one pass before any point is built; the first bad one is a one-line ScenarioError
+    naming ``--set key=value``. (A value valid only beside another axis's value is refused:
+    set such fields together, as one mapping: ``--set 'station.plant_config={...}'``.)"""
+    for axis in axes:
+        for value in axis.values:
+            label = f"--set {axis.key}={_flow(value)}"
+            load_scenario(None, None, [base, override_text({axis.key: value})],
+                          text_label=label)
 
 
 def override_text(point: dict[str, object]) -> str:
@@ -69,15 +130,22 @@ def grid(axes: list[Axis]) -> list[dict[str, object]]:
 
 def make_jobs(
     scenario_file: Path, scenario_name: str, axes: list[Axis], base_text: str = "{}",
-    figures: bool = False,
+    figures: bool = False, max_points: int = MAX_POINTS, progress: bool = False,
 ) -> list[Job]:
     """One Job per grid point (``point0000``, ...), each validated; raises ScenarioError
-    naming the point and the field before anything runs or is written."""
+    naming ``--set`` (the grid's size, ``check_axes``; a value, ``check_values``; then the
+    point and the field) before anything runs or is written."""
+    n = check_axes(axes, max_points)
     base = dump_scenario(load_scenario(scenario_file, scenario_name, base_text))
+    check_values(base, axes)
     jobs = []
+    last = time.monotonic()
     for k, point in enumerate(grid(axes)):
+        if progress and time.monotonic() - last > 5.0:
+            last = time.monotonic()
+            sys.stderr.write(f"  checked {k} of {n} sweep points\n")
         try:
-            scenario = load_scenario(None, None, [base, override_text(point)])
+            scenario = load_scenario(None, None, [base, override_text(point)], text_label="--set")
         except ScenarioError as err:
             raise ScenarioError(f"sweep point {k} {point}: {err}") from err
         jobs.append(Job(f"point{k:04d}", dump_scenario(scenario), {"point": k, **point},
@@ -96,9 +164,11 @@ def run_sweep(
     force: bool = False,
     figures: bool = False,
     progress: bool = True,
+    max_points: int = MAX_POINTS,
 ) -> list[dict]:
     """Run the grid into ``output`` (``point<k>/`` folders, summary.csv/json); the rows."""
-    jobs = make_jobs(scenario_file, scenario_name, axes, base_text, figures)
+    jobs = make_jobs(scenario_file, scenario_name, axes, base_text, figures, max_points,
+                     progress)
     return run_many(jobs, Path(output), scheduler=scheduler, workers=workers, force=force,
                     progress=progress)
 

@@ -23,6 +23,10 @@ MAX_SUMMARY_BYTES = 100_000_000
 """``summary.json`` / ``study.json``: grow with the runs (under 1 kB a row: 100 000+ runs)."""
 MAX_LOG_BYTES = 8_000_000_000
 """``log.npz``, unpacked (about 0.7 kB a sample: hours of simulated time at 1 kHz)."""
+MAX_NUMBER_CHARS = 100
+"""Characters of one number in YAML (``--scenario_text``, ``--set``, a scenario file): a
+double has 17 significant digits, so 100 characters hold any number worth writing; Python
+refuses to parse an integer of over 4300 digits, and its parse time grows with the square."""
 MAX_YAML_DEPTH = 100
 """Nesting of a YAML document (a scenario nests 5 deep)."""
 MAX_YAML_NODES = 20_000

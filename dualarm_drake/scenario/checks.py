@@ -82,6 +82,34 @@ PERIOD_REL_TOL = 1e-9
 MIN_DURATION_PERIODS = 2
 
 
+MAX_DURATION_S = 600.0
+"""The longest run [s]: ten minutes of simulated time (the paper's experiments are 10 s),
+600 000 samples at 1 kHz, which the run holds in memory until it ends (about 3 kB a sample:
+1.7 GB) and writes as a log of about 0.7 GB. A longer experiment is a series of runs; the
+bound keeps a typo (``duration: 1e9``) from filling the memory (docs/usage.md, "Input
+bounds", has the measured sizes and the time a late SIGTERM takes)."""
+
+
+MAX_LOG_SAMPLES = 600_000
+"""Samples a log may hold (duration / control_period): ``MAX_DURATION_S`` at 1 kHz."""
+
+
+MAX_PLANT_STEPS = 6_000_000
+"""Plant steps a run may take (duration / time_step): ``MAX_DURATION_S`` at 0.1 ms, ten
+times the paper's rate (a time step of 1e-300 s is refused here, not simulated forever)."""
+
+
+MAX_CONTROL_DELAY_TICKS = 1000
+"""The longest torque delay [control periods]: 1 s at 1 kHz, far beyond any delay the loop
+survives (the studies use 1); Drake's DiscreteTimeDelay allocates one torque vector a tick
+when the diagram is built, so a delay of 1e9 would fill the memory before the first step."""
+
+
+MAX_OBJECT_MASS_KG = 1000.0
+"""The heaviest cube [kg]: beyond it no arm pair of the catalog could lift it (an iiwa14
+carries 14 kg); the bound keeps the cube's weight and inertia finite numbers."""
+
+
 # A callable giving the source label for a dotted field path (where the value came from).
 Where = Callable[[str], str]
 
@@ -259,6 +287,18 @@ class _Checker:
             self.fail(path, f"must be >= 0{why}, got {_num(x)}")
         return x
 
+    def at_most(self, path: str, x: float, limit: float, unit: str = "") -> None:
+        if not x <= limit:
+            self.fail(path, f"must be at most {_num(limit)}{unit}, got {_num(x)}")
+
+    def nyquist(self, path: str, omega: float, period: float, name: str) -> None:
+        """A sine's ``omega`` [rad/s] below the Nyquist rate of its sampling ``period``."""
+        limit = math.pi / period
+        if not abs(omega) <= limit:
+            self.fail(path, f"must be within ±pi / {name} = ±{limit:.4g} rad/s (faster is "
+                      f"aliased by the {_num(period)} s sampling), got {_num(omega)}",
+                      blame=(name,))
+
     def vector(self, path: str, v, n: int, what: str = "") -> np.ndarray:
         """``v`` as a length-``n`` finite array."""
         if len(v) != n:
@@ -359,6 +399,8 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     st = s.station
     c.one_of("model_backend", s.model_backend, MODEL_BACKENDS, "model backend")
     c.positive("duration", s.duration)
+    c.at_most("duration", s.duration, MAX_DURATION_S, " s (ten minutes of simulated time; "
+              "a longer experiment is a series of runs)")
     pc = st.plant_config
     ts = c.positive(TIME_STEP, pc.time_step,
                     " (a discrete plant: the controllers tick on its steps)")
@@ -374,6 +416,12 @@ def _check_values(s: Scenario, c: _Checker) -> None:
                f"({MIN_DURATION_PERIODS} x control_period = {_num(MIN_DURATION_PERIODS * cp)} s) "
                f"so the log has the 3 samples its metrics and figures need, got "
                f"{_num(s.duration)} s", blame=("control_period",))
+    for what, step, path, limit in (("log samples", cp, "control_period", MAX_LOG_SAMPLES),
+                                    ("plant steps", ts, TIME_STEP, MAX_PLANT_STEPS)):
+        if not s.duration / step <= limit:
+            c.fail("duration", f"{_num(s.duration)} s at {path} = {_num(step)} s is "
+                   f"{s.duration / step:.3g} {what}, at most {limit:.3g} (duration <= "
+                   f"{_num(limit * step)} s)", blame=(path,))
     approx_path = "station.plant_config.discrete_contact_approximation"
     approx = pc.discrete_contact_approximation
     c.one_of("station.grasp", st.grasp, GRASPS, "grasp")
@@ -412,7 +460,9 @@ def _check_values(s: Scenario, c: _Checker) -> None:
                        f"±{lim:.4g} rad: the joint-limit guard would stop the run at t = 0",
                        blame=("guards.joint_limit_margin_rad",))
     c.positive("station.object_mass", st.object_mass)
+    c.at_most("station.object_mass", st.object_mass, MAX_OBJECT_MASS_KG, " kg")
     c.positive("station.object_side", st.object_side)
+    _check_cube_fits(s, c)
     if st.grasp == "friction":
         _check_friction_grasp(s, c)
 
@@ -424,8 +474,15 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     c.one_of("trajectory.kind", tr.kind, TRAJECTORY_KINDS, "trajectory kind")
     c.non_negative("trajectory.radius", tr.radius)
     c.positive("trajectory.period", tr.period)
+    # The quintic path of a period shorter than a few ticks is a jump, not a motion; its
+    # derivatives (1/period^2) overflow for a period near 0.
+    if not tr.period >= MIN_DURATION_PERIODS * cp:
+        c.fail("trajectory.period", f"must be at least {MIN_DURATION_PERIODS} control periods "
+               f"({_num(MIN_DURATION_PERIODS * cp)} s) so the path is sampled, got "
+               f"{_num(tr.period)} s", blame=("control_period",))
     c.finite("trajectory.amplitude", tr.amplitude)
     c.finite("trajectory.omega", tr.omega)
+    c.nyquist("trajectory.omega", tr.omega, cp, "control_period")
     if not 0 <= tr.joint < 2 * n:
         c.fail("trajectory.joint", f"must be a joint index 0..{2 * n - 1} (0 = A1, "
                f"{n} = B1), got {tr.joint}")
@@ -490,6 +547,7 @@ def _check_values(s: Scenario, c: _Checker) -> None:
                "enabled, got [0, 0, 0]", blame=("disturbance.enabled",))
     c.finite("disturbance.amplitude", d.amplitude)
     c.finite("disturbance.omega", d.omega)
+    c.nyquist("disturbance.omega", d.omega, ts, TIME_STEP)
 
     noise = s.sensor_noise
     sensor_axes = tuple(f"{arm}.{ax}" for arm in "AB"
@@ -498,8 +556,9 @@ def _check_values(s: Scenario, c: _Checker) -> None:
                    " (arm A fx fy fz mx my mz, then arm B)")
     c.entries("sensor_noise.stddev", std, sensor_axes, False, "")
     c.vector("sensor_noise.bias", noise.bias, N_WRENCH, " (arm A fx fy fz mx my mz, then arm B)")
-    if s.control_delay_ticks < 0:
-        c.fail("control_delay_ticks", f"must be >= 0, got {s.control_delay_ticks}")
+    if not 0 <= s.control_delay_ticks <= MAX_CONTROL_DELAY_TICKS:
+        c.fail("control_delay_ticks", f"must be in 0..{MAX_CONTROL_DELAY_TICKS} control "
+               f"periods, got {s.control_delay_ticks}")
     if not 0 <= s.random_seed < 2**32:
         c.fail("random_seed", f"must be in 0..{2**32 - 1}, got {s.random_seed}")
     c.vector("initial_offset.q_a", s.initial_offset.q_a, 7, " (joints 1..7) [rad]")
@@ -511,6 +570,31 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     c.non_negative("guards.joint_limit_margin_rad", g.joint_limit_margin_rad)
     c.positive("guards.max_weld_force_N", g.max_weld_force_N)
     c.positive("guards.max_grasp_slip_m", g.max_grasp_slip_m)
+
+
+def _check_cube_fits(s: Scenario, c: _Checker) -> None:
+    """The cube fits between the two bases (the arms hold it between their flanges) and its
+    rigid-body inertia is physically valid (Drake's SpatialInertia check), so an impossible
+    station is refused here, not by the plant at build time."""
+    from pydrake.multibody.tree import SpatialInertia, UnitInertia
+
+    st = s.station
+    if not st.with_object:
+        return
+    gap = float(np.linalg.norm(np.subtract(st.base_b, st.base_a)))
+    if not st.object_side < gap:
+        c.fail("station.object_side", f"must be less than the distance between the bases "
+               f"(|base_b - base_a| = {gap:.4g} m: the arms hold the cube between them), got "
+               f"{_num(st.object_side)} m", blame=("station.base_a", "station.base_b"))
+    side = st.object_side
+    try:
+        ok = SpatialInertia(st.object_mass, np.zeros(3),
+                            UnitInertia.SolidBox(side, side, side)).IsPhysicallyValid()
+    except RuntimeError:
+        ok = False
+    if not ok:
+        c.fail("station.object_side", f"a {_num(side)} m cube of {_num(st.object_mass)} kg "
+               "has no physically valid inertia", blame=("station.object_mass",))
 
 
 def _check_friction_grasp(s: Scenario, c: _Checker) -> None:

@@ -3,15 +3,22 @@ and refuses duplicate keys, and its matching dumper.
 
 Every loader here is bounded while it composes the document, before anything is built from it
 (and before Drake's ``yaml_load_typed`` sees the text): nesting deeper than
-``MAX_YAML_DEPTH`` and more than ``MAX_YAML_NODES`` values with the aliases expanded (an
-alias bomb: 300 bytes that expand to a billion values) are refused with ``YamlLimitError``.
+``MAX_YAML_DEPTH``, more than ``MAX_YAML_NODES`` values with the aliases expanded (an
+alias bomb: 300 bytes that expand to a billion values) and a number written with over
+``MAX_NUMBER_CHARS`` characters (Python's int parse of 5000 digits is refused, of 4000 slow)
+are refused with ``YamlLimitError``, naming the key.
 """
 
 from __future__ import annotations
 
 import yaml
 
-from dualarm_drake.base.reading import MAX_YAML_DEPTH, MAX_YAML_NODES
+import re
+
+from dualarm_drake.base.reading import MAX_NUMBER_CHARS, MAX_YAML_DEPTH, MAX_YAML_NODES
+
+_NUMBER_LIKE = re.compile(r"[-+]?[0-9._]*[0-9][0-9._]*([eE][-+]?[0-9_]*)?")
+"""A plain scalar YAML would read as a number (or that looks like one)."""
 
 
 class YamlLimitError(yaml.composer.ComposerError):
@@ -28,19 +35,37 @@ class _BoundedLoader(yaml.SafeLoader):
         self._depth = 0
         self._total = 0  # values composed so far, an alias counting as its anchor's size
         self._sizes: dict[yaml.Node, int] = {}  # expanded size of each finished node
+        self._keys: list[str] = []  # the mapping keys above the node being composed
+
+    def _check_number(self, event, index) -> None:
+        value = event.value
+        if (len(value) > MAX_NUMBER_CHARS and event.style is None
+                and _NUMBER_LIKE.fullmatch(value)):
+            keys = self._keys + ([index.value] if isinstance(index, yaml.ScalarNode) else [])
+            field = "".join(f"{k}." for k in keys)[:-1] + ": " if keys else ""
+            raise YamlLimitError(None, None, f"{field}a number of {len(value)} characters "
+                                 f"(numbers are at most {MAX_NUMBER_CHARS} characters)",
+                                 event.start_mark)
 
     def compose_node(self, parent, index):
         event = self.peek_event()
+        if isinstance(event, yaml.ScalarEvent):
+            self._check_number(event, index)
         if self._depth >= MAX_YAML_DEPTH:
             raise YamlLimitError(None, None, f"nested more than {MAX_YAML_DEPTH} levels deep",
                                  event.start_mark)
         alias = isinstance(event, yaml.AliasEvent)
         start = self._total
         self._depth += 1
+        key = isinstance(index, yaml.ScalarNode)
+        if key:
+            self._keys.append(index.value)
         try:
             node = super().compose_node(parent, index)
         finally:
             self._depth -= 1
+            if key:
+                self._keys.pop()
         if alias:
             size = self._sizes.get(node)
             if size is None:  # the anchor is still open: the alias is inside it
