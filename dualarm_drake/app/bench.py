@@ -34,7 +34,7 @@ from dualarm_drake.base.resources import diagrams_dir
 from dualarm_drake.control import kernels
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.scenario.loading import dump_scenario
-from dualarm_drake.scenario.schema import StationConfig
+from dualarm_drake.scenario.schema import ScenarioError, StationConfig
 from dualarm_drake.simulation.simulate import simulate
 from dualarm_drake.station.station import add_station
 
@@ -466,9 +466,50 @@ def main(argv: list[str] | None = None) -> int:
     return run(add_arguments(parser).parse_args(argv))
 
 
+MAX_REPEATS = 100
+"""The most ``--repeats`` (each repeat of the full suite takes minutes)."""
+MAX_MEMORY_RUNS = 10_000
+"""The most ``--memory-runs`` (a run takes about a second)."""
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Every flag bounded, and ``--output`` writable (its folder exists and takes a new
+    file), before minutes of measuring: one line naming the flag otherwise (ScenarioError,
+    exit 2)."""
+    import math
+
+    from dualarm_drake.scenario.checks import MAX_DURATION_S
+
+    for flag, value, low, high in (("--repeats", args.repeats, 1, MAX_REPEATS),
+                                   ("--memory-runs", args.memory_runs, 1, MAX_MEMORY_RUNS)):
+        if not low <= value <= high:
+            raise ScenarioError(f"{flag}: must be in {low}..{high}, got {value}")
+    for flag, value in (("--duration", args.duration),
+                        ("--sweep-duration", args.sweep_duration)):
+        if not (math.isfinite(value) and 0 < value <= MAX_DURATION_S):
+            raise ScenarioError(f"{flag}: must be in (0, {MAX_DURATION_S:g}] s, got {value:g}")
+    out = Path(args.output)
+    parent = out.parent if str(out.parent) else Path(".")
+    if out.is_dir():
+        raise ScenarioError(f"--output {out}: is a folder; give the file to write (bench.json)")
+    if not parent.is_dir():
+        what = "does not exist" if not parent.exists() else "is not a folder"
+        raise ScenarioError(f"--output {out}: its folder {parent} {what} (create it first)")
+    # A file made and removed there is the only test that holds for root, /proc and
+    # read-only mounts alike (os.access says yes to root everywhere).
+    try:
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=".dualarm-bench-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise ScenarioError(f"--output {out}: its folder {parent} is not writable "
+                            f"({err.strerror})") from err
+
+
 def run(args: argparse.Namespace) -> int:
     """``main`` on parsed arguments (``add_arguments``'s flags)."""
-    results.check_own_file(args.output, is_bench_output)  # before minutes of measuring
+    check_args(args)  # before minutes of measuring
+    results.check_own_file(args.output, is_bench_output)
     if args.friction_only:
         return friction_only(args)
     if args.quick:

@@ -167,6 +167,20 @@ def _check_dask_args(args: argparse.Namespace) -> None:
         raise ScenarioError(f"--workers: must be 1 or more, got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
         raise ScenarioError("--workers and --scheduler: give one (the cluster has its workers)")
+    _check_scheduler(args.scheduler)
+
+
+def _check_scheduler(address: str | None) -> None:
+    """``--scheduler``'s scheme, port, host and answer, before anything is written."""
+    from dualarm_drake.app.runner import RunnerError, check_scheduler
+    from dualarm_drake.scenario.schema import ScenarioError
+
+    if address is None:
+        return
+    try:
+        check_scheduler(address)
+    except RunnerError as err:
+        raise ScenarioError(str(err)) from err
 
 
 def _runner_error(err) -> int:
@@ -271,6 +285,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(f"--workers: must be 1 or more, got {args.workers}")
+    _check_scheduler(args.scheduler)
     output = args.output or Path("results") / "studies" / args.name
     if args.docs is not None:  # before any run: a refusal there is exit 2 with nothing written
         from dualarm_drake.app.studies import doc_names

@@ -322,9 +322,11 @@ def run_to_folder(
     scenario = resolve(scenario)
     with results.output_folder(output, force=force) as tmp:
         results.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
-        logs = derive_logs(simulate(scenario, progress=progress_bar if progress else None,
-                                    allow_unstable=allow_unstable, should_stop=should_stop,
-                                    controller_path=controller_path))
+        logs = simulate(scenario, progress=progress_bar if progress else None,
+                        allow_unstable=allow_unstable, should_stop=should_stop,
+                        controller_path=controller_path)
+        if logs.stopped_by != "interrupted":  # a signal asks for a quick end: the raw log
+            derive_logs(logs)
         if progress and not logs.complete:
             sys.stderr.write("\n")
         with quiet_if(not logs.complete):

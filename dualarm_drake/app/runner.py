@@ -420,12 +420,80 @@ def write_rows(output: Path, rows: list[dict]) -> None:
     fields: list[str] = []
     for row in rows:
         fields += [k for k in row if k not in fields]
+    fields = [f for f in fields if f != RECORD_KEY]
     buf = _io.StringIO()
     if rows:
-        writer = csv.DictWriter(buf, fieldnames=fields)
+        writer = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     results.guarded_write(output, "summary.csv", buf.getvalue())
+
+
+HASH_MAX_BYTES = 1 << 20
+"""Files of a finished run up to this size are recorded by SHA-256 (metrics.json,
+scenario.yaml, the figures), larger ones (the log) by size: a resume reads kilobytes a run,
+not the logs again."""
+
+RECORD_KEY = "files"
+"""The summary.json key of a finished run's record (``folder_record``), kept out of
+summary.csv."""
+
+UNRECORDED = (results.MARKER_FILE, "snapshots.png", "animation.gif")
+"""What may change in a finished run's folder: the marker (``dualarm render`` lists its
+pictures there) and the pictures ``dualarm render`` draws again (``report.render``)."""
+
+RESULT_FILES = ("metrics.json", "log.npz", "scenario.yaml")
+"""What a run folder holds whenever its run wrote a result (``run.run_to_folder``)."""
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def folder_record(folder: Path) -> dict[str, list]:
+    """``{name: [size, sha256 or None]}`` of each regular file in a run's folder (its
+    subfolders too, by relative path) but ``UNRECORDED``; ``{}`` when there is no folder (a
+    failed run)."""
+    record: dict[str, list] = {}
+    if folder.is_symlink() or not folder.is_dir():
+        return record
+    for path in sorted(folder.rglob("*")):
+        if path.is_symlink() or not path.is_file() or path.name in UNRECORDED:
+            continue
+        size = path.stat().st_size
+        record[path.relative_to(folder).as_posix()] = [
+            size, _sha256(path) if size <= HASH_MAX_BYTES else None]
+    return record
+
+
+def record_mismatch(folder: Path, row: dict) -> str | None:
+    """Why the finished run of ``row`` cannot be reused from ``folder`` (a file of its
+    record missing, of another size or hash; without a record, for a complete or stopped
+    run, one of ``RESULT_FILES`` missing), or None."""
+    record = row.get(RECORD_KEY)
+    if not isinstance(record, dict):
+        if row.get("status") not in ("complete", "stopped"):
+            return None
+        record = {name: None for name in RESULT_FILES}
+    if record and (folder.is_symlink() or not folder.is_dir()):
+        return f"its folder {folder.name}/ is missing"
+    for name, entry in record.items():
+        path = folder / name
+        if path.is_symlink() or not path.is_file():
+            return f"{folder.name}/{name} is missing"
+        if not (isinstance(entry, list) and len(entry) == 2):
+            continue
+        size, digest = entry
+        actual = path.stat().st_size
+        if actual != size:
+            return f"{folder.name}/{name} is {actual} bytes, recorded {size}"
+        if digest is not None and _sha256(path) != digest:
+            return f"{folder.name}/{name} differs from what the run wrote (SHA-256)"
+    return None
 
 
 def make_row(job: Job, result: dict) -> dict:
@@ -537,6 +605,73 @@ def local_workers(workers: int | None = None) -> int:
     return n
 
 
+SCHEDULER_SCHEMES = ("tcp",)
+"""The Dask comm ``--scheduler`` may name: plain TCP. (``tls://`` needs certificates dualarm
+is not given, ``ucx://`` a library it does not install, ``inproc://`` is one process's.)"""
+
+DASK_PORT = 8786
+"""The Dask scheduler's default port, used when ``--scheduler`` names none."""
+
+SCHEDULER_CONNECT_S = 3.0
+"""How long ``check_scheduler`` waits for the name to resolve and the port to answer."""
+
+
+def check_scheduler(address: str, timeout: float = SCHEDULER_CONNECT_S) -> tuple[str, int]:
+    """``(host, port)`` of a ``--scheduler`` address (``tcp://HOST:PORT``, ``HOST:PORT``),
+    checked before anything is written: its scheme, its port (1..65535), that the host
+    resolves and that something answers on the port, each within ``timeout`` s. A
+    RunnerError naming ``--scheduler`` otherwise."""
+    import socket
+    import urllib.parse
+
+    def refuse(why: str) -> RunnerError:
+        return RunnerError(f"--scheduler {address}: {why}")
+
+    text = address.strip()
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    if scheme not in SCHEDULER_SCHEMES:
+        raise refuse(f"unsupported scheme '{scheme}://' (give "
+                     f"{' or '.join(s + '://HOST:PORT' for s in SCHEDULER_SCHEMES)})")
+    try:
+        parts = urllib.parse.urlsplit(f"//{rest}")
+        host, port = parts.hostname, parts.port
+    except ValueError as err:
+        raise refuse(f"bad address ({err}; give tcp://HOST:PORT, port 1..65535)") from err
+    if not host or parts.path not in ("", "/") or parts.query or parts.username:
+        raise refuse("bad address (give tcp://HOST:PORT)")
+    port = DASK_PORT if port is None else port
+    if not 1 <= port <= 65535:
+        raise refuse(f"port must be in 1..65535, got {port}")
+    found: list = []
+
+    def resolve() -> None:
+        try:
+            found.append(socket.getaddrinfo(host, port, type=socket.SOCK_STREAM))
+        except OSError as err:
+            found.append(err)
+
+    thread = threading.Thread(target=resolve, daemon=True)
+    thread.start()
+    thread.join(timeout)
+    if not found:
+        raise refuse(f"the host '{host}' did not resolve within {timeout:g} s")
+    if isinstance(found[0], OSError):
+        raise refuse(f"unknown host '{host}' ({found[0].strerror or found[0]})")
+    errors = []
+    for family, kind, proto, _, addr in found[0]:
+        try:
+            with socket.socket(family, kind, proto) as sock:
+                sock.settimeout(timeout)
+                sock.connect(addr)
+            return host, port
+        except OSError as err:
+            errors.append(err.strerror or type(err).__name__)
+    raise refuse(f"no scheduler answers on port {port} ({'; '.join(dict.fromkeys(errors))}; "
+                 f"waited at most {timeout:g} s)")
+
+
 @contextlib.contextmanager
 def open_client(scheduler: str | None = None, workers: int | None = None):
     """A Dask Client on ``scheduler`` (a cluster's ``tcp://host:port``); without one, on a
@@ -548,10 +683,14 @@ def open_client(scheduler: str | None = None, workers: int | None = None):
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
+        check_scheduler(scheduler)
         try:
             client = Client(scheduler, timeout=10)
-        except (OSError, TimeoutError, ValueError) as err:
-            raise RunnerError(f"--scheduler {scheduler}: cannot connect ({err})") from err
+        except Exception as err:  # noqa: BLE001 (what answered may be no Dask scheduler:
+            # its bytes read as a frame size raise a MemoryError, a TypeError, ...)
+            why = " ".join(str(err).split())[:200] or type(err).__name__
+            raise RunnerError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler "
+                              f"there ({type(err).__name__}: {why})") from err
         with client:
             yield client
         return
@@ -639,9 +778,20 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
             raise RunnerError(
                 f"{output}: holds results of other runs ({row.get('name')!r} differs from "
                 "this sweep); pass --force to replace them, or choose another --output")
-    rows = {r["name"]: r for r in old if r["status"] in FINISHED}
+    # A finished row is reused only if its folder still holds what the run wrote (sizes and
+    # hashes recorded when it finished); otherwise the run is run again, and its row says why.
+    rows, rerun = {}, {}
+    for r in old:
+        if r["status"] in FINISHED:
+            why = record_mismatch(output / r["name"], r)
+            if why is None:
+                rows[r["name"]] = r
+            else:
+                rerun[r["name"]] = why
     todo = [j for j in jobs if j.name not in rows]
     ordered = lambda: [rows[j.name] for j in jobs if j.name in rows]  # noqa: E731
+    for name, why in rerun.items():
+        sys.stderr.write(f"  {name} finished before, but {why}: running it again\n")
     bar = Progress(len(todo), len(jobs) - len(todo), enabled=progress)
     if not todo:
         return ordered()
@@ -651,7 +801,11 @@ def _run_many(jobs: list[Job], output: Path, *, scheduler: str | None, workers: 
     def finish(job: Job, result: dict) -> None:
         if on_result is not None:
             on_result(result)
-        rows[job.name] = make_row(job, result)
+        row = make_row(job, result)
+        if job.name in rerun:
+            row["rerun"] = rerun[job.name]
+        row[RECORD_KEY] = folder_record(output / job.name)
+        rows[job.name] = row
         write_rows(output, ordered())
         bar.update(job.name, result["status"])
 

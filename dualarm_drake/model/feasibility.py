@@ -55,7 +55,7 @@ def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
         _check_reach(scenario, check)
     if not allow_unstable:
         for row in squeeze_loop_margins(scenario):
-            if row.ratio >= row.limit:
+            if not row.ratio < row.limit:  # NaN (no number to compare) is unstable too
                 label = where("impedance.M_m")
                 raise UnstableScenarioError(
                     f"{label}: impedance.M_m[{row.index}]: the squeeze loop "

@@ -52,6 +52,17 @@ FLOOR_RGBA = np.array([0.86, 0.86, 0.86, 1.0])
 DESIRED_RGB = (0, 150, 60)
 ACTUAL_RGB = (220, 20, 20)
 N_SNAPSHOTS = 5
+MAX_SNAPSHOTS = 20
+"""The most ``--times`` a strip draws (one column each: 20 make a strip 13 000 pixels wide at
+the default camera size)."""
+MAX_FRAMES = 1000
+"""The most frames an animation holds (log duration x ``--fps`` + 1; the paper's 10 s run at
+10 per s is 101): every frame is kept in memory until the GIF is written."""
+MAX_ANIMATION_PIXELS = 300_000_000
+"""Frames x width x height of an animation: 0.9 GB of RGB frames in memory."""
+RENDER_OVERRIDES = ("cameras",)
+"""What ``dualarm render --scenario_text`` may change: the views. Anything else (the station's
+bases, the cube, the law) would draw a scene that was never simulated."""
 
 
 def station_lights() -> list[LightParameter]:
@@ -207,6 +218,21 @@ def _check_logs(logs: dict[str, np.ndarray], path: Path, n_q: int) -> None:
         raise reading.InputFileError(f"{path}: damaged log: t holds non-finite times")
 
 
+def _check_states(run: Run, indices: Sequence[int]) -> None:
+    """The samples to draw have finite states (a diverged run's log holds NaN or inf from
+    some time on): one line naming the log and that time otherwise."""
+    def finite(k: int) -> bool:
+        return all(np.all(np.isfinite(x)) for x in run.state(k) if x is not None)
+
+    if not all(finite(k) for k in set(indices)):
+        states = [run.logs[key] for key in ("q", "p_obj", "quat_obj") if key in run.logs]
+        first = int(np.argmin(np.all([np.all(np.isfinite(a), axis=1) for a in states], axis=0)))
+        t = float(run.logs["t"][first])
+        raise ScenarioError(f"{run.folder / 'log.npz'}: the state at t = {t:.4g} s is not "
+                            f"finite (the run diverged): nothing drawn (give --times before "
+                            f"{t:.4g} s)")
+
+
 def load_run(folder: str | Path, scenario_text: str = "{}") -> Run:
     """Read ``scenario.yaml``, ``log.npz`` and ``metrics.json`` of a run folder;
     ``scenario_text`` overrides fields of the run's scenario (e.g. its cameras).
@@ -226,6 +252,12 @@ def load_run(folder: str | Path, scenario_text: str = "{}") -> Run:
         if not isinstance(overrides, dict | None):
             raise ScenarioError(f"--scenario_text: must be a mapping of keys, got a "
                                 f"{type(overrides).__name__}")
+        for key in overrides or {}:
+            if key not in RENDER_OVERRIDES:
+                raise ScenarioError(
+                    f"--scenario_text: {key}: a render draws the run as it was simulated "
+                    f"({scenario_path}); only {', '.join(RENDER_OVERRIDES)} may be changed "
+                    "(to draw another scene, run it)")
         check_yaml_types(overrides or {}, "--scenario_text")
         try:
             scenario = yaml_load_typed(schema=Scenario, data=scenario_text, defaults=scenario)
@@ -258,6 +290,9 @@ def parse_times(text: str | None, t_end: float) -> list[float]:
         raise ScenarioError(f"--times: expected numbers like 0,2.5,5, got {text!r}") from err
     if not times:
         raise ScenarioError("--times: give at least one time")
+    if len(times) > MAX_SNAPSHOTS:
+        raise ScenarioError(f"--times: at most {MAX_SNAPSHOTS} times (one column each), got "
+                            f"{len(times)}")
     for t in times:
         if not (np.isfinite(t) and -1e-9 <= t <= t_end + 1e-9):
             raise ScenarioError(f"--times: t = {t:g} s is outside the log (0 to {t_end:g} s)")
@@ -425,6 +460,18 @@ def render_run(folder: str | Path, times: str | Sequence[float] | None = None,
     if camera not in run.scenario.cameras:
         raise ScenarioError(f"--camera: no camera '{camera}' (cameras: "
                             f"{', '.join(run.scenario.cameras)})")
+    drawn = [run.index(t) for t in times] if strip else []
+    if gif:
+        n = int(np.floor(t_end * fps + 1e-9)) + 1
+        cam = run.scenario.cameras[camera]
+        if n > MAX_FRAMES or n * cam.width * cam.height > MAX_ANIMATION_PIXELS:
+            raise ScenarioError(
+                f"--gif: a {t_end:g} s log at --fps {fps} is {n} frames of {cam.width} x "
+                f"{cam.height} pixels, at most {MAX_FRAMES} frames and "
+                f"{MAX_ANIMATION_PIXELS:.3g} pixels in all (a lower --fps, or a smaller "
+                f"cameras.{camera})")
+        drawn += [run.index(i / fps) for i in range(n)]
+    _check_states(run, drawn)
     # Only into a result folder dualarm wrote, never over a picture it did not write; the
     # pictures join its marker first (--force still replaces the folder). Before VTK starts.
     results.claim_names(folder, ([STRIP] if strip else []) + ([ANIMATION] if gif else []),

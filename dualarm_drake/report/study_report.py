@@ -106,8 +106,10 @@ def robustness_figure(data: dict, path: Path) -> None:
             ax.set_ylabel("share of runs ≤ x")
             ax.set_ylim(0, 1.02)
             ax.grid(alpha=0.3)
-    for ax, metric in zip(axs.ravel(), data["metrics"], strict=True):
-        if metric["log"]:
+    for k, (ax, metric) in enumerate(zip(axs.ravel(), data["metrics"], strict=True)):
+        # A log axis needs a positive value to show (short runs: every value none or 0).
+        shown = [x[np.isfinite(x) & (x > 0)] for x in (law["sorted"][k] for law in data["laws"])]
+        if metric["log"] and any(len(x) for x in shown):
             ax.set_xscale("log")
         ax.legend(fontsize=7)
     axs[0, 0].axvline(data["path_limit_mm"], color="k", ls=":", lw=1)

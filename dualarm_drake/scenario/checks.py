@@ -82,19 +82,20 @@ PERIOD_REL_TOL = 1e-9
 MIN_DURATION_PERIODS = 2
 
 
-MAX_DURATION_S = 600.0
-"""The longest run [s]: ten minutes of simulated time (the paper's experiments are 10 s),
-600 000 samples at 1 kHz, which the run holds in memory until it ends (about 3 kB a sample:
-1.7 GB) and writes as a log of about 0.7 GB. A longer experiment is a series of runs; the
-bound keeps a typo (``duration: 1e9``) from filling the memory (docs/usage.md, "Input
-bounds", has the measured sizes and the time a late SIGTERM takes)."""
+MAX_DURATION_S = 300.0
+"""The longest run [s]: five minutes of simulated time (30 times the paper's 10 s
+experiments), 300 000 samples at 1 kHz, which the run holds in memory until it ends (about
+3 kB a sample: 0.9 GB) and writes as a log of about 0.35 GB; the partial result of a run
+stopped by SIGTERM near its end is then written well inside a batch scheduler's 30 s grace
+(docs/usage.md, "Input bounds", has the measured times). A longer experiment is a series of
+runs; the bound keeps a typo (``duration: 1e9``) from filling the memory."""
 
 
-MAX_LOG_SAMPLES = 600_000
+MAX_LOG_SAMPLES = 300_000
 """Samples a log may hold (duration / control_period): ``MAX_DURATION_S`` at 1 kHz."""
 
 
-MAX_PLANT_STEPS = 6_000_000
+MAX_PLANT_STEPS = 3_000_000
 """Plant steps a run may take (duration / time_step): ``MAX_DURATION_S`` at 0.1 ms, ten
 times the paper's rate (a time step of 1e-300 s is refused here, not simulated forever)."""
 
@@ -103,6 +104,17 @@ MAX_CONTROL_DELAY_TICKS = 1000
 """The longest torque delay [control periods]: 1 s at 1 kHz, far beyond any delay the loop
 survives (the studies use 1); Drake's DiscreteTimeDelay allocates one torque vector a tick
 when the diagram is built, so a delay of 1e9 would fill the memory before the first step."""
+
+
+MAX_MODEL_SCALE = 100.0
+"""The largest model error's mass scale (``model_error``): the controller's model a hundred
+times the plant's is far past any error a study asks about (0.7..1.3), and finite."""
+
+
+MAX_PINV_DAMPING = 1.0
+"""The largest ``impedance.pinv_sigma0`` and ``pinv_lambda_max``: the arms' Jacobian
+singular values are of order 1 m/rad, so a bigger threshold or damping replaces the
+pseudo-inverse by a scaled transpose everywhere (and their squares overflow near 1e154)."""
 
 
 MAX_OBJECT_MASS_KG = 1000.0
@@ -399,14 +411,15 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     st = s.station
     c.one_of("model_backend", s.model_backend, MODEL_BACKENDS, "model backend")
     c.positive("duration", s.duration)
-    c.at_most("duration", s.duration, MAX_DURATION_S, " s (ten minutes of simulated time; "
+    c.at_most("duration", s.duration, MAX_DURATION_S, " s (five minutes of simulated time; "
               "a longer experiment is a series of runs)")
     pc = st.plant_config
     ts = c.positive(TIME_STEP, pc.time_step,
                     " (a discrete plant: the controllers tick on its steps)")
     cp = c.positive("control_period", s.control_period)
     ratio = cp / ts
-    if round(ratio) < 1 or abs(ratio - round(ratio)) > PERIOD_REL_TOL * ratio:
+    if (not math.isfinite(ratio) or round(ratio) < 1
+            or abs(ratio - round(ratio)) > PERIOD_REL_TOL * ratio):
         c.fail("control_period",
                f"must be a positive integer multiple of {TIME_STEP} = {_num(ts)} s, "
                f"got {_num(cp)} s ({ratio:.6g} steps)", blame=(TIME_STEP,))
@@ -469,6 +482,9 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     c.non_negative("model_error.payload_scale", s.model_error.payload_scale)
     c.positive("model_error.link_mass_scale", s.model_error.link_mass_scale,
                " (a massless link makes M singular)")
+    for name in ("payload_scale", "link_mass_scale"):
+        c.at_most(f"model_error.{name}", getattr(s.model_error, name), MAX_MODEL_SCALE,
+                  " (the controller model's masses at most that many times the plant's)")
 
     tr = s.trajectory
     c.one_of("trajectory.kind", tr.kind, TRAJECTORY_KINDS, "trajectory kind")
@@ -514,6 +530,9 @@ def _check_values(s: Scenario, c: _Checker) -> None:
     c.non_negative("impedance.null_space_gain", imp.null_space_gain)
     c.positive("impedance.pinv_sigma0", imp.pinv_sigma0)
     c.non_negative("impedance.pinv_lambda_max", imp.pinv_lambda_max)
+    for name in ("pinv_sigma0", "pinv_lambda_max"):
+        c.at_most(f"impedance.{name}", getattr(imp, name), MAX_PINV_DAMPING,
+                  " (the Jacobian's singular values are of order 1 m/rad)")
 
     sm = s.controller
     if isinstance(sm, SlidingModeConfig):

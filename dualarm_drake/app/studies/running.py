@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from dualarm_drake.app.runner import Job, run_many
+from dualarm_drake.app.runner import RECORD_KEY, Job, run_many
 from dualarm_drake.app.studies.common import PlannedRun, completed
 from dualarm_drake.app.studies.kinds import (
     STUDIES_FILE,
@@ -45,6 +45,7 @@ def run_planned(runs: list[PlannedRun], output: Path, *, workers: int | None,
     by_name = {row.get("name"): row for row in rows}
     for r in runs:
         row = dict(by_name.get(r.name, {"name": r.name, "status": "missing"}))
+        row.pop(RECORD_KEY, None)  # the runner's record of the run's files: not a result
         row.update(r.params)
         row["metrics"] = _read_metrics(output / r.name / "metrics.json")
         out.append(row)
@@ -84,6 +85,22 @@ def write_table(rows: list[dict], path: Path) -> None:
     writer.writeheader()
     writer.writerows(flat)
     results.write_text_atomic(path, buf.getvalue())
+
+
+def draw_figures(kind, figures: dict, output: Path) -> dict[str, str]:
+    """Draw each of the analysis's ``figures`` (its kind's ``FIGURES``); one that the data
+    cannot draw (every run too short to score, say) is skipped with a warning, and the
+    tables are written all the same. Returns ``{figure: why}`` of those not drawn."""
+    not_drawn: dict[str, str] = {}
+    for figure, data in figures.items():
+        try:
+            kind.FIGURES[figure](data, output / figure)
+        except (ValueError, ArithmeticError, IndexError, KeyError) as err:
+            why = " ".join(f"{type(err).__name__}: {err}".split())[:300]
+            not_drawn[figure] = why
+            sys.stderr.write(f"dualarm: warning: {figure} not drawn ({why}); the tables are "
+                             "written\n")
+    return not_drawn
 
 
 def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
@@ -126,9 +143,8 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
             rows = run_planned(runs, output / "runs", workers=workers, scheduler=scheduler,
                                force=False, progress=progress)
         analysis = kind.analyze(study, rows, runs, output)
-        for figure, data in analysis.figures.items():
-            kind.FIGURES[figure](data, output / figure)
         write_table(analysis.rows, output / "table.csv")
+        not_drawn = draw_figures(kind, analysis.figures, output)
         summary = {
             "study": name, "kind": kind.KIND, "description": study.description,
             "runs": len(rows), "complete": sum(completed(r) for r in rows),
@@ -144,6 +160,9 @@ def run_study(name: str, output: Path, *, studies_file: Path = STUDIES_FILE,
                 None, None, runs[0].scenario_text, validate=False).duration,
             **analysis.results,
         }
+        if not_drawn:
+            summary["figures"] = [f for f in summary["figures"] if f not in not_drawn]
+            summary["figures_not_drawn"] = not_drawn
         results.record_in_marker(output, summary["figures"])  # (listed above already)
         results.save_json(output / "study.json", summary)
         results.write_text_atomic(output / "summary.md", summary_markdown(summary))
