@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -47,6 +48,14 @@ def test_reproduce_short(tmp_path):
     stamp = (out / "circle_ifc" / "log.npz").stat().st_mtime_ns
     assert main(["reproduce", "--output", str(out), "--duration", "0.6"]) == 0
     assert (out / "circle_ifc" / "log.npz").stat().st_mtime_ns == stamp
+    # A run folder deleted since is run again (the summary recorded its files), not
+    # trusted as finished.
+    shutil.rmtree(out / "disturbance_smic_sgn")
+    assert main(["reproduce", "--output", str(out), "--duration", "0.6"]) == 0
+    assert (out / "disturbance_smic_sgn" / "log.npz").is_file()
+    assert (out / "circle_ifc" / "log.npz").stat().st_mtime_ns == stamp
+    rows = {r["name"]: r for r in json.loads((out / "summary.json").read_text())["rows"]}
+    assert "disturbance_smic_sgn/ is missing" in rows["disturbance_smic_sgn"]["rerun"]
     assert main(["reproduce", "--output", str(out), "--duration", "0.5"]) == 2
 
 

@@ -563,11 +563,17 @@ def reproduce(output: Path, force: bool = False, workers: int | None = None,
                 f"{r['name']}: {r['status']}: {r['message']}" for r in bad))
         if render:
             _render_circles(output, jobs, animation=docs is not None)
-        # Reused runs' files are read bounded and checked: a damaged one is one line naming it.
-        m = {j.name: reading.read_json_limited(output / j.name / "metrics.json",
-                                               reading.MAX_TEXT_BYTES, "metrics file")
-             for j in jobs}
-        logs = {j.name: reading.read_logs(output / j.name / "log.npz") for j in jobs}
+        # Reused runs' files are read bounded and checked: a damaged one is one line naming it
+        # and what to do (the runner reruns a run whose recorded files changed or went).
+        try:
+            m = {j.name: reading.read_json_limited(output / j.name / "metrics.json",
+                                                   reading.MAX_TEXT_BYTES, "metrics file")
+                 for j in jobs}
+            logs = {j.name: reading.read_logs(output / j.name / "log.npz") for j in jobs}
+        except reading.InputFileError as err:
+            raise reading.InputFileError(
+                f"{err}; rerun the same command to run that experiment again (a run whose "
+                "files are gone or changed is rerun), or pass --force to rerun all") from err
         disturbance_figure(logs, output / "fig17_19_disturbance.png")
         all_joints_figure(logs, output / "disturbance_all_joints.png",
                           m["disturbance_msmic_tanh"]["after_s"])

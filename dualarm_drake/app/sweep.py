@@ -31,7 +31,6 @@ from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.scenario.loading import dump_scenario, parse_yaml
 from dualarm_drake.scenario.schema import ScenarioError
 
-
 MAX_POINTS = 10_000
 """The largest grid ``dualarm sweep`` accepts without ``--max-points``: each point is
 validated before the first run (about 0.1 s a point: 10 000 take a quarter of an hour) and

@@ -11,9 +11,9 @@ are refused with ``YamlLimitError``, naming the key.
 
 from __future__ import annotations
 
-import yaml
-
 import re
+
+import yaml
 
 from dualarm_drake.base.reading import MAX_NUMBER_CHARS, MAX_YAML_DEPTH, MAX_YAML_NODES
 
