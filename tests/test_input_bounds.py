@@ -325,10 +325,14 @@ def test_render_times_are_bounded(cli, short_run):
     one_line(code, err, "--times", f"at most {MAX_SNAPSHOTS}")
 
 
-def test_an_interrupted_run_writes_its_log_and_state_only(tmp_path):
-    """The partial result of a signal's stop is the log and metrics.json's state, not the
-    scoring, figures and diagram export whose time grows with the log."""
+def test_a_long_interrupted_run_writes_its_log_and_state_only(tmp_path, monkeypatch):
+    """The partial result of a signal's stop after more than ``SCORED_PARTIAL_SAMPLES`` is
+    the raw log and metrics.json's state, not the scoring, figures, diagram export and
+    snapshots whose time grows with the log (here the bound is lowered to 100 samples)."""
+    from dualarm_drake.app import run as run_module
     from dualarm_drake.app.run import run_to_folder
+
+    monkeypatch.setattr(run_module, "SCORED_PARTIAL_SAMPLES", 100)
 
     scenario = load_scenario(CIRCLE, "msmic_tanh", "{duration: 1.0}")
     ticks = [0]
@@ -341,7 +345,7 @@ def test_an_interrupted_run_writes_its_log_and_state_only(tmp_path):
                         render=True)
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["complete"] is False and metrics["stopped_by"] == "interrupted"
-    assert 0 < metrics["samples"] < 1000 and "not scored" in metrics["metrics_error"]
+    assert 100 < metrics["samples"] < 1000 and "not scored" in metrics["metrics_error"]
     names = {p.name for p in out.iterdir()}
     assert {"log.npz", "metrics.json", "scenario.yaml"} <= names
     assert not any(n.endswith((".png", ".svg", ".dot")) for n in names), names

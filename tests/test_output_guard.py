@@ -404,7 +404,7 @@ def test_an_unreachable_scheduler_leaves_no_folder(tmp_path, capsys):
     out = tmp_path / "new" / "sweep"
     assert main(SWEEP[:-3] + ["--scheduler", "tcp://127.0.0.1:1", "--no-progress",
                               "--output", str(out)]) == 2
-    one_line(capsys, "--scheduler tcp://127.0.0.1:1: cannot connect")
+    one_line(capsys, "--scheduler tcp://127.0.0.1:1: no scheduler answers on port 1")
     assert os.listdir(tmp_path) == []
 
 
@@ -416,6 +416,8 @@ def test_a_study_whose_scheduler_does_not_answer_leaves_no_folder(study_file, tm
         raise runner.RunnerError(f"--scheduler {scheduler}: cannot connect (refused)")
 
     monkeypatch.setattr(runner, "open_client", unreachable)  # as open_client says it, at once
+    # A scheduler that answers the up-front check but not the client (it went away since).
+    monkeypatch.setattr(runner, "check_scheduler", lambda address, timeout=None: ("", 1))
     out = tmp_path / "study"
     assert main(["study", "tiny", "--file", str(study_file), "--output", str(out),
                  "--scheduler", "tcp://127.0.0.1:1"]) == 2

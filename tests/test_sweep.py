@@ -156,7 +156,16 @@ def test_bad_points_stop_the_sweep_before_anything_runs(tmp_path, capsys):
                "--set", "controller.epsilon=10,-1", "--output", str(tmp_path / "bad")])
     assert rc == 2
     err = capsys.readouterr().err
-    assert "sweep point 1" in err and "controller.epsilon" in err
+    # Each value is checked alone first: the line names it, before any point is built.
+    assert "--set controller.epsilon=-1: controller.epsilon: must be positive" in err
+    assert not (tmp_path / "bad").exists()
+    # A point whose values are fine alone but not together names the point.
+    rc = main(["sweep", "--scenario_file", CIRCLE, "--scenario_name", "msmic_tanh",
+               "--set", "duration=0.004,1", "--set", "control_period=0.001,0.003",
+               "--output", str(tmp_path / "bad")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "sweep point 1 {'duration': 0.004, 'control_period': 0.003}: --set: duration" in err
     assert not (tmp_path / "bad").exists()
     assert main(["sweep", "--scenario_file", CIRCLE, "--scenario_name", "msmic_tanh",
                  "--set", "controller.eta=1", "--workers", "0",
@@ -213,7 +222,7 @@ def _descendants(pid: int) -> list[psutil.Process]:
 def test_an_interrupted_sweep_keeps_finished_rows_and_resumes(tmp_path, sig, code):
     out = tmp_path / "sweep"
     cmd = [str(BIN / "dualarm"), "sweep", "--scenario_file", CIRCLE, "--scenario_name",
-           "msmic_tanh", "--set", "duration=0.3,3,3,3", "--workers", "2", "--output",
+           "msmic_tanh", "--set", "duration=0.3,3,3.01,3.02", "--workers", "2", "--output",
            str(out)]
     # The short first run finishes while the other worker is seconds into a 3 s run, so
     # the signal always finds a run to stop (equal runs finish together on a fast loop).
@@ -251,7 +260,7 @@ def test_an_interrupted_sweep_keeps_finished_rows_and_resumes(tmp_path, sig, cod
     assert subprocess.run(cmd, capture_output=True, timeout=300).returncode == 0
     rows = read_rows(out)
     assert [r["status"] for r in rows] == ["complete"] * 4
-    assert [r["duration"] for r in rows] == [0.3, 3, 3, 3]
+    assert [r["duration"] for r in rows] == [0.3, 3, 3.01, 3.02]
     for name, stamp in stamps.items():  # the finished runs were not run again
         assert (out / name / "log.npz").stat().st_mtime_ns == stamp
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")]

@@ -89,7 +89,8 @@ def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None
     }
     kind = out["experiment"]
     if not score:
-        out["metrics_error"] = "not scored: interrupted (the log is kept; a rerun scores it)"
+        out["metrics_error"] = (f"not scored: interrupted after over {SCORED_PARTIAL_SAMPLES} "
+                                "samples (the raw log is kept; a rerun scores it)")
         return out
     if len(logs.t) < 3:
         if len(logs.t) or not logs.complete:
@@ -325,15 +326,29 @@ def run_to_folder(
         logs = simulate(scenario, progress=progress_bar if progress else None,
                         allow_unstable=allow_unstable, should_stop=should_stop,
                         controller_path=controller_path)
-        if logs.stopped_by != "interrupted":  # a signal asks for a quick end: the raw log
+        if not quick_partial(logs):
             derive_logs(logs)
         if progress and not logs.complete:
             sys.stderr.write("\n")
         with quiet_if(not logs.complete):
             write_result(scenario, logs, tmp, figures)
-        if render and logs.stopped_by != "interrupted":  # a signal asks for a quick end
+        if render and not quick_partial(logs):
             write_snapshots(tmp)
     return output
+
+
+SCORED_PARTIAL_SAMPLES = 10_000
+"""The longest log an interrupted run still scores and draws (10 s at 1 kHz, the paper's
+experiments: a few seconds of work). A signal asks for a quick end (a batch scheduler kills
+30 s after SIGTERM), and scoring, figures and snapshots take time that grows with the log, so
+a longer interrupted run writes its raw log and its state only (docs/usage.md, "Input
+bounds", has the measured time); a rerun scores it."""
+
+
+def quick_partial(logs: Logs) -> bool:
+    """Whether the result of ``logs`` is written quickly: the raw log and the run's state,
+    without derived arrays, scores, figures or snapshots (``SCORED_PARTIAL_SAMPLES``)."""
+    return logs.stopped_by == "interrupted" and len(logs.t) > SCORED_PARTIAL_SAMPLES
 
 
 @contextmanager
@@ -356,10 +371,7 @@ def write_result(scenario: Scenario, logs: Logs, tmp: Path, figures: bool = True
     ``diagram``: the Diagram to export (default: ``make_diagram``'s of ``scenario``);
     ``extra``: more metrics.json entries (the LCM controller's link statistics)."""
     results.save_logs(tmp / "log.npz", logs.arrays)
-    if logs.stopped_by == "interrupted":
-        # A signal asks for a quick end (a batch scheduler kills 30 s after SIGTERM): the log
-        # and the run's state only, no scoring or figures, whose time grows with the log
-        # (docs/usage.md, "Input bounds": the measured time). A rerun scores it.
+    if quick_partial(logs):
         result = compute_metrics(scenario, logs, {}, score=False)
         result["controller_path"] = logs.controller_path
         result.update(extra or {})
