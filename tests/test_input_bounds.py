@@ -351,3 +351,16 @@ def test_a_long_interrupted_run_writes_its_log_and_state_only(tmp_path, monkeypa
     assert not any(n.endswith((".png", ".svg", ".dot")) for n in names), names
     with np.load(out / "log.npz") as data:
         assert len(data["t"]) == metrics["samples"] and np.all(np.isfinite(data["q"]))
+
+
+def test_study_draws_are_bounded_before_planning(cli, tmp_path):
+    from dualarm_drake.app.studies.kinds import STUDIES_FILE, load_study, with_draws
+    from dualarm_drake.app.studies.monte_carlo import MAX_SAMPLES
+
+    study = load_study("robustness", STUDIES_FILE)
+    with pytest.raises(ScenarioError, match=f"samples: must be in 1..{MAX_SAMPLES}"):
+        with_draws(study, 10**9, None, "robustness")
+    code, err, seconds = cli("study", "robustness", "--samples", "10", "--seed",
+                             str(2**32 - 6), "--output", tmp_path / "st")
+    one_line(code, err, "--samples/--seed: seed", f"0..{2**32 - 10}")
+    assert seconds < 30 and not any(tmp_path.iterdir())

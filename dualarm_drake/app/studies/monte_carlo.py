@@ -84,13 +84,19 @@ class MonteCarlo(StudyBase):
     (its own reference for the degradation scores) is the study without them."""
 
 
+MAX_SAMPLES = 10_000
+"""The most draws per controller: each is a run (seconds to minutes), validated before the
+first starts (about 0.1 s each)."""
+
+
 def check(s: MonteCarlo, fail: Fail) -> None:
     """The fields' values (``kinds.load_study`` has checked the keys)."""
     check_controllers(s.controllers, fail)
-    if s.samples < 1:
-        fail("samples", f"must be positive, got {s.samples}")
-    if not 0 <= s.seed < 2**32:
-        fail("seed", f"must be in 0..{2**32 - 1}, got {s.seed}")
+    if not 1 <= s.samples <= MAX_SAMPLES:
+        fail("samples", f"must be in 1..{MAX_SAMPLES} draws per controller, got {s.samples}")
+    if not 0 <= s.seed <= 2**32 - s.samples:  # sample i uses seed + i, a random_seed
+        fail("seed", f"must be in 0..{2**32 - s.samples} (seed + samples - 1 is a "
+             f"random_seed, at most {2**32 - 1}), got {s.seed}")
     if not s.success.path_rms_max_m > 0 or not 0 < s.success.force_band < 1:
         fail("success", "path_rms_max_m must be positive and force_band in (0, 1)")
     if not s.success.degradation_max >= 1:
