@@ -358,7 +358,7 @@ def test_study_draws_are_bounded_before_planning(cli, tmp_path):
     from dualarm_drake.app.studies.monte_carlo import MAX_SAMPLES
 
     study = load_study("robustness", STUDIES_FILE)
-    with pytest.raises(ScenarioError, match=f"samples: must be in 1..{MAX_SAMPLES}"):
+    with pytest.raises(ScenarioError, match=f"samples: at most {MAX_SAMPLES} draws"):
         with_draws(study, 10**9, None, "robustness")
     code, err, seconds = cli("study", "robustness", "--samples", "10", "--seed",
                              str(2**32 - 6), "--output", tmp_path / "st")

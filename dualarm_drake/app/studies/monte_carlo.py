@@ -92,8 +92,10 @@ first starts (about 0.1 s each)."""
 def check(s: MonteCarlo, fail: Fail) -> None:
     """The fields' values (``kinds.load_study`` has checked the keys)."""
     check_controllers(s.controllers, fail)
-    if not 1 <= s.samples <= MAX_SAMPLES:
-        fail("samples", f"must be in 1..{MAX_SAMPLES} draws per controller, got {s.samples}")
+    if s.samples < 1:
+        fail("samples", f"must be positive, got {s.samples}")
+    if s.samples > MAX_SAMPLES:
+        fail("samples", f"at most {MAX_SAMPLES} draws per controller, got {s.samples}")
     if not 0 <= s.seed <= 2**32 - s.samples:  # sample i uses seed + i, a random_seed
         fail("seed", f"must be in 0..{2**32 - s.samples} (seed + samples - 1 is a "
              f"random_seed, at most {2**32 - 1}), got {s.seed}")
