@@ -197,6 +197,12 @@ def _rows(out: Path) -> dict[str, dict]:
 
 
 def test_a_resume_verifies_the_finished_points_and_reruns_what_changed(cli, tmp_path):
+    from dualarm_drake.app.runner import UNRECORDED
+    from dualarm_drake.base.results import MARKER_FILE
+    from dualarm_drake.report.render import ANIMATION, STRIP
+
+    # What dualarm render may redraw in a finished point (the runner cannot import render).
+    assert set(UNRECORDED) == {MARKER_FILE, STRIP, ANIMATION}
     out = tmp_path / "s"
     args = ["sweep", *MSMIC, "--scenario_text", "{duration: 0.05}", "--set",
             "controller.eta=1,2,3", "--output", out, "--workers", "1", "--no-progress"]
