@@ -66,13 +66,15 @@ def experiment_kind(scenario: Scenario) -> str:
     return "disturbance" if scenario.trajectory.kind == "joint_sine" else "circle"
 
 
-def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None) -> dict:
+def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None,
+                    score: bool = True) -> dict:
     """The metrics.json content for this scenario's experiment.
 
     ``lyapunov``: the summary of ``stability_analysis`` when the caller already has it.
     A partial log (a run stopped by a guard) gets the metrics its samples allow: windows
     shrink with the run, and a metric that still cannot be computed (too few samples,
     non-finite values) is reported under ``metrics_error`` instead of failing the run.
+    ``score=False``: only the run's state (samples, stop), for an interrupted run.
     """
     out: dict = {
         "controller": scenario.law.name,
@@ -87,6 +89,10 @@ def compute_metrics(scenario: Scenario, logs: Logs, lyapunov: dict | None = None
         "simulated_s": float(logs.t[-1]) if len(logs.t) else 0.0,
     }
     kind = out["experiment"]
+    if not score:
+        out["metrics_error"] = (f"not scored: interrupted after over {SCORED_PARTIAL_SAMPLES} "
+                                "samples (the raw log is kept; a rerun scores it)")
+        return out
     if len(logs.t) < 3:
         if len(logs.t) or not logs.complete:
             out["metrics_error"] = f"only {len(logs.t)} samples logged"
@@ -320,16 +326,32 @@ def run_to_folder(
         offset_start(scenario)
     with results.output_folder(output, force=force) as tmp:
         results.write_text_atomic(tmp / "scenario.yaml", dump_scenario(scenario))
-        logs = derive_logs(simulate(scenario, progress=progress_bar if progress else None,
-                                    allow_unstable=allow_unstable, should_stop=should_stop,
-                                    controller_path=controller_path))
+        logs = simulate(scenario, progress=progress_bar if progress else None,
+                        allow_unstable=allow_unstable, should_stop=should_stop,
+                        controller_path=controller_path)
+        if not quick_partial(logs):
+            derive_logs(logs)
         if progress and not logs.complete:
             sys.stderr.write("\n")
         with quiet_if(not logs.complete):
             write_result(scenario, logs, tmp, figures)
-        if render:
+        if render and not quick_partial(logs):
             write_snapshots(tmp)
     return output
+
+
+SCORED_PARTIAL_SAMPLES = 10_000
+"""The longest log an interrupted run still scores and draws (10 s at 1 kHz, the paper's
+experiments: a few seconds of work). A signal asks for a quick end (a batch scheduler kills
+30 s after SIGTERM), and scoring, figures and snapshots take time that grows with the log, so
+a longer interrupted run writes its raw log and its state only (docs/usage.md, "Input
+bounds", has the measured time); a rerun scores it."""
+
+
+def quick_partial(logs: Logs) -> bool:
+    """Whether the result of ``logs`` is written quickly: the raw log and the run's state,
+    without derived arrays, scores, figures or snapshots (``SCORED_PARTIAL_SAMPLES``)."""
+    return logs.stopped_by == "interrupted" and len(logs.t) > SCORED_PARTIAL_SAMPLES
 
 
 @contextmanager
@@ -352,6 +374,12 @@ def write_result(scenario: Scenario, logs: Logs, tmp: Path, figures: bool = True
     ``diagram``: the Diagram to export (default: ``make_diagram``'s of ``scenario``);
     ``extra``: more metrics.json entries (the LCM controller's link statistics)."""
     results.save_logs(tmp / "log.npz", logs.arrays)
+    if quick_partial(logs):
+        result = compute_metrics(scenario, logs, {}, score=False)
+        result["controller_path"] = logs.controller_path
+        result.update(extra or {})
+        results.save_json(tmp / "metrics.json", json_safe(result))
+        return
     summary, series = {}, None
     problems: list[str] = []
     if "s" in logs and len(logs.t) >= 3:

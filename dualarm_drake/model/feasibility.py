@@ -62,7 +62,7 @@ def validate_scenario(scenario: Scenario, source: str | Where = "scenario",
                 f"{no_stable_mass_advice(scenario, lim)} (--allow-unstable runs it anyway and "
                 "the guards stop it)")
         for row in rows:
-            if row.ratio >= row.limit:
+            if not row.ratio < row.limit:  # NaN (no number to compare) is unstable too
                 label = where("impedance.M_m")
                 raise UnstableScenarioError(
                     f"{label}: impedance.M_m[{row.index}]: the squeeze loop "
