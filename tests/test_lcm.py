@@ -380,6 +380,8 @@ def test_two_processes_over_udp_multicast_track_like_the_in_process_run(tmp_path
     assert 0.05 < station["realtime_rate_achieved"] <= 0.105  # paced, not free-running
 
 
+# Paced by the wall clock (the station's timeout), so run alone.
+@pytest.mark.serial
 @needs_netns
 def test_a_killed_controller_leaves_the_station_holding(tmp_path):
     out = _two_processes(tmp_path, "{duration: 3.0}", kill="control", after_s=1.0)
@@ -399,6 +401,8 @@ def test_a_killed_controller_leaves_the_station_holding(tmp_path):
     assert np.abs(log["v"][-1]).max() < 0.05
 
 
+# Paced by the wall clock (the station's timeout), so run alone.
+@pytest.mark.serial
 @needs_netns
 def test_a_killed_station_stops_the_controller_with_a_partial_result(tmp_path):
     text = "{duration: 3.0, lcm: {station_timeout_s: 0.5}}"
