@@ -95,12 +95,13 @@ CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impeda
 FUSED_PIECES = (
     ("controller", "dualarm_drake.control.fused", "FusedController", "_update"),
     ("wrist", "dualarm_drake.station.wrist", "WristWrenches", "_calc"),
-    ("guards", "dualarm_drake.simulation.simulate", "StopWatch", "tick"),
-    ("monitor", "dualarm_drake.simulation.simulate", "StopWatch", "after_tick"),
+    ("finish", "dualarm_drake.control.fused", None, "tick_finish"),
 )
-"""The per-tick Python entry points of the fused path (``dualarm run``'s):
-``controller_us_per_tick`` is the fused controller's own, the station's wrist readout and
-the guards (run on the tick's arrays) apart."""
+"""The per-tick pieces of the fused path (``dualarm run``'s): the fused controller's update
+(its one Python entry a tick), the station's wrist readout it evaluates, and its last
+compiled pass (``finish``: the admittance step and the guards), bound when the controller
+is built (a class of None: a module's function). ``controller_us_per_tick`` is the update,
+``finish`` included, the wrist readout apart."""
 
 
 def friction_circle_s(duration: float) -> float:
@@ -171,7 +172,8 @@ def pieces(duration: float, controller_path: str = "blocks") -> dict[str, float]
 
     table = PIECES if controller_path == "blocks" else FUSED_PIECES
     for name, module, cls_name, attr in table:
-        cls = getattr(importlib.import_module(module), cls_name)
+        cls = importlib.import_module(module)
+        cls = cls if cls_name is None else getattr(cls, cls_name)
         patched.append((cls, attr, getattr(cls, attr)))
         setattr(cls, attr, wrap(name, getattr(cls, attr)))
     try:
@@ -499,7 +501,7 @@ def run(args: argparse.Namespace) -> int:
         say("      fused: " + ", ".join(f"{k} {v:.1f}" for k, v in prof[-1].items())
             + " us/tick; blocks: " + ", ".join(f"{k} {v:.1f}" for k, v in
                                              prof_blocks[-1].items()) + " us/tick")
-    ctrl = [p["controller"] for p in prof]
+    ctrl = [p["controller"] + p["finish"] for p in prof]  # the update, its last pass included
     ctrl_blocks = [sum(p[name] for name in CONTROLLER_PIECES) for p in prof_blocks]
     profile = {name: statistics.median(p[name] for p in prof) for name in prof[0]}
     profile["plant_alone"] = statistics.median(plant_prof)

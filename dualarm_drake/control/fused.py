@@ -17,6 +17,7 @@ data flow implies, on the same inputs.
 
 from __future__ import annotations
 
+import dataclasses as dc
 from collections.abc import Callable
 
 import numba as nb
@@ -149,8 +150,74 @@ def tick_admittance(params: np.ndarray, tick: np.ndarray, n_arm: int) -> None:
               params[_P_IMP:_P_FLAGS], params[_P_FLAGS], xi)
 
 
-TickMonitor = Callable[[float, np.ndarray, np.ndarray], None]
-"""``monitor(t, x, tick)``, called after every tick (the simulation's guards)."""
+def guard_params(cfg: np.ndarray, obj_index: int, traj: np.ndarray, p_TO: np.ndarray,
+                 lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``kernels.guard_bounds``' constant arguments as one vector (``tick_guards`` reads it):
+    [cfg (``kernels.GUARD_CFG_SIZE``), obj_index, len(traj), traj, p_TO (2 x 3), lower,
+    upper]."""
+    return np.concatenate([np.asarray(cfg, float), [float(obj_index), float(len(traj))],
+                           np.asarray(traj, float), np.asarray(p_TO, float).ravel(),
+                           np.asarray(lower, float), np.asarray(upper, float)])
+
+
+@nb.njit(cache=True)
+def tick_guards(x: np.ndarray, t: float, shared: np.ndarray, n_arm: int, gp: np.ndarray,
+                q_index: np.ndarray, gs: np.ndarray) -> int:
+    """The simulation's guards on one tick's arrays, as ``kernels.guard_step`` and
+    ``kernels.guard_bounds`` check them on the diagram: the plant state ``x`` of time ``t``
+    and ``shared`` (the tick's ``tick_layout`` fields up to the model's end, whose torque is
+    the one applied). ``gp``: ``guard_params``; ``gs``: [last checked tick, the guards'
+    quantities (``kernels.GUARD_SIZE``)], updated in place. Returns the guard kernels'
+    code (0: healthy)."""
+    n_q = 2 * n_arm
+    _, bundle_at, xi_at, model_at, _, _, _, _, _, _ = tick_offsets(n_arm)
+    cfg = gp[:K.GUARD_CFG_SIZE]
+    code = K.guard_step(x, shared[:n_q], t, cfg, gs[:1], gs[1:])
+    if code != K.GUARD_DUE:
+        return code
+    lo = K.GUARD_CFG_SIZE + 2
+    n_traj = int(gp[lo - 1])
+    traj = gp[lo:lo + n_traj]
+    lo += n_traj
+    p_TO = gp[lo:lo + 6].reshape((2, 3))
+    lo += 6
+    return K.guard_bounds(x, t, q_index, gp[lo:lo + n_q], gp[lo + n_q:lo + 2 * n_q], cfg,
+                          int(gp[K.GUARD_CFG_SIZE]), traj, shared[bundle_at:xi_at],
+                          shared[model_at:], p_TO, gs[1:])
+
+
+@nb.njit(cache=True)
+def tick_finish(params: np.ndarray, shared: np.ndarray, n_arm: int, admit: bool,
+                x: np.ndarray, t: float, gp: np.ndarray, q_index: np.ndarray,
+                gs: np.ndarray) -> int:
+    """The tick's last compiled pass: the admittance step (``tick_admittance``, where
+    ``admit``), then the guards (``tick_guards``, where ``gp`` is not empty; else 0)."""
+    if admit:
+        tick_admittance(params, shared, n_arm)
+    if gp.shape[0] == 0:
+        return 0
+    return tick_guards(x, t, shared, n_arm, gp, q_index, gs)
+
+
+@dc.dataclass
+class TickGuards:
+    """The simulation's guards as the fused tick runs them (``tick_guards``): its compiled
+    arguments, and the Python that runs only when needed.
+
+    ``on_trip(code, t, x, tick)`` is called when a guard trips (``code``: the guard
+    kernels'); ``poll(t)`` (optional) after every healthy tick (a stop request)."""
+
+    params: np.ndarray
+    """``guard_params``."""
+    q_index: np.ndarray
+    """The arms' joint positions in the plant state (int)."""
+    state: np.ndarray
+    """[last checked tick, quantities (``kernels.GUARD_SIZE``)]; the guards' own arrays."""
+    on_trip: Callable[[int, float, np.ndarray, np.ndarray], None]
+    poll: Callable[[float], None] | None = None
+
+
+_NO_GUARDS = (np.zeros(0), np.zeros(0, np.int64), np.zeros(1 + K.GUARD_SIZE))
 
 
 class FusedController(TickSystem):
@@ -167,8 +234,8 @@ class FusedController(TickSystem):
     themselves (``evaluator``, ``sensing``, ``trajectory``, ``impedance``, and the law's
     block ``law``, whose ``kernel`` and ``tick_params`` it calls), whose parameters it uses;
     F_d is zero (the impedance has no model of the disturbance), as the block diagram
-    without ``F_d_input``. ``set_monitor`` installs a check run after every
-    tick (the simulation's guards, on the tick's own arrays).
+    without ``F_d_input``. ``set_guards`` installs the simulation's guards, run in the
+    tick's compiled code on its own arrays.
 
     .. pydrake_system::
 
@@ -209,13 +276,15 @@ class FusedController(TickSystem):
         self._targets = np.empty(TARGETS_SIZE)
         self._law_at = slices["law"].start if "law" in slices else size
         self._lookahead = trajectory.lookahead
-        self._monitor: TickMonitor | None = None
+        self._guards: TickGuards | None = None
+        self._gp, self._gq, self._gs = _NO_GUARDS
+        self._poll: Callable[[float], None] | None = None
         law_ctx = law.CreateDefaultContext()
         initial = np.zeros(size)
         initial[slices["torque"]] = law.torque.Eval(law_ctx)
         initial[slices["held"]] = law.held.Eval(law_ctx)
         initial[self._law_at:] = law_state
-        self._tick_refs, self._law, self._admittance = tick_refs, law.kernel, tick_admittance
+        self._tick_refs, self._law, self._finish = tick_refs, law.kernel, tick_finish
         self._warm_up(num_states, initial[slices["held"]][layouts.HELD.slice("q_d")])
         self.state = self.DeclareVectorInputPort("state", num_states)
         self.wrist_wrench = self.DeclareVectorInputPort("wrist_wrench", WRENCH_SIZE)
@@ -228,10 +297,14 @@ class FusedController(TickSystem):
         self.model_port = self.DeclareAbstractOutputPort(
             "model", lambda: model_value(n_arm), self._calc_model, {self.xd_ticket()})
 
-    def set_monitor(self, monitor: TickMonitor | None) -> None:
-        """Run ``monitor(t, x, tick)`` after every tick and at initialization, with the time
-        t the plant state x is of (a tick's time plus the plant step)."""
-        self._monitor = monitor
+    def set_guards(self, guards: TickGuards | None) -> None:
+        """Run ``guards`` (``tick_guards``, compiled, in the tick's last compiled pass) after
+        every tick and at initialization, with the time t the plant state x is of (a tick's
+        time plus the plant step); Python runs only on a trip, or to ``poll``."""
+        self._guards = guards
+        self._gp, self._gq, self._gs = _NO_GUARDS if guards is None else (
+            guards.params, guards.q_index, guards.state)
+        self._poll = None if guards is None else guards.poll
 
     def _warm_up(self, num_states: int, q_start: np.ndarray) -> None:
         """Compile (or load from the cache) the tick's kernels on this controller's own
@@ -239,9 +312,15 @@ class FusedController(TickSystem):
         x = np.zeros(num_states)
         x[self._index[:2 * self._n_arm]] = q_start
         self._step(x, np.zeros(WRENCH_SIZE), 0.0, np.zeros(self._size))
+        # The guards' specialisation of the last pass (the kernels' own arrays' types).
+        tick_guards(x, 0.0, np.zeros(self._law_at), self._n_arm,
+                    guard_params(np.zeros(K.GUARD_CFG_SIZE), -1, np.zeros(0), np.zeros((2, 3)),
+                                 np.zeros(2 * self._n_arm), np.zeros(2 * self._n_arm)),
+                    np.arange(2 * self._n_arm, dtype=np.int64), np.zeros(1 + K.GUARD_SIZE))
 
-    def _step(self, x: np.ndarray, wrench: np.ndarray, t: float, tick: np.ndarray) -> None:
-        """One tick on ``tick`` in place: the shared blocks, the law, the admittance."""
+    def _step(self, x: np.ndarray, wrench: np.ndarray, t: float, tick: np.ndarray) -> int:
+        """One tick on ``tick`` in place: the shared blocks, the law, the admittance, then
+        the guards (``set_guards``); returns their code."""
         # The shared kernels read ``tick_layout``'s fields up to the model's end; the law's
         # own state (after it) is the law kernel's alone.
         shared = tick[:self._law_at]
@@ -250,8 +329,8 @@ class FusedController(TickSystem):
         self._law(tick[self._model_at:self._law_at], self._refs,
                   tick[self._bundle_at:self._xi_at], self._targets, self._law_params,
                   tick[self._law_at:], tick[:self._held_at], tick[self._held_at:self._bundle_at])
-        if self._use_impedance:
-            self._admittance(self._params, shared, self._n_arm)
+        return self._finish(self._params, shared, self._n_arm, self._use_impedance, x, t,
+                            self._gp, self._gq, self._gs)
 
     def _update(self, context: Context, state) -> None:
         # Drake hands the update a copy of the current state: xi is this tick's until the
@@ -259,9 +338,16 @@ class FusedController(TickSystem):
         tick = state.get_mutable_value(self._group)
         x = self._x_of(context)
         t = context.get_time() + self._lookahead
-        self._step(x, self._wrench_of(context), t, tick)
-        if self._monitor is not None:
-            self._monitor(t, x, tick)
+        code = self._step(x, self._wrench_of(context), t, tick)
+        if code or self._poll is not None:
+            self._after(code, t, x, tick)
+
+    def _after(self, code: int, t: float, x: np.ndarray, tick: np.ndarray) -> None:
+        """The guards' Python: a trip's handler, else the poll."""
+        if code:
+            self._guards.on_trip(code, t, x, tick)
+        elif self._poll is not None:
+            self._poll(t)
 
     def _initialize(self, context: Context, state) -> None:
         """The bundle and model of the initial plant state (what the blocks' ports serve
@@ -275,8 +361,10 @@ class FusedController(TickSystem):
                    model)
         K.sensing_eval(self._wrench_of(context), model, p[p_model:p_traj],
                        tick[self._slices["bundle"]])
-        if self._monitor is not None:
-            self._monitor(context.get_time(), x, tick)
+        if self._guards is not None:
+            t = context.get_time()
+            self._after(tick_guards(x, t, tick[:self._law_at], self._n_arm, self._gp,
+                                    self._gq, self._gs), t, x, tick)
 
     def _calc_model(self, context: Context, out: AbstractValue) -> None:
         out.get_mutable_value()[:] = context.get_discrete_state(self._group).value()[

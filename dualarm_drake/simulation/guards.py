@@ -6,9 +6,10 @@ actuation and the sensing outputs from the diagram context, the subsystems' cont
 the root with ``GetMyContextFromRoot`` (nothing in the diagram changes)
 and returns ``EventStatus.ReachedTermination`` when a guard trips, so ``AdvanceTo`` returns
 early with every logger holding its samples up to that moment. On the fused controller path,
-when every plant step is a tick, the same checks run on the tick's own arrays
-(``check_tick``, called by the tick) and the monitor only ends the run after the step: the
-same trips at the same times with the same logs (tests/test_fused.py).
+when every plant step is a tick, the same checks run in the tick's compiled code on its own
+arrays (``tick_guards``), Python runs only when one trips, and a monitor is installed then to
+end the run after the step: the same trips at the same times with the same logs
+(tests/test_fused.py).
 
 Guards (bounds from ``Scenario.guards``, ``GuardConfig``):
 
@@ -34,13 +35,14 @@ A trip's reason reads ``"<guard>: <what> at t = <time> s"``.
 from __future__ import annotations
 
 import dataclasses as dc
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.systems.framework import Context, EventStatus
 
 from dualarm_drake.control import kernels as K
-from dualarm_drake.control.fused import tick_slices
+from dualarm_drake.control.fused import TickGuards, guard_params, tick_slices
 from dualarm_drake.robot.arms import arm_description
 from dualarm_drake.scenario.schema import Scenario
 
@@ -85,8 +87,7 @@ class GuardMonitor:
         names = plant.GetPositionNames(add_model_instance_prefix=True, always_add_suffix=False)
         vnames = plant.GetVelocityNames(add_model_instance_prefix=True, always_add_suffix=False)
         self._joint_names = joint_names = arm_description(station.config).joint_names()
-        slices = tick_slices(len(joint_names) // 2)
-        self._tick_slices = tuple(slices[k] for k in ("torque", "bundle", "model"))
+        self._torque = tick_slices(len(joint_names) // 2)["torque"]
         for k, (i, j) in enumerate(zip(station.q_index, station.v_index, strict=True)):
             names[i] = vnames[j] = joint_names[k]
         self._state_names = [f"q[{n}]" for n in names] + [f"v[{n}]" for n in vnames]
@@ -140,12 +141,15 @@ class GuardMonitor:
         self._obj_start = int(self._p_obj_index[0]) if self._obj is not None else -1
         if self._obj is None:
             self._p_TO = np.zeros((2, 3))
-        self._out = np.zeros(K.GUARD_SIZE)
+        # [last checked tick, the guards' quantities]: one array, which the fused tick's
+        # compiled guards (``fused.tick_guards``) update as ``check`` does.
+        self._state = np.zeros(1 + K.GUARD_SIZE)
+        self._last_tick, self._out = self._state[:1], self._state[1:]
+        self._last_tick[0] = -1.0
         g = self.config
         self._cfg = np.array([float(g.enabled), self._period,
                               g.joint_limit_margin_rad + LIMIT_TOL_RAD, g.max_object_error_m,
                               g.max_internal_force_N, g.max_weld_force_N, g.max_grasp_slip_m])
-        self._last_tick = np.array([-1.0])
         # Bound once: the monitor runs after every plant step, so each lookup counts.
         self._x_of = plant.GetPositionsAndVelocities
         self._tau_of = self._actuation.Eval
@@ -166,11 +170,19 @@ class GuardMonitor:
         pc = self._pc
         return self._check(t, self._x_of(pc), self._tau_of(pc), self._signals)
 
-    def check_tick(self, t: float, x: np.ndarray, tick: np.ndarray) -> Trip | None:
-        """``check`` on the arrays of a fused controller's tick (``control.fused``): the plant
-        state ``x`` of time ``t`` and the tick's state, whose torque is the one applied."""
-        torque, bundle, model = self._tick_slices
-        return self._check(t, x, tick[torque], lambda: (tick[bundle], tick[model]))
+    def tick_guards(self, on_trip: Callable[[int, float, np.ndarray, np.ndarray], None],
+                    poll: Callable[[float], None] | None = None) -> TickGuards:
+        """``check`` as a fused controller's tick runs it (``fused.tick_guards``, compiled,
+        on the plant state of time t and the tick's state, whose torque is the one applied):
+        ``on_trip(code, t, x, tick)`` runs when a guard trips (``tick_trip`` gives its
+        Trip), ``poll(t)`` after every healthy tick."""
+        params = guard_params(self._cfg, self._obj_start, self._traj, self._p_TO,
+                              self._lower, self._upper)
+        return TickGuards(params, self._qi.astype(np.int64), self._state, on_trip, poll)
+
+    def tick_trip(self, code: int, t: float, x: np.ndarray, tick: np.ndarray) -> Trip:
+        """The Trip of ``tick_guards``' ``code`` on a tick's arrays."""
+        return self._trip(code, x, tick[self._torque], t)
 
     def _signals(self) -> tuple[np.ndarray, np.ndarray]:
         """The sensing bundle and the flat model evaluation of the context's state."""

@@ -17,6 +17,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import Context, EventStatus
 
+from dualarm_drake.control.fused import FusedController
 from dualarm_drake.model.feasibility import validate_scenario
 from dualarm_drake.scenario.schema import Scenario
 from dualarm_drake.simulation.diagram import DualArmDiagram, make_diagram
@@ -88,8 +89,8 @@ StopRequest = Callable[[], "bool | str | None"]
 
 class StopWatch:
     """The guards, then the caller's stop request: after every plant step as the Simulator
-    monitor, or after every tick of a fused controller (``tick``) when every plant step is
-    a tick, so that no Python runs between the ticks.
+    monitor, or inside every tick of a fused controller (``arm_tick``) when every plant step
+    is a tick, so that no Python runs between the ticks while the run is healthy.
 
     ``trip`` is the guard trip or the ``interrupted`` stop, whichever came first.
     """
@@ -100,6 +101,7 @@ class StopWatch:
         self._diagram = diagram
         self.trip: Trip | None = None
         self._ok = EventStatus.Succeeded()
+        self._simulator: Simulator | None = None
 
     def __call__(self, root_context: Context) -> EventStatus:
         """Succeeded, or ReachedTermination with the trip's reason."""
@@ -111,17 +113,25 @@ class StopWatch:
                     return status
         return EventStatus.ReachedTermination(self._diagram, self.trip.reason)
 
-    def tick(self, t: float, x: np.ndarray, tick: np.ndarray) -> None:
-        """``FusedController.set_monitor``'s check: the guards and the stop request on the
-        tick's arrays; a trip ends the run at the end of its step (``after_tick``)."""
+    def arm_tick(self, fused: FusedController, simulator: Simulator) -> None:
+        """Run the guards and the stop request in ``fused``'s tick (``set_guards``); no
+        Simulator monitor until a tick trips, then ``after_tick`` ends the run at the end of
+        that step, after its logs are written, as the full monitor would."""
+        self._simulator = simulator
+        poll = self._poll if self.should_stop is not None else None
+        fused.set_guards(self.guards.tick_guards(self._tripped, poll))
+
+    def _tripped(self, code: int, t: float, x: np.ndarray, tick: np.ndarray) -> None:
         if self.trip is None:
-            self.trip = self.guards.check_tick(t, x, tick)
-            if self.trip is None:
-                self._stop_requested(t)
+            self.trip = self.guards.tick_trip(code, t, x, tick)
+            self._simulator.set_monitor(self.after_tick)
+
+    def _poll(self, t: float) -> None:
+        if self.trip is None and self._stop_requested(t):
+            self._simulator.set_monitor(self.after_tick)
 
     def after_tick(self, root_context: Context) -> EventStatus:
-        """The Simulator monitor beside ``tick``: ends the run once a tick has tripped, after
-        the step's logs are written, as the full monitor would."""
+        """The Simulator monitor once a tick has tripped (``arm_tick``)."""
         if self.trip is None:
             return self._ok
         return EventStatus.ReachedTermination(self._diagram, self.trip.reason)
@@ -164,8 +174,7 @@ def simulate(
     monitor = StopWatch(GuardMonitor(built, scenario, context), should_stop, built.diagram)
     fused = built.controller.tick_system
     if fused is not None and ticks_every_step(scenario):
-        fused.set_monitor(monitor.tick)
-        simulator.set_monitor(monitor.after_tick)
+        monitor.arm_tick(fused, simulator)
     else:
         simulator.set_monitor(monitor)
     start = time.perf_counter()
