@@ -94,11 +94,12 @@ CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impeda
 ``blocks_controller_us_per_tick``)."""
 FUSED_PIECES = (
     ("controller", "dualarm_drake.control.fused", "FusedController", "_update"),
-    ("wrist", "dualarm_drake.station.wrist", "WristWrenches", "_calc"),
+    ("wrist", "dualarm_drake.control.fused", "FusedController", "_pick_wrenches"),
     ("finish", "dualarm_drake.control.fused", None, "tick_finish"),
 )
 """The per-tick pieces of the fused path (``dualarm run``'s): the fused controller's update
-(its one Python entry a tick), the station's wrist readout it evaluates, and its last
+(its one Python entry a tick), the wrist readout in it (the plant's reaction forces, the
+two sensor joints picked), and its last
 compiled pass (``finish``: the admittance step and the guards), bound when the controller
 is built (a class of None: a module's function). ``controller_us_per_tick`` is the update,
 ``finish`` included, the wrist readout apart."""

@@ -63,6 +63,7 @@ def make_controller(
     F_d_input: bool = False,
     path: str = "blocks",
     name: str = "controller",
+    reaction_forces: bool = False,
 ) -> Controller:
     """The controller Diagram for the law ``controller`` configures (one law's config,
     ``laws.registry.ControllerConfig``; a law's name: its defaults) on ``station``.
@@ -81,13 +82,17 @@ def make_controller(
         - state
         - wrist_wrench (with the cube)
         - F_d (optional)
+        - reaction_forces (optional)
         output_ports:
         - torque
         - model
         - bundle (with the cube)
         - held (tracking controllers)
 
-    ``path``: one of ``CONTROLLER_PATHS`` (``auto``: ``fused`` wherever
+    ``reaction_forces`` (fused path): read the wrist sensors as the plant's reaction forces
+    (input ``reaction_forces``, the station's port of that name), picking the two sensor
+    joints in the tick, instead of ``wrist_wrench`` (a station without a sensor error gives
+    the same values). ``path``: one of ``CONTROLLER_PATHS`` (``auto``: ``fused`` wherever
     ``fused_does_not_apply`` says nothing, else ``blocks``); the fused path also exports
     ``logged`` (97: [torque, held, bundle]) and ``model_vector`` (the flat model, a vector).
 
@@ -119,12 +124,16 @@ def make_controller(
     if path == "fused":
         blocks = _tracking_blocks(station, model, law, config, control_period, trajectory,
                                   impedance)
+        joints = tuple(station.sensor_joint_index[a] for a in ARMS) if reaction_forces \
+            else None
         fused = builder.AddNamedSystem("controller_tick", FusedController(
             evaluator, sensing, blocks["trajectory"], blocks["impedance"],
             blocks["law"], plant.num_multibody_states(), control_period,
-            blocks["offset"]))
+            blocks["offset"], reaction_joints=joints, num_joints=plant.num_joints()))
         builder.ExportInput(fused.state, "state")
         builder.ExportInput(fused.wrist_wrench, "wrist_wrench")
+        if joints is not None:
+            builder.ExportInput(fused.reaction_forces, "reaction_forces")
         # The tick's state, split by Drake's C++ Demultiplexers into the ports the block
         # diagram exports (Drake serves them to the plant and the loggers without Python):
         # ``logged`` is what a run logs every tick ([torque, held, bundle]), in one piece.

@@ -41,7 +41,7 @@ from dualarm_drake.robot.layouts import (
     TARGETS_SIZE,
     layouts_for,
 )
-from dualarm_drake.station.wrist import WRENCH_SIZE
+from dualarm_drake.station.wrist import WRENCH_SIZE, pick_wrenches, reaction_forces_value
 
 
 def tick_layout(n_arm: int, law_state: int = 0) -> dict[str, int]:
@@ -234,7 +234,9 @@ class FusedController(TickSystem):
     themselves (``evaluator``, ``sensing``, ``trajectory``, ``impedance``, and the law's
     block ``law``, whose ``kernel`` and ``tick_params`` it calls), whose parameters it uses;
     F_d is zero (the impedance has no model of the disturbance), as the block diagram
-    without ``F_d_input``. ``set_guards`` installs the simulation's guards, run in the
+    without ``F_d_input``. With ``reaction_joints`` (the station's two sensor joints, of the
+    plant's ``num_joints``) it reads the plant's ``reaction_forces`` instead of
+    ``wrist_wrench``, picking the two joints itself. ``set_guards`` installs the simulation's guards, run in the
     tick's compiled code on its own arrays.
 
     .. pydrake_system::
@@ -243,6 +245,7 @@ class FusedController(TickSystem):
         input_ports:
         - state
         - wrist_wrench
+        - reaction_forces (optional)
         output_ports:
         - tick
         - model
@@ -251,7 +254,8 @@ class FusedController(TickSystem):
     def __init__(self, evaluator: ModelEvaluator, sensing: WristSensing,
                  trajectory: ObjectTrajectory, impedance: ObjectImpedance,
                  law: TickSystem, num_states: int, period: float,
-                 offset: float) -> None:
+                 offset: float, reaction_joints: tuple[int, int] | None = None,
+                 num_joints: int = 0) -> None:
         super().__init__()
         ev, imp = evaluator.tick_params(), impedance.tick_params()
         self._index = ev["index"]
@@ -293,6 +297,17 @@ class FusedController(TickSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         # Bound once: these run every control tick.
         self._x_of, self._wrench_of = self.state.Eval, self.wrist_wrench.Eval
+        self.reaction_forces = None
+        if reaction_joints is not None:
+            # The sensor joints' reactions picked in this tick (``wrist.pick_wrenches``, as
+            # the station's ``wrist_wrench`` gives them without a sensor error): no second
+            # Python system a tick.
+            self.reaction_forces = self.DeclareAbstractInputPort(
+                "reaction_forces", reaction_forces_value(num_joints))
+            self._forces_of = self.reaction_forces.EvalAbstract
+            self._ja, self._jb = (int(j) for j in reaction_joints)
+            self._wrench = np.zeros(WRENCH_SIZE)
+            self._wrench_of = self._pick_wrenches
         self.tick = self.DeclareStateOutputPort("tick", self._group)
         self.model_port = self.DeclareAbstractOutputPort(
             "model", lambda: model_value(n_arm), self._calc_model, {self.xd_ticket()})
@@ -348,6 +363,10 @@ class FusedController(TickSystem):
             self._guards.on_trip(code, t, x, tick)
         elif self._poll is not None:
             self._poll(t)
+
+    def _pick_wrenches(self, context: Context) -> np.ndarray:
+        pick_wrenches(self._forces_of(context).get_value(), self._ja, self._jb, self._wrench)
+        return self._wrench
 
     def _initialize(self, context: Context, state) -> None:
         """The bundle and model of the initial plant state (what the blocks' ports serve

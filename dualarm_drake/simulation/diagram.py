@@ -194,7 +194,8 @@ def make_diagram(scenario: Scenario, controller_path: str = "auto") -> DualArmDi
     controller = make_controller(
         station, model, scenario.controller, period, trajectory=scenario.trajectory,
         impedance=scenario.impedance,
-        model_backend=scenario.model_backend, F_d_input=known_F_d, path=controller_path)
+        model_backend=scenario.model_backend, F_d_input=known_F_d, path=controller_path,
+        reaction_forces=station.object_body is not None and not noisy)
     fused = controller.tick_system is not None
     builder = DiagramBuilder()
     st = builder.AddSystem(station.diagram)
@@ -205,6 +206,9 @@ def make_diagram(scenario: Scenario, controller_path: str = "auto") -> DualArmDi
     builder.Connect(ctrl.GetOutputPort("torque"), st.GetInputPort("actuation"))
     if known_F_d:
         builder.Connect(st.GetOutputPort("F_d"), ctrl.GetInputPort("F_d"))
+    if controller.diagram.HasInputPort("reaction_forces"):
+        builder.Connect(st.GetOutputPort("reaction_forces"),
+                        ctrl.GetInputPort("reaction_forces"))
 
     # Logged streams, in the order read_logs lists their arrays: (stream, port, split).
     streams: list[tuple[str, object, dict[str, np.ndarray] | None]] = []

@@ -268,6 +268,9 @@ def make_station(
         noise_input=sensor_noise is not None))
     builder.Connect(plant.get_reaction_forces_output_port(), wrist.reaction_forces)
     builder.ExportOutput(wrist.wrist_wrench, "wrist_wrench")
+    # For a controller that picks the sensor joints itself (``wrist.pick_wrenches``) in its
+    # own tick, with no Python system between (``make_controller(reaction_forces=True)``).
+    builder.ExportOutput(plant.get_reaction_forces_output_port(), "reaction_forces")
     if sensor_noise is not None:
         add_sensor_noise(builder, sensor_noise, float(control_period), wrist.wrench_noise)
         builder.ExportOutput(wrist.wrist_wrench_true, "wrist_wrench_true")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import BasicVector, Context
@@ -11,6 +12,18 @@ from dualarm_drake.robot.layouts import N_TWIST, N_WRENCH
 
 WRENCH_SIZE = N_WRENCH
 """Per arm (A, then B) the sensor joint's reaction [n; f] on the tool, in the tool frame."""
+
+
+def reaction_forces_value(num_joints: int) -> Value:
+    """The model value of the plant's reaction-force port (one ``SpatialForce`` a joint)."""
+    return Value([SpatialForce()] * num_joints)
+
+
+def pick_wrenches(forces: list, ja: int, jb: int, out: np.ndarray) -> None:
+    """The sensor joints ``ja``, ``jb``'s reactions from the plant's reaction forces (one
+    ``SpatialForce`` a joint) into ``out`` (``WRENCH_SIZE``, [n; f] per arm)."""
+    out[0:N_TWIST] = forces[ja].get_coeffs()
+    out[N_TWIST:WRENCH_SIZE] = forces[jb].get_coeffs()
 
 
 class WristWrenches(TickSystem):
@@ -39,7 +52,7 @@ class WristWrenches(TickSystem):
         super().__init__()
         self._ja, self._jb = (int(j) for j in joints)
         self.reaction_forces = self.DeclareAbstractInputPort(
-            "reaction_forces", Value([SpatialForce()] * num_joints))
+            "reaction_forces", reaction_forces_value(num_joints))
         # Bound once: runs every control tick. The abstract value's get_value converts the
         # joints' forces to Python with one copy fewer than the port's Eval (measured).
         self._forces_of = self.reaction_forces.EvalAbstract
@@ -60,10 +73,8 @@ class WristWrenches(TickSystem):
 
     # Two calcs, not one with a flag: the noiseless one runs every control tick.
     def _calc(self, context: Context, out: BasicVector) -> None:
-        forces = self._forces_of(context).get_value()
-        r = out.get_mutable_value()
-        r[0:N_TWIST] = forces[self._ja].get_coeffs()
-        r[N_TWIST:WRENCH_SIZE] = forces[self._jb].get_coeffs()
+        pick_wrenches(self._forces_of(context).get_value(), self._ja, self._jb,
+                      out.get_mutable_value())
 
     def _calc_noisy(self, context: Context, out: BasicVector) -> None:
         self._calc(context, out)
