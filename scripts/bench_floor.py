@@ -10,9 +10,10 @@ Each repeat runs, in turn:
   by one weld constraint (14 velocities and 6 constraint rows instead of 20 and 12). Rejected
   as the station's grasp: it changes the squeeze loop's discrete response (docs/performance.md);
 - ``one_callback``: the plant with the least a Python controller needs, one periodic update
-  that reads the plant state and writes the torque (zero);
+  that reads the plant state and writes the torque (zero): ``bench.floor_s``;
 - ``one_callback_wrist``: the same callback also reading the two wrist reactions from the
-  plant's reaction-force port (pydrake converts all 19 joints' forces to Python objects).
+  plant's reaction-force port (pydrake converts all 19 joints' forces to Python objects):
+  the floor ``dualarm bench`` measures beside the circle.
 
 It prints each one's min / median / max ratio to ``plant`` and its microseconds per tick.
 """
@@ -24,51 +25,23 @@ import statistics
 import time
 
 import numpy as np
-from pydrake.common.value import Value
 from pydrake.math import RigidTransform
-from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia, WeldJoint
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from dualarm_drake.base.systems import TickSystem
+from dualarm_drake.app.bench import floor_s
 from dualarm_drake.robot.arms import (
     add_iiwa_arms,
     arm_q_start,
     flange_poses_at_start,
     object_pose_at_start,
 )
-from dualarm_drake.robot.iiwa import ARMS, SENSOR_JOINT, TOOL_BODY
+from dualarm_drake.robot.iiwa import ARMS, TOOL_BODY
 from dualarm_drake.scenario.schema import StationConfig
 from dualarm_drake.station.station import add_station
-
-
-class OneCallback(TickSystem):
-    """A periodic update that reads the plant state (and the wrist reactions) and writes a
-    zero torque: the least per-tick Python a controller of the station needs."""
-
-    def __init__(self, num_states: int, num_joints: int, joints: tuple[int, int],
-                 wrist: bool, period: float) -> None:
-        super().__init__()
-        self.state = self.DeclareVectorInputPort("state", num_states)
-        self.forces = self.DeclareAbstractInputPort(
-            "reaction_forces", Value([SpatialForce()] * num_joints))
-        self._tau = self.DeclareDiscreteState(np.zeros(14))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.torque = self.DeclareStateOutputPort("torque", self._tau)
-        self._joints, self._wrist = joints, wrist
-        self._x_of, self._forces_of = self.state.Eval, self.forces.EvalAbstract
-        self._reading = np.zeros(12)
-
-    def _update(self, context, state) -> None:
-        self._x_of(context)
-        if self._wrist:
-            forces = self._forces_of(context).get_value()
-            self._reading[:6] = forces[self._joints[0]].get_coeffs()
-            self._reading[6:] = forces[self._joints[1]].get_coeffs()
-        state.get_mutable_value(self._tau)[:] = 0.0
 
 
 def chain_plant(builder: DiagramBuilder, config: StationConfig):
@@ -95,24 +68,16 @@ def chain_plant(builder: DiagramBuilder, config: StationConfig):
 
 def run(kind: str, duration: float) -> float:
     """Wall seconds of ``duration`` simulated seconds of ``kind`` (AdvanceTo only)."""
+    if kind.startswith("one_callback"):
+        return floor_s(duration, wrist=kind == "one_callback_wrist")
     config = StationConfig()
     builder = DiagramBuilder()
     if kind == "chain":
-        plant, arms = chain_plant(builder, config)
+        plant, _ = chain_plant(builder, config)
     else:
-        station = add_station(builder, config)
-        plant, arms = station.plant, station.arms
-    if kind.startswith("one_callback"):
-        joints = tuple(int(plant.GetJointByName(SENSOR_JOINT, arms[a]).index()) for a in ARMS)
-        ctrl = builder.AddSystem(OneCallback(
-            plant.num_multibody_states(), plant.num_joints(), joints,
-            kind == "one_callback_wrist", config.plant_config.time_step))
-        builder.Connect(plant.get_state_output_port(), ctrl.state)
-        builder.Connect(plant.get_reaction_forces_output_port(), ctrl.forces)
-        builder.Connect(ctrl.torque, plant.get_actuation_input_port())
-    else:
-        zero = builder.AddSystem(ConstantVectorSource(np.zeros(14)))
-        builder.Connect(zero.get_output_port(), plant.get_actuation_input_port())
+        plant = add_station(builder, config).plant
+    zero = builder.AddSystem(ConstantVectorSource(np.zeros(14)))
+    builder.Connect(zero.get_output_port(), plant.get_actuation_input_port())
     simulator = Simulator(builder.Build())
     simulator.Initialize()
     start = time.perf_counter()

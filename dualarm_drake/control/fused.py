@@ -41,7 +41,11 @@ from dualarm_drake.robot.layouts import (
     TARGETS_SIZE,
     layouts_for,
 )
-from dualarm_drake.station.wrist import WRENCH_SIZE, pick_wrenches, reaction_forces_value
+from dualarm_drake.station.wrist import (
+    WRENCH_SIZE,
+    pick_wrenches,
+    reaction_forces_value,
+)
 
 
 def tick_layout(n_arm: int, law_state: int = 0) -> dict[str, int]:
@@ -236,8 +240,8 @@ class FusedController(TickSystem):
     F_d is zero (the impedance has no model of the disturbance), as the block diagram
     without ``F_d_input``. With ``reaction_joints`` (the station's two sensor joints, of the
     plant's ``num_joints``) it reads the plant's ``reaction_forces`` instead of
-    ``wrist_wrench``, picking the two joints itself. ``set_guards`` installs the simulation's guards, run in the
-    tick's compiled code on its own arrays.
+    ``wrist_wrench``, picking the two joints itself. ``set_guards`` installs the
+    simulation's guards, run in the tick's compiled code on its own arrays.
 
     .. pydrake_system::
 

@@ -220,30 +220,37 @@ class PadContactSensing(TickSystem):
 
     def __init__(self, geometry: PadGeometry, arms: tuple[str, str]) -> None:
         super().__init__()
-        self._pad_index = {geometry.pads[a]: k for k, a in enumerate(arms)}
         self._cube = geometry.cube
+        # (id_M, id_N) of a pad's contact surface with the cube -> where its force and normal
+        # go, and whether they are negated (M is the pad: the force F_Ac_W is on the pad, and
+        # the face normals point into it). Read every tick: one lookup, no per-id branches.
+        self._surfaces = {}
+        for k, arm in enumerate(arms):
+            pad = "AB"[k]
+            at = (PAD_CONTACT.slice(f"force_{pad}"), PAD_CONTACT.slice(f"normal_{pad}"))
+            self._surfaces[(self._cube, geometry.pads[arm])] = (*at, False)
+            self._surfaces[(geometry.pads[arm], self._cube)] = (*at, True)
+        self._size = PAD_CONTACT.size
         self.contact_results = self.DeclareAbstractInputPort(
             "contact_results", Value(ContactResults()))
+        # Bound once: runs every tick (the abstract value's get_value costs less than the
+        # port's Eval: measured).
+        self._results_of = self.contact_results.EvalAbstract
         self.pad_contact = self.DeclareVectorOutputPort("pad_contact", PAD_CONTACT.size,
                                                         self._calc)
 
     def _calc(self, context: Context, out) -> None:
-        results: ContactResults = self.contact_results.Eval(context)
-        y = np.zeros(PAD_CONTACT.size)
+        results: ContactResults = self._results_of(context).get_value()
+        y = np.zeros(self._size)
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
-            id_m, id_n = surface.id_M(), surface.id_N()
             # F_Ac_W acts on body A, the body of id_M; the face normals point out of N into M.
-            if id_m == self._cube:  # M is the cube: the force is on the cube, n into it
-                k, sign = self._pad_index.get(id_n), 1.0
-            elif id_n == self._cube:  # M is the pad: the force on the cube is -f, n into the pad
-                k, sign = self._pad_index.get(id_m), -1.0
-            else:
+            hit = self._surfaces.get((surface.id_M(), surface.id_N()))
+            if hit is None:
                 continue
-            if k is None:
-                continue
-            pad = "AB"[k]
-            y[PAD_CONTACT.slice(f"force_{pad}")] += sign * info.F_Ac_W().translational()
-            y[PAD_CONTACT.slice(f"normal_{pad}")] = sign * mean_normal(surface)
+            force, normal, negate = hit
+            f, n = info.F_Ac_W().translational(), mean_normal(surface)
+            y[force] += -f if negate else f
+            y[normal] = -n if negate else n
         out.SetFromVector(y)
