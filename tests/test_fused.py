@@ -125,3 +125,34 @@ def test_auto_runs_fused_where_it_applies_and_blocks_elsewhere():
         make_diagram(load_scenario(CIRCLE, "msmic_tanh", "{model_backend: drake}"), "fused")
     with pytest.raises(ValueError, match="controller_path: 'fast' is not one of"):
         make_diagram(load_scenario(CIRCLE, "msmic_tanh", "{}"), "fast")
+
+
+def test_one_python_entry_a_tick(monkeypatch):
+    """On the fused path a healthy run crosses into Python once a tick: the controller's
+    update, which reads the wrist reactions itself and runs the guards compiled; no wrist
+    system, no Simulator monitor, no guard Python. With a sensor error the station's wrist
+    system (which adds it) is read instead."""
+    from dualarm_drake.control.fused import FusedController
+    from dualarm_drake.simulation.simulate import StopWatch
+    from dualarm_drake.station.wrist import WristWrenches
+
+    calls = {"update": 0, "wrist": 0, "monitor": 0, "trip": 0}
+
+    def counting(key, fn):
+        def counted(*args, **kwargs):
+            calls[key] += 1
+            return fn(*args, **kwargs)
+        return counted
+
+    monkeypatch.setattr(FusedController, "_update",
+                        counting("update", FusedController._update))
+    monkeypatch.setattr(WristWrenches, "_calc", counting("wrist", WristWrenches._calc))
+    monkeypatch.setattr(StopWatch, "after_tick", counting("monitor", StopWatch.after_tick))
+    monkeypatch.setattr(StopWatch, "__call__", counting("monitor", StopWatch.__call__))
+    monkeypatch.setattr(StopWatch, "_tripped", counting("trip", StopWatch._tripped))
+    logs = simulate(load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.05}"))
+    assert logs.complete and logs.controller_path == "fused"
+    assert calls == {"update": 50, "wrist": 0, "monitor": 0, "trip": 0}
+    noisy = make_diagram(load_scenario(CIRCLE, "msmic_tanh", f"{{duration: 0.05, {NOISE}}}"))
+    assert noisy.controller.tick_system.reaction_forces is None
+    assert not noisy.controller.diagram.HasInputPort("reaction_forces")
