@@ -63,6 +63,22 @@ PIECES = (
 """The per-tick Python entry points profiled by ``pieces``: (name, module, class, method)."""
 
 
+CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
+"""``--clock``'s clocks: wall seconds, or the simulating thread's CPU seconds."""
+_clock = CLOCKS["wall"]
+
+
+def set_clock(name: str) -> None:
+    """Time the simulation figures by ``CLOCKS[name]`` from now on."""
+    global _clock
+    _clock = CLOCKS[name]
+
+
+def run_seconds(logs) -> float:
+    """A simulated run's seconds on the clock in use (``simulate``'s ``Logs``)."""
+    return logs.wall_time_s if _clock is CLOCKS["wall"] else logs.cpu_time_s
+
+
 def plant_only_s(duration: float) -> float:
     """The paper's station (arms, cube, welds, sensors) with zero torque, 1 ms step: the
     reference every ratio is taken against."""
@@ -79,9 +95,9 @@ def plant_only_s(duration: float) -> float:
     builder.Connect(zero.get_output_port(), station.plant.get_actuation_input_port())
     simulator = Simulator(builder.Build())
     simulator.Initialize()
-    start = time.perf_counter()
+    start = _clock()
     simulator.AdvanceTo(duration)
-    return time.perf_counter() - start
+    return _clock() - start
 
 
 class OneCallback(TickSystem):
@@ -143,9 +159,9 @@ def floor_s(duration: float, wrist: bool = True) -> float:
     builder.Connect(ctrl.torque, plant.get_actuation_input_port())
     simulator = Simulator(builder.Build())
     simulator.Initialize()
-    start = time.perf_counter()
+    start = _clock()
     simulator.AdvanceTo(duration)
-    return time.perf_counter() - start
+    return _clock() - start
 
 
 def msmic_circle(duration: float, controller_path: str = "auto") -> float:
@@ -153,7 +169,7 @@ def msmic_circle(duration: float, controller_path: str = "auto") -> float:
     default as ``dualarm run`` runs it (``controller_path``: ``simulate``'s)."""
 
     scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
-    return simulate(scenario, controller_path=controller_path).wall_time_s
+    return run_seconds(simulate(scenario, controller_path=controller_path))
 
 
 CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impedance_update",
@@ -181,7 +197,7 @@ def friction_circle_s(duration: float) -> float:
     logs = simulate(scenario)
     if not logs.complete:
         raise RuntimeError(f"friction circle stopped: {logs.stop_reason}")
-    return logs.wall_time_s
+    return run_seconds(logs)
 
 
 def friction_only(args: argparse.Namespace) -> int:
@@ -195,7 +211,8 @@ def friction_only(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
         weld.append(msmic_circle(args.duration))
         friction.append(friction_circle_s(args.duration))
-    result = {"msmic_circle_s": stats(weld), "friction_circle_s": stats(friction),
+    result = {"clock": args.clock, "msmic_circle_s": stats(weld),
+              "friction_circle_s": stats(friction),
               "friction_over_weld": stats([f / w for f, w in zip(friction, weld,
                                                                  strict=True)]),
               "simulated_s": args.duration}
@@ -226,13 +243,13 @@ def pieces(duration: float, controller_path: str = "blocks") -> dict[str, float]
 
     def wrap(name, fn):
         def timed(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0 = _clock()
             stack.append(0.0)
             try:
                 return fn(*args, **kwargs)
             finally:
                 child = stack.pop()
-                dt = time.perf_counter() - t0
+                dt = _clock() - t0
                 spent[name] = spent.get(name, 0.0) + dt - child
                 if stack:
                     stack[-1] += dt
@@ -255,7 +272,7 @@ def pieces(duration: float, controller_path: str = "blocks") -> dict[str, float]
         raise RuntimeError(f"pieces: the circle ran {logs.controller_path}")
     ticks = duration / scenario.control_period
     out = {name: spent.get(name, 0.0) / ticks * 1e6 for name, *_ in table}
-    out["wall"] = logs.wall_time_s / ticks * 1e6
+    out["wall"] = run_seconds(logs) / ticks * 1e6
     return out
 
 
@@ -532,6 +549,28 @@ def stats(values: list[float]) -> dict:
             "n": len(values)}
 
 
+LOOP_FIGURES = (*PAIRED, "ratio", "floor_wrist_s_over_plant", "ratio_over_floor",
+                "blocks_circle_s_over_plant", "fused_over_blocks", "friction_circle_s",
+                "friction_over_weld", "controller_us_per_tick", "blocks_controller_us_per_tick",
+                "closed_loop_overhead_us_per_tick")
+"""The closed loop's figures as ``dualarm bench`` prints them (``--loop-only``'s)."""
+
+
+def print_loop(result: dict, more: tuple[str, ...] = ()) -> None:
+    """Print ``LOOP_FIGURES`` and ``more`` of ``result`` (min, median, max, target) and the
+    per-piece profile."""
+    print(f"clock: {result['clock']}")
+    print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
+    for key in (*LOOP_FIGURES, *more):
+        v = result[key]
+        target = TARGETS.get(key, "")
+        print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")
+    print("per tick in simulation [us] (medians), fused:", ", ".join(
+        f"{k} {v:.1f}" for k, v in result["pieces_us_per_tick"].items()))
+    print("per tick in simulation [us] (medians), blocks:", ", ".join(
+        f"{k} {v:.1f}" for k, v in result["blocks_pieces_us_per_tick"].items()))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run every benchmark and write ``--output`` (bench.json); ``argv`` as for
     ``dualarm bench``."""
@@ -542,6 +581,7 @@ def main(argv: list[str] | None = None) -> int:
 def run(args: argparse.Namespace) -> int:
     """``main`` on parsed arguments (``add_arguments``'s flags)."""
     results.check_own_file(args.output, is_bench_output)  # before minutes of measuring
+    set_clock(args.clock)
     if args.friction_only:
         return friction_only(args)
     if args.quick:
@@ -580,6 +620,34 @@ def run(args: argparse.Namespace) -> int:
         profile[name] for name, *_ in FUSED_PIECES) - profile["plant_alone"]
     profile_blocks = {name: statistics.median(p[name] for p in prof_blocks)
                       for name in prof_blocks[0]}
+    loop = {
+        **{key: stats(v) for key, v in runs.items()},
+        "ratio": stats(ratios),
+        "ratio_over_floor": stats([(c - f) / p for c, f, p in zip(
+            circle, runs["floor_wrist_s"], plant, strict=True)]),
+        **{f"{key}_over_plant": stats([a / p for a, p in zip(v, plant, strict=True)])
+           for key, v in runs.items() if key != "plant_only_s"},
+        "fused_over_blocks": stats([f / b for f, b in zip(
+            circle, runs["blocks_circle_s"], strict=True)]),
+        "friction_circle_s": stats(friction),
+        "friction_over_weld": stats([f / c for f, c in zip(friction, circle, strict=True)]),
+        "controller_us_per_tick": stats(ctrl),
+        "blocks_controller_us_per_tick": stats(ctrl_blocks),
+        "controller_pieces": list(CONTROLLER_PIECES),
+        "blocks_pieces_us_per_tick": profile_blocks,
+        "closed_loop_overhead_us_per_tick": stats(
+            [(c - p) / (args.duration / 1e-3) * 1e6 for c, p in zip(circle, plant, strict=True)]
+        ),
+        "pieces_us_per_tick": profile,
+        "clock": args.clock,
+        "simulated_s": args.duration,
+        "targets": TARGETS,
+    }
+    if args.loop_only:
+        write_result(args.output, loop)
+        print_loop(loop)
+        print(f"wrote {args.output}")
+        return 0
     say("kernel compile time (empty numba cache) and load time (cached)")
     compile_s = compile_times()
     say(f"      {compile_s}")
@@ -601,24 +669,7 @@ def run(args: argparse.Namespace) -> int:
     costs["dask_overhead_per_run_s"] = (costs["dask_warm_1worker_s"] - one) / 8
     parent_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     result = {
-        **{key: stats(v) for key, v in runs.items()},
-        "ratio": stats(ratios),
-        "ratio_over_floor": stats([(c - f) / p for c, f, p in zip(
-            circle, runs["floor_wrist_s"], plant, strict=True)]),
-        **{f"{key}_over_plant": stats([a / p for a, p in zip(v, plant, strict=True)])
-           for key, v in runs.items() if key != "plant_only_s"},
-        "fused_over_blocks": stats([f / b for f, b in zip(
-            circle, runs["blocks_circle_s"], strict=True)]),
-        "friction_circle_s": stats(friction),
-        "friction_over_weld": stats([f / c for f, c in zip(friction, circle, strict=True)]),
-        "controller_us_per_tick": stats(ctrl),
-        "blocks_controller_us_per_tick": stats(ctrl_blocks),
-        "controller_pieces": list(CONTROLLER_PIECES),
-        "blocks_pieces_us_per_tick": profile_blocks,
-        "closed_loop_overhead_us_per_tick": stats(
-            [(c - p) / (args.duration / 1e-3) * 1e6 for c, p in zip(circle, plant, strict=True)]
-        ),
-        "pieces_us_per_tick": profile,
+        **loop,
         "compile_s": compile_s,
         "peak_rss_mb": rss_one,
         "sweep_sequential_s": stats(seq),
@@ -629,25 +680,10 @@ def run(args: argparse.Namespace) -> int:
         "memory_runs": args.memory_runs,
         **costs,
         "bench_process_peak_rss_mb": parent_rss,
-        "simulated_s": args.duration,
-        "targets": TARGETS,
     }
     write_result(args.output, result)
-    print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
-    for key in (*PAIRED, "ratio", "floor_wrist_s_over_plant", "ratio_over_floor",
-                "blocks_circle_s_over_plant", "fused_over_blocks",
-                "friction_circle_s", "friction_over_weld", "controller_us_per_tick",
-                "blocks_controller_us_per_tick",
-                "closed_loop_overhead_us_per_tick", "sweep_sequential_s", "sweep_parallel_s",
-                "sweep_speedup",
-                "fork_ipc_per_run_s"):
-        v = result[key]
-        target = TARGETS.get(key, "")
-        print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")
-    print("per tick in simulation [us] (medians), fused:", ", ".join(
-        f"{k} {v:.1f}" for k, v in profile.items()))
-    print("per tick in simulation [us] (medians), blocks:", ", ".join(
-        f"{k} {v:.1f}" for k, v in profile_blocks.items()))
+    print_loop(result, ("sweep_sequential_s", "sweep_parallel_s", "sweep_speedup",
+                        "fork_ipc_per_run_s"))
     c = ceiling["ceiling"]
     print(f"parallel ceiling (2 runs at once vs 1): {c['min']:.2f} / "
           f"{c['median']:.2f} / {c['max']:.2f}")

@@ -21,4 +21,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--quick", action="store_true", help="1 repeat, short runs (smoke)")
     parser.add_argument("--friction-only", action="store_true",
                         help="only friction_circle_s against msmic_circle_s (the weld grasp)")
+    parser.add_argument("--loop-only", action="store_true",
+                        help="only the closed loop: the plant, the circles, the floor, the "
+                        "friction circle and the per-piece profile (no compile, memory or "
+                        "sweep figures)")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="what the simulation figures time: wall seconds (default) or "
+                        "the simulating thread's CPU seconds, which a loaded machine "
+                        "inflates less")
     return parser

@@ -42,6 +42,8 @@ class Logs:
     stop_reason: str = ""
     """Why an incomplete run stopped: ``"<guard>: <what> at t = <time> s"``."""
     wall_time_s: float = 0.0
+    cpu_time_s: float = 0.0
+    """The simulating thread's CPU seconds over the same stretch as ``wall_time_s``."""
     stopped_by: str = ""
     """The guard that stopped the run (``non_finite``, ``joint_limit``, ``object_error``,
     ``internal_force``, ``grasp_lost``), ``solver`` or ``interrupted`` (``should_stop``); empty
@@ -177,7 +179,7 @@ def simulate(
         monitor.arm_tick(fused, simulator)
     else:
         simulator.set_monitor(monitor)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.thread_time()
     step = 0.5
     t = 0.0
     error = None
@@ -197,12 +199,12 @@ def simulate(
     except RUN_ERRORS as err:
         message = " ".join(str(err).split()) or type(err).__name__
         error = (f"{type(err).__name__}: {message[:300]}", context.get_time())
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.thread_time() - cpu_start
     stopped = monitor.trip is not None or error is not None
     if stopped and progress is not None:
         progress(context.get_time(), scenario.duration)  # where it stopped
     arrays = collect_logs(built, simulator.get_context())
-    logs = Logs(arrays=arrays, wall_time_s=wall, station=built.station,
+    logs = Logs(arrays=arrays, wall_time_s=wall, cpu_time_s=cpu, station=built.station,
                 object_motion=built.object_motion, controller_path=built.controller.path)
     if monitor.trip is not None:
         trip = monitor.trip
