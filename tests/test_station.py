@@ -72,8 +72,8 @@ def test_station_diagram_exports_named_ports():
     """make_station: one input, the named outputs; the optional ones only when asked for."""
     plain = make_station(StationConfig())
     assert _port_names(plain.diagram, "in") == {"actuation"}
-    common = {"state", "wrist_wrench", "net_actuation", "contact_results", "body_poses",
-              "query_object"}
+    common = {"state", "wrist_wrench", "reaction_forces", "net_actuation", "contact_results",
+              "body_poses", "query_object"}
     assert _port_names(plain.diagram, "out") == common | {"object_pose"}
     assert plain.diagram.get_name() == "station"
     full = make_station(

@@ -220,6 +220,7 @@ def make_station(
         - state
         - wrist_wrench
         - wrist_wrench_true (with sensor_noise)
+        - reaction_forces
         - object_pose (with the cube)
         - net_actuation
         - contact_results
@@ -233,7 +234,9 @@ def make_station(
     ``state`` the plant's full state [q; v]; ``wrist_wrench`` (``wrist.WRENCH_SIZE``) each
     arm's sensor-joint reaction [n; f] on the tool,
     tool frame, arm A then B, with the sensor error when there is one (the error-free reading
-    is then ``wrist_wrench_true``); ``object_pose`` (7) the cube's quaternion (w, x, y, z)
+    is then ``wrist_wrench_true``); ``reaction_forces`` the plant's (every joint's
+    ``SpatialForce``, for a controller that picks the sensor joints in its own tick);
+    ``object_pose`` (7) the cube's quaternion (w, x, y, z)
     and position; ``net_actuation`` the torques the plant applies (after the delay);
     ``pad_contact`` (``pads.PAD_CONTACT``) ``pads.PadContactSensing``'s; ``f_d`` (3) and
     ``F_d`` (N_WRENCH) ``disturbance.EndEffectorDisturbance``'s.
