@@ -31,7 +31,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from dualarm_drake.base.systems import TickSystem
-from dualarm_drake.robot.iiwa import ARMS, SENSOR_JOINT
+from dualarm_drake.robot.iiwa import ARMS
 from dualarm_drake.scenario.schema import StationConfig
 from dualarm_drake.station.station import add_station
 from dualarm_drake.station.wrist import (
@@ -81,8 +81,7 @@ def run(mode: str, duration: float) -> float:
     builder = DiagramBuilder()
     station = add_station(builder, config)
     plant = station.plant
-    joints = tuple(int(plant.GetJointByName(SENSOR_JOINT, station.arms[a]).index())
-                   for a in ARMS)
+    joints = tuple(station.sensor_joint_index[a] for a in ARMS)
     reader = builder.AddSystem(Reader(plant.num_multibody_states(), plant.num_joints(),
                                       joints, mode, config.plant_config.time_step))
     wrist = builder.AddSystem(WristWrenches(joints, plant.num_joints()))

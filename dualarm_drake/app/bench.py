@@ -143,14 +143,13 @@ def floor_s(duration: float, wrist: bool = True) -> float:
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
 
-    from dualarm_drake.robot.iiwa import ARMS, SENSOR_JOINT
+    from dualarm_drake.robot.iiwa import ARMS
 
     config = StationConfig()
     builder = DiagramBuilder()
     station = add_station(builder, config)
     plant = station.plant
-    joints = tuple(int(plant.GetJointByName(SENSOR_JOINT, station.arms[a]).index())
-                   for a in ARMS)
+    joints = tuple(station.sensor_joint_index[a] for a in ARMS)
     ctrl = builder.AddSystem(OneCallback(
         plant.num_multibody_states(), plant.num_joints(), joints, wrist,
         config.plant_config.time_step))
