@@ -38,3 +38,21 @@ def test_bench_quick_writes_every_figure(tmp_path):
     ab = bench["runner_ab"]
     if ab:  # empty only outside a git checkout holding that commit
         assert 0.5 < ab["pool_over_zygote_8_runs"]["median"] < 2.0
+
+
+def test_floor_and_the_cpu_clock():
+    """``floor_s`` runs the plant with one callback a tick; a run's CPU seconds (one thread's)
+    cannot exceed its wall seconds, and ``--clock cpu`` times by them."""
+    from dualarm_drake.app import bench
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.simulation.simulate import simulate
+
+    logs = simulate(load_scenario(bench.CIRCLE, "msmic_tanh", "{duration: 0.05}"))
+    assert 0 < logs.cpu_time_s <= logs.wall_time_s
+    try:
+        bench.set_clock("cpu")
+        assert bench.run_seconds(logs) == logs.cpu_time_s
+        assert bench.floor_s(0.02) > 0
+    finally:
+        bench.set_clock("wall")
+    assert bench.run_seconds(logs) == logs.wall_time_s
