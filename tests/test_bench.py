@@ -95,3 +95,21 @@ def test_one_drake_end_runs_this_trees_package_in_a_fresh_process():
     assert out["msmic_circle_s"] > 0 and out["plant_only_s"] > 0
     # 50 ticks of the fused controller: tens of microseconds each, not zero, not a second.
     assert 1 < out["controller_us_per_tick"] < 1e4
+
+
+def test_floor_and_the_cpu_clock():
+    """``floor_s`` runs the plant with one callback a tick; a run's CPU seconds (one thread's)
+    cannot exceed its wall seconds, and ``--clock cpu`` times by them."""
+    from dualarm_drake.app import bench
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.simulation.simulate import simulate
+
+    logs = simulate(load_scenario(bench.CIRCLE, "msmic_tanh", "{duration: 0.05}"))
+    assert 0 < logs.cpu_time_s <= logs.wall_time_s
+    try:
+        bench.set_clock("cpu")
+        assert bench.run_seconds(logs) == logs.cpu_time_s
+        assert bench.floor_s(0.02) > 0
+    finally:
+        bench.set_clock("wall")
+    assert bench.run_seconds(logs) == logs.wall_time_s

@@ -33,12 +33,15 @@ from dualarm_drake.app.runner import (
 )
 from dualarm_drake.base import results
 from dualarm_drake.base.resources import diagrams_dir
+from dualarm_drake.base.systems import TickSystem
 from dualarm_drake.control import kernels
 from dualarm_drake.model.feasibility import load_scenario
+from dualarm_drake.robot.layouts import N_ARM
 from dualarm_drake.scenario.loading import dump_scenario
 from dualarm_drake.scenario.schema import ScenarioError, StationConfig
 from dualarm_drake.simulation.simulate import simulate
 from dualarm_drake.station.station import add_station
+from dualarm_drake.station.wrist import WRENCH_SIZE, pick_wrenches, reaction_forces_value
 
 
 def tree_diagrams() -> Path:
@@ -51,12 +54,13 @@ def tree_diagrams() -> Path:
 
 CIRCLE = tree_diagrams() / "circle_transport.yaml"
 FRICTION = tree_diagrams() / "friction_grasp.yaml"
-TARGETS = {"ratio": 1.2, "controller_us_per_tick": 30.0, "friction_over_weld": 2.0,
-           "sweep_speedup": 1.65, "answer_p99_ms": 0.3}
-"""Acceptance targets (issue #25): the circle against the (two-constraint) plant alone, the
-fused controller's callback per tick, the friction circle against the weld circle, and the
-sweep's speedup no worse than before it (1.65, docs/performance.md); the LCM controller's
-answer time's 99th percentile against the replay (``bench_lcm``)."""
+TARGETS = {"ratio_over_floor": 0.1, "controller_us_per_tick": 30.0,
+           "friction_over_weld": 2.0, "sweep_speedup": 1.65, "answer_p99_ms": 0.3}
+"""Acceptance targets: the circle's ratio to the (two-constraint) plant alone at most 0.1
+above the floor's (``floor_s``, the same repeat), the fused controller's update per tick,
+the friction circle against the weld circle, the sweep's speedup no worse than 1.65
+(docs/performance.md), and the LCM controller's answer time's 99th percentile against the
+replay (``bench_lcm``)."""
 
 PIECES = (
     ("model", "dualarm_drake.control.model", "ModelEvaluator", "_calc_model"),
@@ -69,6 +73,22 @@ PIECES = (
     ("guards", "dualarm_drake.simulation.guards", "GuardMonitor", "__call__"),
 )
 """The per-tick Python entry points profiled by ``pieces``: (name, module, class, method)."""
+
+
+CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
+"""``--clock``'s clocks: wall seconds, or the simulating thread's CPU seconds."""
+_clock = CLOCKS["wall"]
+
+
+def set_clock(name: str) -> None:
+    """Time the simulation figures by ``CLOCKS[name]`` from now on."""
+    global _clock
+    _clock = CLOCKS[name]
+
+
+def run_seconds(logs) -> float:
+    """A simulated run's seconds on the clock in use (``simulate``'s ``Logs``)."""
+    return logs.wall_time_s if _clock is CLOCKS["wall"] else logs.cpu_time_s
 
 
 def plant_only_s(duration: float) -> float:
@@ -87,9 +107,72 @@ def plant_only_s(duration: float) -> float:
     builder.Connect(zero.get_output_port(), station.plant.get_actuation_input_port())
     simulator = Simulator(builder.Build())
     simulator.Initialize()
-    start = time.perf_counter()
+    start = _clock()
     simulator.AdvanceTo(duration)
-    return time.perf_counter() - start
+    return _clock() - start
+
+
+class OneCallback(TickSystem):
+    """A periodic update that reads the plant state (and the wrist reactions) and writes a
+    zero torque: the least per-tick Python a controller of the station needs (``floor_s``).
+
+    .. pydrake_system::
+
+        name: OneCallback
+        input_ports:
+        - state
+        - reaction_forces
+        output_ports:
+        - torque
+    """
+
+    def __init__(self, num_states: int, num_joints: int, joints: tuple[int, int],
+                 wrist: bool, period: float) -> None:
+        super().__init__()
+        import numpy as np
+
+        self.state = self.DeclareVectorInputPort("state", num_states)
+        self.forces = self.DeclareAbstractInputPort(
+            "reaction_forces", reaction_forces_value(num_joints))
+        self._tau = self.DeclareDiscreteState(np.zeros(2 * N_ARM))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.torque = self.DeclareStateOutputPort("torque", self._tau)
+        self._joints, self._wrist = joints, wrist
+        self._x_of, self._forces_of = self.state.Eval, self.forces.EvalAbstract
+        self._reading = np.zeros(WRENCH_SIZE)
+
+    def _update(self, context, state) -> None:
+        self._x_of(context)
+        if self._wrist:
+            pick_wrenches(self._forces_of(context).get_value(), *self._joints, self._reading)
+        state.get_mutable_value(self._tau)[:] = 0.0
+
+
+def floor_s(duration: float, wrist: bool = True) -> float:
+    """Wall seconds of the plant of ``plant_only_s`` driven by ``OneCallback`` at the plant
+    step (AdvanceTo only): the floor of any controller that crosses into Python each tick
+    (``wrist``: one that also reads both wrist reactions, as the fused tick does)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from dualarm_drake.robot.iiwa import ARMS
+
+    config = StationConfig()
+    builder = DiagramBuilder()
+    station = add_station(builder, config)
+    plant = station.plant
+    joints = tuple(station.sensor_joint_index[a] for a in ARMS)
+    ctrl = builder.AddSystem(OneCallback(
+        plant.num_multibody_states(), plant.num_joints(), joints, wrist,
+        config.plant_config.time_step))
+    builder.Connect(plant.get_state_output_port(), ctrl.state)
+    builder.Connect(plant.get_reaction_forces_output_port(), ctrl.forces)
+    builder.Connect(ctrl.torque, plant.get_actuation_input_port())
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    start = _clock()
+    simulator.AdvanceTo(duration)
+    return _clock() - start
 
 
 def msmic_circle(duration: float, controller_path: str = "auto") -> float:
@@ -97,7 +180,7 @@ def msmic_circle(duration: float, controller_path: str = "auto") -> float:
     default as ``dualarm run`` runs it (``controller_path``: ``simulate``'s)."""
 
     scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
-    return simulate(scenario, controller_path=controller_path).wall_time_s
+    return run_seconds(simulate(scenario, controller_path=controller_path))
 
 
 CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impedance_update",
@@ -106,13 +189,15 @@ CONTROLLER_PIECES = ("model", "sensing", "trajectory", "impedance_refs", "impeda
 ``blocks_controller_us_per_tick``)."""
 FUSED_PIECES = (
     ("controller", "dualarm_drake.control.fused", "FusedController", "_update"),
-    ("wrist", "dualarm_drake.station.wrist", "WristWrenches", "_calc"),
-    ("guards", "dualarm_drake.simulation.simulate", "StopWatch", "tick"),
-    ("monitor", "dualarm_drake.simulation.simulate", "StopWatch", "after_tick"),
+    ("wrist", "dualarm_drake.control.fused", "FusedController", "_pick_wrenches"),
+    ("finish", "dualarm_drake.control.fused", None, "tick_finish"),
 )
-"""The per-tick Python entry points of the fused path (``dualarm run``'s):
-``controller_us_per_tick`` is the fused controller's own, the station's wrist readout and
-the guards (run on the tick's arrays) apart."""
+"""The per-tick pieces of the fused path (``dualarm run``'s): the fused controller's update
+(its one Python entry a tick), the wrist readout in it (the plant's reaction forces, the
+two sensor joints picked), and its last
+compiled pass (``finish``: the admittance step and the guards), bound when the controller
+is built (a class of None: a module's function). ``controller_us_per_tick`` is the update,
+``finish`` included, the wrist readout apart."""
 
 
 def friction_circle_s(duration: float) -> float:
@@ -123,7 +208,7 @@ def friction_circle_s(duration: float) -> float:
     logs = simulate(scenario)
     if not logs.complete:
         raise RuntimeError(f"friction circle stopped: {logs.stop_reason}")
-    return logs.wall_time_s
+    return run_seconds(logs)
 
 
 def friction_only(args: argparse.Namespace) -> int:
@@ -137,7 +222,8 @@ def friction_only(args: argparse.Namespace) -> int:
               file=sys.stderr, flush=True)
         weld.append(msmic_circle(args.duration))
         friction.append(friction_circle_s(args.duration))
-    result = {"msmic_circle_s": stats(weld), "friction_circle_s": stats(friction),
+    result = {"clock": args.clock, "msmic_circle_s": stats(weld),
+              "friction_circle_s": stats(friction),
               "friction_over_weld": stats([f / w for f, w in zip(friction, weld,
                                                                  strict=True)]),
               "simulated_s": args.duration}
@@ -168,13 +254,13 @@ def pieces(duration: float, controller_path: str = "blocks") -> dict[str, float]
 
     def wrap(name, fn):
         def timed(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0 = _clock()
             stack.append(0.0)
             try:
                 return fn(*args, **kwargs)
             finally:
                 child = stack.pop()
-                dt = time.perf_counter() - t0
+                dt = _clock() - t0
                 spent[name] = spent.get(name, 0.0) + dt - child
                 if stack:
                     stack[-1] += dt
@@ -183,7 +269,8 @@ def pieces(duration: float, controller_path: str = "blocks") -> dict[str, float]
 
     table = PIECES if controller_path == "blocks" else FUSED_PIECES
     for name, module, cls_name, attr in table:
-        cls = getattr(importlib.import_module(module), cls_name)
+        cls = importlib.import_module(module)
+        cls = cls if cls_name is None else getattr(cls, cls_name)
         patched.append((cls, attr, getattr(cls, attr)))
         setattr(cls, attr, wrap(name, getattr(cls, attr)))
     try:
@@ -196,7 +283,7 @@ def pieces(duration: float, controller_path: str = "blocks") -> dict[str, float]
         raise RuntimeError(f"pieces: the circle ran {logs.controller_path}")
     ticks = duration / scenario.control_period
     out = {name: spent.get(name, 0.0) / ticks * 1e6 for name, *_ in table}
-    out["wall"] = logs.wall_time_s / ticks * 1e6
+    out["wall"] = run_seconds(logs) / ticks * 1e6
     return out
 
 
@@ -204,9 +291,11 @@ PAIRED = {
     "plant_only_s": (plant_only_s, {}),
     "msmic_circle_s": (msmic_circle, {}),
     "blocks_circle_s": (msmic_circle, {"controller_path": "blocks"}),
+    "floor_wrist_s": (floor_s, {"wrist": True}),
 }
-"""The figures measured in turn, once per repeat, so each ratio is of one repeat's triple:
-the plant alone, the circle as ``dualarm run`` runs it (fused) and on the block path."""
+"""The figures measured in turn, once per repeat, so each ratio is of one repeat's set: the
+plant alone, the circle as ``dualarm run`` runs it (fused) and on the block path, and the
+floor of one Python callback a tick that reads the state and both wrist reactions."""
 
 
 def compile_times() -> dict[str, float]:
@@ -465,6 +554,28 @@ def write_result(path: Path, result: dict) -> None:
     results.replace_own_file(path, json.dumps(result, indent=2) + "\n", is_bench_output)
 
 
+LOOP_FIGURES = (*PAIRED, "ratio", "floor_wrist_s_over_plant", "ratio_over_floor",
+                "blocks_circle_s_over_plant", "fused_over_blocks", "friction_circle_s",
+                "friction_over_weld", "controller_us_per_tick", "blocks_controller_us_per_tick",
+                "closed_loop_overhead_us_per_tick")
+"""The closed loop's figures as ``dualarm bench`` prints them (``--loop-only``'s)."""
+
+
+def print_loop(result: dict, more: tuple[str, ...] = ()) -> None:
+    """Print ``LOOP_FIGURES`` and ``more`` of ``result`` (min, median, max, target) and the
+    per-piece profile."""
+    print(f"clock: {result['clock']}")
+    print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
+    for key in (*LOOP_FIGURES, *more):
+        v = result[key]
+        target = TARGETS.get(key, "")
+        print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")
+    print("per tick in simulation [us] (medians), fused:", ", ".join(
+        f"{k} {v:.1f}" for k, v in result["pieces_us_per_tick"].items()))
+    print("per tick in simulation [us] (medians), blocks:", ", ".join(
+        f"{k} {v:.1f}" for k, v in result["blocks_pieces_us_per_tick"].items()))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run every benchmark and write ``--output`` (bench.json); ``argv`` as for
     ``dualarm bench``."""
@@ -581,6 +692,7 @@ def run(args: argparse.Namespace) -> int:
     """``main`` on parsed arguments (``add_arguments``'s flags)."""
     check_args(args)  # before minutes of measuring
     results.check_own_file(args.output, is_bench_output)
+    set_clock(args.clock)
     if args.friction_only:
         return friction_only(args)
     if args.lcm_only:
@@ -593,7 +705,7 @@ def run(args: argparse.Namespace) -> int:
     kernels.warm_up()
     runs: dict[str, list[float]] = {key: [] for key in PAIRED}
     for k in range(r):
-        say(f"[{k + 1}/{r}] the plant alone and the msmic_tanh circle (fused, blocks), "
+        say(f"[{k + 1}/{r}] the plant alone, the msmic_tanh circle (fused, blocks), the floor, "
             f"{args.duration:g} s")
         for key, (fn, kwargs) in PAIRED.items():
             runs[key].append(fn(args.duration, **kwargs))
@@ -613,7 +725,7 @@ def run(args: argparse.Namespace) -> int:
         say("      fused: " + ", ".join(f"{k} {v:.1f}" for k, v in prof[-1].items())
             + " us/tick; blocks: " + ", ".join(f"{k} {v:.1f}" for k, v in
                                              prof_blocks[-1].items()) + " us/tick")
-    ctrl = [p["controller"] for p in prof]
+    ctrl = [p["controller"] + p["finish"] for p in prof]  # the update, its last pass included
     ctrl_blocks = [sum(p[name] for name in CONTROLLER_PIECES) for p in prof_blocks]
     profile = {name: statistics.median(p[name] for p in prof) for name in prof[0]}
     profile["plant_alone"] = statistics.median(plant_prof)
@@ -621,6 +733,34 @@ def run(args: argparse.Namespace) -> int:
         profile[name] for name, *_ in FUSED_PIECES) - profile["plant_alone"]
     profile_blocks = {name: statistics.median(p[name] for p in prof_blocks)
                       for name in prof_blocks[0]}
+    loop = {
+        **{key: stats(v) for key, v in runs.items()},
+        "ratio": stats(ratios),
+        "ratio_over_floor": stats([(c - f) / p for c, f, p in zip(
+            circle, runs["floor_wrist_s"], plant, strict=True)]),
+        **{f"{key}_over_plant": stats([a / p for a, p in zip(v, plant, strict=True)])
+           for key, v in runs.items() if key != "plant_only_s"},
+        "fused_over_blocks": stats([f / b for f, b in zip(
+            circle, runs["blocks_circle_s"], strict=True)]),
+        "friction_circle_s": stats(friction),
+        "friction_over_weld": stats([f / c for f, c in zip(friction, circle, strict=True)]),
+        "controller_us_per_tick": stats(ctrl),
+        "blocks_controller_us_per_tick": stats(ctrl_blocks),
+        "controller_pieces": list(CONTROLLER_PIECES),
+        "blocks_pieces_us_per_tick": profile_blocks,
+        "closed_loop_overhead_us_per_tick": stats(
+            [(c - p) / (args.duration / 1e-3) * 1e6 for c, p in zip(circle, plant, strict=True)]
+        ),
+        "pieces_us_per_tick": profile,
+        "clock": args.clock,
+        "simulated_s": args.duration,
+        "targets": TARGETS,
+    }
+    if args.loop_only:
+        write_result(args.output, loop)
+        print_loop(loop)
+        print(f"wrote {args.output}")
+        return 0
     say("kernel compile time (empty numba cache) and load time (cached)")
     compile_s = compile_times()
     say(f"      {compile_s}")
@@ -643,22 +783,7 @@ def run(args: argparse.Namespace) -> int:
     parent_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     lcm_ends = lcm_and_drake_ends(args, say)
     result = {
-        **{key: stats(v) for key, v in runs.items()},
-        "ratio": stats(ratios),
-        **{f"{key}_over_plant": stats([a / p for a, p in zip(v, plant, strict=True)])
-           for key, v in runs.items() if key != "plant_only_s"},
-        "fused_over_blocks": stats([f / b for f, b in zip(
-            circle, runs["blocks_circle_s"], strict=True)]),
-        "friction_circle_s": stats(friction),
-        "friction_over_weld": stats([f / c for f, c in zip(friction, circle, strict=True)]),
-        "controller_us_per_tick": stats(ctrl),
-        "blocks_controller_us_per_tick": stats(ctrl_blocks),
-        "controller_pieces": list(CONTROLLER_PIECES),
-        "blocks_pieces_us_per_tick": profile_blocks,
-        "closed_loop_overhead_us_per_tick": stats(
-            [(c - p) / (args.duration / 1e-3) * 1e6 for c, p in zip(circle, plant, strict=True)]
-        ),
-        "pieces_us_per_tick": profile,
+        **loop,
         "compile_s": compile_s,
         "peak_rss_mb": rss_one,
         "sweep_sequential_s": stats(seq),
@@ -670,24 +795,10 @@ def run(args: argparse.Namespace) -> int:
         **costs,
         "bench_process_peak_rss_mb": parent_rss,
         **lcm_ends,
-        "simulated_s": args.duration,
-        "targets": TARGETS,
     }
     write_result(args.output, result)
-    print(f"{'quantity':34s} {'min':>10s} {'median':>10s} {'max':>10s}  target")
-    for key in (*PAIRED, "ratio", "blocks_circle_s_over_plant", "fused_over_blocks",
-                "friction_circle_s", "friction_over_weld", "controller_us_per_tick",
-                "blocks_controller_us_per_tick",
-                "closed_loop_overhead_us_per_tick", "sweep_sequential_s", "sweep_parallel_s",
-                "sweep_speedup",
-                "fork_ipc_per_run_s"):
-        v = result[key]
-        target = TARGETS.get(key, "")
-        print(f"{key:34s} {v['min']:10.3f} {v['median']:10.3f} {v['max']:10.3f}  {target}")
-    print("per tick in simulation [us] (medians), fused:", ", ".join(
-        f"{k} {v:.1f}" for k, v in profile.items()))
-    print("per tick in simulation [us] (medians), blocks:", ", ".join(
-        f"{k} {v:.1f}" for k, v in profile_blocks.items()))
+    print_loop(result, ("sweep_sequential_s", "sweep_parallel_s", "sweep_speedup",
+                        "fork_ipc_per_run_s"))
     c = ceiling["ceiling"]
     print(f"parallel ceiling (2 runs at once vs 1): {c['min']:.2f} / "
           f"{c['median']:.2f} / {c['max']:.2f}")

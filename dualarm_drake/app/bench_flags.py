@@ -26,4 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         "the pinned station-controller pair, and both ends of the Drake range")
     parser.add_argument("--lcm-duration", type=float, default=2.0,
                         help="simulated seconds of each LCM run")
+    parser.add_argument("--loop-only", action="store_true",
+                        help="only the closed loop: the plant, the circles, the floor, the "
+                        "friction circle and the per-piece profile (no compile, memory or "
+                        "sweep figures)")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="what the simulation figures time: wall seconds (default) or "
+                        "the simulating thread's CPU seconds, which a loaded machine "
+                        "inflates less")
     return parser
