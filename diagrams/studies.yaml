@@ -41,18 +41,25 @@ pareto_disturbance: !Pareto
 
 robustness: !MonteCarlo
   description: >
+    Each law at the operating point the comparison study's tuning rule chose for it (gains).
     Each draw: the controller's model with the payload scaled by U(0.7, 1.3) and every link's
     mass and inertia by U(0.8, 1.2); wrist sensors with white noise (0.3 N, 0.015 N m per axis
     per tick) and a bias drawn per run (Gaussian, 0.5 N, 0.025 N m); the torque one control
     tick late; the arms starting off q_start by Gaussian joint offsets (0.005 rad), the grasp
-    kept. Success (absolute): completes, path RMS after 0.5 s <= 2 mm, the true squeeze inside
-    +-5 % of 15 N from 1 s on (not asked of IFC, which has no squeeze by design), no joint at
-    its effort limit. Relative: each controller against its own nominal run (the same scenario
-    without the uncertainty): path error and largest torque step at most 2x the nominal's, the
-    squeeze error at most the nominal's + 5 % of 15 N.
+    kept. Success, the same criteria for every law: completes, path RMS after 0.5 s <= 2 mm,
+    the true squeeze inside +-5 % of 15 N from 1 s on (a law without a squeeze, IFC, fails
+    it), largest torque step after 0.2 s <= 1 N m (the chatter line), no joint at its effort
+    limit. Keeps its nominal performance: each law against its own nominal run, which reads
+    the same white sensor noise (the seed after the draws') with the model error, bias, delay
+    and offset off: path error and largest torque step at most 2x the nominal's, the squeeze
+    error at most the nominal's + 5 % of 15 N, each criterion reported.
   scenario_file: circle_transport.yaml
   scenario_name: msmic_tanh
   controllers: [msmic_tanh, smic_sgn, ifc]
+  gains:
+    msmic_tanh: {epsilon: 30, switching_gain: 1}
+    smic_sgn: {switching_gain: 20}
+    ifc: {epsilon: 30, switching_gain: 1}
   samples: 200
   seed: 1
   scenario_text: |

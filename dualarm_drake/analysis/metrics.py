@@ -29,6 +29,10 @@ N_JOINTS = N_Q
 """Columns of the joint arrays: the scores use the iiwa14's limits and names, so the
 iiwa14 pair's joint count."""
 CHATTER_CUTOFF_HZ = 10.0
+CHATTER_STEP_NM = 1.0
+"""A tick-to-tick torque step [N m] this large is chatter: visible on the scale of the paper's
+Fig. 9 and two decades above the smooth law's steady step. The report's Fig. 9 row, the
+comparison's tuning rule and the robustness study's success criterion use this one line."""
 SATURATION_FRACTION = 0.999
 SETTLING_TOLERANCE = 0.05
 DEFAULT_TRANSIENT_S = 0.2

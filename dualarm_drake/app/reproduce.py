@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_drake.analysis import stability
+from dualarm_drake.analysis.metrics import CHATTER_STEP_NM
 from dualarm_drake.app.run import write_snapshots
 from dualarm_drake.app.runner import Job, run_many
 from dualarm_drake.app.studies import beyond_the_paper_section
@@ -157,7 +158,7 @@ def claim_fig8(settling_s: float | None, peak_N: float, target_N: float = 15.0) 
 
 def claim_fig9(smic_step: float, msmic_step: float, smic_hf: float, msmic_hf: float) -> Claim:
     """Fig. 9: SMIC(sgn) chatters on the circle, MSMIC(tanh) does not."""
-    ok = smic_step >= 1.0 and smic_step > 100 * msmic_step
+    ok = smic_step >= CHATTER_STEP_NM and smic_step > 100 * msmic_step
     return Claim(
         "§5, Fig. 9", "SMIC(sgn) torques chatter, with periodic oscillation",
         f"largest torque step after 0.2 s {smic_step:.3g} N·m (MSMIC {msmic_step:.2g}); "
@@ -166,9 +167,9 @@ def claim_fig9(smic_step: float, msmic_step: float, smic_hf: float, msmic_hf: fl
         f"sgn switches the full K M every tick near s = 0 ({smic_step / max(msmic_step, 1e-12):.0f}"
         "x MSMIC's step)" if ok else "SMIC's torque steps are not far above MSMIC's",
         _rule("largest tick-to-tick torque step over joints after 0.2 s",
-              "agree if SMIC's is >= 1 N·m and > 100x MSMIC's",
-              "chatter = steps two decades above the smooth law's; 1 N·m is visible on the "
-              "paper's Fig. 9 scale"))
+              f"agree if SMIC's is >= {CHATTER_STEP_NM:g} N·m and > 100x MSMIC's",
+              f"chatter = steps two decades above the smooth law's; {CHATTER_STEP_NM:g} N·m "
+              "is visible on the paper's Fig. 9 scale"))
 
 
 def claim_figs11_12(margin_rad: float, tool_err_max_mm: float | None) -> Claim:

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_drake.analysis import study_stats
+from dualarm_drake.analysis.metrics import CHATTER_STEP_NM
 from dualarm_drake.analysis.study_stats import as_float, short
 from dualarm_drake.app.studies.common import (
     Analysis,
@@ -66,8 +67,9 @@ class TuningRule:
     """The one rule that picks every law's operating point, and the success criterion of the
     robustness draws (the same thresholds)."""
 
-    max_torque_step_Nm: float = 1.0
-    """Largest tick-to-tick torque step after the start transient (metrics' 0.2 s)."""
+    max_torque_step_Nm: float = CHATTER_STEP_NM
+    """Largest tick-to-tick torque step after the start transient (metrics' 0.2 s): the
+    report's chatter line (``analysis.metrics.CHATTER_STEP_NM``)."""
     squeeze_band: float = 0.05
     """The squeeze stays within this fraction of its target ..."""
     squeeze_after_s: float = 1.0
@@ -148,7 +150,7 @@ def _points(grid: LawGrid) -> list[dict[str, float]]:
             for combo in itertools.product(*(grid.gains[k] for k in keys))]
 
 
-def _config_text(law: str, point: dict[str, float], n_q: int) -> dict:
+def config_text(law: str, point: dict[str, float], n_q: int) -> dict:
     """``{controller: {...}}`` setting ``point`` on ``law``'s config: a per-joint field gets
     the value on every joint (``n_q``), another list field on every entry, a flag is set by
     a non-zero value."""
@@ -166,7 +168,7 @@ def _config_text(law: str, point: dict[str, float], n_q: int) -> dict:
     return {"controller": out}
 
 
-def _n_q(study: Comparison, scenario_text: str) -> int:
+def joint_count(study: StudyBase, scenario_text: str) -> int:
     """The base scenario's joint count (both arms)."""
     base = resolve(study, "base", scenario_text=scenario_text)
     return len(base.station.q_start_a) + len(base.station.q_start_b)
@@ -175,12 +177,12 @@ def _n_q(study: Comparison, scenario_text: str) -> int:
 def plan(study: Comparison, scenario_text: str = "{}") -> list[PlannedRun]:
     """Stage 1: each law's grid on the circle (``tune_<law>_<i>``)."""
     runs = []
-    n_q = _n_q(study, scenario_text)
+    n_q = joint_count(study, scenario_text)
     for grid in study.laws:
         for i, point in enumerate(_points(grid)):
             name = f"tune_{grid.law}_{i:03d}"
             s = resolve(study, name, {"controller": grid.law},
-                        _config_text(grid.law, point, n_q), scenario_text=scenario_text)
+                        config_text(grid.law, point, n_q), scenario_text=scenario_text)
             runs.append(PlannedRun(name, {"controller": grid.law, "stage": "tune", **point},
                                    dump_scenario(s)))
     return runs
@@ -231,7 +233,7 @@ def plan_next(study: Comparison, rows: list[dict], runs: list[PlannedRun], folde
     seed + i for every law)."""
     planned = {r.name for r in runs}
     finished = {r["name"] for r in rows if r.get("metrics")}
-    n_q = _n_q(study, scenario_text)
+    n_q = joint_count(study, scenario_text)
     disturbance = dc.replace(study, scenario_file=study.disturbance_file,
                              scenario_name=study.disturbance_name, scenario_text="{}")
     out = []
@@ -244,7 +246,7 @@ def plan_next(study: Comparison, rows: list[dict], runs: list[PlannedRun], folde
         if row is None:
             continue
         point = _gains(row, grid)
-        config = _config_text(grid.law, point, n_q)
+        config = config_text(grid.law, point, n_q)
         params = {"controller": grid.law, **point}
         if not law_named(grid.law).object_level:  # the joint test has no cube to read
             s = resolve(disturbance, f"dist_{grid.law}", {"controller": grid.law}, config,

@@ -15,6 +15,7 @@ import numpy as np
 
 from dualarm_drake.analysis import study_stats
 from dualarm_drake.analysis.study_stats import as_float, short
+from dualarm_drake.app.studies.comparison import TuningRule, config_text, joint_count
 from dualarm_drake.app.studies.common import (
     Analysis,
     Fail,
@@ -29,7 +30,7 @@ from dualarm_drake.app.studies.common import (
 from dualarm_drake.laws.registry import label as law_label
 from dualarm_drake.laws.registry import law_named
 from dualarm_drake.report import study_report
-from dualarm_drake.scenario.loading import dump_scenario
+from dualarm_drake.scenario.loading import dump_scenario, parse_yaml
 from dualarm_drake.scenario.schema import Scenario
 from dualarm_drake.scenario.stochastic import draw_scenarios
 
@@ -37,6 +38,10 @@ KIND = "monte_carlo"
 """The kind's name in ``study.json`` and its summary."""
 UNCERTAIN_KEYS = ("model_error", "sensor_noise", "control_delay_ticks", "initial_offset")
 """Scenario keys a Monte Carlo study's uncertainty lives in (``MonteCarlo.uncertain``)."""
+NOMINAL_KEEPS = ("sensor_noise.stddev",)
+"""What of the uncertainty a nominal run keeps (``MonteCarlo.nominal_keeps``): the white
+noise is how the sensor reads, not an error of the model, the delay, the start or the
+sensor's calibration (its bias)."""
 CDF_METRICS = (
     ("pos_err_rms_after_m", 1e3, "object path error RMS after 0.5 s [mm]"),
     ("squeeze_err_N", 1.0, "largest squeeze error after force_after_s (true force) [N]"),
@@ -52,14 +57,19 @@ FIGURES = {"robustness_cdf.png": study_report.robustness_figure}
 
 @dc.dataclass
 class SuccessConfig:
-    """When a Monte Carlo run counts as a success (all must hold)."""
+    """When a Monte Carlo run counts as a success: every criterion, the same for every law
+    (the comparison study's tuning rule, ``comparison.TuningRule``, gives the thresholds)."""
 
-    path_rms_max_m: float = 0.002
+    path_rms_max_m: float = TuningRule.path_rms_max_m
     """Object path error RMS after the start transient (metrics ``pos_err_rms_after_m``)."""
-    force_band: float = 0.05
+    force_band: float = TuningRule.squeeze_band
     """The squeeze (true, not the noisy reading) stays within this fraction of F_eId ..."""
-    force_after_s: float = 1.0
-    """... from this time to the end (its settling time is at most this)."""
+    force_after_s: float = TuningRule.squeeze_after_s
+    """... from this time to the end (its settling time is at most this). A law with no
+    squeeze of its own (IFC) fails this criterion."""
+    torque_step_max_Nm: float = TuningRule.max_torque_step_Nm
+    """Largest tick-to-tick torque step after the start transient (metrics
+    ``dtau_max_Nm_max``): the report's chatter line."""
     max_saturation_s: float = 0.0
     """Seconds any joint may spend at its effort limit (0: none)."""
     degradation_max: float = 2.0
@@ -74,14 +84,24 @@ class MonteCarlo(StudyBase):
 
     controllers: list[str] = dc.field(default_factory=default_controllers)
     """Each replaces the base scenario's controller."""
+    gains: dict[str, dict[str, float]] = dc.field(default_factory=dict)
+    """Each controller's operating point: config field -> value (a per-joint field gets it
+    on every joint, as the comparison study sets its grid). The shipped study states the
+    points the comparison's tuning rule chose (a test checks they are
+    docs/study_comparison.json's)."""
     samples: int = 200
     """Draws per controller (``--samples`` replaces it)."""
     seed: int = 0
-    """Draw i uses seed + i (``--seed`` replaces it)."""
+    """Draw i uses seed + i (``--seed`` replaces it); the nominal runs use seed + samples,
+    a seed no draw has, the same for every controller."""
     success: SuccessConfig = dc.field(default_factory=SuccessConfig)
     uncertain: list[str] = dc.field(default_factory=lambda: list(UNCERTAIN_KEYS))
     """The scenario_text keys that hold the uncertainty: the nominal run of each controller
-    (its own reference for the degradation scores) is the study without them."""
+    (its own reference for the degradation scores) is the study without them, except
+    ``nominal_keeps``."""
+    nominal_keeps: list[str] = dc.field(default_factory=lambda: list(NOMINAL_KEEPS))
+    """Dotted scenario keys of the uncertainty the nominal run keeps: the sensor's white
+    noise, so a draw is compared with a nominal that reads the same kind of sensor."""
 
 
 def check(s: MonteCarlo, fail: Fail) -> None:
@@ -95,9 +115,24 @@ def check(s: MonteCarlo, fail: Fail) -> None:
         fail("success", "path_rms_max_m must be positive and force_band in (0, 1)")
     if not s.success.degradation_max >= 1:
         fail("success", "degradation_max must be at least 1")
+    if not s.success.torque_step_max_Nm > 0:
+        fail("success", "torque_step_max_Nm must be positive")
     for key in s.uncertain:
         if key not in typing.get_type_hints(Scenario):
             fail("uncertain", f"'{key}' is not a scenario key")
+    for key in s.nominal_keeps:
+        if key.split(".")[0] not in s.uncertain:
+            fail("nominal_keeps", f"'{key}' is not under one of the uncertain keys")
+    for law, point in s.gains.items():
+        if law not in s.controllers:
+            fail("gains", f"'{law}' is not one of the study's controllers")
+        fields = {f.name for f in dc.fields(law_named(law).config)}
+        for key, value in point.items():
+            if key not in fields:
+                fail("gains", f"{law}: '{key}' is not one of its parameters "
+                     f"({', '.join(sorted(fields))})")
+            if not math.isfinite(value):
+                fail("gains", f"{law}.{key}: must be finite, got {value}")
 
 
 def _compact(value):
@@ -107,20 +142,55 @@ def _compact(value):
     return value
 
 
+def _kept(text: str, keys: list[str]) -> dict:
+    """The entries of the YAML mapping ``text`` at the dotted ``keys`` (those it has), as a
+    nested mapping."""
+    root = parse_yaml(text, "scenario_text") or {}
+    out: dict = {}
+    for key in keys:
+        *parents, leaf = key.split(".")
+        node, dst = root, out
+        for p in parents:
+            node = node.get(p) if isinstance(node, dict) else None
+            dst = dst.setdefault(p, {})
+        if isinstance(node, dict) and leaf in node:
+            dst[leaf] = node[leaf]
+    return out
+
+
+def nominal_seed(study: MonteCarlo) -> int:
+    """The nominal runs' ``random_seed`` (their sensor noise): seed + samples, the seed after
+    the draws', the same for every controller (so their nominals read the same noise)."""
+    return study.seed + study.samples
+
+
 def plan(study: MonteCarlo, scenario_text: str = "{}") -> list[PlannedRun]:
-    """Per controller its nominal run, then ``samples`` draws from seed ``seed``."""
+    """Per controller at its operating point (``gains``): its nominal run (the uncertainty
+    off but ``nominal_keeps``, seed ``nominal_seed``), its ideal run (no uncertainty at all),
+    then ``samples`` draws from seed ``seed``."""
     runs: list[PlannedRun] = []
+    joints = joint_count(study, scenario_text)
     for law in study.controllers:
-        base = resolve(study, law, {"controller": law}, scenario_text=scenario_text)
-        nominal = resolve(study, f"{law}_nominal", {"controller": law},
+        point = study.gains.get(law, {})
+        config = config_text(law, point, joints)
+        base = resolve(study, law, {"controller": law}, config, scenario_text=scenario_text)
+        kept = {"random_seed": nominal_seed(study),
+                **_kept(study.scenario_text, study.nominal_keeps)}
+        nominal = resolve(study, f"{law}_nominal", {"controller": law}, config, kept,
                           scenario_text=scenario_text, without=study.uncertain)
-        runs.append(PlannedRun(f"{law}_nominal", {"controller": law, "nominal": True},
+        ideal = resolve(study, f"{law}_ideal", {"controller": law}, config,
+                        scenario_text=scenario_text, without=study.uncertain)
+        params = {"controller": law, **{f"gain.{k}": v for k, v in point.items()}}
+        runs.append(PlannedRun(f"{law}_nominal", {**params, "nominal": True,
+                                                  "random_seed": nominal_seed(study)},
                                dump_scenario(nominal)))
+        runs.append(PlannedRun(f"{law}_ideal", {**params, "ideal": True},
+                               dump_scenario(ideal)))
         for i, (seed_i, resolved, drawn) in enumerate(draw_scenarios(base, study.samples,
                                                                      study.seed)):
-            params = {"controller": law, "random_seed": seed_i}
-            params.update({f"drawn.{k}": _compact(v) for k, v in drawn.items()})
-            runs.append(PlannedRun(f"{law}_{i:04d}", params, dump_scenario(resolved)))
+            row = {**params, "random_seed": seed_i}
+            row.update({f"drawn.{k}": _compact(v) for k, v in drawn.items()})
+            runs.append(PlannedRun(f"{law}_{i:04d}", row, dump_scenario(resolved)))
     return runs
 
 
