@@ -126,3 +126,39 @@ def sign_test(a: np.ndarray, b: np.ndarray) -> float:
     d = np.where(np.isnan(d), 0.0, d)
     plus, minus = int(np.sum(d > 0)), int(np.sum(d < 0))
     return _binomial_two_sided(plus, plus + minus)
+
+
+def wilcoxon_signed_rank(a: np.ndarray, b: np.ndarray) -> float:
+    """Wilcoxon's two-sided signed-rank test of paired continuous outcomes ``a`` and ``b``
+    (the same draws; scipy's, exact for small samples without ties, else the normal
+    approximation with the tie correction). A pair where only one is not finite (a run that
+    stopped) counts as that one worse, by more than any finite difference; pairs with both
+    not finite and zero differences drop out (Wilcoxon's own rule). 1 with no pair left."""
+    from scipy import stats
+
+    a = np.where(np.isfinite(np.asarray(a, float)), a, np.inf)
+    b = np.where(np.isfinite(np.asarray(b, float)), b, np.inf)
+    both = ~(np.isinf(a) & np.isinf(b))
+    a, b = a[both], b[both]
+    d = b - a
+    finite = np.isfinite(d)
+    big = 2.0 * (np.abs(d[finite]).max() if finite.any() else 1.0) + 1.0
+    d = np.where(finite, d, np.sign(d) * big)  # ranks only: past every finite difference
+    d = d[d != 0]
+    if len(d) == 0:
+        return 1.0
+    return float(stats.wilcoxon(d, zero_method="wilcox").pvalue)
+
+
+def holm_adjusted(p: list[float]) -> list[float]:
+    """Holm's step-down adjustment of ``p`` (a family of tests): the i-th smallest times
+    (m - i), kept monotone and at most 1; it holds the family-wise error rate at the level
+    a single test's would be."""
+    m = len(p)
+    order = sorted(range(m), key=lambda i: p[i])
+    out = [1.0] * m
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (m - rank) * p[i]))
+        out[i] = running
+    return out

@@ -106,9 +106,10 @@ def robustness_figure(data: dict, path: Path) -> None:
             ax.set_ylabel("share of runs ≤ x")
             ax.set_ylim(0, 1.02)
             ax.grid(alpha=0.3)
-    for ax, metric in zip(axs.ravel(), data["metrics"], strict=True):
-        if metric["log"]:
-            ax.set_xscale("log")
+    for i, (ax, metric) in enumerate(zip(axs.ravel(), data["metrics"], strict=True)):
+        values = np.concatenate([law["sorted"][i] for law in data["laws"]])
+        if metric["log"] and np.any(np.isfinite(values) & (values > 0)):
+            ax.set_xscale("log")  # (not with no positive value: a short run's squeeze)
         ax.legend(fontsize=7)
     axs[0, 0].axvline(data["path_limit_mm"], color="k", ls=":", lw=1)
     fig.suptitle(f"Monte Carlo robustness: {data['draws']} draws "
@@ -220,7 +221,8 @@ def summary_markdown(summary: dict) -> str:
                   f"{check['predicted only']} predicted only, {check['measured only']} "
                   "measured only."]
     for key, title in (("degradation", "Against each controller's own nominal run (the same "
-                        "scenario without the uncertainty)"),
+                        "scenario and white sensor noise, without the model error, the "
+                        "bias, the delay and the offset)"),
                        ("attribution", "First-order variance-based indices S1 (± 95 % "
                         "bootstrap) of each outcome on the drawn factors; the random column "
                         "no run depends on shows the estimator's floor")):

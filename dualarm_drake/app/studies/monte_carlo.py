@@ -15,8 +15,8 @@ import numpy as np
 
 from dualarm_drake.analysis import study_stats
 from dualarm_drake.analysis.study_stats import as_float, short
-from dualarm_drake.app.studies.comparison import TuningRule, config_text, joint_count
 from dualarm_drake.app.studies.common import (
+    SQUEEZE_AXES,
     Analysis,
     Fail,
     PlannedRun,
@@ -27,9 +27,12 @@ from dualarm_drake.app.studies.common import (
     resolve,
     squeeze_error,
 )
+from dualarm_drake.app.studies.comparison import TuningRule, config_text, joint_count
+from dualarm_drake.base import reading
 from dualarm_drake.laws.registry import label as law_label
 from dualarm_drake.laws.registry import law_named
 from dualarm_drake.report import study_report
+from dualarm_drake.robot.layouts import N_TWIST
 from dualarm_drake.scenario.loading import dump_scenario, parse_yaml
 from dualarm_drake.scenario.schema import Scenario
 from dualarm_drake.scenario.stochastic import draw_scenarios
@@ -43,13 +46,13 @@ NOMINAL_KEEPS = ("sensor_noise.stddev",)
 noise is how the sensor reads, not an error of the model, the delay, the start or the
 sensor's calibration (its bias)."""
 CDF_METRICS = (
-    ("pos_err_rms_after_m", 1e3, "object path error RMS after 0.5 s [mm]"),
-    ("squeeze_err_N", 1.0, "largest squeeze error after force_after_s (true force) [N]"),
-    ("dtau_max_Nm_max", 1.0, "largest torque step [N m]"),
-    ("tau_hf_frac_max", 1.0, "torque power above 10 Hz"),
+    ("path_rms_after_mm", "object path error RMS after 0.5 s [mm]"),
+    ("squeeze_err_N", "largest squeeze error after force_after_s (true force) [N]"),
+    ("torque_step_Nm", "largest torque step [N m]"),
+    ("torque_hf_frac", "torque power above 10 Hz"),
 )
-"""The metrics whose empirical CDFs the figure shows: (key, scale, label)."""
-LOG_SCALE = ("dtau_max_Nm_max", "pos_err_rms_after_m", "squeeze_err_N")
+"""The outcomes (a point's ``outcomes`` keys) whose empirical CDFs the figure shows."""
+LOG_SCALE = ("torque_step_Nm", "path_rms_after_mm", "squeeze_err_N")
 """The CDFs drawn on a log axis."""
 FIGURES = {"robustness_cdf.png": study_report.robustness_figure}
 """The figures this kind draws, each with its drawing function."""
@@ -199,163 +202,312 @@ def has_squeeze(law: str) -> bool:
     return law_named(law).squeezes
 
 
-def success_flags(row: dict, crit: SuccessConfig, squeeze_err_N: float,
-                  target_N: float) -> dict[str, bool | None]:
-    """Each absolute success criterion of a Monte Carlo run, and their conjunction.
-    ``squeeze_ok`` (the true squeeze within ``force_band`` of F_eId from ``force_after_s``,
-    ``squeeze_err_N`` = its largest error there) is None for a law without a squeeze: what a
-    controller lacks by design is not counted against it."""
-    m = row["metrics"]
-    flags: dict[str, bool | None] = {
-        "completes": completed(row),
-        "path_ok": as_float(m.get("pos_err_rms_after_m")) <= crit.path_rms_max_m,
-        "squeeze_ok": (squeeze_err_N <= crit.force_band * abs(target_N)
-                       if has_squeeze(row["controller"]) else None),
-        "no_saturation": as_float(m.get("sat_time_total_s")) <= crit.max_saturation_s,
+CRITERIA = ("completes", "path_ok", "squeeze_ok", "torque_step_ok", "no_saturation")
+"""The absolute criteria of a draw, each applied to every law alike; ``success`` is all."""
+KEEPS = ("keeps_path", "keeps_squeeze", "keeps_step")
+"""The relative criteria against the law's nominal run; ``keeps_nominal`` is all (and the
+run completing)."""
+NO_SQUEEZE_NOTE = ("has no squeeze by design (no impedance model: nothing regulates the "
+                   "internal force), so it fails the squeeze criterion")
+"""The table's note for a law without a squeeze."""
+
+
+def success_flags(point: dict, crit: SuccessConfig) -> dict[str, bool]:
+    """Each absolute success criterion of one run's point (``outcomes``), and ``success``,
+    their conjunction. The same for every law: a law without a squeeze of its own (IFC) is
+    judged on the squeeze too, and fails it. A run that did not complete fails every
+    criterion it has no value for (nan compares false)."""
+    o = point["outcomes"]
+    target = abs(as_float(o.get("squeeze_target_N")))
+    flags = {
+        "completes": bool(point["complete"]),
+        "path_ok": as_float(o.get("path_rms_after_mm")) <= crit.path_rms_max_m * 1e3,
+        "squeeze_ok": as_float(o.get("squeeze_err_N")) <= crit.force_band * target,
+        "torque_step_ok": as_float(o.get("torque_step_Nm")) <= crit.torque_step_max_Nm,
+        "no_saturation": as_float(o.get("saturation_s")) <= crit.max_saturation_s,
     }
-    flags["success"] = all(v for v in flags.values() if v is not None)
+    flags = {k: bool(v) for k, v in flags.items()}
+    flags["success"] = all(flags.values())
     return flags
 
 
-def keeps_nominal(row: dict, nominal: dict, crit: SuccessConfig, target_N: float) -> bool:
-    """The relative score: the run completes and stays within ``degradation_max`` of its
-    controller's own nominal run in path error and largest torque step, and (with a squeeze)
-    within ``force_band`` F_eId of the nominal squeeze error."""
-    if not completed(row):
-        return False
-    ok = (row["path_ratio"] <= crit.degradation_max
-          and row["step_ratio"] <= crit.degradation_max)
-    if has_squeeze(row["controller"]):
-        ok = ok and (row["squeeze_err_N"] - nominal["squeeze_err_N"]
-                     <= crit.force_band * abs(target_N))
-    return bool(ok)
+def keeps_nominal(point: dict, nominal: dict, crit: SuccessConfig) -> dict[str, bool]:
+    """The relative criteria of one run against its law's nominal run (both points): path
+    error and largest torque step at most ``degradation_max`` times the nominal's, squeeze
+    error at most the nominal's plus ``force_band`` F_eId; ``keeps_nominal`` is all of them
+    and the run completing. A nominal that did not complete keeps nothing to compare with:
+    every criterion fails."""
+    o, n = point["outcomes"], nominal["outcomes"]
+    target = abs(as_float(n.get("squeeze_target_N")))
+
+    def ratio(key: str) -> float:
+        return as_float(o.get(key)) / as_float(n.get(key))
+
+    ok = bool(point["complete"] and nominal["complete"])
+    flags = {
+        "keeps_path": ok and ratio("path_rms_after_mm") <= crit.degradation_max,
+        "keeps_squeeze": ok and (as_float(o.get("squeeze_err_N"))
+                                 - as_float(n.get("squeeze_err_N"))
+                                 <= crit.force_band * target),
+        "keeps_step": ok and ratio("torque_step_Nm") <= crit.degradation_max,
+    }
+    flags = {k: bool(v) for k, v in flags.items()}
+    flags["keeps_nominal"] = ok and all(flags.values())
+    return flags
 
 
-def _factors(rows: list[dict]) -> dict[str, np.ndarray]:
-    """The drawn uncertain factors of ``rows`` as scalars (a drawn vector by its norm), and
-    a random column that no run depends on: its index is the estimator's noise floor."""
-    keys = sorted(k for k in rows[0] if k.startswith("drawn."))
-    out = {}
-    for k in keys:
-        values = [json.loads(r[k]) if isinstance(r[k], str) else r[k] for r in rows]
-        scalar = all(isinstance(v, int | float) for v in values)
-        name = k.removeprefix("drawn.")
-        out[name if scalar else f"|{name}|"] = np.array(
-            [float(v) if scalar else float(np.linalg.norm(v)) for v in values])
-    out["(random column)"] = np.random.default_rng(12345).uniform(size=len(rows))
+def _bias_seen(folder: Path, row: dict) -> list[float] | None:
+    """The sensor error the law reads on its internal force, arm A's N_WRENCH/2 entries: the
+    time mean of F_eI - F_eI_true over the run (the drawn bias through the sensors' frames
+    and the force split; the white noise averages out to ~ 0.3 N / sqrt(ticks)). None
+    without a noisy sensor or a log."""
+    path = folder / "runs" / row["name"] / "log.npz"
+    if not completed(row) or not path.exists():
+        return None
+    logs = reading.read_logs(path, ("F_eI", "F_eI_true"))
+    if "F_eI_true" not in logs:
+        return None
+    d = np.mean(np.asarray(logs["F_eI"]) - np.asarray(logs["F_eI_true"]), axis=0)
+    return [float(x) for x in d[:N_TWIST]]
+
+
+def _point(folder: Path, row: dict, crit: SuccessConfig) -> dict:
+    """One run's record in ``study.json``: who ran, every drawn factor, every outcome the
+    tables are made of (the tables are ``tables`` of these records alone)."""
+    m = row["metrics"]
+    role = "nominal" if row.get("nominal") else "ideal" if row.get("ideal") else "draw"
+    err, target = squeeze_error(folder, row, crit.force_after_s)
+    factors = {k.removeprefix("drawn."): (json.loads(v) if isinstance(v, str) else v)
+               for k, v in row.items() if k.startswith("drawn.")}
+    seen = _bias_seen(folder, row)
+    if seen is not None:
+        factors["bias_seen_squeeze_N"] = seen[SQUEEZE_AXES[0]]
+        factors["bias_seen_other"] = [x for i, x in enumerate(seen) if i != SQUEEZE_AXES[0]]
+    return {
+        "name": row["name"], "controller": row["controller"], "role": role,
+        "random_seed": row.get("random_seed"),
+        "gains": {k.removeprefix("gain."): v for k, v in row.items()
+                  if k.startswith("gain.")},
+        "status": row.get("status"), "complete": completed(row),
+        "stopped_by": m.get("stopped_by"),
+        "factors": factors,
+        "outcomes": {
+            "path_rms_after_mm": _json_num(as_float(m.get("pos_err_rms_after_m")) * 1e3),
+            "squeeze_err_N": _json_num(err), "squeeze_target_N": _json_num(target),
+            "torque_step_Nm": _json_num(m.get("dtau_max_Nm_max")),
+            "saturation_s": _json_num(m.get("sat_time_total_s")),
+            "torque_hf_frac": _json_num(m.get("tau_hf_frac_max")),
+        },
+    }
+
+
+def _factor_columns(points: list[dict]) -> dict[str, np.ndarray]:
+    """The attribution's factors of ``points`` (one law's draws), each a scalar per draw: the
+    drawn scalars, the squeeze-axis bias as the law reads it (signed: the one part of the
+    bias the squeeze answers to), the size of the rest of the bias it reads, the initial
+    offsets' sizes, and a random column no run depends on (its index is the estimator's
+    noise floor)."""
+    out: dict[str, np.ndarray] = {}
+    first = points[0]["factors"]
+    for key, value in first.items():
+        if key == "sensor_noise.bias":
+            continue  # read through the sensors' frames: bias_seen_* below
+        values = [p["factors"].get(key) for p in points]
+        if isinstance(value, int | float):
+            out[key] = np.array([as_float(v) for v in values])
+        elif key != "bias_seen_other":
+            out[f"|{key}|"] = np.array([float(np.linalg.norm(v)) if v is not None
+                                        else math.nan for v in values])
+    if "bias_seen_other" in first:
+        out["|bias_seen_other|"] = np.array([float(np.linalg.norm(p["factors"]["bias_seen_other"]))
+                                             if p["factors"].get("bias_seen_other") is not None
+                                             else math.nan for p in points])
+    out["(random column)"] = np.random.default_rng(12345).uniform(size=len(points))
     return out
 
 
-def _ratio_text(x: np.ndarray) -> str:
+def _spread_text(x: np.ndarray) -> str:
+    """Median / 95th percentile of the finite values, "–" without any."""
     x = x[np.isfinite(x)]
     return f"{short(np.median(x))} / {short(np.percentile(x, 95))}" if len(x) else "–"
 
 
-def _json_num(x: float) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
+def _json_num(x) -> float | None:
+    x = as_float(x)
+    return x if math.isfinite(x) else None
 
 
-def analyze(study: MonteCarlo, rows: list[dict], runs: list[PlannedRun],
-            folder: Path) -> Analysis:
-    """Per controller: absolute success rates, the degradation against its own nominal run,
-    each with a Wilson 95 % interval; the attribution of the outcomes to the uncertain
-    factors (first-order variance-based indices, ``study_stats.first_order_indices``); the
-    empirical CDFs of the metrics. Each row gains its squeeze error, its success flags and
-    its scores (``table.csv``); the logs are read from ``folder``/runs."""
+def _outcome(points: list[dict], key: str) -> np.ndarray:
+    """One outcome of every point, nan where it has none."""
+    return np.array([as_float(p["outcomes"].get(key)) for p in points])
 
+
+PAIRED_OUTCOMES = (("path_rms_after_mm", "path RMS after 0.5 s [mm]"),
+                   ("squeeze_err_N", "squeeze error from force_after_s [N]"),
+                   ("torque_step_Nm", "largest torque step [N m]"))
+"""The continuous outcomes the paired tests compare (Wilcoxon signed-rank): (key, label)."""
+
+
+def _paired(study: MonteCarlo, draws: dict[str, list[dict]]) -> list[dict]:
+    """Every pair of laws on their shared draws (the same ``random_seed``): McNemar's exact
+    test on success and on the criteria the laws can differ in, Wilcoxon's signed-rank
+    test on each continuous outcome; Holm's step-down adjustment over the whole table."""
+    out = []
+    laws = [law for law in study.controllers if draws.get(law)]
+    for i, a in enumerate(laws):
+        for b in laws[i + 1:]:
+            pa = {p["random_seed"]: p for p in draws[a]}
+            pb = {p["random_seed"]: p for p in draws[b]}
+            seeds = sorted(set(pa) & set(pb))
+            if not seeds:
+                continue
+            A, B = [pa[s] for s in seeds], [pb[s] for s in seeds]
+            pair = {"laws (A / B)": f"{law_label(a)} / {law_label(b)}", "draws": len(seeds)}
+            for key in ("success", "path_ok", "squeeze_ok", "torque_step_ok"):
+                fa = np.array([p["flags"][key] for p in A], bool)
+                fb = np.array([p["flags"][key] for p in B], bool)
+                out.append({**pair, "outcome": key, "test": "McNemar (exact)",
+                            "A / B pass": f"{int(fa.sum())} / {int(fb.sum())}",
+                            "only A / only B": f"{int(np.sum(fa & ~fb))} / "
+                                               f"{int(np.sum(~fa & fb))}",
+                            "median B - A": "–",
+                            "p": study_stats.mcnemar_exact(fa, fb)})
+            for key, label in PAIRED_OUTCOMES:
+                xa, xb = _outcome(A, key), _outcome(B, key)
+                d = xb - xa
+                out.append({**pair, "outcome": label, "test": "Wilcoxon signed-rank",
+                            "A / B pass": "–",
+                            "only A / only B": f"{int(np.sum(xa < xb))} lower / "
+                                               f"{int(np.sum(xb < xa))} lower",
+                            "median B - A": short(np.median(d[np.isfinite(d)]))
+                            if np.isfinite(d).any() else "–",
+                            "p": study_stats.wilcoxon_signed_rank(xa, xb)})
+    holm = study_stats.holm_adjusted([r["p"] for r in out])
+    for r, p_adj in zip(out, holm, strict=True):
+        r["p"], r["Holm p"] = short(r["p"]), short(p_adj)
+    return out
+
+
+def score(study: MonteCarlo, points: list[dict]) -> None:
+    """Each point gains its absolute ``flags`` and, a draw, its relative ones against its
+    law's nominal point (``keeps``)."""
     crit = study.success
-    headline, degradation, attribution, cdfs = [], [], [], []
-    for r in rows:
-        r["squeeze_err_N"], r["squeeze_target_N"] = squeeze_error(folder, r,
-                                                                   crit.force_after_s)
+    nominal = {p["controller"]: p for p in points if p["role"] == "nominal"}
+    for p in points:
+        p["flags"] = success_flags(p, crit)
+        if p["role"] == "draw" and p["controller"] in nominal:
+            p["keeps"] = keeps_nominal(p, nominal[p["controller"]], crit)
+
+
+def tables(study: MonteCarlo, points: list[dict]) -> dict:
+    """The study's tables from its points alone (``study.json``'s ``points``, which hold
+    every draw's factors and outcomes): per law the absolute success rate and each criterion
+    with Wilson 95 % intervals, the same against the law's nominal run, the paired tests
+    between the laws on the shared draws, and the attribution of the outcomes to the drawn
+    factors (first-order variance-based indices, ``study_stats.first_order_indices``)."""
+    crit = study.success
+    score(study, points)
+    headline, degradation, attribution = [], [], []
+    draws: dict[str, list[dict]] = {}
     for law in study.controllers:
-        nominal = next((r for r in rows if r["controller"] == law and r.get("nominal")), None)
-        mine = [r for r in rows if r["controller"] == law and not r.get("nominal")]
+        mine = [p for p in points if p["controller"] == law and p["role"] == "draw"]
+        draws[law] = mine
         n = len(mine)
-        target = next((r["squeeze_target_N"] for r in mine if math.isfinite(
-            r["squeeze_target_N"])), math.nan)
-        for r in mine:
-            r.update(success_flags(r, crit, r["squeeze_err_N"], target))
+        if not n:
+            continue
+        nominal = next((p for p in points if p["controller"] == law
+                        and p["role"] == "nominal"), None)
+        ideal = next((p for p in points if p["controller"] == law and p["role"] == "ideal"),
+                     None)
 
-        def share(key: str, mine=mine, n=n) -> str:
-            if any(r[key] is None for r in mine):
-                return "– (none by design)"
-            return study_stats.rate_text(sum(bool(r[key]) for r in mine), n)
+        def rate(key: str, group: str = "flags", mine=mine, n=n) -> str:
+            return study_stats.rate_text(sum(bool(p[group][key]) for p in mine), n)
 
-        err = np.array([as_float(r["metrics"].get("pos_err_rms_after_m")) for r in mine])
+        path = _outcome(mine, "path_rms_after_mm")
         headline.append({
-            "controller": law_label(law), "runs": n, "success [95 % CI]": share("success"),
-            "completes": share("completes"),
-            f"path RMS ≤ {crit.path_rms_max_m * 1e3:g} mm": share("path_ok"),
+            "controller": law_label(law),
+            "operating point": ", ".join(f"{k} {short(v)}" for k, v in
+                                         mine[0]["gains"].items()) or "the scenario's",
+            "runs": n, "success [95 % CI]": rate("success"),
+            "completes": rate("completes"),
+            f"path RMS ≤ {crit.path_rms_max_m * 1e3:g} mm": rate("path_ok"),
             f"squeeze in ±{crit.force_band:.0%} from {crit.force_after_s:g} s":
-                share("squeeze_ok"),
-            "no saturation": share("no_saturation"),
-            "path RMS [mm] median / p95": f"{short(np.nanmedian(err) * 1e3)} / "
-            f"{short(np.nanpercentile(err, 95) * 1e3)}" if np.isfinite(err).any() else "–",
+                rate("squeeze_ok"),
+            f"torque step ≤ {crit.torque_step_max_Nm:g} N m": rate("torque_step_ok"),
+            "no saturation": rate("no_saturation"),
+            "path RMS [mm] median / p95": _spread_text(path),
+            "note": "" if has_squeeze(law) else NO_SQUEEZE_NOTE,
         })
-        if nominal is not None and completed(nominal):
-            nm = nominal["metrics"]
-            n_path = as_float(nm.get("pos_err_rms_after_m"))
-            n_step = as_float(nm.get("dtau_max_Nm_max"))
-            for r in mine:
-                m = r["metrics"]
-                r["path_ratio"] = as_float(m.get("pos_err_rms_after_m")) / n_path
-                r["step_ratio"] = as_float(m.get("dtau_max_Nm_max")) / n_step
-                r["keeps_nominal"] = keeps_nominal(r, nominal, crit, target)
-            squeeze_up = np.array([r["squeeze_err_N"] - nominal["squeeze_err_N"]
-                                   for r in mine])
+        if nominal is not None and all("keeps" in p for p in mine):
+            no = nominal["outcomes"]
             degradation.append({
                 "controller": law_label(law),
-                "nominal path RMS [mm]": short(n_path * 1e3),
+                "nominal path RMS [mm]": short(no["path_rms_after_mm"]),
                 f"nominal squeeze error from {crit.force_after_s:g} s [N]":
-                    short(nominal["squeeze_err_N"]) if has_squeeze(law) else "– (none)",
-                "nominal largest step [N m]": short(n_step),
-                "keeps nominal [95 % CI]": study_stats.rate_text(
-                    sum(r["keeps_nominal"] for r in mine), n),
-                "path error ratio median / p95": _ratio_text(
-                    np.array([r["path_ratio"] for r in mine])),
-                "squeeze error increase [N] median / p95": _ratio_text(squeeze_up)
-                if has_squeeze(law) else "–",
-                "step ratio median / p95": _ratio_text(
-                    np.array([r["step_ratio"] for r in mine])),
+                    short(no["squeeze_err_N"]),
+                "nominal largest step [N m]": short(no["torque_step_Nm"]),
+                "without noise: largest step [N m]":
+                    short(ideal["outcomes"]["torque_step_Nm"]) if ideal else "–",
+                "keeps nominal [95 % CI]": rate("keeps_nominal", "keeps"),
+                f"path ≤ {crit.degradation_max:g}x": rate("keeps_path", "keeps"),
+                f"squeeze error ≤ nominal + {crit.force_band:.0%} F": rate("keeps_squeeze",
+                                                                           "keeps"),
+                f"step ≤ {crit.degradation_max:g}x": rate("keeps_step", "keeps"),
+                "path ratio median / p95": _spread_text(
+                    path / as_float(no["path_rms_after_mm"])),
+                "squeeze error increase [N] median / p95": _spread_text(
+                    _outcome(mine, "squeeze_err_N") - as_float(no["squeeze_err_N"])),
+                "step ratio median / p95": _spread_text(
+                    _outcome(mine, "torque_step_Nm") / as_float(no["torque_step_Nm"])),
             })
-        outcomes = {"path RMS": np.array([as_float(r["metrics"].get("pos_err_rms_after_m"))
-                                          for r in mine])}
-        if has_squeeze(law):
-            outcomes["squeeze error"] = np.array([r["squeeze_err_N"] for r in mine])
-        outcomes["failure"] = np.array([0.0 if r["success"] else 1.0 for r in mine])
-        done = np.array([completed(r) for r in mine])
-        factors = _factors(mine) if mine and any(k.startswith("drawn.") for k in mine[0]) \
-            else {}
+        outcomes = {"path RMS": path, "squeeze error": _outcome(mine, "squeeze_err_N"),
+                    "failure": np.array([0.0 if p["flags"]["success"] else 1.0
+                                         for p in mine])}
+        done = np.array([p["complete"] for p in mine])
+        factors = _factor_columns(mine) if mine[0]["factors"] else {}
         for what, y in outcomes.items():
             keep = done & np.isfinite(y)
             if not factors or keep.sum() < 10:
                 continue
-            idx = study_stats.first_order_indices({k: v[keep] for k, v in factors.items()},
-                                                  y[keep])
+            cols = {k: v[keep] for k, v in factors.items() if np.isfinite(v[keep]).all()}
+            idx = study_stats.first_order_indices(cols, y[keep])
             attribution.append({"controller": law_label(law), "outcome": what, **{
                 f: "–" if math.isnan(s1) else f"{s1:.2f} ± {c:.2f}"
                 for f, (s1, c) in idx.items()}})
-        # Each metric's sorted values, nan (none, a run that stopped) as inf: the CDFs.
-        law_cdfs = []
-        for key, scale, _ in CDF_METRICS:
-            if key == "squeeze_err_N":
-                x = np.array([r["squeeze_err_N"] for r in mine]) if has_squeeze(law) \
-                    else np.full(n, np.nan)
-            else:
-                x = np.array([as_float(r["metrics"].get(key)) for r in mine]) * scale
-            law_cdfs.append(np.sort(np.where(np.isnan(x), np.inf, x)))
-        cdfs.append({"label": law_label(law), "sorted": law_cdfs})
-    points = [{"name": r["name"], "controller": r["controller"],
-               "nominal": bool(r.get("nominal")), "squeeze_err_N": _json_num(r["squeeze_err_N"]),
-               **{k: r.get(k) for k in ("success", "keeps_nominal", "path_ratio", "step_ratio")
-                  if k in r}} for r in rows]
-    figure = {"metrics": [{"label": label, "log": key in LOG_SCALE}
-                          for key, _, label in CDF_METRICS],
-              "laws": cdfs, "path_limit_mm": crit.path_rms_max_m * 1e3,
-              "draws": len(rows) // len(study.controllers) - 1}
-    return Analysis(rows, {"headline": headline, "degradation": degradation,
-                           "attribution": attribution, "points": points,
-                           "figures": ["robustness_cdf.png"],
-                           "samples": study.samples, "seed": study.seed},
-                    {"robustness_cdf.png": figure})
+    paired = _paired(study, draws)
+    return {"headline": headline, "degradation": degradation, "attribution": attribution,
+            "tables": [("Paired on the shared draws (A against B on the same seeds; p "
+                        "two-sided, Holm's adjustment over the table)", paired)]}
+
+
+def _figure(study: MonteCarlo, points: list[dict]) -> dict:
+    """The empirical CDFs' data: each outcome's sorted values per law, nan (none, a run that
+    stopped) as inf."""
+    cdfs = []
+    for law in study.controllers:
+        mine = [p for p in points if p["controller"] == law and p["role"] == "draw"]
+        cdfs.append({"label": law_label(law), "sorted": [
+            np.sort(np.where(np.isnan(x), np.inf, x))
+            for x in (_outcome(mine, key) for key, _ in CDF_METRICS)]})
+    return {"metrics": [{"label": label, "log": key in LOG_SCALE}
+                        for key, label in CDF_METRICS],
+            "laws": cdfs, "path_limit_mm": study.success.path_rms_max_m * 1e3,
+            "draws": study.samples}
+
+
+def analyze(study: MonteCarlo, rows: list[dict], runs: list[PlannedRun],
+            folder: Path) -> Analysis:
+    """Each run's point (its factors and outcomes, from its row and its log in
+    ``folder``/runs), then the tables of those points alone (``tables``) and the CDFs."""
+    points = [_point(folder, r, study.success) for r in rows]
+    results = tables(study, points)
+    by_name = {p["name"]: p for p in points}
+    for r in rows:  # table.csv: each row with its outcomes and flags
+        p = by_name[r["name"]]
+        r.update({f"o.{k}": v for k, v in p["outcomes"].items()})
+        r.update(p["flags"])
+        r.update(p.get("keeps", {}))
+    return Analysis(rows, {**results, "points": points, "figures": ["robustness_cdf.png"],
+                           "samples": study.samples, "seed": study.seed,
+                           "nominal_seed": nominal_seed(study)},
+                    {"robustness_cdf.png": _figure(study, points)})
