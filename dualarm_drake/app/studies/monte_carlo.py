@@ -303,8 +303,8 @@ def _point(folder: Path, row: dict, crit: SuccessConfig) -> dict:
 
 def _factor_columns(points: list[dict]) -> dict[str, np.ndarray]:
     """The attribution's factors of ``points`` (one law's draws), each a scalar per draw: the
-    drawn scalars, the squeeze-axis bias as the law reads it (signed: the one part of the
-    bias the squeeze answers to), the size of the rest of the bias it reads, the initial
+    drawn scalars, the size of the squeeze-axis bias as the law reads it (the one part of
+    the bias the squeeze answers to), the size of the rest of the bias it reads, the initial
     offsets' sizes, and a random column no run depends on (its index is the estimator's
     noise floor)."""
     out: dict[str, np.ndarray] = {}
@@ -318,6 +318,8 @@ def _factor_columns(points: list[dict]) -> dict[str, np.ndarray]:
         elif key != "bias_seen_other":
             out[f"|{key}|"] = np.array([float(np.linalg.norm(v)) if v is not None
                                         else math.nan for v in values])
+    if "bias_seen_squeeze_N" in first:  # its size: the squeeze error is one (either sign)
+        out["|bias_seen_squeeze_N|"] = np.abs(out.pop("bias_seen_squeeze_N"))
     if "bias_seen_other" in first:
         out["|bias_seen_other|"] = np.array([float(np.linalg.norm(p["factors"]["bias_seen_other"]))
                                              if p["factors"].get("bias_seen_other") is not None
