@@ -62,16 +62,41 @@ def test_the_shipped_studies_load_and_have_the_issue_sizes():
     assert len(pareto.smic_switching_gain) >= 20
     robust = load_study("robustness")
     assert robust.samples >= 200 and set(robust.controllers) == {"msmic_tanh", "smic_sgn", "ifc"}
-    runs = plan(robust, samples=2)  # every draw validated; 2 per controller + its nominal
-    assert len(runs) == 9 and [r.params.get("nominal", False) for r in runs[:3]] == [
-        True, False, False]
-    s = load_scenario(None, None, runs[1].scenario_text)
+    runs = plan(robust, samples=2)  # every draw validated; per controller nominal, ideal, 2
+    assert len(runs) == 12 and [(r.params.get("nominal", False), r.params.get("ideal", False))
+                                for r in runs[:4]] == [(True, False), (False, True),
+                                                       (False, False), (False, False)]
+    s = load_scenario(None, None, runs[2].scenario_text)
     assert s.control_delay_ticks == 1 and 0.7 <= s.model_error.payload_scale <= 1.3
     assert 0.8 <= s.model_error.link_mass_scale <= 1.2
-    # The nominal run is the same scenario without the uncertainty.
+    # Each law runs at its operating point (the comparison's: MSMIC k = 1, epsilon = 30).
+    assert set(s.controller.switching_gain) == {1.0} and s.controller.epsilon == 30.0
+    # The nominal run is the same scenario with the same white sensor noise (its own seed,
+    # none of the draws') and without the model error, the bias, the delay, the offset.
     n = load_scenario(None, None, runs[0].scenario_text)
     assert n.control_delay_ticks == 0 and n.model_error.payload_scale == 1.0
-    assert not any(n.sensor_noise.stddev) and n.controller == s.controller
+    assert list(n.sensor_noise.stddev) == list(s.sensor_noise.stddev) and any(
+        s.sensor_noise.stddev)
+    assert not any(n.sensor_noise.bias) and any(s.sensor_noise.bias)
+    assert not any(n.initial_offset.q_a) and n.controller == s.controller
+    assert n.random_seed == robust.seed + 2 and s.random_seed == robust.seed
+    # Every law's nominal reads the same noise (the same seed).
+    assert {load_scenario(None, None, r.scenario_text).random_seed for r in runs
+            if r.params.get("nominal")} == {robust.seed + 2}
+    ideal = load_scenario(None, None, runs[1].scenario_text)
+    assert not any(ideal.sensor_noise.stddev) and ideal.controller == s.controller
+
+
+def test_robustness_runs_each_law_at_the_comparisons_operating_point():
+    """The robustness study's ``gains`` are the points the comparison study's tuning rule
+    chose (docs/study_comparison.json), not a gain of our choosing."""
+    robust, comp = load_study("robustness"), load_study("comparison")
+    committed = json.loads((ROOT / "docs" / "study_comparison.json").read_text())
+    points = {p["name"]: p for p in committed["points"]}
+    grids = {g.law: g for g in comp.laws}
+    for law in robust.controllers:
+        chosen = points[f"rob_{law}_000"]  # stage 2 runs at the chosen point
+        assert robust.gains[law] == {k: chosen[k] for k in grids[law].gains}, law
 
 
 @pytest.mark.experiment  # plans (and validates) every run of every shipped study: a minute
@@ -190,7 +215,8 @@ def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
                      "--workers", "1"]) == 0
     rows = _rows(out)
     assert rows[0]["name"] == "msmic_tanh_nominal" and rows[0]["nominal"] == "True"
-    rows = rows[1:]
+    assert rows[1]["name"] == "msmic_tanh_ideal" and rows[1]["ideal"] == "True"
+    rows = rows[2:]
     assert [int(r["random_seed"]) for r in rows] == [11, 12]
     drawn = [float(r["drawn.model_error.payload_scale"]) for r in rows]
     assert all(0.7 <= x <= 1.3 for x in drawn) and drawn[0] != drawn[1]
@@ -218,7 +244,8 @@ def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
     # Same seed, same draws: planning again gives the same resolved scenarios, which run
     # bit for bit the same (the replay above), so the same rows.
     again = plan(load_study("mc2", mini))
-    assert [r.scenario_text for r in again if not r.params.get("nominal")] == [
+    assert [r.scenario_text for r in again if "random_seed" in r.params
+            and not r.params.get("nominal")] == [
         (out / "runs" / r["name"] / "scenario.yaml").read_text() for r in rows]
 
 
