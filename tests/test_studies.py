@@ -3,6 +3,7 @@ runs, and the replay of a drawn Monte Carlo row with ``dualarm run``."""
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import re
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 
 from dualarm_drake.app import cli
-from dualarm_drake.app.studies import STUDIES_FILE, load_study, plan
+from dualarm_drake.app.studies import DOC_STUDIES, STUDIES_FILE, kind_of, load_study, plan
 from dualarm_drake.app.studies.pareto import pareto_front
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.scenario.schema import ScenarioError
@@ -297,6 +298,24 @@ def test_committed_study_docs_are_complete():
     assert section.startswith("## Beyond the paper")
     assert all(f"### {name}" in section for name in DOC_STUDIES)
     assert section in (docs / "RESULTS.md").read_text(), "run make figures after make studies"
+
+
+@pytest.mark.parametrize("name", DOC_STUDIES)
+def test_committed_tables_are_made_from_the_committed_points(name):
+    """Each committed study's tables are its kind's ``tables`` of its committed points (and
+    what else it measured): a reader can recheck every number from the JSON alone, and a
+    table edited by hand, or made by other code than the points', fails here. Whatever a
+    kind's ``tables`` returns is compared, every key."""
+    study = load_study(name)
+    committed = json.loads((ROOT / "docs" / f"study_{name}.json").read_text())
+    data = copy.deepcopy(committed)
+    fresh = kind_of(study).tables(study, data)
+    assert fresh["headline"], name
+    for key, value in fresh.items():
+        assert json.dumps(value, sort_keys=True) == json.dumps(committed[key], sort_keys=True), (
+            f"{name}: {key} is not what its points give: run make studies")
+    # What ``tables`` derives on the points (a run's flags) is what they hold already.
+    assert data["points"] == committed["points"], name
 
 
 @pytest.mark.experiment

@@ -125,7 +125,7 @@ def test_a_law_without_a_squeeze_fails_the_squeeze_with_a_note():
     study = MonteCarlo(controllers=["msmic_tanh", "ifc"], samples=1)
     points = [_point("msmic_tanh", role="nominal"), _point("msmic_tanh"),
               _point("ifc", role="nominal", squeeze=15.7), _point("ifc", squeeze=15.7)]
-    head = {r["controller"]: r for r in tables(study, points)["headline"]}
+    head = {r["controller"]: r for r in tables(study, {"points": points})["headline"]}
     assert head["IFC"]["success [95 % CI]"].startswith("0.0 %")
     assert "fails the squeeze" in head["IFC"]["note"] and head["MSMIC(tanh)"]["note"] == ""
     assert head["MSMIC(tanh)"]["success [95 % CI]"].startswith("100.0 %")
@@ -192,7 +192,7 @@ def test_paired_tests_see_a_difference_on_the_shared_draws():
         path_b = 2.5 + 0.01 * seed if seed < 12 else 1.5 + 0.01 * seed
         points += [_point("msmic_tanh", path_mm=path_b - 1.0, seed=seed),
                    _point("smic_sgn", path_mm=path_b, seed=seed)]
-    rows = tables(study, points)["tables"][0][1]
+    rows = tables(study, {"points": points})["tables"][0][1]
     by = {r["outcome"]: r for r in rows}
     assert by["path_ok"]["only A / only B"] == "12 / 0"
     assert float(by["path_ok"]["p"]) == pytest.approx(2 / 2**12, rel=1e-2)
@@ -216,7 +216,7 @@ def test_attribution_finds_the_squeeze_axis_bias_and_not_the_rest():
                              payload_scale=rng.uniform(0.7, 1.3),
                              bias_seen_squeeze_N=b_sq, bias_seen_other=other,
                              **{"sensor_noise.bias": list(rng.normal(size=12))}))
-    (row,) = [r for r in tables(study, points)["attribution"]
+    (row,) = [r for r in tables(study, {"points": points})["attribution"]
               if r["outcome"] == "squeeze error"]
     s1 = {k: float(v.split(" ± ")[0]) for k, v in row.items()
           if k not in ("controller", "outcome")}

@@ -205,20 +205,29 @@ def judge(study: Comparison, row: dict, folder: Path) -> dict[str, bool]:
     }
 
 
+RULE_KEYS = ("torque_step", "squeeze")
+"""The rule's criteria a tuning run can meet or not (beyond completing)."""
+
+
+def _choose(judged: list[tuple[object, dict, float]]) -> tuple[object, list[str]]:
+    """The rule's pick among completed runs, each (run, its criteria, its path RMS): the
+    least path RMS among those meeting every criterion; failing that, among those meeting
+    the most of them. Returns (the run, the criteria it fails)."""
+    best = max(sum(j[k] for k in RULE_KEYS) for _, j, _ in judged)
+    pool = [(r, j, e) for r, j, e in judged if sum(j[k] for k in RULE_KEYS) == best]
+    run, j, _ = min(pool, key=lambda rje: rje[2])
+    return run, [k for k in RULE_KEYS if not j[k]]
+
+
 def operating_point(study: Comparison, rows: list[dict], law: str, folder: Path
                     ) -> tuple[dict | None, list[str]]:
-    """The rule's pick among ``law``'s tuning runs: (its row, the criteria no run of the law
-    meets). The least path RMS among the runs meeting every criterion; failing that, among
-    those meeting the most of them (the failed ones are returned)."""
+    """The rule's pick among ``law``'s tuning runs (``_choose``): (its row, the criteria no
+    run of the law meets)."""
     mine = [r for r in _tuning_rows(rows, law) if completed(r)]
     if not mine:
         return None, ["completes"]
-    keys = ("torque_step", "squeeze")
-    judged = [(r, judge(study, r, folder)) for r in mine]
-    best = max(sum(j[k] for k in keys) for _, j in judged)
-    pool = [(r, j) for r, j in judged if sum(j[k] for k in keys) == best]
-    row, j = min(pool, key=lambda rj: as_float(rj[0]["metrics"].get("pos_err_rms_m")))
-    return row, [k for k in keys if not j[k]]
+    return _choose([(r, judge(study, r, folder), as_float(r["metrics"].get("pos_err_rms_m")))
+                    for r in mine])
 
 
 def _gains(row: dict, grid: LawGrid) -> dict[str, float]:
@@ -286,17 +295,6 @@ def _torque_spectrum(folder: Path, row: dict) -> tuple[list[float], list[float]]
     return [float(v) for v in f[1:]], [float(v) for v in power[1:]]
 
 
-def _disturbance_cell(dist: dict | None) -> str:
-    """The joint-2 RMS [mrad] of a law's disturbance run, or why there is none (a law that
-    needs the cube's sensing or the tools' targets cannot run the cube-less joint test)."""
-    if dist is not None and completed(dist):
-        return short(as_float(dist["metrics"].get("q_err_rms_after_rad")) * 1e3)
-    if dist is not None and dist.get("status") == "failed":
-        why = str(dist.get("message", "")).split("make_controller: ")[-1]
-        return f"not run: {why}" if why else "failed"
-    return "–"
-
-
 def _num(x) -> float | None:
     """A number for JSON: None where there is none (NaN is no JSON)."""
     x = as_float(x)
@@ -307,83 +305,130 @@ def _mm(x) -> str:
     return short(as_float(x) * 1e3)
 
 
+def _wall_per_10s(row: dict) -> float | None:
+    m = row["metrics"]
+    return _num(as_float(m.get("wall_time_s")) * 10.0 / as_float(m.get("duration_s")))
+
+
+def _point(study: Comparison, row: dict, grid: LawGrid, folder: Path) -> dict:
+    """One run's record in ``study.json``: its law, stage, gains and every measured value the
+    tables are made of (``tables``)."""
+    m = row["metrics"]
+    stage = row.get("stage")
+    point = {"name": row["name"], "controller": row["controller"], "stage": stage,
+             **_gains(row, grid), "status": row.get("status"), "complete": completed(row),
+             "wall_per_10s_s": _wall_per_10s(row)}
+    if stage == "disturbance":
+        why = str(row.get("message", "")).split("make_controller: ")[-1]
+        return {**point, "q_err_rms_after_rad": _num(m.get("q_err_rms_after_rad")),
+                "why_not_run": why if row.get("status") == "failed" else None}
+    j = judge(study, row, folder) if completed(row) or stage == "robustness" else {}
+    err, _ = squeeze_error(folder, row, study.rule.squeeze_after_s)
+    point.update({
+        "path_rms_mm": _num(as_float(m.get("pos_err_rms_m")) * 1e3),
+        "path_max_mm": _num(as_float(m.get("pos_err_max_m")) * 1e3),
+        "path_rms_after_mm": _num(as_float(m.get("pos_err_rms_after_m")) * 1e3),
+        "squeeze_err_N": _num(err), "settling_s": _num(m.get("fI_settling_time_s")),
+        "torque_step_Nm": _num(m.get("dtau_max_Nm_max")),
+        "torque_hf_frac": _num(m.get("tau_hf_frac_max")),
+        **{f"meets_{k}": v for k, v in j.items()}})
+    if stage == "robustness":
+        point["random_seed"] = row.get("random_seed")
+    return point
+
+
 def analyze(study: Comparison, rows: list[dict], runs: list[PlannedRun],
             folder: Path) -> Analysis:
-    """One row per law at its operating point; paired tests against the first law; every
+    """Every run's point (``_point``), the tables of those points alone (``tables``), every
     Pareto front and each law's chatter spectrum."""
-    headline, fronts, spectra, paired, points = [], [], [], [], []
-    reference = study.laws[0].law
-    outcomes: dict[str, dict[str, np.ndarray]] = {}
+    grids = {g.law: g for g in study.laws}
+    points = [_point(study, r, grids[r["controller"]], folder) for r in rows
+              if r["controller"] in grids and r.get("stage") in ("tune", "robustness",
+                                                                  "disturbance")]
+    fronts, spectra = [], []
     for grid in study.laws:
         law = grid.law
         tuning = _tuning_rows(rows, law)
-        for r in tuning:
-            j = judge(study, r, folder) if completed(r) else {}
-            points.append({"name": r["name"], "controller": law, **_gains(r, grid),
-                           "path_rms_mm": _num(as_float(r["metrics"].get("pos_err_rms_m"))
-                                               * 1e3),
-                           "torque_step_Nm": _num(r["metrics"].get("dtau_max_Nm_max")),
-                           **{f"meets_{k}": v for k, v in j.items()}})
         fronts.append({"label": law_label(law), "points": [
             (as_float(r["metrics"].get("dtau_max_Nm_max")),
              as_float(r["metrics"].get("pos_err_rms_m")) * 1e3)
             for r in tuning if completed(r)]})
-        row, fails = operating_point(study, rows, law, folder)
+        row, _ = operating_point(study, rows, law, folder)
         if row is None:
-            headline.append({"law": law_label(law), "operating point": "none completed"})
             continue
-        m = row["metrics"]
-        fronts[-1]["chosen"] = (as_float(m.get("dtau_max_Nm_max")),
-                                as_float(m.get("pos_err_rms_m")) * 1e3)
-        err, target = squeeze_error(folder, row, study.rule.squeeze_after_s)
-        dist = next((r for r in rows if r["name"] == f"dist_{law}"), None)
-        robust = [r for r in rows if r.get("stage") == "robustness"
-                  and r["controller"] == law]
-        flags = [judge(study, r, folder) for r in robust]
-        # Every run of the law's second stage, with what the table is made of.
-        for r, f in [*zip(robust, flags, strict=True), *([(dist, {})] if dist else [])]:
-            m_r = r["metrics"]
-            points.append({"name": r["name"], "controller": law, "stage": r.get("stage"),
-                           **_gains(r, grid), "status": r.get("status"),
-                           "random_seed": r.get("random_seed"),
-                           "path_rms_after_mm": _num(as_float(m_r.get("pos_err_rms_after_m"))
-                                                     * 1e3),
-                           "torque_step_Nm": _num(m_r.get("dtau_max_Nm_max")),
-                           "q_err_rms_after_rad": _num(m_r.get("q_err_rms_after_rad")),
-                           **{f"meets_{k}": v for k, v in f.items()}})
-        success = np.array([all(f.values()) for f in flags], bool)
-        path = np.array([as_float(r["metrics"].get("pos_err_rms_after_m")) for r in robust])
-        outcomes[law] = {"success": success, "path": path, "metrics": m,
-                         "disturbance": (as_float(dist["metrics"].get("q_err_rms_after_rad"))
-                                         if dist is not None and completed(dist)
-                                         else math.nan)}
-        note = ("meets the rule" if not fails else "fails the rule: " + ", ".join(fails)
-                + (" (no squeeze by design)" if "squeeze" in fails
-                   and not law_named(law).squeezes else ""))
+        fronts[-1]["chosen"] = (as_float(row["metrics"].get("dtau_max_Nm_max")),
+                                as_float(row["metrics"].get("pos_err_rms_m")) * 1e3)
         spectrum = _torque_spectrum(folder, row)
         if spectrum is not None:
             spectra.append({"label": law_label(law), "f": spectrum[0], "power": spectrum[1]})
+    return Analysis(rows, {**tables(study, {"points": points}), "points": points,
+                           "figures": ["comparison.png"], "rule": dc.asdict(study.rule),
+                           "samples": study.samples, "seed": study.seed},
+                    {"comparison.png": {"fronts": fronts, "spectra": spectra,
+                                        "step_limit": study.rule.max_torque_step_Nm}})
+
+
+def _disturbance_text(law: str, dist: dict | None) -> str:
+    """The joint-2 RMS [mrad] of a law's disturbance run, or why there is none (a law that
+    needs the cube's sensing or the tools' targets cannot run the cube-less joint test)."""
+    if law_named(law).object_level:
+        return "not run: an object-level law, and the joint test has no cube"
+    if dist is not None and dist["complete"]:
+        return short(as_float(dist["q_err_rms_after_rad"]) * 1e3)
+    if dist is not None and dist["status"] == "failed":
+        return f"not run: {dist['why_not_run']}" if dist["why_not_run"] else "failed"
+    return "–"
+
+
+def tables(study: Comparison, data: dict) -> dict:
+    """One row per law at its operating point (the rule's pick among its tuning points), the
+    paired tests against the first law on the shared robustness draws and the ablations,
+    from the study's points alone (``data["points"]``)."""
+    points = data["points"]
+    headline, paired = [], []
+    reference = study.laws[0].law
+    outcomes: dict[str, dict] = {}
+    meets = ("completes", "torque_step", "squeeze", "path")
+    for grid in study.laws:
+        law = grid.law
+        tuning = [p for p in points if p["controller"] == law and p["stage"] == "tune"
+                  and p["complete"]]
+        if not tuning:
+            headline.append({"law": law_label(law), "operating point": "none completed"})
+            continue
+        chosen, fails = _choose([(p, {k: p[f"meets_{k}"] for k in RULE_KEYS},
+                                  as_float(p["path_rms_mm"])) for p in tuning])
+        dist = next((p for p in points if p["controller"] == law
+                     and p["stage"] == "disturbance"), None)
+        robust = [p for p in points if p["controller"] == law and p["stage"] == "robustness"]
+        success = np.array([all(p[f"meets_{k}"] for k in meets) for p in robust], bool)
+        outcomes[law] = {
+            "success": success,
+            "path": np.array([as_float(p["path_rms_after_mm"]) for p in robust]),
+            "chosen": chosen,
+            "disturbance": (as_float(dist["q_err_rms_after_rad"])
+                            if dist is not None and dist["complete"] else math.nan)}
+        note = ("meets the rule" if not fails else "fails the rule: " + ", ".join(fails)
+                + (" (no squeeze by design)" if "squeeze" in fails
+                   and not law_named(law).squeezes else ""))
         headline.append({
             "law": law_label(law),
-            "operating point": ", ".join(f"{k} {short(v)}" for k, v in
-                                         _gains(row, grid).items()) or "as the scenario",
+            "operating point": ", ".join(f"{k} {short(chosen[k])}" for k in grid.gains)
+            or "as the scenario",
             "rule": note,
-            "path RMS / max [mm]": f"{_mm(m.get('pos_err_rms_m'))} / "
-                                   f"{_mm(m.get('pos_err_max_m'))}",
-            "squeeze error after 1 s [N]": short(err),
-            "settling [s]": short(m.get("fI_settling_time_s")),
-            "torque step [N m]": short(m.get("dtau_max_Nm_max")),
-            "power above 10 Hz": short(m.get("tau_hf_frac_max")),
-            "joint-2 RMS, disturbance [mrad]": (
-                "not run: an object-level law, and the joint test has no cube"
-                if law_named(law).object_level else _disturbance_cell(dist)),
+            "path RMS / max [mm]": f"{short(chosen['path_rms_mm'])} / "
+                                   f"{short(chosen['path_max_mm'])}",
+            "squeeze error after 1 s [N]": short(chosen["squeeze_err_N"]),
+            "settling [s]": short(chosen["settling_s"]),
+            "torque step [N m]": short(chosen["torque_step_Nm"]),
+            "power above 10 Hz": short(chosen["torque_hf_frac"]),
+            "joint-2 RMS, disturbance [mrad]": _disturbance_text(law, dist),
             "robust success [95 % CI]": study_stats.rate_text(int(success.sum()),
                                                                len(success)),
             # The median over the law's runs at its point: one run's wall time is at the
             # mercy of whatever else the machine runs.
             "wall per 10 s [s]": short(float(np.nanmedian([
-                as_float(r["metrics"].get("wall_time_s")) * 10.0
-                / as_float(r["metrics"].get("duration_s")) for r in [row, *robust]]))),
+                as_float(p["wall_per_10s_s"]) for p in [chosen, *robust]]))),
         })
     attribution = _attribution(study, outcomes)
     ref = outcomes.get(reference)
@@ -396,16 +441,12 @@ def analyze(study: Comparison, rows: list[dict], runs: list[PlannedRun],
                        "draws": len(out["success"]),
                        "success: McNemar p": short(p_success),
                        "path RMS: sign test p": short(p_path),
-                       "path RMS: median difference [mm]": short(1e3 * float(np.nanmedian(
+                       "path RMS: median difference [mm]": short(float(np.nanmedian(
                            out["path"] - ref["path"])))})
-    return Analysis(rows, {"headline": headline, "tables": [
+    return {"headline": headline, "tables": [
         ("Paired on the shared robustness draws (two-sided exact tests)", paired),
         ("Which term does the work: the two laws that differ in it alone, each at its own "
-         "operating point (with / without the term)", attribution)],
-        "points": points, "figures": ["comparison.png"],
-        "rule": dc.asdict(study.rule), "samples": study.samples, "seed": study.seed},
-        {"comparison.png": {"fronts": fronts, "spectra": spectra,
-                            "step_limit": study.rule.max_torque_step_Nm}})
+         "operating point (with / without the term)", attribution)]}
 
 
 def _effect(with_value: float, without_value: float, better: str, worse: str) -> str:
@@ -428,13 +469,13 @@ def _attribution(study: Comparison, outcomes: dict) -> list[dict]:
         w, wo = outcomes.get(a.with_law), outcomes.get(a.without_law)
         if w is None or wo is None:
             continue
-        mw, mwo = w["metrics"], wo["metrics"]
+        cw, cwo = w["chosen"], wo["chosen"]
 
-        def pair(key: str, scale: float = 1.0, mw=mw, mwo=mwo) -> tuple[float, float]:
-            return as_float(mw.get(key)) * scale, as_float(mwo.get(key)) * scale
+        def pair(key: str, cw=cw, cwo=cwo) -> tuple[float, float]:
+            return as_float(cw[key]), as_float(cwo[key])
 
-        path, step = pair("pos_err_rms_m", 1e3), pair("dtau_max_Nm_max")
-        hf = pair("tau_hf_frac_max")
+        path, step = pair("path_rms_mm"), pair("torque_step_Nm")
+        hf = pair("torque_hf_frac")
         out.append({
             "term": a.term, "with / without": f"{law_label(a.with_law)} / "
                                                f"{law_label(a.without_law)}",

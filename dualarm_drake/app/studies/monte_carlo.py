@@ -401,13 +401,13 @@ def score(study: MonteCarlo, points: list[dict]) -> None:
             p["keeps"] = keeps_nominal(p, nominal[p["controller"]], crit)
 
 
-def tables(study: MonteCarlo, points: list[dict]) -> dict:
-    """The study's tables from its points alone (``study.json``'s ``points``, which hold
+def tables(study: MonteCarlo, data: dict) -> dict:
+    """The study's tables from its points alone (``data["points"]``, which hold
     every draw's factors and outcomes): per law the absolute success rate and each criterion
     with Wilson 95 % intervals, the same against the law's nominal run, the paired tests
     between the laws on the shared draws, and the attribution of the outcomes to the drawn
     factors (first-order variance-based indices, ``study_stats.first_order_indices``)."""
-    crit = study.success
+    crit, points = study.success, data["points"]
     score(study, points)
     headline, degradation, attribution = [], [], []
     draws: dict[str, list[dict]] = {}
@@ -502,7 +502,7 @@ def analyze(study: MonteCarlo, rows: list[dict], runs: list[PlannedRun],
     """Each run's point (its factors and outcomes, from its row and its log in
     ``folder``/runs), then the tables of those points alone (``tables``) and the CDFs."""
     points = [_point(folder, r, study.success) for r in rows]
-    results = tables(study, points)
+    results = tables(study, {"points": points})
     by_name = {p["name"]: p for p in points}
     for r in rows:  # table.csv: each row with its outcomes and flags
         p = by_name[r["name"]]

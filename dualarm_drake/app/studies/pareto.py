@@ -10,6 +10,7 @@ object path on the circle, or joint 2 under the disturbance (``pareto_disturbanc
 # No "from __future__ import annotations": Drake's yaml_load_typed reads the field types.
 
 import dataclasses as dc
+import math
 from pathlib import Path
 
 import numpy as np
@@ -191,11 +192,15 @@ def analyze(study: Pareto, rows: list[dict], runs: list[PlannedRun], folder: Pat
         for r in mine:
             m = r["metrics"]
             point = {
+                "name": r["name"], "controller": law,
                 "law": law_label(law), "k": short(r["k"]),
                 "epsilon": "–" if r.get("epsilon") is None else short(r["epsilon"]),
                 err_label: short(as_float(m.get(err_key)) * err_scale),
                 chatter[0][1]: short(m.get(chatter[0][0])), chatter[1][1]: short(m.get(hf_key)),
                 "run": "complete" if completed(r) else f"stopped: {m.get('stopped_by', '?')}",
+                "complete": completed(r),
+                # The measured values the tables are made of (``tables``), unrounded.
+                "values": {key: _num(m.get(key)) for key in (err_key, *(k for k, _ in chatter))},
             }
             if _tanh_law(law) and predicted:
                 ratio, k_max = predicted[r["name"]]
@@ -205,24 +210,40 @@ def analyze(study: Pareto, rows: list[dict], runs: list[PlannedRun], folder: Pat
                 point["switches like sgn"] = ("yes" if step > CHATTER_STEP_FRACTION * k_max
                                               else "no")
             points.append(point)
-    # Headline: per law min / median / max over its complete runs (the worst points too).
+    figure = {"tracking_label": err_label, "chatter_labels": [label for _, label in chatter],
+              "duration_s": as_float(rows[0]["metrics"].get("duration_s")), "laws": laws}
+    return Analysis(rows, {**tables(study, {"points": points}), "points": points,
+                           "figures": ["pareto.png"]}, {"pareto.png": figure})
+
+
+def _num(x) -> float | None:
+    """A metric for JSON: None where there is none (NaN is no JSON)."""
+    x = as_float(x)
+    return x if math.isfinite(x) else None
+
+
+def tables(study: Pareto, data: dict) -> dict:
+    """The headline (per law min / median / max over its complete runs: the worst points
+    too) and the switching check, from the study's points alone (``data["points"]``)."""
+    (err_key, err_scale, err_label), chatter = PARETO_AXES[study.axes]
+    points = data["points"]
     best = []
     for law in study.controllers:
-        mine = [r for r in rows if r["controller"] == law and completed(r)]
+        all_mine = [p for p in points if p["controller"] == law]
+        mine = [p for p in all_mine if p["complete"]]
         if not mine:
             best.append({"law": law_label(law), "complete runs": 0})
             continue
-        row = {"law": law_label(law), "complete runs": f"{len(mine)} / "
-               f"{sum(r['controller'] == law for r in rows)}",
+        row = {"law": law_label(law), "complete runs": f"{len(mine)} / {len(all_mine)}",
                f"{err_label} min / median / max": _spread(
-                   [as_float(r["metrics"].get(err_key)) for r in mine], err_scale)}
+                   [as_float(p["values"][err_key]) for p in mine], err_scale)}
         for key, label in chatter:
             row[f"{label} min / median / max"] = _spread(
-                [as_float(r["metrics"].get(key)) for r in mine])
+                [as_float(p["values"][key]) for p in mine])
         best.append(row)
     check = None
-    if predicted:
-        mm = [p for p in points if "predicted sgn-like" in p]
+    mm = [p for p in points if "predicted sgn-like" in p]
+    if mm:
         pred = [p["predicted sgn-like"] == "yes" for p in mm]
         seen = [p["switches like sgn"] == "yes" for p in mm]
         check = {"points": len(mm),
@@ -230,7 +251,4 @@ def analyze(study: Pareto, rows: list[dict], runs: list[PlannedRun], folder: Pat
                  "predicted only": sum(a and not b for a, b in zip(pred, seen, strict=True)),
                  "measured only": sum(b and not a for a, b in zip(pred, seen, strict=True)),
                  "limit": TANH_SWITCHING_LIMIT, "step_fraction": CHATTER_STEP_FRACTION}
-    figure = {"tracking_label": err_label, "chatter_labels": [label for _, label in chatter],
-              "duration_s": as_float(rows[0]["metrics"].get("duration_s")), "laws": laws}
-    return Analysis(rows, {"headline": best, "points": points, "switching_check": check,
-                           "figures": ["pareto.png"]}, {"pareto.png": figure})
+    return {"headline": best, "switching_check": check}

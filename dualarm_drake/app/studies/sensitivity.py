@@ -157,7 +157,6 @@ def analyze(study: Sensitivity, rows: list[dict], runs: list[PlannedRun],
     if curves:
         figures["sensitivity_oat.png"] = {"curves": curves, "nominal": list(study.nominal),
                                           "mass_kg": m, "limit": limit, "rule": rule}
-    boundary = []
     maprows = [r for r in rows if r["group"] == "map"]
     if maprows:
         Ks = sorted({r["K_eId"] for r in maprows})
@@ -171,19 +170,33 @@ def analyze(study: Sensitivity, rows: list[dict], runs: list[PlannedRun],
                              "settling [s]": short(s_), "path RMS [mm]": short(_path_mm(r))})
         figures["sensitivity_map.png"] = {"K_eId": Ks, "M_m": Ms, "settling": Z,
                                           "mass_kg": m, "limit": limit}
-        for K in Ks:
-            col = {r["M_m"]: _stable(r) for r in maprows if r["K_eId"] == K}
-            unstable = [M for M, ok in col.items() if not ok]
-            stable = [M for M, ok in col.items() if ok]
-            lo = max(unstable) if unstable else None
-            hi = min([M for M in stable if lo is None or M > lo], default=None)
-            inconsistent = any(ok for M, ok in col.items() if lo is not None and M < lo)
-            boundary.append({
-                "K_eId": short(K), f"predicted M_m > {rule}": short(K * m / limit),
-                "largest unstable M_m": short(lo), "smallest stable M_m above it": short(hi),
-                "agrees": ("yes" if (lo is None or lo <= K * m / limit * 1.0001) and
-                           (hi is None or hi >= K * m / limit * 0.9999) else "no")
-                + (" (stable below an unstable point)" if inconsistent else ""),
-            })
-    return Analysis(rows, {"headline": boundary or headline, "points": headline,
-                           "figures": list(figures), "task_space_mass_kg": mass}, figures)
+    data = {"points": headline, "task_space_mass_kg": mass}
+    return Analysis(rows, {**tables(study, data), **data, "figures": list(figures)}, figures)
+
+
+def tables(study: Sensitivity, data: dict) -> dict:
+    """The headline from the study's points alone (``data["points"]``, and the task-space
+    mass it measured): per K_eId of the map the boundary (the largest unstable M_m, the
+    smallest stable one above it) against the rule's predicted M_m > K_eId m / limit; without
+    a map, the points themselves. The grid's values are read back from the points' text
+    (exact for values of up to 3 significant digits, as the study file gives them)."""
+    m, limit = data["task_space_mass_kg"]["held"], SQUEEZE_RATIO_LIMIT
+    rule = f"K_eId m / {limit:g}"
+    maprows = [p for p in data["points"] if p["varied"] == "map"]
+    boundary = []
+    for K in sorted({float(p["K_eId"]) for p in maprows}):
+        col = {float(p["M_m"]): p["stable"] == "yes" for p in maprows
+               if float(p["K_eId"]) == K}
+        unstable = [M for M, ok in col.items() if not ok]
+        stable = [M for M, ok in col.items() if ok]
+        lo = max(unstable) if unstable else None
+        hi = min([M for M in stable if lo is None or M > lo], default=None)
+        inconsistent = any(ok for M, ok in col.items() if lo is not None and M < lo)
+        boundary.append({
+            "K_eId": short(K), f"predicted M_m > {rule}": short(K * m / limit),
+            "largest unstable M_m": short(lo), "smallest stable M_m above it": short(hi),
+            "agrees": ("yes" if (lo is None or lo <= K * m / limit * 1.0001) and
+                       (hi is None or hi >= K * m / limit * 0.9999) else "no")
+            + (" (stable below an unstable point)" if inconsistent else ""),
+        })
+    return {"headline": boundary or data["points"]}
