@@ -50,9 +50,9 @@ robustness: !MonteCarlo
     the true squeeze inside +-5 % of 15 N from 1 s on (a law without a squeeze, IFC, fails
     it), largest torque step after 0.2 s <= 1 N m (the chatter line), no joint at its effort
     limit. Keeps its nominal performance: each law against its own nominal run, which reads
-    the same white sensor noise (the seed after the draws') with the model error, bias, delay
-    and offset off: path error and largest torque step at most 2x the nominal's, the squeeze
-    error at most the nominal's + 5 % of 15 N, each criterion reported.
+    the same white sensor noise (seed nominal_seed, none of the draws') with the model error,
+    bias, delay and offset off: path error and largest torque step at most 2x the nominal's,
+    the squeeze error at most the nominal's + 5 % of 15 N, each criterion reported.
   scenario_file: circle_transport.yaml
   scenario_name: msmic_tanh
   controllers: [msmic_tanh, smic_sgn, ifc]
@@ -62,6 +62,7 @@ robustness: !MonteCarlo
     ifc: {epsilon: 30, switching_gain: 1}
   samples: 200
   seed: 1
+  nominal_seed: 201
   scenario_text: |
     model_error:
       payload_scale: !Uniform {min: 0.7, max: 1.3}

@@ -95,8 +95,10 @@ class MonteCarlo(StudyBase):
     samples: int = 200
     """Draws per controller (``--samples`` replaces it)."""
     seed: int = 0
-    """Draw i uses seed + i (``--seed`` replaces it); the nominal runs use seed + samples,
-    a seed no draw has, the same for every controller."""
+    """Draw i uses seed + i (``--seed`` replaces it)."""
+    nominal_seed: typing.Optional[int] = None  # noqa: UP045 (Drake reads it)
+    """The nominal runs' ``random_seed`` (their sensor noise), the same for every controller
+    (so their nominals read the same noise); a seed no draw has. None: seed + samples."""
     success: SuccessConfig = dc.field(default_factory=SuccessConfig)
     uncertain: list[str] = dc.field(default_factory=lambda: list(UNCERTAIN_KEYS))
     """The scenario_text keys that hold the uncertainty: the nominal run of each controller
@@ -114,6 +116,10 @@ def check(s: MonteCarlo, fail: Fail) -> None:
         fail("samples", f"must be positive, got {s.samples}")
     if not 0 <= s.seed < 2**32:
         fail("seed", f"must be in 0..{2**32 - 1}, got {s.seed}")
+    if s.nominal_seed is not None and (not 0 <= s.nominal_seed < 2**32
+                                       or s.seed <= s.nominal_seed < s.seed + s.samples):
+        fail("nominal_seed", f"must be in 0..{2**32 - 1} and none of the draws' seeds "
+             f"({s.seed}..{s.seed + s.samples - 1}), got {s.nominal_seed}")
     if not s.success.path_rms_max_m > 0 or not 0 < s.success.force_band < 1:
         fail("success", "path_rms_max_m must be positive and force_band in (0, 1)")
     if not s.success.degradation_max >= 1:
@@ -162,16 +168,18 @@ def _kept(text: str, keys: list[str]) -> dict:
 
 
 def nominal_seed(study: MonteCarlo) -> int:
-    """The nominal runs' ``random_seed`` (their sensor noise): seed + samples, the seed after
-    the draws', the same for every controller (so their nominals read the same noise)."""
-    return study.seed + study.samples
+    """The nominal runs' ``random_seed`` (their sensor noise): ``nominal_seed``, or seed +
+    samples, the seed after the draws'."""
+    return study.seed + study.samples if study.nominal_seed is None else study.nominal_seed
 
 
 def plan(study: MonteCarlo, scenario_text: str = "{}") -> list[PlannedRun]:
     """Per controller at its operating point (``gains``): its nominal run (the uncertainty
-    off but ``nominal_keeps``, seed ``nominal_seed``), its ideal run (no uncertainty at all),
-    then ``samples`` draws from seed ``seed``."""
+    off but ``nominal_keeps``, seed ``nominal_seed``) and its ideal run (no uncertainty at
+    all); then draw by draw (seed + i) every controller's: a study stopped part way has the
+    same draws of every controller, paired."""
     runs: list[PlannedRun] = []
+    draws: list[list[PlannedRun]] = []
     joints = joint_count(study, scenario_text)
     for law in study.controllers:
         point = study.gains.get(law, {})
@@ -189,12 +197,14 @@ def plan(study: MonteCarlo, scenario_text: str = "{}") -> list[PlannedRun]:
                                dump_scenario(nominal)))
         runs.append(PlannedRun(f"{law}_ideal", {**params, "ideal": True},
                                dump_scenario(ideal)))
+        mine = []
         for i, (seed_i, resolved, drawn) in enumerate(draw_scenarios(base, study.samples,
                                                                      study.seed)):
             row = {**params, "random_seed": seed_i}
             row.update({f"drawn.{k}": _compact(v) for k, v in drawn.items()})
-            runs.append(PlannedRun(f"{law}_{i:04d}", row, dump_scenario(resolved)))
-    return runs
+            mine.append(PlannedRun(f"{law}_{i:04d}", row, dump_scenario(resolved)))
+        draws.append(mine)
+    return runs + [run for same_draw in zip(*draws, strict=True) for run in same_draw]
 
 
 def has_squeeze(law: str) -> bool:
