@@ -64,9 +64,11 @@ def test_the_shipped_studies_load_and_have_the_issue_sizes():
     robust = load_study("robustness")
     assert robust.samples >= 200 and set(robust.controllers) == {"msmic_tanh", "smic_sgn", "ifc"}
     runs = plan(robust, samples=2)  # every draw validated; per controller nominal, ideal, 2
-    assert len(runs) == 12 and [(r.params.get("nominal", False), r.params.get("ideal", False))
-                                for r in runs[:4]] == [(True, False), (False, True),
-                                                       (False, False), (False, False)]
+    assert [r.name for r in runs] == [
+        "msmic_tanh_nominal", "msmic_tanh_ideal", "smic_sgn_nominal", "smic_sgn_ideal",
+        "ifc_nominal", "ifc_ideal", "msmic_tanh_0000", "smic_sgn_0000", "ifc_0000",
+        "msmic_tanh_0001", "smic_sgn_0001", "ifc_0001"]  # draw by draw: paired if stopped
+    runs = [r for r in runs if r.params["controller"] == "msmic_tanh"]
     s = load_scenario(None, None, runs[2].scenario_text)
     assert s.control_delay_ticks == 1 and 0.7 <= s.model_error.payload_scale <= 1.3
     assert 0.8 <= s.model_error.link_mass_scale <= 1.2
@@ -80,10 +82,12 @@ def test_the_shipped_studies_load_and_have_the_issue_sizes():
         s.sensor_noise.stddev)
     assert not any(n.sensor_noise.bias) and any(s.sensor_noise.bias)
     assert not any(n.initial_offset.q_a) and n.controller == s.controller
-    assert n.random_seed == robust.seed + 2 and s.random_seed == robust.seed
-    # Every law's nominal reads the same noise (the same seed).
-    assert {load_scenario(None, None, r.scenario_text).random_seed for r in runs
-            if r.params.get("nominal")} == {robust.seed + 2}
+    assert s.random_seed == robust.seed and n.random_seed == robust.nominal_seed
+    assert not robust.seed <= robust.nominal_seed < robust.seed + robust.samples
+    # Every law's nominal reads the same noise (the same seed), whatever --samples says.
+    assert {load_scenario(None, None, r.scenario_text).random_seed
+            for r in plan(robust, samples=3) if r.params.get("nominal")} == {
+        robust.nominal_seed}
     ideal = load_scenario(None, None, runs[1].scenario_text)
     assert not any(ideal.sensor_noise.stddev) and ideal.controller == s.controller
 
@@ -137,6 +141,10 @@ def test_bad_study_input_names_the_field(tmp_path):
     # --samples/--seed replace a Monte Carlo study's own and are checked as they are.
     with pytest.raises(ScenarioError, match=r"--samples/--seed: samples: must be positive"):
         plan(load_study("robustness"), samples=0)
+    # The nominal's noise seed must be none of the draws': a draw would be its own nominal.
+    with pytest.raises(ScenarioError, match=r"--samples/--seed: nominal_seed: .* none of "
+                       r"the draws' seeds \(1\.\.201\), got 201"):
+        plan(load_study("robustness"), samples=201)
     assert cli.main(["study", "pareto", "--samples", "3", "--output",
                      str(tmp_path / "out")]) == 2  # --samples is for Monte Carlo only
     assert not (tmp_path / "out").exists()
