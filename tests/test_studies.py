@@ -102,6 +102,19 @@ def test_robustness_runs_each_law_at_the_comparisons_operating_point():
     for law in robust.controllers:
         chosen = points[f"rob_{law}_000"]  # stage 2 runs at the chosen point
         assert robust.gains[law] == {k: chosen[k] for k in grids[law].gains}, law
+    # The same law, gains and uncertainty on the same seed is the same run: the comparison's
+    # robustness draws are the robustness study's first draws, to the last bit.
+    mine = json.loads((ROOT / "docs" / "study_robustness.json").read_text())["points"]
+    drawn = {(p["controller"], p["random_seed"]): p["outcomes"] for p in mine
+             if p["role"] == "draw"}
+    shared = [p for p in committed["points"] if p.get("stage") == "robustness"
+              and p["controller"] in robust.controllers
+              and (p["controller"], p["random_seed"]) in drawn]
+    assert len(shared) == len(robust.controllers) * comp.samples
+    for p in shared:
+        o = drawn[p["controller"], p["random_seed"]]
+        assert (o["path_rms_after_mm"], o["torque_step_Nm"]) == (
+            p["path_rms_after_mm"], p["torque_step_Nm"]), p["name"]
 
 
 @pytest.mark.experiment  # plans (and validates) every run of every shipped study: a minute
