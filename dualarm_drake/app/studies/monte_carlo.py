@@ -318,22 +318,19 @@ def _factor_columns(points: list[dict]) -> dict[str, np.ndarray]:
     offsets' sizes, and a random column no run depends on (its index is the estimator's
     noise floor)."""
     out: dict[str, np.ndarray] = {}
-    first = points[0]["factors"]
-    for key, value in first.items():
+    # Every key any draw has (a run that stopped has no bias read from its log).
+    keys = list(dict.fromkeys(k for p in points for k in p["factors"]))
+    for key in keys:
         if key == "sensor_noise.bias":
-            continue  # read through the sensors' frames: bias_seen_* below
+            continue  # read through the sensors' frames: bias_seen_* instead
         values = [p["factors"].get(key) for p in points]
-        if isinstance(value, int | float):
+        if all(v is None or isinstance(v, int | float) for v in values):
             out[key] = np.array([as_float(v) for v in values])
-        elif key != "bias_seen_other":
+        else:  # a vector: by its size
             out[f"|{key}|"] = np.array([float(np.linalg.norm(v)) if v is not None
                                         else math.nan for v in values])
-    if "bias_seen_squeeze_N" in first:  # its size: the squeeze error is one (either sign)
+    if "bias_seen_squeeze_N" in out:  # its size: the squeeze error is one (either sign)
         out["|bias_seen_squeeze_N|"] = np.abs(out.pop("bias_seen_squeeze_N"))
-    if "bias_seen_other" in first:
-        out["|bias_seen_other|"] = np.array([float(np.linalg.norm(p["factors"]["bias_seen_other"]))
-                                             if p["factors"].get("bias_seen_other") is not None
-                                             else math.nan for p in points])
     out["(random column)"] = np.random.default_rng(12345).uniform(size=len(points))
     return out
 
