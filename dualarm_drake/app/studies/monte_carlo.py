@@ -318,8 +318,10 @@ def _factor_columns(points: list[dict]) -> dict[str, np.ndarray]:
     offsets' sizes, and a random column no run depends on (its index is the estimator's
     noise floor)."""
     out: dict[str, np.ndarray] = {}
-    # Every key any draw has (a run that stopped has no bias read from its log).
-    keys = list(dict.fromkeys(k for p in points for k in p["factors"]))
+    # Every key any draw has (a run that stopped has no bias read from its log), sorted: the
+    # estimator's bootstrap draws factor after factor, so its numbers depend on their order,
+    # which must not depend on how the points were stored.
+    keys = sorted({k for p in points for k in p["factors"]})
     for key in keys:
         if key == "sensor_noise.bias":
             continue  # read through the sensors' frames: bias_seen_* instead
