@@ -93,7 +93,8 @@ def comparison_figure(data: dict, path: Path) -> None:
 
 def robustness_figure(data: dict, path: Path) -> None:
     """The empirical CDF of each metric, one step curve per controller (runs where the
-    metric is none or never, stopped runs, counted in the legend)."""
+    metric is none or never, stopped runs, counted in the legend), with its success
+    criterion's line where it has one."""
     fig, axs = plotting.subplots(2, 2, figsize=(11, 7))
     for law in data["laws"]:
         for ax, metric, x in zip(axs.ravel(), data["metrics"], law["sorted"], strict=True):
@@ -111,7 +112,9 @@ def robustness_figure(data: dict, path: Path) -> None:
         if metric["log"] and np.any(np.isfinite(values) & (values > 0)):
             ax.set_xscale("log")  # (not with no positive value: a short run's squeeze)
         ax.legend(fontsize=7)
-    axs[0, 0].axvline(data["path_limit_mm"], color="k", ls=":", lw=1)
+    for ax, metric in zip(axs.ravel(), data["metrics"], strict=True):
+        if metric.get("limit") is not None and np.isfinite(metric["limit"]):
+            ax.axvline(metric["limit"], color="k", ls=":", lw=1)  # its success criterion
     fig.suptitle(f"Monte Carlo robustness: {data['draws']} draws "
                  "per controller (empirical CDFs)")
     fig.tight_layout()

@@ -500,10 +500,15 @@ def _figure(study: MonteCarlo, points: list[dict]) -> dict:
         cdfs.append({"label": law_label(law), "sorted": [
             np.sort(np.where(np.isnan(x), np.inf, x))
             for x in (_outcome(mine, key) for key, _ in CDF_METRICS)]})
-    return {"metrics": [{"label": label, "log": key in LOG_SCALE}
+    crit = study.success
+    target = next((abs(p["outcomes"]["squeeze_target_N"]) for p in points
+                   if p["outcomes"].get("squeeze_target_N") is not None), math.nan)
+    limits = {"path_rms_after_mm": crit.path_rms_max_m * 1e3,
+              "squeeze_err_N": crit.force_band * target,
+              "torque_step_Nm": crit.torque_step_max_Nm}  # the success criteria's lines
+    return {"metrics": [{"label": label, "log": key in LOG_SCALE, "limit": limits.get(key)}
                         for key, label in CDF_METRICS],
-            "laws": cdfs, "path_limit_mm": study.success.path_rms_max_m * 1e3,
-            "draws": study.samples}
+            "laws": cdfs, "draws": study.samples}
 
 
 def analyze(study: MonteCarlo, rows: list[dict], runs: list[PlannedRun],
