@@ -3,6 +3,7 @@ runs, and the replay of a drawn Monte Carlo row with ``dualarm run``."""
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import re
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 
 from dualarm_drake.app import cli
-from dualarm_drake.app.studies import STUDIES_FILE, load_study, plan
+from dualarm_drake.app.studies import DOC_STUDIES, STUDIES_FILE, kind_of, load_study, plan
 from dualarm_drake.app.studies.pareto import pareto_front
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.scenario.schema import ScenarioError
@@ -70,16 +71,58 @@ def test_the_shipped_studies_load_and_have_the_issue_sizes():
     assert len(pareto.smic_switching_gain) >= 20
     robust = load_study("robustness")
     assert robust.samples >= 200 and set(robust.controllers) == {"msmic_tanh", "smic_sgn", "ifc"}
-    runs = plan(robust, samples=2)  # every draw validated; 2 per controller + its nominal
-    assert len(runs) == 9 and [r.params.get("nominal", False) for r in runs[:3]] == [
-        True, False, False]
-    s = load_scenario(None, None, runs[1].scenario_text)
+    runs = plan(robust, samples=2)  # every draw validated; per controller nominal, ideal, 2
+    assert [r.name for r in runs] == [
+        "msmic_tanh_nominal", "msmic_tanh_ideal", "smic_sgn_nominal", "smic_sgn_ideal",
+        "ifc_nominal", "ifc_ideal", "msmic_tanh_0000", "smic_sgn_0000", "ifc_0000",
+        "msmic_tanh_0001", "smic_sgn_0001", "ifc_0001"]  # draw by draw: paired if stopped
+    runs = [r for r in runs if r.params["controller"] == "msmic_tanh"]
+    s = load_scenario(None, None, runs[2].scenario_text)
     assert s.control_delay_ticks == 1 and 0.7 <= s.model_error.payload_scale <= 1.3
     assert 0.8 <= s.model_error.link_mass_scale <= 1.2
-    # The nominal run is the same scenario without the uncertainty.
+    # Each law runs at its operating point (the comparison's: MSMIC k = 1, epsilon = 30).
+    assert set(s.controller.switching_gain) == {1.0} and s.controller.epsilon == 30.0
+    # The nominal run is the same scenario with the same white sensor noise (its own seed,
+    # none of the draws') and without the model error, the bias, the delay, the offset.
     n = load_scenario(None, None, runs[0].scenario_text)
     assert n.control_delay_ticks == 0 and n.model_error.payload_scale == 1.0
-    assert not any(n.sensor_noise.stddev) and n.controller == s.controller
+    assert list(n.sensor_noise.stddev) == list(s.sensor_noise.stddev) and any(
+        s.sensor_noise.stddev)
+    assert not any(n.sensor_noise.bias) and any(s.sensor_noise.bias)
+    assert not any(n.initial_offset.q_a) and n.controller == s.controller
+    assert s.random_seed == robust.seed and n.random_seed == robust.nominal_seed
+    assert not robust.seed <= robust.nominal_seed < robust.seed + robust.samples
+    # Every law's nominal reads the same noise (the same seed), whatever --samples says.
+    assert {load_scenario(None, None, r.scenario_text).random_seed
+            for r in plan(robust, samples=3) if r.params.get("nominal")} == {
+        robust.nominal_seed}
+    ideal = load_scenario(None, None, runs[1].scenario_text)
+    assert not any(ideal.sensor_noise.stddev) and ideal.controller == s.controller
+
+
+def test_robustness_runs_each_law_at_the_comparisons_operating_point():
+    """The robustness study's ``gains`` are the points the comparison study's tuning rule
+    chose (docs/study_comparison.json), not a gain of our choosing."""
+    robust, comp = load_study("robustness"), load_study("comparison")
+    committed = json.loads((ROOT / "docs" / "study_comparison.json").read_text())
+    points = {p["name"]: p for p in committed["points"]}
+    grids = {g.law: g for g in comp.laws}
+    for law in robust.controllers:
+        chosen = points[f"rob_{law}_000"]  # stage 2 runs at the chosen point
+        assert robust.gains[law] == {k: chosen[k] for k in grids[law].gains}, law
+    # The same law, gains and uncertainty on the same seed is the same run: the comparison's
+    # robustness draws are the robustness study's first draws, to the last bit.
+    mine = json.loads((ROOT / "docs" / "study_robustness.json").read_text())["points"]
+    drawn = {(p["controller"], p["random_seed"]): p["outcomes"] for p in mine
+             if p["role"] == "draw"}
+    shared = [p for p in committed["points"] if p.get("stage") == "robustness"
+              and p["controller"] in robust.controllers
+              and (p["controller"], p["random_seed"]) in drawn]
+    assert len(shared) == len(robust.controllers) * comp.samples
+    for p in shared:
+        o = drawn[p["controller"], p["random_seed"]]
+        assert (o["path_rms_after_mm"], o["torque_step_Nm"]) == (
+            p["path_rms_after_mm"], p["torque_step_Nm"]), p["name"]
 
 
 @pytest.mark.experiment  # plans (and validates) every run of every shipped study: a minute
@@ -119,6 +162,10 @@ def test_bad_study_input_names_the_field(tmp_path):
     # --samples/--seed replace a Monte Carlo study's own and are checked as they are.
     with pytest.raises(ScenarioError, match=r"--samples/--seed: samples: must be positive"):
         plan(load_study("robustness"), samples=0)
+    # The nominal's noise seed must be none of the draws': a draw would be its own nominal.
+    with pytest.raises(ScenarioError, match=r"--samples/--seed: nominal_seed: .* none of "
+                       r"the draws' seeds \(1\.\.201\), got 201"):
+        plan(load_study("robustness"), samples=201)
     assert cli.main(["study", "pareto", "--samples", "3", "--output",
                      str(tmp_path / "out")]) == 2  # --samples is for Monte Carlo only
     assert not (tmp_path / "out").exists()
@@ -198,7 +245,8 @@ def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
                      "--workers", "1"]) == 0
     rows = _rows(out)
     assert rows[0]["name"] == "msmic_tanh_nominal" and rows[0]["nominal"] == "True"
-    rows = rows[1:]
+    assert rows[1]["name"] == "msmic_tanh_ideal" and rows[1]["ideal"] == "True"
+    rows = rows[2:]
     assert [int(r["random_seed"]) for r in rows] == [11, 12]
     drawn = [float(r["drawn.model_error.payload_scale"]) for r in rows]
     assert all(0.7 <= x <= 1.3 for x in drawn) and drawn[0] != drawn[1]
@@ -226,7 +274,8 @@ def test_monte_carlo_study_end_to_end_and_a_row_replays(mini, tmp_path):
     # Same seed, same draws: planning again gives the same resolved scenarios, which run
     # bit for bit the same (the replay above), so the same rows.
     again = plan(load_study("mc2", mini))
-    assert [r.scenario_text for r in again if not r.params.get("nominal")] == [
+    assert [r.scenario_text for r in again if "random_seed" in r.params
+            and not r.params.get("nominal")] == [
         (out / "runs" / r["name"] / "scenario.yaml").read_text() for r in rows]
 
 
@@ -290,6 +339,24 @@ def test_committed_study_docs_are_complete():
     assert section.startswith("## Beyond the paper")
     assert all(f"### {name}" in section for name in DOC_STUDIES)
     assert section in (docs / "RESULTS.md").read_text(), "run make figures after make studies"
+
+
+@pytest.mark.parametrize("name", DOC_STUDIES)
+def test_committed_tables_are_made_from_the_committed_points(name):
+    """Each committed study's tables are its kind's ``tables`` of its committed points (and
+    what else it measured): a reader can recheck every number from the JSON alone, and a
+    table edited by hand, or made by other code than the points', fails here. Whatever a
+    kind's ``tables`` returns is compared, every key."""
+    study = load_study(name)
+    committed = json.loads((ROOT / "docs" / f"study_{name}.json").read_text())
+    data = copy.deepcopy(committed)
+    fresh = kind_of(study).tables(study, data)
+    assert fresh["headline"], name
+    for key, value in fresh.items():
+        assert json.dumps(value, sort_keys=True) == json.dumps(committed[key], sort_keys=True), (
+            f"{name}: {key} is not what its points give: run make studies")
+    # What ``tables`` derives on the points (a run's flags) is what they hold already.
+    assert data["points"] == committed["points"], name
 
 
 @pytest.mark.experiment

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from dualarm_drake.analysis import metrics, stability
+from dualarm_drake.analysis.metrics import CHATTER_STEP_NM
 from dualarm_drake.app.run import write_snapshots
 from dualarm_drake.app.runner import Job, run_many
 from dualarm_drake.app.studies import beyond_the_paper_section
@@ -91,7 +92,6 @@ NOT_TESTABLE = "not testable here"
 TIME_FACTOR = 3.0
 """A time read off one of the paper's plots agrees within this factor either way (reading
 accuracy of a plot, and gains the paper does not print)."""
-CHATTER_STEP_NM = metrics.CHATTER_STEP_NM
 SMOOTH_FRACTION = 0.01
 """Figs. 11-12's "smooth": the joint velocity's part above 10 Hz stays below this share of the
 largest reference joint speed (a ripple below 1 % of the curve's scale does not show)."""
@@ -206,7 +206,7 @@ def claim_fig9(smic_step: float, msmic_step: float, smic_hf: float, msmic_hf: fl
         "x MSMIC's step)" if ok else "SMIC's torque steps are not far above MSMIC's",
         _rule("largest tick-to-tick torque step over joints after 0.2 s",
               f"agree if SMIC's is >= {CHATTER_STEP_NM:g} N·m and > 100x MSMIC's",
-              "chatter = steps two decades above the smooth law's; the chatter line, 1 N·m, "
+              f"chatter = steps two decades above the smooth law's; {CHATTER_STEP_NM:g} N·m "
               "is visible on the paper's Fig. 9 scale"))
 
 

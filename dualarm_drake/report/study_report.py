@@ -93,7 +93,8 @@ def comparison_figure(data: dict, path: Path) -> None:
 
 def robustness_figure(data: dict, path: Path) -> None:
     """The empirical CDF of each metric, one step curve per controller (runs where the
-    metric is none or never, stopped runs, counted in the legend)."""
+    metric is none or never, stopped runs, counted in the legend), with its success
+    criterion's line where it has one."""
     fig, axs = plotting.subplots(2, 2, figsize=(11, 7))
     for law in data["laws"]:
         for ax, metric, x in zip(axs.ravel(), data["metrics"], law["sorted"], strict=True):
@@ -106,13 +107,14 @@ def robustness_figure(data: dict, path: Path) -> None:
             ax.set_ylabel("share of runs ≤ x")
             ax.set_ylim(0, 1.02)
             ax.grid(alpha=0.3)
-    for k, (ax, metric) in enumerate(zip(axs.ravel(), data["metrics"], strict=True)):
-        # A log axis needs a positive value to show (short runs: every value none or 0).
-        shown = [x[np.isfinite(x) & (x > 0)] for x in (law["sorted"][k] for law in data["laws"])]
-        if metric["log"] and any(len(x) for x in shown):
-            ax.set_xscale("log")
+    for i, (ax, metric) in enumerate(zip(axs.ravel(), data["metrics"], strict=True)):
+        values = np.concatenate([law["sorted"][i] for law in data["laws"]])
+        if metric["log"] and np.any(np.isfinite(values) & (values > 0)):
+            ax.set_xscale("log")  # (not with no positive value: a short run's squeeze)
         ax.legend(fontsize=7)
-    axs[0, 0].axvline(data["path_limit_mm"], color="k", ls=":", lw=1)
+    for ax, metric in zip(axs.ravel(), data["metrics"], strict=True):
+        if metric.get("limit") is not None and np.isfinite(metric["limit"]):
+            ax.axvline(metric["limit"], color="k", ls=":", lw=1)  # its success criterion
     fig.suptitle(f"Monte Carlo robustness: {data['draws']} draws "
                  "per controller (empirical CDFs)")
     fig.tight_layout()
@@ -276,7 +278,8 @@ def summary_markdown(summary: dict) -> str:
                   f"{check['predicted only']} predicted only, {check['measured only']} "
                   "measured only."]
     for key, title in (("degradation", "Against each controller's own nominal run (the same "
-                        "scenario without the uncertainty)"),
+                        "scenario and white sensor noise, without the model error, the "
+                        "bias, the delay and the offset)"),
                        ("attribution", "First-order variance-based indices S1 (± 95 % "
                         "bootstrap) of each outcome on the drawn factors; the random column "
                         "no run depends on shows the estimator's floor")):

@@ -393,7 +393,15 @@ def analyze(study: Sensitivity, rows: list[dict], runs: list[PlannedRun],
                          "path RMS [mm]": short(_path_mm(r)), "record": record})
     if boundaries:
         figures["sensitivity_boundary.png"] = {"boundaries": boundaries}
+    data = {"points": headline, "task_space_mass_kg": mass}
+    return Analysis(rows, {**tables(study, data), **data, "figures": list(figures)}, figures)
+
+
+def tables(study: Sensitivity, data: dict) -> dict:
+    """The headline and the boundaries from the study's points alone: the bisection brackets
+    against the derived M_m* (``boundary_table``) from the records the boundary points
+    carry; without a bisection, the points themselves."""
+    records = [p["record"] for p in data["points"] if "record" in p]
+    boundaries = boundary_table(study, records)
     table = [_boundary_headline(b) for b in boundaries]
-    return Analysis(rows, {"headline": table or headline, "points": headline,
-                           "boundaries": boundaries, "figures": list(figures),
-                           "task_space_mass_kg": mass}, figures)
+    return {"headline": table or data["points"], "boundaries": boundaries}
