@@ -253,15 +253,35 @@ def sensitivity_boundary_markdown(summary: dict) -> str:
     return markdown_table(summary["headline"], BOUNDARY_COLUMNS)
 
 
+LEADING_COLUMNS = ("study", "period", "law", "controller", "laws (A / B)", "term", "varied",
+                   "outcome", "test", "operating point", "K_eId", "M_m", "B_m", "runs", "draws")
+"""Columns a table leads with, in this order: what a row is about before what it measured.
+A table's rows are dicts, and a study's JSON stores them with sorted keys, so the order is
+given here for the summary and the docs alike."""
+TRAILING_COLUMNS = ("note",)
+
+
+def table_columns(rows: Sequence[dict]) -> list[str]:
+    """The columns of ``rows``: ``LEADING_COLUMNS`` first, ``TRAILING_COLUMNS`` last, the
+    others in the order they first appear."""
+    seen = list(dict.fromkeys(c for r in rows for c in r))
+    if set(seen) == set(BOUNDARY_COLUMNS):
+        return list(BOUNDARY_COLUMNS)
+    lead = [c for c in LEADING_COLUMNS if c in seen]
+    trail = [c for c in TRAILING_COLUMNS if c in seen]
+    return lead + [c for c in seen if c not in lead and c not in trail] + trail
+
+
 def summary_markdown(summary: dict) -> str:
     """A study's ``summary.md`` from its ``study.json`` (also a section of RESULTS.md): the
     headline table, the switching check, the degradation and attribution tables, the
     figures."""
     head = summary["headline"]
-    cols = list(head[0]) if head else []
+    cols = table_columns(head)
     lines = [f"### {summary['study']} ({summary['kind']})", "",
              summary.get("description", "").strip(), "",
-             f"{summary['runs']} runs of {summary['duration_s']:g} s, "
+             f"{summary['runs']} runs of {summary['duration_s']:g} s (unless the study file "
+             "gives a run its own duration), "
              f"{summary['complete']} complete{_times(summary)}.", ""]
     if "task_space_mass_kg" in summary:
         m = summary["task_space_mass_kg"]
@@ -285,12 +305,10 @@ def summary_markdown(summary: dict) -> str:
                         "no run depends on shows the estimator's floor")):
         rows = summary.get(key)
         if rows:
-            cols_k = list(dict.fromkeys(c for r in rows for c in r))
-            lines += ["", f"{title}:", "", markdown_table(rows, cols_k)]
+            lines += ["", f"{title}:", "", markdown_table(rows, table_columns(rows))]
     for title, rows in summary.get("tables", []):
         if rows:
-            cols_k = list(dict.fromkeys(c for r in rows for c in r))
-            lines += ["", f"{title}:", "", markdown_table(rows, cols_k)]
+            lines += ["", f"{title}:", "", markdown_table(rows, table_columns(rows))]
     lines += [""] + [f"![{f}]({f})" for f in summary.get("figures", [])]
     return "\n".join(lines) + "\n"
 
