@@ -430,6 +430,9 @@ def test_every_python_system_documents_its_ports():
                 for stem, name, text in runs]
     diagrams += [make(circle, DrakeLcm("memq://")).diagram
                  for make in (make_station_program, make_controller_program)]
+    # Both controller paths: the block path's systems are in no fused diagram.
+    diagrams.append(make_diagram(circle, controller_path="blocks").diagram)
+    diagrams.append(make_controller_program(circle, DrakeLcm("memq://"), "blocks").diagram)
     seen = set()
     for diagram in diagrams:
         for system in leaf_systems(diagram):
