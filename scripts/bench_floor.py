@@ -1,4 +1,4 @@
-"""What the closed loop cannot go below, and the rejected weld chain (issue #25), measured in
+"""What the closed loop cannot go below, and the rejected weld chain, measured in
 pairs against the station's plant alone (``dualarm bench``'s reference).
 
     python scripts/bench_floor.py [--duration 1.0] [--repeats 6]

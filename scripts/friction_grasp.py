@@ -1,4 +1,4 @@
-"""The friction grasp under the three controllers (issue 14): runs the circle with
+"""The friction grasp under the three controllers: runs the circle with
 MSMIC(tanh), SMIC(sgn) and IFC on ``diagrams/friction_grasp.yaml`` (plus the static hold
 and the squeeze below the threshold), writes each run's folder (with its ``grasp_slip.png``)
 and the comparison figure ``comparison.png`` and ``friction_summary.json`` (beside the

@@ -1,4 +1,4 @@
-"""Profile and time the friction-grasp circle against the weld circle (issue #25).
+"""Profile and time the friction-grasp circle against the weld circle.
 
 ``pairs``: weld circle then friction circle, alternated in one process; prints each pair's
 wall times and the min/median/max of the friction/weld ratio. ``--set`` overrides the
