@@ -33,6 +33,11 @@ def main() -> int:
     """Run ``dualarm`` (``cli.main``) on ``sys.argv``."""
     sanitize_std_fds()
     keep_single_threaded()  # before anything imports numpy
+    # The command's module (numpy, numba, ...) is imported under ``_interrupted_at_start``:
+    # an exception raised inside an extension module's initialisation can leave it half made,
+    # and the interpreter's finalisation then crashes on it (a double free, a segfault).
+    from dualarm_drake.app.cli import main as cli_main
+
     # Python's own handlers again, for StopOnSignal to restore when the command is done.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -40,13 +45,16 @@ def main() -> int:
         # SIGINT and SIGTERM raise Interrupted from here on; cli.main installs its own
         # handlers inside this block, so no moment of the start is left to Python's defaults.
         with StopOnSignal("raise"):
-            from dualarm_drake.app.cli import main as cli_main
-
             return cli_main()
     except (Interrupted, KeyboardInterrupt) as err:
         signum = err.signum if isinstance(err, Interrupted) else 2
         print(f"dualarm: interrupted by {exitcodes.signal_name(signum)}", file=sys.stderr)
-        return exitcodes.for_signal(signum)
+        # What the command opened was closed as the exception unwound; ending without the
+        # interpreter's finalisation spares an extension module interrupted mid-import
+        # (pydrake is imported lazily) from being torn down half made.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(exitcodes.for_signal(signum))
 
 
 if __name__ == "__main__":
