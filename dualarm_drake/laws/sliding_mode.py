@@ -91,6 +91,51 @@ def _switch(kind: float, x: float) -> float:
 
 
 @nb.njit(cache=True)
+def sliding_surface_into(model: np.ndarray, refs: np.ndarray, lam: np.ndarray, s: np.ndarray,
+                         u: np.ndarray) -> None:
+    """s = de + Lambda e (eq. 25) and u = qdd_d + Lambda de, the acceleration a joint-space
+    sliding-mode law adds its reaching terms to (e = q_d - q; refs: ``layouts.REFS``)."""
+    n_q = s.shape[0]
+    off_q, off_v, _, _, _, _, _, _, _, _, _ = model_offsets(n_q // 2)
+    for i in range(n_q):
+        e = refs[i] - model[off_q + i]
+        de = refs[n_q + i] - model[off_v + i]
+        s[i] = de + lam[i] * e
+        u[i] = refs[2 * n_q + i] + lam[i] * de
+
+
+@nb.njit(cache=True)
+def inverse_dynamics_into(model: np.ndarray, u: np.ndarray, held: np.ndarray, at: int) -> None:
+    """``held[at:at + 2n]`` = M_k(q) u_k + h_k per arm k, the computed-torque part of eq. 26
+    and eq. 29 (and of every law built on them): the model's blocks (``model_offsets``)
+    applied to the commanded joint accelerations ``u`` (2n)."""
+    n_q = u.shape[0]
+    n_arm = n_q // 2
+    _, _, off_m, off_h, _, _, _, _, _, _, _ = model_offsets(n_arm)
+    for k in range(2):
+        om = off_m + n_arm * n_arm * k
+        for i in range(n_arm):
+            acc = model[off_h + n_arm * k + i]
+            for j in range(n_arm):
+                acc += model[om + n_arm * i + j] * u[n_arm * k + j]
+            held[at + n_arm * k + i] = acc
+
+
+@nb.njit(cache=True)
+def finish_joint_law(refs: np.ndarray, limits: np.ndarray, s: np.ndarray, torque: np.ndarray,
+                     held: np.ndarray) -> None:
+    """A joint-space law's last step: torque = clip(tau + tau_ff) at the effort ``limits``,
+    and held (``layouts.HELD``) = [s, tau, q_d, v_d] (refs: ``layouts.REFS``)."""
+    n_q = torque.shape[0]
+    for i in range(n_q):
+        lim = limits[i]
+        torque[i] = min(max(held[n_q + i] + refs[3 * n_q + i], -lim), lim)
+        held[i] = s[i]
+        held[2 * n_q + i] = refs[i]
+        held[3 * n_q + i] = refs[n_q + i]
+
+
+@nb.njit(cache=True)
 def sliding_mode_law(model: np.ndarray, refs: np.ndarray, bundle: np.ndarray,
                      targets: np.ndarray, params: np.ndarray, state: np.ndarray,
                      torque: np.ndarray, held: np.ndarray) -> None:
@@ -101,37 +146,28 @@ def sliding_mode_law(model: np.ndarray, refs: np.ndarray, bundle: np.ndarray,
     ``targets`` and has no ``state`` of its own."""
     N_Q = torque.shape[0]
     N_ARM = N_Q // 2
-    OFF_Q, OFF_V, OFF_M, OFF_H, _, _, _, _, _, _, _ = model_offsets(N_ARM)
-    # params_layout(N_Q)'s, layouts.HELD's and layouts.REFS' offsets
+    _, _, OFF_M, _, _, _, _, _, _, _, _ = model_offsets(N_ARM)
+    # params_layout(N_Q)'s and layouts.HELD's offsets
     _LAMBDA, _K, _KE, _LIM, _ETA = 0, N_Q, 2 * N_Q, 3 * N_Q, 4 * N_Q
     _USE_ETA, _INNER, _OUTER = _ETA + 1, _ETA + 2, _ETA + 3
-    _TAU_LAW, _QD_HELD, _VD_HELD = N_Q, 2 * N_Q, 3 * N_Q
-    _V_D, _A_D, _TAU_FF = N_Q, 2 * N_Q, 3 * N_Q
+    _TAU_LAW = N_Q
     use_eta = params[_USE_ETA] != 0.0
     inner = params[_INNER]
     outer = params[_OUTER]
     eta = params[_ETA]
     s = np.empty(N_Q)
     u = np.empty(N_Q)
+    sliding_surface_into(model, refs, params[_LAMBDA:_LAMBDA + N_Q], s, u)
     for i in range(N_Q):
-        e = refs[i] - model[OFF_Q + i]
-        de = refs[_V_D + i] - model[OFF_V + i]
-        lam = params[_LAMBDA + i]
-        s[i] = de + lam * e
-        u[i] = refs[_A_D + i] + lam * de
         if use_eta:
             u[i] += eta * s[i]
         if inner != SWITCH_NONE:
             u[i] += params[_K + i] * _switch(inner, s[i])
+    inverse_dynamics_into(model, u, held, _TAU_LAW)
     Mk = np.empty((N_ARM, N_ARM))
     ms = np.empty((N_ARM, 1))
     for k in range(2):
         om = OFF_M + N_ARM * N_ARM * k
-        for i in range(N_ARM):
-            acc = model[OFF_H + N_ARM * k + i]
-            for j in range(N_ARM):
-                acc += model[om + N_ARM * i + j] * u[N_ARM * k + j]
-            held[_TAU_LAW + N_ARM * k + i] = acc
         if outer != SWITCH_NONE:
             for i in range(N_ARM):
                 ms[i, 0] = s[N_ARM * k + i]
@@ -142,12 +178,7 @@ def sliding_mode_law(model: np.ndarray, refs: np.ndarray, bundle: np.ndarray,
                 j = N_ARM * k + i
                 held[_TAU_LAW + j] += params[_K + j] * _switch(outer,
                                                                params[_KE + j] * ms[i, 0])
-    for i in range(N_Q):
-        lim = params[_LIM + i]
-        torque[i] = min(max(held[_TAU_LAW + i] + refs[_TAU_FF + i], -lim), lim)
-        held[i] = s[i]
-        held[_QD_HELD + i] = refs[i]
-        held[_VD_HELD + i] = refs[_V_D + i]
+    finish_joint_law(refs, params[_LIM:_LIM + N_Q], s, torque, held)
 
 
 TANH_SWITCHING_LIMIT = 2.0

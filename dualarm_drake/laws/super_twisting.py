@@ -55,9 +55,14 @@ import numba as nb
 import numpy as np
 
 from dualarm_drake.laws.base import BlockInputs, Law, LawBlock
-from dualarm_drake.laws.sliding_mode import _rep
+from dualarm_drake.laws.sliding_mode import (
+    _rep,
+    finish_joint_law,
+    inverse_dynamics_into,
+    sliding_surface_into,
+)
 from dualarm_drake.robot.iiwa import EFFORT_LIMITS_14
-from dualarm_drake.robot.layouts import N_Q, Layout, model_offsets
+from dualarm_drake.robot.layouts import N_Q, Layout
 
 PERTURBATION_RATE = 100.0
 """L [rad/s^3]: the bound on every joint's |d/dt M^-1 tau_p| the default gains are made for,
@@ -157,22 +162,16 @@ def super_twisting_law(model: np.ndarray, refs: np.ndarray, bundle: np.ndarray,
     forward Euler (``params``' flag). A law kernel's signature (``laws.base``); the sensing
     ``bundle`` and the tool ``targets`` are not read."""
     N_Q = torque.shape[0]
-    N_ARM = N_Q // 2
-    OFF_Q, OFF_V, OFF_M, OFF_H, _, _, _, _, _, _, _ = model_offsets(N_ARM)
-    # params_layout(N_Q)'s, layouts.HELD's and layouts.REFS' offsets
+    # params_layout(N_Q)'s and layouts.HELD's offsets
     _LAMBDA, _K1, _K2, _LIM, _PERIOD = 0, N_Q, 2 * N_Q, 3 * N_Q, 4 * N_Q
     _IMPLICIT = _PERIOD + 1
-    _TAU_LAW, _QD_HELD, _VD_HELD = N_Q, 2 * N_Q, 3 * N_Q
-    _V_D, _A_D, _TAU_FF = N_Q, 2 * N_Q, 3 * N_Q
+    _TAU_LAW = N_Q
     h = params[_PERIOD]
     implicit = params[_IMPLICIT] != 0.0
     s = np.empty(N_Q)
     u = np.empty(N_Q)
+    sliding_surface_into(model, refs, params[_LAMBDA:_LAMBDA + N_Q], s, u)
     for i in range(N_Q):
-        e = refs[i] - model[OFF_Q + i]
-        de = refs[_V_D + i] - model[OFF_V + i]
-        lam = params[_LAMBDA + i]
-        s[i] = de + lam * e
         k1 = params[_K1 + i]
         k2 = params[_K2 + i]
         if implicit:
@@ -182,20 +181,9 @@ def super_twisting_law(model: np.ndarray, refs: np.ndarray, bundle: np.ndarray,
             sta = k1 * np.sqrt(abs(s[i])) * sgn + state[i]
             # This tick's torque uses w_k; the next one's w_k + h k2 sgn(s_k).
             state[i] += h * k2 * sgn
-        u[i] = refs[_A_D + i] + lam * de + sta
-    for k in range(2):
-        om = OFF_M + N_ARM * N_ARM * k
-        for i in range(N_ARM):
-            acc = model[OFF_H + N_ARM * k + i]
-            for j in range(N_ARM):
-                acc += model[om + N_ARM * i + j] * u[N_ARM * k + j]
-            held[_TAU_LAW + N_ARM * k + i] = acc
-    for i in range(N_Q):
-        lim = params[_LIM + i]
-        torque[i] = min(max(held[_TAU_LAW + i] + refs[_TAU_FF + i], -lim), lim)
-        held[i] = s[i]
-        held[_QD_HELD + i] = refs[i]
-        held[_VD_HELD + i] = refs[_V_D + i]
+        u[i] += sta
+    inverse_dynamics_into(model, u, held, _TAU_LAW)
+    finish_joint_law(refs, params[_LIM:_LIM + N_Q], s, torque, held)
 
 
 @dc.dataclass(frozen=True)
