@@ -6,6 +6,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from dualarm_drake.base.scratch import scratch
+
 
 @nb.njit(cache=True)
 def cholesky_factor(A: np.ndarray) -> bool:
@@ -67,7 +69,10 @@ def min_eigenvalue(A: np.ndarray) -> float:
     multiplies the compile time; it runs only where the damping is active.
     """
     n = A.shape[0]
-    a = A.copy()
+    a = scratch(n * n).reshape((n, n))
+    for i in range(n):
+        for j in range(n):
+            a[i, j] = A[i, j]
     scale = 0.0
     for i in range(n):
         for j in range(n):
@@ -112,8 +117,17 @@ def damped_pinv_arm(Jb: np.ndarray, sigma0: float, lambda_max: float) -> np.ndar
     s_min >= sigma0 exactly when J J^T - sigma0^2 I is positive definite, which a Cholesky
     attempt decides; only below it is the smallest eigenvalue computed. ``Jb`` is 6 x n.
     """
+    out = np.empty((Jb.shape[1], 6))
+    damped_pinv_arm_into(Jb, sigma0, lambda_max, out)
+    return out
+
+
+@nb.njit(cache=True)
+def damped_pinv_arm_into(Jb: np.ndarray, sigma0: float, lambda_max: float,
+                         out: np.ndarray) -> None:
+    """``damped_pinv_arm`` into ``out`` (n x 6), its temporaries on the stack."""
     N_ARM = Jb.shape[1]
-    A = np.empty((6, 6))
+    A = scratch(36).reshape((6, 6))
     for i in range(6):
         for j in range(i + 1):
             s = 0.0
@@ -121,16 +135,21 @@ def damped_pinv_arm(Jb: np.ndarray, sigma0: float, lambda_max: float) -> np.ndar
                 s += Jb[i, k] * Jb[j, k]
             A[i, j] = s
             A[j, i] = s
-    work = np.empty((6, 6))
+    work = scratch(36).reshape((6, 6))
     if not _is_positive_definite(A, sigma0 * sigma0, work):
         s_min_sq = max(min_eigenvalue(A), 0.0)
         if s_min_sq < sigma0 * sigma0:
             lam_sq = lambda_max * lambda_max * (1.0 - s_min_sq / (sigma0 * sigma0))
             for i in range(6):
                 A[i, i] += lam_sq
-    X = Jb.copy()
+    X = scratch(6 * N_ARM).reshape((6, N_ARM))
+    for i in range(6):
+        for j in range(N_ARM):
+            X[i, j] = Jb[i, j]
     cholesky_solve(A, X)
-    return X.T.copy()
+    for i in range(N_ARM):
+        for j in range(6):
+            out[i, j] = X[j, i]
 
 
 @nb.njit(cache=True)

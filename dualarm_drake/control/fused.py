@@ -25,6 +25,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import Context
 
+from dualarm_drake.base.scratch import scratch
 from dualarm_drake.base.systems import TickSystem
 from dualarm_drake.control import kernels as K
 from dualarm_drake.control.impedance import ObjectImpedance
@@ -139,8 +140,10 @@ def tick_refs(x: np.ndarray, index: np.ndarray, wrench: np.ndarray, t_target: fl
     model_eval(x, index, params[:_P_MODEL].reshape((2, rows, PARAM_WIDTH)), split, model)
     K.sensing_eval(wrench, model, params[_P_SENSING:_P_TRAJ], bundle)
     K.object_sample(t_target, params[_P_TRAJ:_P_IMP], _TARGETS, targets)
+    zero = scratch(N_WRENCH)  # F_d
+    zero[:] = 0.0
     K.impedance_refs(model, targets, tick[_XI:_MODEL], bundle[_F_EI:_F_EI_END],
-                     np.zeros(N_WRENCH), params[_P_IMP:_P_FLAGS], refs)
+                     zero, params[_P_IMP:_P_FLAGS], refs)
 
 
 @nb.njit(cache=True)
@@ -150,7 +153,9 @@ def tick_admittance(params: np.ndarray, tick: np.ndarray, n_arm: int) -> None:
     arms' joint count."""
     _, _BUNDLE, _XI, _MODEL, _, _, _P_IMP, _P_FLAGS, _, _ = tick_offsets(n_arm)
     xi = tick[_XI:_MODEL]
-    K.xi_step(xi, tick[_BUNDLE + _F_EI:_BUNDLE + _F_EI_END], np.zeros(N_WRENCH),
+    zero = scratch(N_WRENCH)  # F_d
+    zero[:] = 0.0
+    K.xi_step(xi, tick[_BUNDLE + _F_EI:_BUNDLE + _F_EI_END], zero,
               params[_P_IMP:_P_FLAGS], params[_P_FLAGS], xi)
 
 

@@ -20,10 +20,12 @@ import numpy as np
 # K.damped_pinv_arm stay importable from here.
 from dualarm_drake.base.dense import (  # noqa: F401 (re-exported)
     damped_pinv_arm,
+    damped_pinv_arm_into,
     mat_mul_into,
     mat_vec_into,
     min_eigenvalue,
 )
+from dualarm_drake.base.scratch import scratch
 from dualarm_drake.laws.sliding_mode import PARAMS as LAW_PARAMS
 from dualarm_drake.laws.sliding_mode import SWITCH_TANH, sliding_mode_law
 from dualarm_drake.model.model_kernel import (
@@ -31,7 +33,7 @@ from dualarm_drake.model.model_kernel import (
     _MASS,
     PARAM_WIDTH,
     _cross,
-    _rot_axis,
+    _rot_axis3,
     model_eval,
 )
 from dualarm_drake.model.path import circle_motion, quintic
@@ -101,8 +103,8 @@ def sensing_eval(reaction: np.ndarray, model: np.ndarray, params: np.ndarray,
     for k in range(2):
         rr = OFF_R + 9 * k
         pk = OFF_P + 3 * k
-        n = np.empty(3)
-        f = np.empty(3)
+        n = scratch(3)
+        f = scratch(3)
         for a in range(3):
             sn = 0.0
             sf = 0.0
@@ -144,7 +146,7 @@ def _rotation_log(R: np.ndarray, out: np.ndarray) -> None:
             bii = R[i, i] - cos
             if bii > best:
                 best, kk = bii, i
-        a = np.empty(3)
+        a = scratch(3)
         for i in range(3):
             a[i] = 0.5 * (R[i, kk] + R[kk, i]) - (cos if i == kk else 0.0)
         norm = np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
@@ -165,7 +167,7 @@ def _rotation_exp(w: np.ndarray, out: np.ndarray) -> None:
         out[1, 0], out[1, 1], out[1, 2] = w[2], 1.0, -w[0]
         out[2, 0], out[2, 1], out[2, 2] = -w[1], w[0], 1.0
         return
-    _rot_axis(w / angle, angle, out)
+    _rot_axis3(w[0] / angle, w[1] / angle, w[2] / angle, angle, out)
 
 
 # --- impedance (eq. 20-23) --------------------------------------------------------------------
@@ -201,7 +203,7 @@ def xi_step(xi: np.ndarray, F_eI: np.ndarray, F_d: np.ndarray, params: np.ndarra
             out: np.ndarray) -> None:
     """One semi-implicit Euler step of eq. 21 over the control period ``h`` into out
     (``layouts.XI``)."""
-    acc = np.empty(N_WRENCH)
+    acc = scratch(N_WRENCH)
     xi_ddot(xi, F_eI, F_d, params, acc)
     for i in range(N_WRENCH):
         xd = xi[N_WRENCH + i] + h * acc[i]
@@ -223,25 +225,30 @@ def impedance_refs(model: np.ndarray, targets: np.ndarray, xi: np.ndarray, F_eI:
     OFF_Q, _, _, _, OFF_P, OFF_R, OFF_J, OFF_JDV, _, _, _ = model_offsets(N_ARM)
     _R_V, _R_A, _R_TAU = 2 * N_ARM, 4 * N_ARM, 6 * N_ARM  # layouts.REFS' v_d, a_d, tau_ff
     use = params[IMP_USE] != 0.0
-    twist = targets[_TWISTS:_TWISTS + N_WRENCH].copy()
-    accel = targets[_ACCELS:_ACCELS + N_WRENCH].copy()
+    twist = scratch(N_WRENCH)
+    accel = scratch(N_WRENCH)
+    for i in range(N_WRENCH):
+        twist[i] = targets[_TWISTS + i]
+        accel[i] = targets[_ACCELS + i]
     if use:
-        acc = np.empty(N_WRENCH)
+        acc = scratch(N_WRENCH)
         xi_ddot(xi, F_eI, F_d, params, acc)
         for i in range(N_WRENCH):
             twist[i] += xi[N_WRENCH + i]
             accel[i] += acc[i]
-    Rd = np.empty((3, 3))
-    Rc = np.empty((3, 3))
-    E = np.empty((3, 3))
-    Rerr = np.empty((3, 3))
-    logv = np.empty(3)
-    rhs = np.empty((6, 3))
-    Jb = np.empty((6, N_ARM))
-    dq = np.empty(N_ARM)
-    Jdq = np.empty(6)
-    null = np.zeros(N_ARM)
-    mapped = np.empty((N_ARM, 3))
+    Rd = scratch(9).reshape((3, 3))
+    Rc = scratch(9).reshape((3, 3))
+    E = scratch(9).reshape((3, 3))
+    Rerr = scratch(9).reshape((3, 3))
+    logv = scratch(3)
+    rhs = scratch(18).reshape((6, 3))
+    Jb = scratch(6 * N_ARM).reshape((6, N_ARM))
+    dq = scratch(N_ARM)
+    Jdq = scratch(6)
+    null = scratch(N_ARM)
+    null[:] = 0.0
+    mapped = scratch(3 * N_ARM).reshape((N_ARM, 3))
+    pinv = scratch(6 * N_ARM).reshape((N_ARM, 6))
     gn = params[IMP_GN]
     for k in range(2):
         base = N_POSE * k
@@ -272,7 +279,7 @@ def impedance_refs(model: np.ndarray, targets: np.ndarray, xi: np.ndarray, F_eI:
         for a in range(6):
             for b in range(N_ARM):
                 Jb[a, b] = model[OFF_J + 6 * N_ARM * k + N_ARM * a + b]
-        pinv = damped_pinv_arm(Jb, params[IMP_S0], params[IMP_LM])
+        damped_pinv_arm_into(Jb, params[IMP_S0], params[IMP_LM], pinv)
         mat_mul_into(pinv, rhs, mapped)
         if gn != 0.0:
             for i in range(N_ARM):
@@ -360,9 +367,9 @@ def guard_bounds(x: np.ndarray, t: float, q_index: np.ndarray, lower: np.ndarray
     """The bounded guards at one control tick: their quantities into out (GUARD_SIZE, see
     guard_quantities) and the first that trips (codes 3-10, NaN trips), else 0. ``traj``
     (TRAJ_SIZE, or empty: no desired path) gives the desired object position at t."""
-    p_obj_d = np.zeros(0)
+    p_obj_d = scratch(3)[:0]  # empty: no desired path
     if traj.shape[0] == TRAJ_SIZE:
-        sample = np.zeros(3)
+        sample = scratch(3)
         object_sample(t, traj, 0, sample)
         p_obj_d = sample
     guard_quantities(x, q_index, lower, upper, cfg[2], obj_index, p_obj_d, bundle, model,
@@ -456,7 +463,8 @@ def object_sample(t: float, params: np.ndarray, first: int, out: np.ndarray) -> 
     """The desired object motion and the tools' targets at time t (ObjectTrajectory.LAYOUT,
     SAMPLE_SIZE entries), entries ``first`` to ``first + len(out)`` into out: the object
     orientation is constant, so the tools translate with the object (eq. 17-18)."""
-    full = np.zeros(SAMPLE_SIZE)
+    full = scratch(SAMPLE_SIZE)
+    full[:] = 0.0
     if params[0] == 0.0:
         circle_motion(t, params[_T_P0:_T_P0 + 3], params[_T_RADIUS], params[_T_PERIOD], full)
     else:

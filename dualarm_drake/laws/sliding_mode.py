@@ -30,6 +30,7 @@ import numpy as np
 from pydrake.systems.framework import Context
 
 from dualarm_drake.base.dense import cholesky_solve
+from dualarm_drake.base.scratch import scratch
 from dualarm_drake.laws.base import BlockInputs, Law, LawBlock
 from dualarm_drake.robot.iiwa import EFFORT_LIMITS_14
 from dualarm_drake.robot.layouts import (
@@ -155,8 +156,8 @@ def sliding_mode_law(model: np.ndarray, refs: np.ndarray, bundle: np.ndarray,
     inner = params[_INNER]
     outer = params[_OUTER]
     eta = params[_ETA]
-    s = np.empty(N_Q)
-    u = np.empty(N_Q)
+    s = scratch(N_Q)
+    u = scratch(N_Q)
     sliding_surface_into(model, refs, params[_LAMBDA:_LAMBDA + N_Q], s, u)
     for i in range(N_Q):
         if use_eta:
@@ -164,8 +165,8 @@ def sliding_mode_law(model: np.ndarray, refs: np.ndarray, bundle: np.ndarray,
         if inner != SWITCH_NONE:
             u[i] += params[_K + i] * _switch(inner, s[i])
     inverse_dynamics_into(model, u, held, _TAU_LAW)
-    Mk = np.empty((N_ARM, N_ARM))
-    ms = np.empty((N_ARM, 1))
+    Mk = scratch(N_ARM * N_ARM).reshape((N_ARM, N_ARM))
+    ms = scratch(N_ARM).reshape((N_ARM, 1))
     for k in range(2):
         om = OFF_M + N_ARM * N_ARM * k
         if outer != SWITCH_NONE:

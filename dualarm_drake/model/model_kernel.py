@@ -14,6 +14,7 @@ import numpy as np
 
 # The flat model layout (both arms, arm A first) is ``robot.layouts.layouts_for(n).MODEL``;
 # the kernels take its offsets from ``model_offsets(n)``.
+from dualarm_drake.base.scratch import scratch
 from dualarm_drake.robot.layouts import Layout, model_offsets  # noqa: E402
 
 # --- model parameter layout: (2 arms, n + 1 rows, PARAM_WIDTH) ------------------------------
@@ -38,9 +39,14 @@ _TOOL_POS, _GRAVITY = TOOL_ROW.offset("p_nT"), TOOL_ROW.offset("gravity")
 @nb.njit(cache=True, fastmath=False)
 def _rot_axis(axis: np.ndarray, angle: float, out: np.ndarray) -> None:
     """Rodrigues: the rotation by ``angle`` about the unit ``axis`` into ``out`` (3x3)."""
+    _rot_axis3(axis[0], axis[1], axis[2], angle, out)
+
+
+@nb.njit(cache=True, fastmath=False)
+def _rot_axis3(x: float, y: float, z: float, angle: float, out: np.ndarray) -> None:
+    """``_rot_axis`` about the unit axis (x, y, z)."""
     c, s = np.cos(angle), np.sin(angle)
     t = 1.0 - c
-    x, y, z = axis[0], axis[1], axis[2]
     out[0, 0] = t * x * x + c
     out[0, 1] = t * x * y - s * z
     out[0, 2] = t * x * z + s * y
@@ -66,18 +72,23 @@ def _arm(q: np.ndarray, v: np.ndarray, P: np.ndarray, split: bool, out: np.ndarr
     N_ARM = P.shape[0] - 1
     last = N_ARM - 1
     _, _, OFF_M, OFF_H, OFF_P, OFF_R, OFF_J, OFF_JDV, OFF_CV, OFF_G, _ = model_offsets(N_ARM)
-    R = np.empty((N_ARM, 3, 3))  # body orientations (world)
-    z = np.empty((N_ARM, 3))  # joint axes (world)
-    o = np.empty((N_ARM, 3))  # joint origins (world)
-    c = np.empty((N_ARM, 3))  # body COMs (world)
-    Iw = np.empty((N_ARM, 3, 3))  # rotational inertias about the COMs (world)
-    w = np.empty((N_ARM, 3))
-    wd = np.empty((N_ARM, 3))
-    ao = np.empty((N_ARM, 3))  # linear acceleration of the joint origins (gravity included)
-    Rq = np.empty((3, 3))
-    RF = np.empty((3, 3))
-    Rp = np.eye(3)
-    pp = np.zeros(3)
+    R = scratch(9 * N_ARM).reshape((N_ARM, 3, 3))  # body orientations (world)
+    z = scratch(3 * N_ARM).reshape((N_ARM, 3))  # joint axes (world)
+    o = scratch(3 * N_ARM).reshape((N_ARM, 3))  # joint origins (world)
+    c = scratch(3 * N_ARM).reshape((N_ARM, 3))  # body COMs (world)
+    Iw = scratch(9 * N_ARM).reshape((N_ARM, 3, 3))  # rotational inertias about the COMs (world)
+    w = scratch(3 * N_ARM).reshape((N_ARM, 3))
+    wd = scratch(3 * N_ARM).reshape((N_ARM, 3))
+    # The linear acceleration of the joint origins (gravity included).
+    ao = scratch(3 * N_ARM).reshape((N_ARM, 3))
+    Rq = scratch(9).reshape((3, 3))
+    RF = scratch(9).reshape((3, 3))
+    Rp = scratch(9).reshape((3, 3))  # the parent body's frame: the world's to start
+    pp = scratch(3)
+    for a in range(3):
+        pp[a] = 0.0
+        for b in range(3):
+            Rp[a, b] = 1.0 if a == b else 0.0
     g = P[N_ARM, _GRAVITY:_GRAVITY + 3]
     for i in range(N_ARM):
         row = P[i]
