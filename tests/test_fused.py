@@ -36,6 +36,8 @@ CASES = [
     ("msmic_tanh", "{duration: 0.3, control_period: 0.002}"),
     # One tick of control delay: the same.
     ("msmic_tanh", "{duration: 0.3, control_delay_ticks: 1}"),
+    # A duration between two ticks: the last sample is the last tick's (fused.TickLog).
+    ("msmic_tanh", "{duration: 0.0105}"),
 ]
 
 
@@ -73,7 +75,7 @@ def test_fused_path_logs_what_the_blocks_log_bit_for_bit(name, text):
     assert blocks.complete and fused.complete
     _assert_same_logs(blocks, fused)
     # A run that moves: the squeeze and the torques are not trivially equal (zero).
-    assert np.ptp(blocks["tau"], axis=0).max() > 0.01
+    assert np.ptp(blocks["tau"], axis=0).max() > (0.01 if blocks.t[-1] > 0.1 else 0.0)
     if "F_eI" in blocks.arrays and name != "ifc":
         assert np.abs(blocks["F_eI"]).max() > 5.0
 
@@ -106,6 +108,33 @@ def test_a_stop_request_stops_both_paths_at_the_same_step():
     assert blocks.stopped_by == fused.stopped_by == "interrupted"
     assert blocks.stop_reason == fused.stop_reason
     _assert_same_logs(blocks, fused)
+
+
+def test_the_tick_logs_the_state_and_its_fields_where_it_ticks_every_plant_step():
+    """Where the control period is the plant step the fused tick writes the plant state's and
+    its own samples (``TickLog``; the bit-for-bit cases above compare them with the block
+    path's loggers); elsewhere VectorLogSinks do. A run past the log's samples is refused
+    in one line, not read short."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import VectorLogSink
+
+    built = make_diagram(load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.01}"))
+    assert built.controller.tick_system.tick_log is not None
+    assert not isinstance(built.loggers["plant_state"], VectorLogSink)
+    assert built.logger_diagram is None
+    simulator = Simulator(built.diagram)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.01)
+    logs = built.read_logs(simulator.get_context())
+    assert len(logs["t"]) == 11 and logs["t"][-1] == simulator.get_context().get_time()
+    simulator.AdvanceTo(0.05)
+    with pytest.raises(RuntimeError, match=r"the tick's log holds 12 samples; the run reached "
+                                           r"t = 0.05 s"):
+        built.read_logs(simulator.get_context())
+    slower = make_diagram(load_scenario(CIRCLE, "msmic_tanh",
+                                        "{duration: 0.01, control_period: 0.002}"))
+    assert slower.controller.tick_system.tick_log is None
+    assert isinstance(slower.loggers["plant_state"], VectorLogSink)
 
 
 def test_auto_runs_fused_where_it_applies_and_blocks_elsewhere():

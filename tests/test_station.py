@@ -127,20 +127,32 @@ def test_station_wrist_wrench_is_the_sensor_joints_reaction(rng):
 def test_top_level_diagram_is_station_controller_loggers():
     """make_diagram's direct children: the station, the controller and the loggers; with a
     noisy sensor also ``sensing_true`` (the wrist sensing of the error-free readings, for
-    F_eI_true), which belongs to neither (the controller never sees the truth)."""
+    F_eI_true), which belongs to neither (the controller never sees the truth). Where the
+    fused tick logs the plant state and its own fields itself (``fused.TickLog``), only the
+    other streams have a logger, and without them there is no loggers Diagram."""
     from dualarm_drake.model.feasibility import load_scenario
     from tests.conftest import ROOT
 
     circle = ROOT / "diagrams/circle_transport.yaml"
-    for text, extra in (("{}", set()),
-                        ("{sensor_noise: {bias: [0.1,0,0,0,0,0,0,0,0,0,0,0]}}", {"sensing_true"}),
-                        ("{disturbance: {enabled: true, known_to_impedance: true}}", set())):
+    tick_logged = {"plant_state", "controller"}
+    for text, extra, sinks in (
+            ("{}", set(), set()),
+            ("{sensor_noise: {bias: [0.1,0,0,0,0,0,0,0,0,0,0,0]}}", {"sensing_true", "loggers"},
+             {"sensing_true"}),
+            ("{disturbance: {enabled: true, known_to_impedance: true}}", {"loggers"},
+             {"plant_state", "sensing", "held", "tau", "f_d"})):
         built = make_diagram(load_scenario(circle, "msmic_tanh", text))
         names = {s.get_name() for s in built.diagram.GetSystems()}
-        assert names == {"station", "controller", "loggers"} | extra, text
+        assert names == {"station", "controller"} | extra, text
         assert built.station.diagram.get_name() == "station"
-        assert {s.get_name() for s in built.logger_diagram.GetSystems()} == {
-            f"log_{name}" for name in built.loggers}
+        fused = built.controller.tick_system
+        if fused is not None:
+            assert fused.tick_log is not None and tick_logged <= set(built.loggers), text
+        if sinks:
+            assert {s.get_name() for s in built.logger_diagram.GetSystems()} == {
+                f"log_{name}" for name in sinks}, text
+        else:
+            assert built.logger_diagram is None, text
     ctrl = built.controller.diagram
     assert _port_names(ctrl, "in") == {"state", "wrist_wrench", "F_d"}
     assert _port_names(ctrl, "out") == {"torque", "model", "bundle", "held"}

@@ -196,13 +196,39 @@ def tick_guards(x: np.ndarray, t: float, shared: np.ndarray, n_arm: int, gp: np.
 
 
 @nb.njit(cache=True)
+def tick_log(log: np.ndarray, at: np.ndarray, now: float, x: np.ndarray,
+             shared: np.ndarray) -> None:
+    """One tick of ``TickLog``'s rows (``log``: time, the plant state, the tick's logged
+    fields; ``at``: [ticks so far]): the tick's own time, where the loggers sampled the
+    state it reads, into row ``at``'s first column, and the state ``x`` with the tick's
+    fields as this tick leaves them into row ``at`` + 1 (the next sample, of that state:
+    ``controller._tracking_blocks``). Rows past the end are not written (``TickLog.read``
+    refuses them); an empty ``log`` writes nothing."""
+    j = at[0]
+    rows = log.shape[0]
+    if rows == 0:
+        return
+    if j < rows:
+        log[j, 0] = now
+    if j + 1 < rows:
+        nx = x.shape[0]
+        for i in range(nx):
+            log[j + 1, 1 + i] = x[i]
+        for i in range(log.shape[1] - 1 - nx):
+            log[j + 1, 1 + nx + i] = shared[i]
+    at[0] = j + 1
+
+
+@nb.njit(cache=True)
 def tick_finish(params: np.ndarray, shared: np.ndarray, n_arm: int, admit: bool,
                 x: np.ndarray, t: float, gp: np.ndarray, q_index: np.ndarray,
-                gs: np.ndarray) -> int:
+                gs: np.ndarray, log: np.ndarray, log_at: np.ndarray, now: float) -> int:
     """The tick's last compiled pass: the admittance step (``tick_admittance``, where
-    ``admit``), then the guards (``tick_guards``, where ``gp`` is not empty; else 0)."""
+    ``admit``), the tick's log rows (``tick_log``, at the tick's time ``now``), then the
+    guards (``tick_guards``, where ``gp`` is not empty; else 0)."""
     if admit:
         tick_admittance(params, shared, n_arm)
+    tick_log(log, log_at, now, x, shared)
     if gp.shape[0] == 0:
         return 0
     return tick_guards(x, t, shared, n_arm, gp, q_index, gs)
@@ -224,6 +250,60 @@ class TickGuards:
     """[last checked tick, quantities (``kernels.GUARD_SIZE``)]; the guards' own arrays."""
     on_trip: Callable[[int, float, np.ndarray, np.ndarray], None]
     poll: Callable[[float], None] | None = None
+
+
+class TickLog:
+    """What VectorLogSinks of the plant state and of the tick's ``logged`` port would hold
+    (period: the plant step, offset 0), written by the tick itself (``tick_log``): the same
+    samples, bit for bit (``tests/test_fused.py``), without a logger's publish event a tick.
+
+    The tick at time t_j reads the state of t_j + h, which the loggers sample at t_j + h
+    with the tick's result: it writes that sample's values, and t_j as the time of the
+    sample before (the loggers' own time value, the context's). ``read`` completes the last
+    sample from the context's time where a step was completed after the last tick, as the
+    loggers' publish at the end of each step would. ``streams`` gives one
+    ``FindLog(context)`` object a stream, as ``read_arrays`` reads a VectorLogSink."""
+
+    def __init__(self, rows: np.ndarray, at: np.ndarray, num_states: int,
+                 period: float) -> None:
+        self._rows, self._at = rows, at
+        self._nx, self._period = num_states, period
+
+    def read(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        """(sample times (N), samples (N x (num_states + logged))) in the root ``context``."""
+        n = int(self._at[0])
+        now = context.get_time()
+        if n > self._rows.shape[0] - 1:
+            raise RuntimeError(f"the tick's log holds {self._rows.shape[0]} samples; the run "
+                               f"reached t = {now:g} s")
+        if n == 0 or now >= self._rows[n - 1, 0] + (1.0 - 1e-9) * self._period:
+            # A step completed after the last tick: the loggers sampled at its end.
+            self._rows[n, 0] = now
+            n += 1
+        return self._rows[:n, 0], self._rows[:n, 1:]
+
+    def streams(self) -> dict[str, _TickLogStream]:
+        """``plant_state`` (the plant's state) and ``controller`` (the tick's ``logged``)."""
+        return {"plant_state": _TickLogStream(self, slice(0, self._nx)),
+                "controller": _TickLogStream(self, slice(self._nx, self._rows.shape[1] - 1))}
+
+
+class _TickLogStream:
+    """One stream of a ``TickLog``, read as a VectorLogSink is (``FindLog``)."""
+
+    def __init__(self, log: TickLog, columns: slice) -> None:
+        self._log, self._columns = log, columns
+
+    def FindLog(self, context: Context) -> _TickLogStream:  # noqa: N802 (Drake's name)
+        self._times, rows = self._log.read(context)
+        self._data = rows[:, self._columns].T
+        return self
+
+    def sample_times(self) -> np.ndarray:
+        return self._times
+
+    def data(self) -> np.ndarray:
+        return self._data
 
 
 _NO_GUARDS = (np.zeros(0), np.zeros(0, np.int64), np.zeros(1 + K.GUARD_SIZE))
@@ -290,6 +370,9 @@ class FusedController(TickSystem):
         self._law_at = slices["law"].start if "law" in slices else size
         self._lookahead = trajectory.lookahead
         self._guards: TickGuards | None = None
+        self._log, self._log_at = np.zeros((0, 0)), np.zeros(1, np.int64)
+        self.tick_log: TickLog | None = None
+        self._logged = sum(list(self.layout.values())[:3])  # [torque, held, bundle]
         self._gp, self._gq, self._gs = _NO_GUARDS
         self._poll: Callable[[float], None] | None = None
         law_ctx = law.CreateDefaultContext()
@@ -298,6 +381,7 @@ class FusedController(TickSystem):
         initial[slices["held"]] = law.held.Eval(law_ctx)
         initial[self._law_at:] = law_state
         self._tick_refs, self._law, self._finish = tick_refs, law.kernel, tick_finish
+        self._num_states = num_states
         self._warm_up(num_states, initial[slices["held"]][layouts.HELD.slice("q_d")])
         self.state = self.DeclareVectorInputPort("state", num_states)
         self.wrist_wrench = self.DeclareVectorInputPort("wrist_wrench", WRENCH_SIZE)
@@ -321,6 +405,14 @@ class FusedController(TickSystem):
         self.model_port = self.DeclareAbstractOutputPort(
             "model", lambda: model_value(n_arm), self._calc_model, {self.xd_ticket()})
 
+    def enable_log(self, samples: int, period: float) -> TickLog:
+        """Log the plant state and the tick's [torque, held, bundle] in the tick's compiled
+        pass, as VectorLogSinks of period ``period`` (the plant step: the tick's own) would,
+        for up to ``samples`` samples: no logger system, no publish event a tick."""
+        self._log = np.zeros((samples, 1 + self._num_states + self._logged))
+        self.tick_log = TickLog(self._log, self._log_at, self._num_states, period)
+        return self.tick_log
+
     def set_guards(self, guards: TickGuards | None) -> None:
         """Run ``guards`` (``tick_guards``, compiled, in the tick's last compiled pass) after
         every tick and at initialization, with the time t the plant state x is of (a tick's
@@ -342,9 +434,11 @@ class FusedController(TickSystem):
                                  np.zeros(2 * self._n_arm), np.zeros(2 * self._n_arm)),
                     np.arange(2 * self._n_arm, dtype=np.int64), np.zeros(1 + K.GUARD_SIZE))
 
-    def _step(self, x: np.ndarray, wrench: np.ndarray, t: float, tick: np.ndarray) -> int:
-        """One tick on ``tick`` in place: the shared blocks, the law, the admittance, then
-        the guards (``set_guards``); returns their code."""
+    def _step(self, x: np.ndarray, wrench: np.ndarray, t: float, tick: np.ndarray,
+              now: float = 0.0) -> int:
+        """One tick on ``tick`` in place: the shared blocks, the law, the admittance, the
+        log (``enable_log``; ``now``: the tick's time), then the guards (``set_guards``);
+        returns their code."""
         # The shared kernels read ``tick_layout``'s fields up to the model's end; the law's
         # own state (after it) is the law kernel's alone.
         shared = tick[:self._law_at]
@@ -354,15 +448,16 @@ class FusedController(TickSystem):
                   tick[self._bundle_at:self._xi_at], self._targets, self._law_params,
                   tick[self._law_at:], tick[:self._held_at], tick[self._held_at:self._bundle_at])
         return self._finish(self._params, shared, self._n_arm, self._use_impedance, x, t,
-                            self._gp, self._gq, self._gs)
+                            self._gp, self._gq, self._gs, self._log, self._log_at, now)
 
     def _update(self, context: Context, state) -> None:
         # Drake hands the update a copy of the current state: xi is this tick's until the
         # kernel steps it in place.
         tick = state.get_mutable_value(self._group)
         x = self._x_of(context)
-        t = context.get_time() + self._lookahead
-        code = self._step(x, self._wrench_of(context), t, tick)
+        now = context.get_time()
+        t = now + self._lookahead
+        code = self._step(x, self._wrench_of(context), t, tick, now)
         if code or self._poll is not None:
             self._after(code, t, x, tick)
 
@@ -389,6 +484,11 @@ class FusedController(TickSystem):
                    model)
         K.sensing_eval(self._wrench_of(context), model, p[p_model:p_traj],
                        tick[self._slices["bundle"]])
+        # The log's first sample, as the loggers' publish at initialization takes it.
+        self._log_at[0] = 0
+        if self._log.shape[0]:
+            self._log[0, 1:1 + x.size] = x
+            self._log[0, 1 + x.size:] = tick[:self._logged]
         if self._guards is not None:
             t = context.get_time()
             self._after(tick_guards(x, t, tick[:self._law_at], self._n_arm, self._gp,

@@ -161,6 +161,13 @@ def make_loggers(streams: dict[str, int], period: float, name: str = "loggers"
     return diagram, sinks
 
 
+def ticks_at_plant_step(scenario: Scenario) -> bool:
+    """Whether the control period is the plant step (the controller ticks at offset 0,
+    where the loggers sample: ``fused.TickLog`` applies)."""
+    h = scenario.station.plant_config.time_step
+    return abs(scenario.control_period - h) <= 1e-12 * h
+
+
 def scenario_station(scenario: Scenario) -> Station:
     """``make_station`` for a resolved ``scenario``: its squeeze, disturbance, sensor noise
     (when any is active) and control delay."""
@@ -231,6 +238,13 @@ def make_diagram(scenario: Scenario, controller_path: str = "auto") -> DualArmDi
                  **{k: held + v for k, v in held_split(model.n_arm).items()},
                  **{k: bundle + v for k, v in SENSING_SPLIT.items()}}
         streams.append(("controller", ctrl.GetOutputPort("logged"), split))
+    tick_logged = {}
+    if fused and ticks_at_plant_step(scenario):
+        # The tick logs the plant state and its own fields itself (fused.TickLog): the same
+        # samples as the two loggers, without their publish event every tick.
+        tick_log = controller.tick_system.enable_log(
+            int(np.ceil(scenario.duration / period - 1e-9)) + 2, period)
+        tick_logged = {s[0]: s for s in streams if s[0] in ("plant_state", "controller")}
     if station.pads is not None:
         streams.append(("pad_contact", st.GetOutputPort("pad_contact"),
                         PAD_CONTACT_SPLIT))
@@ -246,7 +260,16 @@ def make_diagram(scenario: Scenario, controller_path: str = "auto") -> DualArmDi
     if dist.enabled:
         streams.append(("f_d", st.GetOutputPort("f_d"), None))
 
-    logger_diagram, loggers, columns = add_loggers(builder, streams, period)
+    sinks = [s for s in streams if s[0] not in tick_logged]
+    logger_diagram, loggers, columns = add_loggers(builder, sinks, period) if sinks \
+        else (None, {}, {})
+    if tick_logged:
+        # In the streams' order (plant_state first: read_arrays takes the sample times from
+        # the first stream), the arrays in log.npz's order.
+        loggers = {**tick_log.streams(), **loggers}
+        columns = {array: (stream, np.asarray(cols)) if stream in tick_logged
+                   else columns[array] for stream, _, split in streams
+                   for array, cols in (split or {stream: None}).items()}
     builder.ExportOutput(st.GetOutputPort("state"), "plant.state")
     diagram = builder.Build()
     diagram.set_name("dualarm_" + law.name)
