@@ -23,10 +23,12 @@ def test_bench_quick_writes_every_figure(tmp_path):
     bench = json.loads(out.read_text())
     for key in ("plant_only_s", "msmic_circle_s", "ratio", "controller_us_per_tick",
                 "sweep_speedup", "friction_circle_s",
-                "friction_over_weld"):
+                "friction_over_weld", "friction_plant_over_weld_plant"):
         assert {"min", "median", "max"} <= set(bench[key]), key
         assert bench[key]["median"] > 0, key
     assert bench["msmic_circle_s"]["median"] > bench["plant_only_s"]["median"]
+    # The pads' hydroelastic contact costs the plant itself more than the welds do.
+    assert bench["friction_plant_over_weld_plant"]["median"] > 1.2
     # Both Drake ends (or this one and how to make the other), the LCM answer time.
     ends = bench["drake_ends"]
     assert ends["this"]["ratio"]["median"] > 1 and ("newest" in ends or ends["newest_missing"])
@@ -113,3 +115,20 @@ def test_floor_and_the_cpu_clock():
     finally:
         bench.set_clock("wall")
     assert bench.run_seconds(logs) == logs.wall_time_s
+
+
+def test_the_replayed_plant_ends_where_its_run_did_and_refuses_other_torques():
+    """``replayed_plant_s``: the station alone on a run's logged torques retraces the run bit
+    for bit (what makes it that run's physics alone); torques off by 1e-6 N m do not, and it
+    says so rather than timing another trajectory."""
+    from dualarm_drake.app import bench
+    from dualarm_drake.model.feasibility import load_scenario
+    from dualarm_drake.simulation.simulate import simulate
+
+    for file in (bench.CIRCLE, bench.FRICTION):
+        scenario = load_scenario(file, "msmic_tanh", "{duration: 0.05}")
+        logs = simulate(scenario)
+        assert bench.replayed_plant_s(scenario, logs) > 0
+        logs.arrays["tau"] = logs["tau"] + 1e-6
+        with pytest.raises(RuntimeError, match="did not end where the run did"):
+            bench.replayed_plant_s(scenario, logs, file.stem)

@@ -203,12 +203,56 @@ is built (a class of None: a module's function). ``controller_us_per_tick`` is t
 def friction_circle_s(duration: float) -> float:
     """Wall time of the msmic_tanh circle on the friction grasp (diagrams/friction_grasp.yaml:
     hydroelastic pads, contact sensing and slip logs), logging and guards on."""
+    return grasp_runs(FRICTION, duration, replay=False)[0]
 
-    scenario = load_scenario(FRICTION, "msmic_tanh", f"{{duration: {duration}}}")
+
+def grasp_runs(file: Path, duration: float, replay: bool = True) -> tuple[float, float]:
+    """The msmic_tanh circle of scenario file ``file`` (seconds on the clock in use, as
+    ``dualarm run`` runs it), and with ``replay`` its station's plant alone driven by the
+    torques that run logged (``replayed_plant_s``; else 0): the loop, and its physics on its
+    own trajectory."""
+    scenario = load_scenario(file, "msmic_tanh", f"{{duration: {duration}}}")
     logs = simulate(scenario)
     if not logs.complete:
-        raise RuntimeError(f"friction circle stopped: {logs.stop_reason}")
-    return run_seconds(logs)
+        raise RuntimeError(f"{file.stem} circle stopped: {logs.stop_reason}")
+    return run_seconds(logs), replayed_plant_s(scenario, logs, file.stem) if replay else 0.0
+
+
+def replayed_plant_s(scenario, logs, label: str = "scenario") -> float:
+    """Seconds (on the clock in use) of ``scenario``'s station alone, from the same start,
+    driven by the torques ``logs`` recorded (Drake's zero-order-hold TrajectorySource: no
+    Python a step). It ends where the closed loop did, bit for bit, or this raises: the
+    physics of that run without its controller, loggers or sensing."""
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from dualarm_drake.scenario.stochastic import resolve
+    from dualarm_drake.simulation.diagram import prepare_context, scenario_station
+
+    scenario = resolve(scenario)
+    station = scenario_station(scenario)
+    t, tau = logs["t"], logs["tau"]
+    # The torque logged at t_k is the one the plant applies over [t_k, t_k+1).
+    hold = PiecewisePolynomial.ZeroOrderHold(np.r_[t, t[-1] + scenario.control_period],
+                                             np.c_[tau.T, tau[-1]])
+    builder = DiagramBuilder()
+    st = builder.AddSystem(station.diagram)
+    source = builder.AddSystem(TrajectorySource(hold))
+    builder.Connect(source.get_output_port(), st.GetInputPort("actuation"))
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    prepare_context(station, scenario, context)
+    simulator.Initialize()
+    start = _clock()
+    simulator.AdvanceTo(float(t[-1]))
+    seconds = _clock() - start
+    x = st.GetOutputPort("state").Eval(st.GetMyContextFromRoot(context))
+    if not np.array_equal(x[station.q_index], logs["q"][-1]):
+        raise RuntimeError(f"{label}: the replayed torques did not end where the run did")
+    return seconds
 
 
 def friction_only(args: argparse.Namespace) -> int:
@@ -216,19 +260,25 @@ def friction_only(args: argparse.Namespace) -> int:
     results.check_own_file(args.output, is_bench_output)  # before minutes of measuring
     if args.quick:
         args.repeats, args.duration = 1, 1.0
-    weld, friction = [], []
+    weld, friction, weld_plant, friction_plant = [], [], [], []
     for k in range(args.repeats):
-        print(f"[{k + 1}/{args.repeats}] weld and friction circles, {args.duration:g} s",
-              file=sys.stderr, flush=True)
-        weld.append(msmic_circle(args.duration))
-        friction.append(friction_circle_s(args.duration))
+        print(f"[{k + 1}/{args.repeats}] weld and friction circles, {args.duration:g} s, and "
+              "each grasp's plant alone on its run's torques", file=sys.stderr, flush=True)
+        for runs, plants, file in ((weld, weld_plant, CIRCLE),
+                                   (friction, friction_plant, FRICTION)):
+            seconds, plant_s = grasp_runs(file, args.duration)
+            runs.append(seconds)
+            plants.append(plant_s)
+    ratio = lambda a, b: stats([x / y for x, y in zip(a, b, strict=True)])  # noqa: E731
     result = {"clock": args.clock, "msmic_circle_s": stats(weld),
               "friction_circle_s": stats(friction),
-              "friction_over_weld": stats([f / w for f, w in zip(friction, weld,
-                                                                 strict=True)]),
+              "friction_over_weld": ratio(friction, weld),
+              "weld_plant_s": stats(weld_plant), "friction_plant_s": stats(friction_plant),
+              "friction_plant_over_weld_plant": ratio(friction_plant, weld_plant),
               "simulated_s": args.duration}
     write_result(args.output, result)
-    for key in ("msmic_circle_s", "friction_circle_s", "friction_over_weld"):
+    for key in ("msmic_circle_s", "friction_circle_s", "friction_over_weld", "weld_plant_s",
+                "friction_plant_s", "friction_plant_over_weld_plant"):
         v = result[key]
         print(f"{key:20s} {v['min']:8.3f} {v['median']:8.3f} {v['max']:8.3f}")
     print(f"wrote {args.output}")
@@ -556,7 +606,9 @@ def write_result(path: Path, result: dict) -> None:
 
 LOOP_FIGURES = (*PAIRED, "ratio", "floor_wrist_s_over_plant", "ratio_over_floor",
                 "blocks_circle_s_over_plant", "fused_over_blocks", "friction_circle_s",
-                "friction_over_weld", "controller_us_per_tick", "blocks_controller_us_per_tick",
+                "friction_over_weld", "friction_plant_over_weld_plant",
+                "weld_loop_over_its_plant_us_per_tick", "friction_loop_over_its_plant_us_per_tick",
+                "controller_us_per_tick", "blocks_controller_us_per_tick",
                 "closed_loop_overhead_us_per_tick")
 """The closed loop's figures as ``dualarm bench`` prints them (``--loop-only``'s)."""
 
@@ -712,10 +764,17 @@ def run(args: argparse.Namespace) -> int:
         say("      " + ", ".join(f"{key} {v[-1]:.3f} s" for key, v in runs.items()))
     plant, circle = runs["plant_only_s"], runs["msmic_circle_s"]
     ratios = [c / p for c, p in zip(circle, plant, strict=True)]
-    friction = []
+    friction, replays = [], {"weld": [], "friction": [], "weld_loop": []}
     for k in range(r):
-        say(f"[{k + 1}/{r}] msmic_tanh circle on the friction grasp")
-        friction.append(friction_circle_s(args.duration))
+        say(f"[{k + 1}/{r}] msmic_tanh circle on the friction grasp; each grasp's plant alone "
+            "on its run's torques")
+        seconds, plant_s = grasp_runs(FRICTION, args.duration)
+        friction.append(seconds)
+        replays["friction"].append(plant_s)
+        seconds, plant_s = grasp_runs(CIRCLE, args.duration)
+        replays["weld_loop"].append(seconds)
+        replays["weld"].append(plant_s)
+    ticks = args.duration / 1e-3
     say("per-piece profile (fused and block paths) and plant alone, same durations")
     prof, prof_blocks, plant_prof = [], [], []
     for _ in range(r):
@@ -744,6 +803,12 @@ def run(args: argparse.Namespace) -> int:
             circle, runs["blocks_circle_s"], strict=True)]),
         "friction_circle_s": stats(friction),
         "friction_over_weld": stats([f / c for f, c in zip(friction, circle, strict=True)]),
+        "friction_plant_over_weld_plant": stats([f / w for f, w in zip(
+            replays["friction"], replays["weld"], strict=True)]),
+        "weld_loop_over_its_plant_us_per_tick": stats([(c - p) / ticks * 1e6 for c, p in zip(
+            replays["weld_loop"], replays["weld"], strict=True)]),
+        "friction_loop_over_its_plant_us_per_tick": stats([(c - p) / ticks * 1e6 for c, p in zip(
+            friction, replays["friction"], strict=True)]),
         "controller_us_per_tick": stats(ctrl),
         "blocks_controller_us_per_tick": stats(ctrl_blocks),
         "controller_pieces": list(CONTROLLER_PIECES),
