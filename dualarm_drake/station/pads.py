@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 
+import numba as nb
 import numpy as np
 from pydrake.common import MemoryFile
 from pydrake.common.value import Value
@@ -172,14 +173,48 @@ def mean_normal(surface) -> np.ndarray:
     surface's centroid off the first face's plane; and the last face's normal must agree.
     """
     n0 = surface.face_normal(0)  # unit (Drake's)
-    d_last = surface.face_normal(surface.num_faces() - 1) - n0
-    off_plane = n0.dot(surface.centroid() - surface.centroid(0))
-    if abs(off_plane) <= PLANAR_TOL_M and d_last.dot(d_last) <= 1e-12:
+    if _planar(n0, surface.face_normal(surface.num_faces() - 1), surface.centroid(),
+               surface.centroid(0)):
         return n0
+    return _face_sum_normal(surface)
+
+
+def _face_sum_normal(surface) -> np.ndarray:
+    """The area-weighted mean unit normal, face by face (a surface that is not planar)."""
     n = np.zeros(3)
     for face in range(surface.num_faces()):
         n += surface.area(face) * surface.face_normal(face)
     return n / np.linalg.norm(n)
+
+
+@nb.njit(cache=True)
+def _planar(n0: np.ndarray, n_last: np.ndarray, centroid: np.ndarray,
+            centroid0: np.ndarray) -> bool:
+    """``mean_normal``'s test: the surface's centroid on its first face's plane (within
+    ``PLANAR_TOL_M``) and its last face's normal the first's (to 1e-6 in length)."""
+    off_plane = 0.0
+    d_sq = 0.0
+    for a in range(3):
+        off_plane += n0[a] * (centroid[a] - centroid0[a])
+        d = n_last[a] - n0[a]
+        d_sq += d * d
+    return abs(off_plane) <= PLANAR_TOL_M and d_sq <= 1e-12
+
+
+@nb.njit(cache=True)
+def _add_pad(y: np.ndarray, force_at: int, normal_at: int, sign: float, force: np.ndarray,
+             n0: np.ndarray, n_last: np.ndarray, centroid: np.ndarray,
+             centroid0: np.ndarray) -> bool:
+    """One pad's contact into ``y`` (``PAD_CONTACT``): ``sign`` x its force added, and where
+    the surface is planar (``_planar``) ``sign`` x its normal n0; returns whether it was
+    (else the caller writes the face-by-face normal)."""
+    for a in range(3):
+        y[force_at + a] += sign * force[a]
+    if not _planar(n0, n_last, centroid, centroid0):
+        return False
+    for a in range(3):
+        y[normal_at + a] = sign * n0[a]
+    return True
 
 
 @dc.dataclass
@@ -222,14 +257,14 @@ class PadContactSensing(TickSystem):
         super().__init__()
         self._cube = geometry.cube
         # (id_M, id_N) of a pad's contact surface with the cube -> where its force and normal
-        # go, and whether they are negated (M is the pad: the force F_Ac_W is on the pad, and
+        # go, and their sign (-1 where M is the pad: the force F_Ac_W is on the pad, and
         # the face normals point into it). Read every tick: one lookup, no per-id branches.
         self._surfaces = {}
         for k, arm in enumerate(arms):
             pad = "AB"[k]
-            at = (PAD_CONTACT.slice(f"force_{pad}"), PAD_CONTACT.slice(f"normal_{pad}"))
-            self._surfaces[(self._cube, geometry.pads[arm])] = (*at, False)
-            self._surfaces[(geometry.pads[arm], self._cube)] = (*at, True)
+            at = (PAD_CONTACT.offset(f"force_{pad}"), PAD_CONTACT.offset(f"normal_{pad}"))
+            self._surfaces[(self._cube, geometry.pads[arm])] = (*at, 1.0)
+            self._surfaces[(geometry.pads[arm], self._cube)] = (*at, -1.0)
         self._size = PAD_CONTACT.size
         self.contact_results = self.DeclareAbstractInputPort(
             "contact_results", Value(ContactResults()))
@@ -241,7 +276,8 @@ class PadContactSensing(TickSystem):
 
     def _calc(self, context: Context, out) -> None:
         results: ContactResults = self._results_of(context).get_value()
-        y = np.zeros(self._size)
+        y = out.get_mutable_value()
+        y[:] = 0.0
         for i in range(results.num_hydroelastic_contacts()):
             info = results.hydroelastic_contact_info(i)
             surface = info.contact_surface()
@@ -249,8 +285,11 @@ class PadContactSensing(TickSystem):
             hit = self._surfaces.get((surface.id_M(), surface.id_N()))
             if hit is None:
                 continue
-            force, normal, negate = hit
-            f, n = info.F_Ac_W().translational(), mean_normal(surface)
-            y[force] += -f if negate else f
-            y[normal] = -n if negate else n
-        out.SetFromVector(y)
+            force_at, normal_at, sign = hit
+            # The arithmetic compiled (``mean_normal``'s planar test included): this runs
+            # every tick, and numpy's per-call cost on 3-vectors is most of it.
+            if not _add_pad(y, force_at, normal_at, sign, info.F_Ac_W().translational(),
+                            surface.face_normal(0),
+                            surface.face_normal(surface.num_faces() - 1),
+                            surface.centroid(), surface.centroid(0)):
+                y[normal_at:normal_at + 3] = sign * _face_sum_normal(surface)
