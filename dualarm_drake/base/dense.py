@@ -22,11 +22,15 @@ def cholesky_factor(A: np.ndarray) -> bool:
             return False
         d = np.sqrt(s)
         A[j, j] = d
+        # Column j below the diagonal, A[i, j] its own accumulator: each entry's sum in k
+        # order as one at a time, the entries' sums side by side (independent, so the CPU
+        # overlaps them; the same operations on the same values: the same bits).
+        for k in range(j):
+            a_jk = A[j, k]
+            for i in range(j + 1, n):
+                A[i, j] -= A[i, k] * a_jk
         for i in range(j + 1, n):
-            s = A[i, j]
-            for k in range(j):
-                s -= A[i, k] * A[j, k]
-            A[i, j] = s / d
+            A[i, j] = A[i, j] / d
     return True
 
 
@@ -37,17 +41,25 @@ def cholesky_solve(A: np.ndarray, B: np.ndarray) -> None:
     n = A.shape[0]
     if not cholesky_factor(A):
         raise ValueError("matrix is not positive definite")
-    for col in range(B.shape[1]):
-        for i in range(n):
-            s = B[i, col]
-            for k in range(i):
-                s -= A[i, k] * B[k, col]
-            B[i, col] = s / A[i, i]
-        for i in range(n - 1, -1, -1):
-            s = B[i, col]
-            for k in range(i + 1, n):
-                s -= A[k, i] * B[k, col]
-            B[i, col] = s / A[i, i]
+    m = B.shape[1]
+    # Every column's substitutions side by side, each entry's sum in k order as one column at
+    # a time would take it (the columns are independent: the same bits, overlapped).
+    for i in range(n):
+        for k in range(i):
+            a_ik = A[i, k]
+            for col in range(m):
+                B[i, col] -= a_ik * B[k, col]
+        d = A[i, i]
+        for col in range(m):
+            B[i, col] = B[i, col] / d
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            a_ki = A[k, i]
+            for col in range(m):
+                B[i, col] -= a_ki * B[k, col]
+        d = A[i, i]
+        for col in range(m):
+            B[i, col] = B[i, col] / d
 
 
 @nb.njit(cache=True)
@@ -128,13 +140,17 @@ def damped_pinv_arm_into(Jb: np.ndarray, sigma0: float, lambda_max: float,
     """``damped_pinv_arm`` into ``out`` (n x 6), its temporaries on the stack."""
     N_ARM = Jb.shape[1]
     A = scratch(36).reshape((6, 6))
+    # J J^T's lower triangle, row by row, each entry's sum in k order from 0.0, the row's
+    # entries side by side.
     for i in range(6):
         for j in range(i + 1):
-            s = 0.0
-            for k in range(N_ARM):
-                s += Jb[i, k] * Jb[j, k]
-            A[i, j] = s
-            A[j, i] = s
+            A[i, j] = 0.0
+        for k in range(N_ARM):
+            jik = Jb[i, k]
+            for j in range(i + 1):
+                A[i, j] += jik * Jb[j, k]
+        for j in range(i):
+            A[j, i] = A[i, j]
     work = scratch(36).reshape((6, 6))
     if not _is_positive_definite(A, sigma0 * sigma0, work):
         s_min_sq = max(min_eigenvalue(A), 0.0)
@@ -159,10 +175,11 @@ def mat_mul_into(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
     columns)."""
     for i in range(A.shape[0]):
         for j in range(B.shape[1]):
-            acc = 0.0
-            for a in range(A.shape[1]):
-                acc += A[i, a] * B[a, j]
-            out[i, j] = acc
+            out[i, j] = 0.0
+        for a in range(A.shape[1]):
+            aia = A[i, a]
+            for j in range(B.shape[1]):
+                out[i, j] += aia * B[a, j]
 
 
 @nb.njit(cache=True)
