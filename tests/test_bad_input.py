@@ -68,6 +68,8 @@ CASES = [
     ("plant_config_unknown_key", "{station: {plant_config: {timestep: 1e-3}}}",
      "station.plant_config.timestep: unknown key (known keys here: "
      "adjacent_bodies_collision_filters,"),
+    ("key_of_a_law_without_fields", "{controller: !GravityCompensation {eta: 1}}",
+     "controller.eta: unknown key (nothing can be set here)"),
     ("unknown_contact_model", "{station: {plant_config: {contact_model: soft}}}",
      "station.plant_config.contact_model: unknown contact model 'soft' (known: point, "
      "hydroelastic, hydroelastic_with_fallback)"),

@@ -299,7 +299,9 @@ class _Checker:
                 # '{duration:1}' is the key "duration:1" in YAML: say so.
                 hint = (f"; YAML needs a space after ':' (write '{head}: ...')"
                         if ":" in str(key) and head in hints else "")
-                self.fail(f"{path}{key}", f"unknown key (known keys here: {known}){hint}")
+                # A config with no fields (GravityCompensation) has nothing to list.
+                known = f"known keys here: {known}" if known else "nothing can be set here"
+                self.fail(f"{path}{key}", f"unknown key ({known}){hint}")
             self.types(item, hints[key], f"{path}{key}.")
 
     # ---------------------------------------------------------------- values
