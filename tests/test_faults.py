@@ -497,3 +497,27 @@ def test_exit_code_rule():
     assert exitcodes.summary(16, 3) == "3 of 16 runs stopped early or failed"
     with pytest.raises(ValueError):
         exitcodes.outcome(2, 3)
+
+
+def test_a_signal_inside_numba_or_llvmlite_waits_until_they_return():
+    """A signal that would raise while numba or llvmlite run Python (compiling, loading or
+    freeing machine code: an exception there can leave an LLVM object half disposed) is held
+    back and raised in the caller once they return; elsewhere it is raised at once."""
+    from dualarm_drake.base.interrupt import Interrupted, StopOnSignal
+
+    space: dict = {}
+    returned = []
+    exec(compile("def inside(handle, sig):\n    import sys\n    handle(sig, sys._getframe())\n"
+                 "    return 'returned'\n",
+                 "/venv/lib/python3.11/site-packages/llvmlite/binding/ffi.py", "exec"), space)
+    stop = StopOnSignal("raise")
+    start = time.monotonic()
+    with pytest.raises(Interrupted) as raised:
+        with stop:
+            returned.append(space["inside"](stop._handle, signal.SIGTERM))
+            time.sleep(5.0)  # the held-back signal ends this, once out of llvmlite
+    assert returned == ["returned"]  # not raised in there
+    assert raised.value.signum == signal.SIGTERM and time.monotonic() - start < 1.0
+    with pytest.raises(Interrupted):
+        with StopOnSignal("raise") as here:
+            here._handle(signal.SIGINT, sys._getframe())

@@ -7,9 +7,10 @@ and the run ends at the next plant step, its partial log, metrics and figures ar
 marked ``complete: false`` with ``stop_reason: "interrupted: SIGINT at t = ... s"``. A second
 signal raises ``Interrupted`` at once (the user insists: the output folder is then kept as
 ``<output>.partial``). In ``raise`` mode the first signal raises ``Interrupted``, like Python's
-KeyboardInterrupt but for SIGTERM too; a signal that arrives during an import is raised as soon
-as the import is done (polled with ``SIGALRM``), and one raised where Python would ignore it (a
-weakref callback) is raised again.
+KeyboardInterrupt but for SIGTERM too; a signal that arrives during an import, or while numba
+or llvmlite run Python (compiling, loading or freeing the kernels' machine code), is raised
+as soon as they are done (polled with ``SIGALRM``), and one raised where Python would ignore it
+(a weakref callback) is raised again.
 
 Sweep workers use the same class: each worker wraps its ``run_to_folder`` in
 ``StopOnSignal()`` and passes it as ``should_stop``.
@@ -30,11 +31,19 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 RETRY_S = 0.02
 """How often a signal held back during an import checks whether the import is done [s]."""
 
+_HOLD_IN = ("/numba/", "/llvmlite/")
+"""Python code an exception must not be raised into: numba compiling or loading the kernels,
+and llvmlite making or freeing LLVM objects (its ``close`` and ``__del__``, run by the
+garbage collector anywhere). Raised there, an exception can skip a disposal half done, and
+the object is freed twice later (a double free, a segfault at a signal's moment)."""
 
-def _in_import(frame: FrameType | None) -> bool:
-    """Whether ``frame`` runs inside an import (Python's import machinery is on its stack)."""
+
+def _must_wait(frame: FrameType | None) -> bool:
+    """Whether ``frame`` runs inside an import (Python's import machinery on its stack), or
+    inside numba's or llvmlite's Python (``_HOLD_IN``): where a signal waits to be raised."""
     while frame is not None:
-        if frame.f_code.co_filename.startswith("<frozen importlib"):
+        name = frame.f_code.co_filename
+        if name.startswith("<frozen importlib") or any(part in name for part in _HOLD_IN):
             return True
         frame = frame.f_back
     return False
@@ -91,7 +100,7 @@ class StopOnSignal:
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.mode == "raise" or self.signum is not None:
             self.signum = self.signum or signum
-            if _in_import(frame):
+            if _must_wait(frame):
                 # An exception raised inside an import that a C extension runs (pydrake's
                 # module initialisation) comes out as "ImportError: initialization failed",
                 # and Drake 1.58 prints its own traceback first: raise it once out of there.
@@ -113,7 +122,7 @@ class StopOnSignal:
     def _retry(self, _signum: int, frame: FrameType | None) -> None:
         if self._pending is None:
             return
-        if _in_import(frame):
+        if _must_wait(frame):
             self._retry_soon()
             return
         pending, self._pending = self._pending, None
