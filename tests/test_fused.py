@@ -137,6 +137,40 @@ def test_the_tick_logs_the_state_and_its_fields_where_it_ticks_every_plant_step(
     assert isinstance(slower.loggers["plant_state"], VectorLogSink)
 
 
+@pytest.mark.parametrize("duration", [0.009, 0.013, 0.051, 0.7, 0.0105, 0.3])
+def test_the_tick_log_ends_where_the_loggers_do(duration):
+    """A duration d whose k-th sample time k h, in floating point, lies just above d (0.009,
+    0.013, 0.051, 0.7) ends the run between two samples, as one that ends mid-step does
+    (0.0105): the loggers have no sample at d, nor has the tick's log; at 0.3 both have."""
+    scenario = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {duration}}}")
+    blocks, fused = (simulate(scenario, controller_path=path) for path in ("blocks", "fused"))
+    _assert_same_logs(blocks, fused)
+    assert (blocks.t[-1] == duration) == (duration in (0.3,))
+
+
+def test_the_tick_log_serves_one_run_and_says_so():
+    """A TickLog is its controller's, not its context's (a sink's log lives in its Context):
+    after the diagram runs in a second context, or the same context is initialized again,
+    reading the first run refuses in one line instead of returning another run's samples."""
+    from pydrake.systems.analysis import Simulator
+
+    built = make_diagram(load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.01}"))
+    first = Simulator(built.diagram)
+    first.Initialize()
+    first.AdvanceTo(0.01)
+    assert len(built.read_logs(first.get_context())["t"]) == 11
+    second = Simulator(built.diagram)
+    second.Initialize()
+    second.AdvanceTo(0.005)
+    assert len(built.read_logs(second.get_context())["t"]) == 6
+    with pytest.raises(RuntimeError, match="the tick's log holds one run: this context's was "
+                                           "replaced by a later Simulator.Initialize"):
+        built.read_logs(first.get_context())
+    second.Initialize()
+    with pytest.raises(RuntimeError, match="the tick's log holds one run"):
+        built.read_logs(second.get_context())
+
+
 def test_auto_runs_fused_where_it_applies_and_blocks_elsewhere():
     auto = make_diagram(load_scenario(CIRCLE, "msmic_tanh", "{duration: 0.1}"))
     assert auto.controller.path == "fused" and auto.controller.tick_system is not None

@@ -194,10 +194,10 @@ FUSED_PIECES = (
 )
 """The per-tick pieces of the fused path (``dualarm run``'s): the fused controller's update
 (its one Python entry a tick), the wrist readout in it (the plant's reaction forces, the
-two sensor joints picked), and its last
-compiled pass (``finish``: the admittance step and the guards), bound when the controller
-is built (a class of None: a module's function). ``controller_us_per_tick`` is the update,
-``finish`` included, the wrist readout apart."""
+two sensor joints picked), and its last compiled pass (``finish``: the admittance step, the
+log's row and the guards), bound when the controller is built (a class of None: a module's
+function). ``controller_us_per_tick`` is the update, ``finish`` included, the wrist readout
+apart."""
 
 
 def friction_circle_s(duration: float) -> float:

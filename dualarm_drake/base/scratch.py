@@ -9,7 +9,10 @@ temporaries from each other or from the outputs. A stack array is both: no alloc
 an object of its own to the compiler.
 
 A scratch array lives until the function that made it returns: it must never be returned
-or stored (a kernel's outputs are caller-owned arrays, as everywhere in the kernels).
+or stored (a kernel's outputs are caller-owned arrays, as everywhere in the kernels). Its
+size is known only at run time, so each call site is a dynamic ``alloca``, released when the
+function returns, not at the end of a loop pass: keep ``scratch`` out of long compiled loops
+(a kernel called from Python once a tick, with loops over the two arms at most, is fine).
 """
 
 from __future__ import annotations

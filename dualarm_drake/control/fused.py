@@ -18,6 +18,7 @@ data flow implies, on the same inputs.
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 from collections.abc import Callable
 
 import numba as nb
@@ -252,6 +253,17 @@ class TickGuards:
     poll: Callable[[float], None] | None = None
 
 
+def next_sample_time(t: float, period: float) -> float:
+    """The first time after ``t`` of a periodic event of ``period`` and offset 0, as Drake's
+    LeafSystem computes it (``leaf_system_detail::GetNextSampleTime``), to the bit: where a
+    run's last step ended there, the loggers sampled at its end."""
+    next_k = math.ceil(t / period)
+    next_t = 0.0 + next_k * period
+    if next_t <= t:
+        next_t = 0.0 + (next_k + 1) * period
+    return next_t
+
+
 class TickLog:
     """What VectorLogSinks of the plant state and of the tick's ``logged`` port would hold
     (period: the plant step, offset 0), written by the tick itself (``tick_log``): the same
@@ -260,24 +272,31 @@ class TickLog:
     The tick at time t_j reads the state of t_j + h, which the loggers sample at t_j + h
     with the tick's result: it writes that sample's values, and t_j as the time of the
     sample before (the loggers' own time value, the context's). ``read`` completes the last
-    sample from the context's time where a step was completed after the last tick, as the
-    loggers' publish at the end of each step would. ``streams`` gives one
-    ``FindLog(context)`` object a stream, as ``read_arrays`` reads a VectorLogSink."""
+    sample where the run's last step ended at the next sample time (a run that ends between
+    two sample times has no sample at its end), as the loggers' publish at the end of each
+    step would. ``streams`` gives one ``FindLog(context)`` object a stream, as
+    ``read_arrays`` reads a VectorLogSink.
 
-    def __init__(self, rows: np.ndarray, at: np.ndarray, num_states: int,
-                 period: float) -> None:
-        self._rows, self._at = rows, at
+    Unlike a sink's log, which lives in its Context, a TickLog serves one run: the context
+    whose ``Simulator.Initialize`` started it. Reading another context, or the same one
+    after another ``Initialize``, raises (``make_diagram`` again for another run, as
+    ``simulate`` does)."""
+
+    def __init__(self, owner: FusedController, rows: np.ndarray, at: np.ndarray,
+                 num_states: int, period: float) -> None:
+        self._owner, self._rows, self._at = owner, rows, at
         self._nx, self._period = num_states, period
 
     def read(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """(sample times (N), samples (N x (num_states + logged))) in the root ``context``."""
+        self._owner.check_log_run(context)
         n = int(self._at[0])
         now = context.get_time()
         if n > self._rows.shape[0] - 1:
             raise RuntimeError(f"the tick's log holds {self._rows.shape[0]} samples; the run "
                                f"reached t = {now:g} s")
-        if n == 0 or now >= self._rows[n - 1, 0] + (1.0 - 1e-9) * self._period:
-            # A step completed after the last tick: the loggers sampled at its end.
+        if n == 0 or now == next_sample_time(float(self._rows[n - 1, 0]), self._period):
+            # The last step ended at a sample time: the loggers sampled at its end.
             self._rows[n, 0] = now
             n += 1
         return self._rows[:n, 0], self._rows[:n, 1:]
@@ -386,6 +405,10 @@ class FusedController(TickSystem):
         self.state = self.DeclareVectorInputPort("state", num_states)
         self.wrist_wrench = self.DeclareVectorInputPort("wrist_wrench", WRENCH_SIZE)
         self._group = self.DeclareDiscreteState(initial)
+        # Which Initialize the context's state belongs to (``TickLog``'s run check): the
+        # tick log is the controller's, one run's, where a sink's log is its context's.
+        self._run_group = self.DeclareDiscreteState(np.zeros(1))
+        self._run, self._restarted = 0, False
         self.DeclarePeriodicDiscreteUpdateEvent(period, offset, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         # Bound once: these run every control tick.
@@ -410,8 +433,17 @@ class FusedController(TickSystem):
         pass, as VectorLogSinks of period ``period`` (the plant step: the tick's own) would,
         for up to ``samples`` samples: no logger system, no publish event a tick."""
         self._log = np.zeros((samples, 1 + self._num_states + self._logged))
-        self.tick_log = TickLog(self._log, self._log_at, self._num_states, period)
+        self.tick_log = TickLog(self, self._log, self._log_at, self._num_states, period)
         return self.tick_log
+
+    def check_log_run(self, root_context: Context) -> None:
+        """Raise unless ``root_context`` holds the run the tick's log holds (``TickLog``)."""
+        context = self.GetMyContextFromRoot(root_context)
+        if context.get_discrete_state(self._run_group).value()[0] != self._run or \
+                self._restarted:
+            raise RuntimeError(
+                "the tick's log holds one run: this context's was replaced by a later "
+                "Simulator.Initialize (build the diagram again for another run)")
 
     def set_guards(self, guards: TickGuards | None) -> None:
         """Run ``guards`` (``tick_guards``, compiled, in the tick's last compiled pass) after
@@ -485,8 +517,15 @@ class FusedController(TickSystem):
         K.sensing_eval(self._wrench_of(context), model, p[p_model:p_traj],
                        tick[self._slices["bundle"]])
         # The log's first sample, as the loggers' publish at initialization takes it.
-        self._log_at[0] = 0
         if self._log.shape[0]:
+            # The same context again (its state says it holds this run): the loggers would
+            # keep the first run's samples; this log cannot, so reading it will refuse.
+            again = self._run and context.get_discrete_state(self._run_group).value()[0] \
+                == self._run
+            self._run += 1
+            self._restarted = bool(again)
+            state.get_mutable_value(self._run_group)[0] = self._run
+            self._log_at[0] = 0
             self._log[0, 1:1 + x.size] = x
             self._log[0, 1 + x.size:] = tick[:self._logged]
         if self._guards is not None:

@@ -37,16 +37,17 @@ from dualarm_drake.station.station import Station, make_station
 class DualArmDiagram:
     """The built diagram with handles to its parts and loggers.
 
-    ``loggers`` are Drake VectorLogSinks by stream name (in the ``loggers`` sub-Diagram);
-    ``columns`` says which log array (``log.npz`` name) is which columns of which stream, so
-    a few C++-served streams (the plant state, held controller state) carry most arrays
-    without per-tick Python.
+    ``loggers`` are by stream name what ``read_arrays`` reads (``FindLog``): Drake
+    VectorLogSinks (in the ``loggers`` sub-Diagram), or the fused tick's own log's streams
+    (``fused.TickLog``: the plant state and the tick's fields, where the tick runs at the
+    plant step); ``columns`` says which log array (``log.npz`` name) is which columns of
+    which stream, so a few streams carry most arrays without per-tick Python.
     """
 
     diagram: Diagram
     station: Station
     model: DualArmModel
-    loggers: dict[str, VectorLogSink]
+    loggers: dict[str, VectorLogSink | typing.Any]
     columns: dict[str, tuple[str, np.ndarray]]
     object_motion: typing.Callable | None = None
     """t -> desired object (p, v, a): ``p_obj_d`` is computed from it, not logged."""
@@ -164,8 +165,8 @@ def make_loggers(streams: dict[str, int], period: float, name: str = "loggers"
 def ticks_at_plant_step(scenario: Scenario) -> bool:
     """Whether the control period is the plant step (the controller ticks at offset 0,
     where the loggers sample: ``fused.TickLog`` applies)."""
-    h = scenario.station.plant_config.time_step
-    return abs(scenario.control_period - h) <= 1e-12 * h
+    # Exactly: the tick's, the plant's and the loggers' events must fall at the same times.
+    return scenario.control_period == scenario.station.plant_config.time_step
 
 
 def scenario_station(scenario: Scenario) -> Station:
