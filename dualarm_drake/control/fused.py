@@ -391,7 +391,6 @@ class FusedController(TickSystem):
         self._guards: TickGuards | None = None
         self._log, self._log_at = np.zeros((0, 0)), np.zeros(1, np.int64)
         self.tick_log: TickLog | None = None
-        self._logged = sum(list(self.layout.values())[:3])  # [torque, held, bundle]
         self._gp, self._gq, self._gs = _NO_GUARDS
         self._poll: Callable[[float], None] | None = None
         law_ctx = law.CreateDefaultContext()
@@ -432,7 +431,8 @@ class FusedController(TickSystem):
         """Log the plant state and the tick's [torque, held, bundle] in the tick's compiled
         pass, as VectorLogSinks of period ``period`` (the plant step: the tick's own) would,
         for up to ``samples`` samples: no logger system, no publish event a tick."""
-        self._log = np.zeros((samples, 1 + self._num_states + self._logged))
+        # The logged fields [torque, held, bundle] are the tick's first three: up to xi.
+        self._log = np.zeros((samples, 1 + self._num_states + self._xi_at))
         self.tick_log = TickLog(self, self._log, self._log_at, self._num_states, period)
         return self.tick_log
 
@@ -527,7 +527,7 @@ class FusedController(TickSystem):
             state.get_mutable_value(self._run_group)[0] = self._run
             self._log_at[0] = 0
             self._log[0, 1:1 + x.size] = x
-            self._log[0, 1 + x.size:] = tick[:self._logged]
+            self._log[0, 1 + x.size:] = tick[:self._xi_at]
         if self._guards is not None:
             t = context.get_time()
             self._after(tick_guards(x, t, tick[:self._law_at], self._n_arm, self._gp,
