@@ -4,12 +4,20 @@
 wall times and the min/median/max of the friction/weld ratio. ``--set`` overrides the
 friction scenario (YAML flow text merged into ``msmic_tanh``), to time a candidate setting.
 
+``--pad MODE`` (repeatable) adds a candidate: the friction scenario as it is, with its pad
+contact sensing (``station/pads.py::PadContactSensing``) doing ``results`` (Drake's contact
+results evaluated, nothing read from them: zeros logged) or ``none`` (zeros logged, the
+contact results not evaluated): an experiment that splits the sensing's cost. ``--clock
+cpu``: the simulating thread's CPU seconds instead of wall seconds.
+
 ``perf``: builds the friction circle, writes the pid to ``--pid-file``, sleeps ``--wait``
 seconds (attach ``perf record -F 999 -g -p PID`` then) and runs the AdvanceTo only.
 
     python scripts/profile_friction.py pairs --duration 2 --repeats 4
     python scripts/profile_friction.py pairs --set "{station: {plant_config: \\
         {contact_surface_representation: triangle}}}"
+    python scripts/profile_friction.py pairs --duration 10 --repeats 2 --clock cpu \\
+        --pad results --pad none
     python scripts/profile_friction.py perf --pid-file /tmp/fr.pid --wait 5
 """
 
@@ -24,6 +32,7 @@ from pathlib import Path
 
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.simulation.simulate import simulate
+from dualarm_drake.station import pads
 
 ROOT = Path(__file__).resolve().parents[1]
 CIRCLE = ROOT / "diagrams" / "circle_transport.yaml"
@@ -49,7 +58,6 @@ def use_cube_shape(cube: str) -> None:
     if cube == "box":
         return
     import dualarm_drake.station.station as station_module
-    from dualarm_drake.station import pads
 
     box = pads.Box
     current = {}
@@ -99,30 +107,51 @@ def cube_shape(kind: str, side: float):
     raise ValueError(f"--cube: {kind}")
 
 
-def timed(scenario) -> tuple[float, object]:
+def use_pad_sensing(mode: str) -> None:
+    """The pad contact sensing as ``--pad`` ``mode`` says, from now on (``read``: as it is)."""
+    def results(self, context, out) -> None:
+        self._results_of(context).get_value()
+        out.get_mutable_value()[:] = 0.0
+
+    def none(self, context, out) -> None:
+        out.get_mutable_value()[:] = 0.0
+
+    pads.PadContactSensing._calc = {"read": _READ, "results": results, "none": none}[mode]
+
+
+_READ = pads.PadContactSensing._calc
+
+
+def timed(scenario, clock: str = "wall") -> tuple[float, object]:
     logs = simulate(scenario)
     if not logs.complete:
         print(f"  (stopped: {logs.stop_reason})", flush=True)
-    return logs.wall_time_s, logs
+    return (logs.wall_time_s if clock == "wall" else logs.cpu_time_s), logs
 
 
 def pairs(args: argparse.Namespace) -> None:
     """Every candidate as its own pair: the weld circle, then the candidate's friction circle
     right after it (so a change in the machine's load hits both)."""
     weld_s = load_scenario(CIRCLE, "msmic_tanh", f"{{duration: {args.duration}}}")
-    cands = ([None] if not args.no_base else []) + list(args.set or [])
+    cands = (([(None, "read")] if not args.no_base else [])
+             + [(c, "read") for c in args.set or []] + [(None, m) for m in args.pad or []])
+    name = {c: ("base" if c[0] is None else c[0][:40]) + ("" if c[1] == "read" else
+                                                          f" pad {c[1]}") for c in cands}
     rows = {c: [] for c in cands}
     for k in range(args.repeats):
         line = [f"[{k + 1}]"]
         for c in cands:
-            w, _ = timed(weld_s)
-            f, _ = timed(friction_scenario(args.duration, c))
+            use_pad_sensing("read")
+            w, _ = timed(weld_s, args.clock)
+            use_pad_sensing(c[1])
+            f, _ = timed(friction_scenario(args.duration, c[0]), args.clock)
             rows[c].append(f / w)
-            line.append(f"{'base' if c is None else c[:40]}: {w:5.2f} {f:5.2f} ({f / w:4.2f}x)")
+            line.append(f"{name[c]}: {w:5.2f} {f:5.2f} ({f / w:4.3f}x)")
         print("  ".join(line), flush=True)
+    use_pad_sensing("read")
     for c, r in rows.items():
-        print(f"{'base' if c is None else c}: friction/weld min {min(r):.2f} median "
-              f"{statistics.median(r):.2f} max {max(r):.2f} ({len(r)} pairs)")
+        print(f"{name[c]}: friction/weld min {min(r):.3f} median "
+              f"{statistics.median(r):.3f} max {max(r):.3f} ({len(r)} pairs)")
 
 
 def perf(args: argparse.Namespace) -> None:
@@ -159,6 +188,10 @@ def main() -> None:
                         help="YAML flow overrides of the friction scenario (repeatable)")
     parser.add_argument("--cube", choices=("box", "convex", "faces"), default="box",
                         help="the cube's collision shape (an experiment, see cube_shape)")
+    parser.add_argument("--pad", action="append", choices=("results", "none"),
+                        help="pairs: a candidate whose pad contact sensing does only this "
+                             "(repeatable; see use_pad_sensing)")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall")
     parser.add_argument("--no-base", action="store_true",
                         help="pairs: only the --set candidates, not the scenario as it is")
     parser.add_argument("--weld", action="store_true", help="perf: the weld circle instead")
