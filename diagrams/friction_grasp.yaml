@@ -27,12 +27,12 @@
 #   contact, box on box, dropped the cube at every squeeze tried); polygon contact surfaces
 #   (Drake's default; triangles multiply the contact points). The other plant settings tried
 #   for speed (SAP's near-rigid threshold, the lagged and similar approximations) are not
-#   used: docs/friction_grasp.md, "Speed (issue #25)".
+#   used: docs/friction_grasp.md, "Speed".
 # - Pad shape: station.friction.pad_geometry: pyramid (station/pads.py::pad_shape), a Convex
 #   pyramid on the contact face. It presses the cube like Drake's compliant box (the same four
 #   contact triangles, pressure E d / h) with 8 tetrahedra instead of 44 and no rim
 #   constraints for SAP: the friction circle in about half the box's time, with the same
-#   grasp results (docs/friction_grasp.md, "Speed (issue #25)").
+#   grasp results (docs/friction_grasp.md, "Speed").
 
 msmic_tanh: &base
   duration: 10.0
