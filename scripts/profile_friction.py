@@ -37,8 +37,8 @@ from dualarm_drake.station import pads
 ROOT = Path(__file__).resolve().parents[1]
 CIRCLE = ROOT / "diagrams" / "circle_transport.yaml"
 FRICTION = ROOT / "diagrams" / "friction_grasp.yaml"
-"""This tree's scenario files (``bench.CIRCLE`` and ``bench.FRICTION`` are the installed
-package's, which from a git worktree are the main checkout's)."""
+"""The scenario files of the tree this script is in (``bench.CIRCLE`` and ``bench.FRICTION``
+are those of the tree the imported package runs from)."""
 
 
 def friction_scenario(duration: float, overrides: str | None, name: str = "msmic_tanh"):

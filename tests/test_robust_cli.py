@@ -84,9 +84,12 @@ def test_a_signal_at_any_moment_of_start_up_is_one_line(delay, sig, tmp_path):
     built, or while the run starts: exit 128 + N, one line, no traceback."""
     out = tmp_path / "out"
     # 20 s of circle: still running at the last delay on a fast machine (the signal ends it).
+    # faulthandler: should the process crash instead (a signal it does not handle), its
+    # Python stack is in the stderr the assertions print.
     proc = subprocess.Popen(DUALARM + RUN + ["--scenario_text", "{duration: 20.0}",
                                              "--output", str(out)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONFAULTHANDLER="1"))
     time.sleep(delay)
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=300)
