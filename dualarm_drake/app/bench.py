@@ -879,7 +879,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"peak_rss_mb (one run, fresh process): {rss_one:.0f}")
     print(f"dask overhead per run (warm cluster worker vs in-process): "
           f"{costs['dask_overhead_per_run_s'] * 1e3:.0f} ms; worker restart "
-          f"{costs['worker_restart_s']} s ({costs['worker_restart_status']})")
+          + ("not timed" if costs["worker_restart_s"] is None
+             else f"{costs['worker_restart_s']:.1f} s")
+          + f" ({', '.join(map(str, costs['worker_restart_status']))})")
     for tag in ("fork", "inline"):
         m = costs[f"worker_rss_mb_{tag}"]
         print(f"worker RSS, {m['runs']} runs, {tag:6s}: {m['first']:.0f} -> {m['last']:.0f} MB"
