@@ -30,6 +30,7 @@ import sys
 import time
 from pathlib import Path
 
+from dualarm_drake.app import bench
 from dualarm_drake.model.feasibility import load_scenario
 from dualarm_drake.simulation.simulate import simulate
 from dualarm_drake.station import pads
@@ -107,6 +108,10 @@ def cube_shape(kind: str, side: float):
     raise ValueError(f"--cube: {kind}")
 
 
+_READ = pads.PadContactSensing._calc
+"""The pad contact sensing as the package has it (``--pad``'s ``read``)."""
+
+
 def use_pad_sensing(mode: str) -> None:
     """The pad contact sensing as ``--pad`` ``mode`` says, from now on (``read``: as it is)."""
     def results(self, context, out) -> None:
@@ -119,14 +124,12 @@ def use_pad_sensing(mode: str) -> None:
     pads.PadContactSensing._calc = {"read": _READ, "results": results, "none": none}[mode]
 
 
-_READ = pads.PadContactSensing._calc
-
-
-def timed(scenario, clock: str = "wall") -> tuple[float, object]:
+def timed(scenario) -> tuple[float, object]:
+    """The run's seconds on the bench's clock in use (``--clock``: ``bench.set_clock``)."""
     logs = simulate(scenario)
     if not logs.complete:
         print(f"  (stopped: {logs.stop_reason})", flush=True)
-    return (logs.wall_time_s if clock == "wall" else logs.cpu_time_s), logs
+    return bench.run_seconds(logs), logs
 
 
 def pairs(args: argparse.Namespace) -> None:
@@ -142,9 +145,9 @@ def pairs(args: argparse.Namespace) -> None:
         line = [f"[{k + 1}]"]
         for c in cands:
             use_pad_sensing("read")
-            w, _ = timed(weld_s, args.clock)
+            w, _ = timed(weld_s)
             use_pad_sensing(c[1])
-            f, _ = timed(friction_scenario(args.duration, c[0]), args.clock)
+            f, _ = timed(friction_scenario(args.duration, c[0]))
             rows[c].append(f / w)
             line.append(f"{name[c]}: {w:5.2f} {f:5.2f} ({f / w:4.3f}x)")
         print("  ".join(line), flush=True)
@@ -191,7 +194,7 @@ def main() -> None:
     parser.add_argument("--pad", action="append", choices=("results", "none"),
                         help="pairs: a candidate whose pad contact sensing does only this "
                              "(repeatable; see use_pad_sensing)")
-    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall")
+    parser.add_argument("--clock", choices=tuple(bench.CLOCKS), default="wall")
     parser.add_argument("--no-base", action="store_true",
                         help="pairs: only the --set candidates, not the scenario as it is")
     parser.add_argument("--weld", action="store_true", help="perf: the weld circle instead")
@@ -199,6 +202,7 @@ def main() -> None:
     parser.add_argument("--wait", type=float, default=5.0)
     args = parser.parse_args()
     use_cube_shape(args.cube)
+    bench.set_clock(args.clock)
     pairs(args) if args.mode == "pairs" else perf(args)
 
 
